@@ -1,0 +1,14 @@
+//! The MIQP walking controller of Ibanez, Bidaud and Padois, "Automatic optimal biped walking as a
+//! Mixed-Integer Quadratic Program".
+//!
+//! - [`config`]: robot and controller files.
+//! - [`miqp`]: a generic branch-and-bound MIQP solver over clarabel QP relaxations.
+//! - [`model`]: the walking MIQP of the paper (contact-state variables, CoM preview, constraints, costs).
+//! - [`mpc`]: one control tick: state in, warm-started solve, plan out.
+
+#![deny(missing_docs)]
+
+pub mod config;
+pub mod miqp;
+pub mod model;
+pub mod mpc;

@@ -1,0 +1,633 @@
+//! The branch-and-bound driver: set-up, data updates, candidates, depth-first search.
+//!
+//! Everything is allocated in [`BranchAndBound::new`]; `update_*` and `solve` only write into the
+//! buffers made there (the node stack is a boxed `heapless::Vec` of capacity
+//! [`NODE_STACK_CAPACITY`]). clarabel's own per-solve allocation is the only one left.
+
+use std::time::{Duration, Instant};
+
+use super::problem::{binary_bounds, check_binary_bounds, check_bounds, Problem, SparseMatrix};
+use super::propagate::{Propagation, Propagator};
+use super::qp::{QpStatus, QpWorkspace, RowSlots, NO_ROW};
+use super::{
+    Bits, Report, SetupError, Settings, Status, UpdateError, MAX_BINARIES, NODE_STACK_CAPACITY,
+};
+
+/// Candidates remembered per solve to skip duplicates.
+const MAX_TRIED_CANDIDATES: usize = 8;
+
+/// Guard in the relative gap's denominator.
+const GAP_EPS: f64 = 1e-10;
+
+/// One open node: which binaries are fixed, to what, and the bound inherited from its parent.
+#[derive(Clone, Copy, Debug)]
+struct Node {
+    fixed: Bits,
+    value: Bits,
+    bound: f64,
+}
+
+/// Why the search stopped early.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Stop {
+    None,
+    Time,
+    Nodes,
+    RootFailure,
+}
+
+/// Mutable state of one solve.
+struct Search {
+    incumbent: f64,
+    /// Smallest bound of every subtree closed without an incumbent improvement (pruned by bound,
+    /// integral relaxation, failed leaf).
+    closed_bound: f64,
+    /// Some leaf failed numerically (or a node could not be stored).
+    uncertain: bool,
+    report: Report,
+}
+
+/// Branch-and-bound MIQP solver over one reusable clarabel QP (see the [module docs](super)).
+///
+/// ```
+/// use controller::miqp::{BranchAndBound, Problem, Settings, SparseMatrix, Status};
+/// // min (x0 − 0.7)² + (x1 − 0.2)² with x0 binary and x0 + x1 ≥ 1.
+/// let problem = Problem {
+///     n: 2,
+///     p: SparseMatrix::upper_triangular_from_triplets(2, &[0, 1], &[0, 1], &[2.0, 2.0]).unwrap(),
+///     q: vec![-1.4, -0.4],
+///     r: 0.53,
+///     a: SparseMatrix::from_triplets(1, 2, &[0, 0], &[0, 1], &[1.0, 1.0]).unwrap(),
+///     lower: vec![1.0],
+///     upper: vec![f64::INFINITY],
+///     var_lower: vec![0.0, f64::NEG_INFINITY],
+///     var_upper: vec![1.0, f64::INFINITY],
+///     binary: vec![0],
+/// };
+/// let mut bnb = BranchAndBound::new(&problem, Settings::default()).unwrap();
+/// let report = bnb.solve(&[], None);
+/// assert_eq!(report.status, Status::Optimal);
+/// assert_eq!(bnb.solution()[0], 1.0);
+/// assert!((report.objective - 0.09).abs() < 1e-6);
+/// ```
+pub struct BranchAndBound {
+    settings: Settings,
+    n: usize,
+    /// Variable index of each binary, ascending (binary position `k` ↔ variable `binaries[k]`).
+    binaries: Vec<usize>,
+    is_binary: Vec<bool>,
+    p: SparseMatrix,
+    q: Vec<f64>,
+    r: f64,
+    /// Binaries fixed by their variable bounds, and the problem has a binary with no value left.
+    root_fixed: Bits,
+    root_value: Bits,
+    root_conflict: bool,
+    qp: QpWorkspace,
+    prop: Propagator,
+    stack: Box<heapless::Vec<Node, NODE_STACK_CAPACITY>>,
+    tried: heapless::Vec<Bits, MAX_TRIED_CANDIDATES>,
+    best_x: Vec<f64>,
+    work_x: Vec<f64>,
+}
+
+impl BranchAndBound {
+    /// Validates the problem and settings and does all allocation: clarabel set-up (one
+    /// `DefaultSolver`, presolve and zero-dropping off), the propagation copy of `A`, buffers.
+    pub fn new(problem: &Problem, settings: Settings) -> Result<Self, SetupError> {
+        problem.validate()?;
+        settings.validate()?;
+        if problem.binary.len() > MAX_BINARIES {
+            return Err(SetupError::TooManyBinaries {
+                count: problem.binary.len(),
+                max: MAX_BINARIES,
+            });
+        }
+        let n = problem.n;
+        let mut binaries = problem.binary.clone();
+        binaries.sort_unstable();
+        let mut is_binary = vec![false; n];
+        for &b in &binaries {
+            is_binary[b] = true;
+        }
+        let qp = QpWorkspace::new(problem, &is_binary)?;
+        let prop = Propagator::new(
+            &problem.a,
+            &binaries,
+            &problem.lower,
+            &problem.upper,
+            &problem.var_lower,
+            &problem.var_upper,
+            settings.propagation_passes,
+        );
+        let mut bnb = BranchAndBound {
+            settings,
+            n,
+            binaries,
+            is_binary,
+            p: problem.p.clone(),
+            q: problem.q.clone(),
+            r: problem.r,
+            root_fixed: Bits::ZERO,
+            root_value: Bits::ZERO,
+            root_conflict: false,
+            qp,
+            prop,
+            stack: Box::new(heapless::Vec::new()),
+            tried: heapless::Vec::new(),
+            best_x: vec![f64::NAN; n],
+            work_x: vec![0.0; n],
+        };
+        bnb.compute_root_fixings();
+        Ok(bnb)
+    }
+
+    /// Number of variables.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Number of constraint rows of `A`.
+    pub fn m(&self) -> usize {
+        self.prop.lower.len()
+    }
+
+    /// Rows of clarabel's conic form (equalities, finite row bounds, finite variable bounds and
+    /// the two bound rows of every binary).
+    pub fn clarabel_rows(&self) -> usize {
+        self.qp.clarabel_rows()
+    }
+
+    /// The settings in use.
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// Replaces the settings (no re-allocation; `propagation_passes` keeps its set-up value).
+    pub fn set_settings(&mut self, settings: Settings) -> Result<(), SetupError> {
+        settings.validate()?;
+        self.settings = settings;
+        Ok(())
+    }
+
+    /// The incumbent of the last solve (binaries exactly 0.0 or 1.0); all NaN when the last solve
+    /// found none (its status has no solution).
+    pub fn solution(&self) -> &[f64] {
+        &self.best_x
+    }
+
+    fn compute_root_fixings(&mut self) {
+        self.root_fixed = Bits::ZERO;
+        self.root_value = Bits::ZERO;
+        self.root_conflict = false;
+        for (k, &j) in self.binaries.iter().enumerate() {
+            let (lo, hi) = binary_bounds(self.prop.var_lower[j], self.prop.var_upper[j]);
+            if lo > hi {
+                self.root_conflict = true;
+            } else if lo == hi {
+                self.root_fixed.set(k, true);
+                self.root_value.set(k, lo == 1);
+            }
+        }
+    }
+
+    /// Replaces `q` (same length, finite entries).
+    pub fn update_q(&mut self, q: &[f64]) -> Result<(), UpdateError> {
+        if q.len() != self.n {
+            return Err(UpdateError::LengthMismatch {
+                field: "q",
+                expected: self.n,
+                found: q.len(),
+            });
+        }
+        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+            return Err(super::ProblemError::NotFinite {
+                field: "q",
+                index: i,
+                value: q[i],
+            }
+            .into());
+        }
+        self.q.copy_from_slice(q);
+        self.qp.set_q(q);
+        Ok(())
+    }
+
+    /// Replaces the constant term `r` (finite).
+    pub fn update_r(&mut self, r: f64) -> Result<(), UpdateError> {
+        if !r.is_finite() {
+            return Err(super::ProblemError::NotFinite {
+                field: "r",
+                index: 0,
+                value: r,
+            }
+            .into());
+        }
+        self.r = r;
+        Ok(())
+    }
+
+    /// Replaces the row bounds. Which bounds are finite and which rows are equalities must be as
+    /// at set-up.
+    pub fn update_row_bounds(&mut self, lower: &[f64], upper: &[f64]) -> Result<(), UpdateError> {
+        let m = self.m();
+        for (field, v) in [("lower", lower), ("upper", upper)] {
+            if v.len() != m {
+                return Err(UpdateError::LengthMismatch {
+                    field,
+                    expected: m,
+                    found: v.len(),
+                });
+            }
+        }
+        check_bounds(lower, upper, "lower", "upper", "lower/upper")?;
+        for (i, slots) in self.qp.row_slots().iter().enumerate() {
+            let (l, u) = (lower[i], upper[i]);
+            match *slots {
+                RowSlots::Equality(_) => {
+                    if l != u {
+                        return Err(UpdateError::EqualityBroken {
+                            row: i,
+                            lower: l,
+                            upper: u,
+                        });
+                    }
+                }
+                RowSlots::Inequality {
+                    upper: su,
+                    lower: sl,
+                } => {
+                    finiteness("upper", i, su != NO_ROW, u)?;
+                    finiteness("lower", i, sl != NO_ROW, l)?;
+                }
+            }
+        }
+        self.prop.lower.copy_from_slice(lower);
+        self.prop.upper.copy_from_slice(upper);
+        self.qp.set_row_bounds(lower, upper);
+        Ok(())
+    }
+
+    /// Replaces the variable bounds. A continuous variable's bounds must keep their finiteness;
+    /// a binary's bounds may change freely within `[0, 1]` (or ±∞ for none).
+    pub fn update_var_bounds(&mut self, lower: &[f64], upper: &[f64]) -> Result<(), UpdateError> {
+        let n = self.n;
+        for (field, v) in [("var_lower", lower), ("var_upper", upper)] {
+            if v.len() != n {
+                return Err(UpdateError::LengthMismatch {
+                    field,
+                    expected: n,
+                    found: v.len(),
+                });
+            }
+        }
+        check_bounds(
+            lower,
+            upper,
+            "var_lower",
+            "var_upper",
+            "var_lower/var_upper",
+        )?;
+        for (j, s) in self.qp.var_slots().iter().enumerate() {
+            if self.is_binary[j] {
+                check_binary_bounds(j, lower[j], upper[j])?;
+            } else {
+                finiteness("var_upper", j, s.upper != NO_ROW, upper[j])?;
+                finiteness("var_lower", j, s.lower != NO_ROW, lower[j])?;
+            }
+        }
+        self.prop.var_lower.copy_from_slice(lower);
+        self.prop.var_upper.copy_from_slice(upper);
+        self.qp
+            .set_continuous_bounds(lower, upper, &self.is_binary);
+        self.compute_root_fixings();
+        Ok(())
+    }
+
+    /// Sends the node's binary bounds to clarabel (partial `b` update of the changed entries).
+    fn apply_node(&mut self, fixed: &Bits, value: &Bits) {
+        for (k, &j) in self.binaries.iter().enumerate() {
+            let (lo, hi) = if fixed.get(k) {
+                let v = if value.get(k) { 1.0 } else { 0.0 };
+                (v, v)
+            } else {
+                (0.0, 1.0)
+            };
+            self.qp.set_var_rows(j, lo, hi);
+        }
+        self.qp.flush();
+    }
+
+    fn objective(&self, x: &[f64]) -> f64 {
+        let mut v = self.r;
+        for j in 0..self.n {
+            for k in self.p.colptr[j]..self.p.colptr[j + 1] {
+                let i = self.p.rowval[k];
+                let p = self.p.nzval[k];
+                v += if i == j {
+                    0.5 * p * x[i] * x[i]
+                } else {
+                    p * x[i] * x[j]
+                };
+            }
+            v += self.q[j] * x[j];
+        }
+        v
+    }
+
+    /// Copies the QP solution with rounded binaries into `work_x`; returns its objective.
+    fn round_into_work(&mut self) -> f64 {
+        self.work_x.copy_from_slice(self.qp.x());
+        for &j in &self.binaries {
+            self.work_x[j] = if self.work_x[j] >= 0.5 { 1.0 } else { 0.0 };
+        }
+        self.objective(&self.work_x)
+    }
+
+    /// Offers the rounded QP solution as incumbent; true if accepted.
+    fn offer_incumbent(&mut self, search: &mut Search) -> bool {
+        let obj = self.round_into_work();
+        if obj < search.incumbent {
+            search.incumbent = obj;
+            self.best_x.copy_from_slice(&self.work_x);
+            true
+        } else {
+            false
+        }
+    }
+
+    fn threshold(&self, incumbent: f64) -> f64 {
+        if incumbent.is_finite() {
+            incumbent - self.settings.abs_gap.max(self.settings.rel_gap * incumbent.abs())
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// The first free binary whose relaxed value is farther than `int_tol` from 0 and 1 (lowest
+    /// index first: the model orders binaries by time; a tie-break is not needed because the
+    /// first one wins), with whether the child `= 1` is nearer.
+    fn fractional(&self, fixed: &Bits) -> Option<(usize, bool)> {
+        let x = self.qp.x();
+        for (k, &j) in self.binaries.iter().enumerate() {
+            if fixed.get(k) {
+                continue;
+            }
+            let v = x[j];
+            if !v.is_finite() {
+                return Some((k, false));
+            }
+            if (v - v.round()).abs() > self.settings.int_tol {
+                return Some((k, v >= 0.5));
+            }
+        }
+        None
+    }
+
+    /// Pushes the two children of `node` on binary `k`, the nearer one last (explored first).
+    fn branch(&mut self, node: &Node, k: usize, one_first: bool, bound: f64, search: &mut Search) {
+        for v in [!one_first, one_first] {
+            let mut child = *node;
+            child.fixed.set(k, true);
+            child.value.set(k, v);
+            child.bound = bound;
+            if self.stack.push(child).is_err() {
+                // Cannot happen (see NODE_STACK_CAPACITY); stay correct if it does.
+                search.uncertain = true;
+                search.closed_bound = search.closed_bound.min(bound);
+            }
+        }
+    }
+
+    fn expired(deadline: Option<Instant>) -> bool {
+        deadline.is_some_and(|d| Instant::now() >= d)
+    }
+
+    /// Solves the MIQP.
+    ///
+    /// 1. Each candidate (a full `x` of length `n`; others are ignored) has its binaries rounded
+    ///    and fixed; after propagation its QP is solved and, if feasible, it becomes the incumbent
+    ///    when better. Duplicate candidates are skipped.
+    /// 2. Depth-first branch-and-bound from the root. A node is pruned when its bound ≥ incumbent
+    ///    − max(abs_gap, rel_gap · |incumbent|), when propagation proves it infeasible, or when
+    ///    its QP is (almost) primal infeasible. A node whose QP fails numerically is branched on
+    ///    its first free binary with the parent's bound; a failed leaf prevents Optimal. A failed
+    ///    root QP ends the search (Error, or Feasible with a candidate incumbent).
+    /// 3. The deadline (the earlier of `deadline` and `Settings::time_limit`) is checked between
+    ///    nodes and inside clarabel's iterations; on expiry the incumbent is returned (Feasible)
+    ///    or TimeLimit.
+    pub fn solve(&mut self, candidates: &[&[f64]], deadline: Option<Instant>) -> Report {
+        let start = Instant::now();
+        let deadline = match (deadline, self.settings.time_limit) {
+            (d, None) => d,
+            (None, Some(t)) => Some(start + t),
+            (Some(d), Some(t)) => Some(d.min(start + t)),
+        };
+        self.qp.set_deadline(deadline);
+        self.best_x.fill(f64::NAN);
+        self.stack.clear();
+        self.tried.clear();
+        let mut search = Search {
+            incumbent: f64::INFINITY,
+            closed_bound: f64::INFINITY,
+            uncertain: false,
+            report: Report {
+                status: Status::Error,
+                objective: f64::INFINITY,
+                bound: f64::NEG_INFINITY,
+                gap: f64::INFINITY,
+                nodes: 0,
+                qp_solves: 0,
+                qp_iterations: 0,
+                propagated_prunes: 0,
+                qp_failures: 0,
+                candidates_accepted: 0,
+                solve_time: Duration::ZERO,
+            },
+        };
+        let stop = if self.root_conflict {
+            Stop::None
+        } else {
+            self.run(candidates, deadline, &mut search)
+        };
+        self.qp.set_deadline(None);
+        self.finish(search, stop, start)
+    }
+
+    fn run(&mut self, candidates: &[&[f64]], deadline: Option<Instant>, s: &mut Search) -> Stop {
+        let root = Node {
+            fixed: self.root_fixed,
+            value: self.root_value,
+            bound: f64::NEG_INFINITY,
+        };
+        for cand in candidates {
+            if Self::expired(deadline) {
+                return Stop::Time;
+            }
+            if cand.len() != self.n {
+                continue;
+            }
+            let mut node = root;
+            let mut ok = true;
+            for (k, &j) in self.binaries.iter().enumerate() {
+                let v = cand[j] >= 0.5;
+                if !cand[j].is_finite() || (node.fixed.get(k) && node.value.get(k) != v) {
+                    ok = false;
+                    break;
+                }
+                node.fixed.set(k, true);
+                node.value.set(k, v);
+            }
+            if !ok || self.tried.contains(&node.value) {
+                continue;
+            }
+            let _ = self.tried.push(node.value);
+            if self.settings.propagation
+                && self.prop.run(&mut node.fixed, &mut node.value) == Propagation::Infeasible
+            {
+                continue;
+            }
+            self.apply_node(&node.fixed, &node.value);
+            let r = self.qp.solve();
+            s.report.qp_solves += 1;
+            s.report.qp_iterations += r.iterations;
+            match r.status {
+                QpStatus::Solved => {
+                    if self.offer_incumbent(s) {
+                        s.report.candidates_accepted += 1;
+                    }
+                }
+                QpStatus::Interrupted => return Stop::Time,
+                QpStatus::Failed(_) => s.report.qp_failures += 1,
+                QpStatus::Infeasible => {}
+            }
+        }
+
+        let _ = self.stack.push(root);
+        while let Some(node) = self.stack.pop() {
+            if node.bound >= self.threshold(s.incumbent) {
+                s.closed_bound = s.closed_bound.min(node.bound);
+                continue;
+            }
+            if s.report.nodes >= self.settings.max_nodes {
+                let _ = self.stack.push(node);
+                return Stop::Nodes;
+            }
+            if Self::expired(deadline) {
+                let _ = self.stack.push(node);
+                return Stop::Time;
+            }
+            let is_root = s.report.nodes == 0;
+            s.report.nodes += 1;
+            let mut node = node;
+            if self.settings.propagation
+                && self.prop.run(&mut node.fixed, &mut node.value) == Propagation::Infeasible
+            {
+                s.report.propagated_prunes += 1;
+                continue;
+            }
+            self.apply_node(&node.fixed, &node.value);
+            let r = self.qp.solve();
+            s.report.qp_solves += 1;
+            s.report.qp_iterations += r.iterations;
+            match r.status {
+                QpStatus::Infeasible => {}
+                QpStatus::Interrupted => {
+                    let _ = self.stack.push(node);
+                    return Stop::Time;
+                }
+                QpStatus::Solved => {
+                    let bound = node.bound.max(r.bound + self.r);
+                    if bound >= self.threshold(s.incumbent) {
+                        s.closed_bound = s.closed_bound.min(bound);
+                        continue;
+                    }
+                    match self.fractional(&node.fixed) {
+                        Some((k, one_first)) => self.branch(&node, k, one_first, bound, s),
+                        None => {
+                            // Integral relaxation: this subtree is solved.
+                            s.closed_bound = s.closed_bound.min(bound);
+                            self.offer_incumbent(s);
+                        }
+                    }
+                }
+                QpStatus::Failed(_) => {
+                    s.report.qp_failures += 1;
+                    if is_root {
+                        s.uncertain = true;
+                        s.closed_bound = s.closed_bound.min(node.bound);
+                        return Stop::RootFailure;
+                    }
+                    let first_free = (0..self.binaries.len()).find(|&k| !node.fixed.get(k));
+                    match first_free {
+                        Some(k) => {
+                            let x = self.qp.x()[self.binaries[k]];
+                            let one_first = x.is_finite() && x >= 0.5;
+                            self.branch(&node, k, one_first, node.bound, s);
+                        }
+                        None => {
+                            s.uncertain = true;
+                            s.closed_bound = s.closed_bound.min(node.bound);
+                        }
+                    }
+                }
+            }
+        }
+        Stop::None
+    }
+
+    fn finish(&mut self, mut s: Search, stop: Stop, start: Instant) -> Report {
+        let open = self
+            .stack
+            .iter()
+            .fold(f64::INFINITY, |acc, node| acc.min(node.bound));
+        self.stack.clear();
+        let has_inc = s.incumbent.is_finite();
+        let bound = s.incumbent.min(s.closed_bound).min(open);
+        let tol = self
+            .settings
+            .abs_gap
+            .max(self.settings.rel_gap * s.incumbent.abs());
+        let certified = has_inc && !s.uncertain && s.incumbent - bound <= tol;
+        let status = match stop {
+            Stop::None => match (has_inc, s.uncertain) {
+                (true, false) => Status::Optimal,
+                (true, true) => Status::Feasible,
+                (false, false) => Status::Infeasible,
+                (false, true) => Status::Error,
+            },
+            Stop::Time | Stop::Nodes if certified => Status::Optimal,
+            _ if has_inc => Status::Feasible,
+            Stop::Time => Status::TimeLimit,
+            Stop::Nodes => Status::NodeLimit,
+            Stop::RootFailure => Status::Error,
+        };
+        let r = &mut s.report;
+        r.status = status;
+        r.objective = s.incumbent;
+        r.bound = if status == Status::Optimal {
+            bound.min(s.incumbent)
+        } else {
+            bound
+        };
+        r.gap = if has_inc {
+            ((s.incumbent - r.bound) / s.incumbent.abs().max(GAP_EPS)).max(0.0)
+        } else {
+            f64::INFINITY
+        };
+        r.solve_time = start.elapsed();
+        s.report
+    }
+}
+
+fn finiteness(field: &'static str, index: usize, was: bool, v: f64) -> Result<(), UpdateError> {
+    if was == v.is_finite() {
+        Ok(())
+    } else {
+        Err(UpdateError::FinitenessChanged {
+            field,
+            index,
+            was_finite: was,
+        })
+    }
+}

@@ -1,0 +1,319 @@
+//! Generic mixed-integer convex QP solver: branch-and-bound over clarabel QP relaxations.
+//!
+//! This module owns the MIQP *solver* and nothing about walking: the problem description
+//! ([`Problem`], [`SparseMatrix`]), the solver ([`BranchAndBound`], set up once from a problem and
+//! then re-solved with new `q`, `r` and bounds every tick), its [`Settings`], the outcome
+//! ([`Report`], [`Status`]) and the `miqp-instance/1` file format ([`instance`]).
+//!
+//! The split follows OpEn: a [`Problem`] is plain data; [`BranchAndBound::new`] does every
+//! allocation (clarabel set-up, the row-wise copy of `A` for propagation, the node stack, the
+//! solution buffers); afterwards `update_*` and [`BranchAndBound::solve`] allocate nothing in our
+//! code. The one allocation left per QP relaxation is clarabel's own (its `Timers` `HashMap` in
+//! `solve()`, DESIGN.md §3), so a branch-and-bound solve allocates exactly
+//! [`Report::qp_solves`] times.
+//!
+//! Algorithm (see [`BranchAndBound::solve`]): candidate incumbents first (e.g. the previous tick's
+//! plan shifted by one step), then depth-first branch-and-bound with pure-binary bound
+//! propagation before every node's QP, branching on the lowest-index fractional binary and
+//! exploring first the child nearer the relaxed value.
+
+mod bnb;
+pub mod instance;
+mod problem;
+mod propagate;
+mod qp;
+
+pub use bnb::BranchAndBound;
+pub use problem::{Axis, Problem, ProblemError, SparseError, SparseMatrix};
+
+use std::fmt;
+use std::time::Duration;
+
+/// Largest number of binary variables a [`BranchAndBound`] accepts (node bitsets are `[u64; 4]`).
+pub const MAX_BINARIES: usize = 256;
+
+/// Capacity of the depth-first node stack. Depth-first search keeps at most one unexplored
+/// sibling per level plus the two children just created, so `MAX_BINARIES + 2` always suffices.
+pub const NODE_STACK_CAPACITY: usize = MAX_BINARIES + 2;
+
+/// A fixed-size set of binary positions (bit `k` = binary number `k` in sorted order).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) struct Bits([u64; 4]);
+
+impl Bits {
+    pub(crate) const ZERO: Bits = Bits([0; 4]);
+
+    #[inline]
+    pub(crate) fn get(&self, k: usize) -> bool {
+        self.0[k >> 6] >> (k & 63) & 1 == 1
+    }
+
+    #[inline]
+    pub(crate) fn set(&mut self, k: usize, v: bool) {
+        let mask = 1u64 << (k & 63);
+        if v {
+            self.0[k >> 6] |= mask;
+        } else {
+            self.0[k >> 6] &= !mask;
+        }
+    }
+}
+
+/// Solver settings (builder style: `Settings::default().rel_gap(1e-6).max_nodes(500)`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Settings {
+    /// Relative optimality gap: a node is pruned when its bound ≥ incumbent −
+    /// max(`abs_gap`, `rel_gap` · |incumbent|). Default 1e-4.
+    pub rel_gap: f64,
+    /// Absolute optimality gap (see `rel_gap`). Default 1e-6.
+    pub abs_gap: f64,
+    /// A relaxed binary within `int_tol` of 0 or 1 counts as integral. Default 1e-6.
+    pub int_tol: f64,
+    /// Largest number of branch-and-bound nodes per solve (candidates do not count). Default
+    /// 100 000.
+    pub max_nodes: u32,
+    /// Time limit per solve, measured from the start of [`BranchAndBound::solve`]; combined with
+    /// the `deadline` argument (the earlier wins). Default none.
+    pub time_limit: Option<Duration>,
+    /// Run bound propagation before each node's QP. Default on.
+    pub propagation: bool,
+    /// Largest number of passes over the rows per propagation. Default 20.
+    pub propagation_passes: u32,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            rel_gap: 1e-4,
+            abs_gap: 1e-6,
+            int_tol: 1e-6,
+            max_nodes: 100_000,
+            time_limit: None,
+            propagation: true,
+            propagation_passes: 20,
+        }
+    }
+}
+
+impl Settings {
+    /// Sets [`Settings::rel_gap`].
+    pub fn rel_gap(mut self, v: f64) -> Self {
+        self.rel_gap = v;
+        self
+    }
+    /// Sets [`Settings::abs_gap`].
+    pub fn abs_gap(mut self, v: f64) -> Self {
+        self.abs_gap = v;
+        self
+    }
+    /// Sets [`Settings::int_tol`].
+    pub fn int_tol(mut self, v: f64) -> Self {
+        self.int_tol = v;
+        self
+    }
+    /// Sets [`Settings::max_nodes`].
+    pub fn max_nodes(mut self, v: u32) -> Self {
+        self.max_nodes = v;
+        self
+    }
+    /// Sets [`Settings::time_limit`].
+    pub fn time_limit(mut self, v: Option<Duration>) -> Self {
+        self.time_limit = v;
+        self
+    }
+    /// Sets [`Settings::propagation`].
+    pub fn propagation(mut self, on: bool) -> Self {
+        self.propagation = on;
+        self
+    }
+    /// Sets [`Settings::propagation_passes`].
+    pub fn propagation_passes(mut self, v: u32) -> Self {
+        self.propagation_passes = v;
+        self
+    }
+
+    fn validate(&self) -> Result<(), SetupError> {
+        let bad = SetupError::InvalidSettings;
+        if !(self.rel_gap >= 0.0 && self.rel_gap.is_finite()) {
+            return Err(bad("rel_gap must be finite and ≥ 0"));
+        }
+        if !(self.abs_gap >= 0.0 && self.abs_gap.is_finite()) {
+            return Err(bad("abs_gap must be finite and ≥ 0"));
+        }
+        if !(self.int_tol >= 0.0 && self.int_tol < 0.5) {
+            return Err(bad("int_tol must be in [0, 0.5)"));
+        }
+        Ok(())
+    }
+}
+
+/// How a solve ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Status {
+    /// The incumbent is optimal within the gap settings: the tree was fully explored (or every
+    /// open node's bound was within the gap) and no node failed numerically.
+    Optimal,
+    /// An incumbent exists but optimality is not certified: the node limit or the deadline
+    /// stopped the search, or some node's QP failed numerically, or the root QP failed after a
+    /// candidate had given an incumbent.
+    Feasible,
+    /// Proven infeasible: every node was pruned by propagation or by an infeasible QP.
+    Infeasible,
+    /// The deadline expired before any incumbent was found.
+    TimeLimit,
+    /// The node limit was reached before any incumbent was found.
+    NodeLimit,
+    /// No incumbent and no proof: the root QP failed numerically (or nodes failed so that
+    /// infeasibility could not be proven).
+    Error,
+}
+
+impl Status {
+    /// True if [`BranchAndBound::solution`] holds a usable point (Optimal or Feasible).
+    pub fn has_solution(self) -> bool {
+        matches!(self, Status::Optimal | Status::Feasible)
+    }
+}
+
+/// Summary of one [`BranchAndBound::solve`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Report {
+    /// How the solve ended.
+    pub status: Status,
+    /// Objective of the incumbent, including `r` (`INFINITY` without one).
+    pub objective: f64,
+    /// Best proven lower bound on the optimum, including `r` (`INFINITY` if infeasible,
+    /// `-INFINITY` if nothing is known).
+    pub bound: f64,
+    /// Relative gap `(objective − bound) / max(|objective|, 1e-10)`, ≥ 0 (`INFINITY` without an
+    /// incumbent). An Optimal status may also come from the absolute gap.
+    pub gap: f64,
+    /// Branch-and-bound nodes processed (candidates are not nodes).
+    pub nodes: u32,
+    /// QP relaxations solved by clarabel, candidates included.
+    pub qp_solves: u32,
+    /// Total clarabel interior-point iterations.
+    pub qp_iterations: u32,
+    /// Nodes pruned by propagation alone (no QP solved for them).
+    pub propagated_prunes: u32,
+    /// QP solves that failed numerically (neither solved nor infeasible).
+    pub qp_failures: u32,
+    /// Candidates that became an incumbent.
+    pub candidates_accepted: u32,
+    /// Wall time of the solve.
+    pub solve_time: Duration,
+}
+
+/// Why [`BranchAndBound::new`] failed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SetupError {
+    /// The problem is invalid.
+    Problem(ProblemError),
+    /// More binaries than [`MAX_BINARIES`].
+    TooManyBinaries {
+        /// Binaries in the problem.
+        count: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// A setting is out of range.
+    InvalidSettings(&'static str),
+    /// clarabel refused the problem.
+    Clarabel(String),
+}
+
+impl fmt::Display for SetupError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SetupError::Problem(e) => write!(f, "invalid problem: {e}"),
+            SetupError::TooManyBinaries { count, max } => {
+                write!(f, "{count} binaries, at most {max} are supported")
+            }
+            SetupError::InvalidSettings(s) => write!(f, "invalid settings: {s}"),
+            SetupError::Clarabel(s) => write!(f, "{s}"),
+        }
+    }
+}
+
+impl std::error::Error for SetupError {}
+
+impl From<ProblemError> for SetupError {
+    fn from(e: ProblemError) -> Self {
+        SetupError::Problem(e)
+    }
+}
+
+/// Why an `update_*` call was refused (the solver is left unchanged).
+#[derive(Clone, Debug, PartialEq)]
+pub enum UpdateError {
+    /// A vector has the wrong length.
+    LengthMismatch {
+        /// The argument.
+        field: &'static str,
+        /// The length required.
+        expected: usize,
+        /// The length given.
+        found: usize,
+    },
+    /// A value is NaN, a bound pair is inverted, or a binary's bound leaves `[0, 1]`.
+    Invalid(ProblemError),
+    /// A bound that was infinite at set-up became finite, or the reverse (the clarabel rows are
+    /// fixed at set-up).
+    FinitenessChanged {
+        /// The argument.
+        field: &'static str,
+        /// Row or variable.
+        index: usize,
+        /// Whether the bound was finite at set-up.
+        was_finite: bool,
+    },
+    /// A row that was an equality at set-up (`lower == upper`) is given different bounds.
+    EqualityBroken {
+        /// The row.
+        row: usize,
+        /// The new lower bound.
+        lower: f64,
+        /// The new upper bound.
+        upper: f64,
+    },
+}
+
+impl fmt::Display for UpdateError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            UpdateError::LengthMismatch {
+                field,
+                expected,
+                found,
+            } => write!(f, "`{field}` has length {found}, expected {expected}"),
+            UpdateError::Invalid(ref e) => write!(f, "{e}"),
+            UpdateError::FinitenessChanged {
+                field,
+                index,
+                was_finite,
+            } => {
+                let (a, b) = if was_finite {
+                    ("finite", "infinite")
+                } else {
+                    ("infinite", "finite")
+                };
+                write!(
+                    f,
+                    "`{field}`[{index}] was {a} at set-up and cannot become {b}"
+                )
+            }
+            UpdateError::EqualityBroken { row, lower, upper } => write!(
+                f,
+                "row {row} was an equality at set-up; new bounds [{lower}, {upper}] differ"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for UpdateError {}
+
+impl From<ProblemError> for UpdateError {
+    fn from(e: ProblemError) -> Self {
+        UpdateError::Invalid(e)
+    }
+}

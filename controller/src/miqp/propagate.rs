@@ -1,0 +1,309 @@
+//! Activity-based bound propagation that fixes binaries (no QP involved).
+//!
+//! For every row `lower_i ≤ Σ_j a_ij x_j ≤ upper_i` the minimum and maximum activity over the
+//! current box (binaries free in {0, 1} or fixed, continuous variables within their bounds) are
+//! computed. A row whose activity bound involves an unbounded variable gives no information on
+//! that side. Then:
+//! - `min activity > upper + tol` or `max activity < lower − tol` proves the node infeasible;
+//! - a free binary whose other value would push the min activity above `upper + tol` (or the max
+//!   activity below `lower − tol`) is fixed to the value that does not.
+//!
+//! Passes over all rows repeat until nothing changes or the pass limit is reached. The tolerance is
+//! `tol = 1e-9 · (1 + |bound|)`. Works on a row-wise (CSR) copy of `A` built at set-up; nothing
+//! here allocates after [`Propagator::new`].
+
+use super::problem::SparseMatrix;
+use super::Bits;
+
+/// Marker in `bin_pos` for a continuous variable.
+const CONTINUOUS: u32 = u32::MAX;
+
+/// Result of [`Propagator::run`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Propagation {
+    /// No contradiction found; `fixed` binaries were newly fixed.
+    Feasible {
+        /// Number of binaries fixed by this run.
+        fixed: u32,
+    },
+    /// Some row cannot be satisfied within the box: prune.
+    Infeasible,
+}
+
+/// Row-wise copy of `A` and the current bounds the propagation reasons with.
+pub(crate) struct Propagator {
+    row_ptr: Vec<usize>,
+    col_idx: Vec<usize>,
+    vals: Vec<f64>,
+    /// For each variable, its position in the binary list or [`CONTINUOUS`].
+    bin_pos: Vec<u32>,
+    /// Row bounds (kept in sync with the solver's updates).
+    pub(crate) lower: Vec<f64>,
+    pub(crate) upper: Vec<f64>,
+    /// Variable bounds; only the continuous variables' entries are read.
+    pub(crate) var_lower: Vec<f64>,
+    pub(crate) var_upper: Vec<f64>,
+    max_passes: u32,
+}
+
+fn tol(bound: f64) -> f64 {
+    1e-9 * (1.0 + bound.abs())
+}
+
+impl Propagator {
+    /// Builds the CSR copy of `a`. `binaries[k]` is the variable of binary position `k`.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn new(
+        a: &SparseMatrix,
+        binaries: &[usize],
+        lower: &[f64],
+        upper: &[f64],
+        var_lower: &[f64],
+        var_upper: &[f64],
+        max_passes: u32,
+    ) -> Self {
+        let m = a.nrows;
+        let mut row_ptr = vec![0usize; m + 1];
+        for &r in &a.rowval {
+            row_ptr[r + 1] += 1;
+        }
+        for i in 0..m {
+            row_ptr[i + 1] += row_ptr[i];
+        }
+        let mut fill = row_ptr.clone();
+        let mut col_idx = vec![0usize; a.nnz()];
+        let mut vals = vec![0.0; a.nnz()];
+        for (r, c, v) in a.triplets() {
+            col_idx[fill[r]] = c;
+            vals[fill[r]] = v;
+            fill[r] += 1;
+        }
+        let mut bin_pos = vec![CONTINUOUS; a.ncols];
+        for (k, &j) in binaries.iter().enumerate() {
+            bin_pos[j] = k as u32;
+        }
+        Propagator {
+            row_ptr,
+            col_idx,
+            vals,
+            bin_pos,
+            lower: lower.to_vec(),
+            upper: upper.to_vec(),
+            var_lower: var_lower.to_vec(),
+            var_upper: var_upper.to_vec(),
+            max_passes: max_passes.max(1),
+        }
+    }
+
+    /// Propagates over all rows, fixing binaries in (`fixed`, `value`) in place. Binary `k` is
+    /// fixed when bit `k` of `fixed` is set, to the value of bit `k` of `value`.
+    pub(crate) fn run(&self, fixed: &mut Bits, value: &mut Bits) -> Propagation {
+        let mut total = 0u32;
+        for _ in 0..self.max_passes {
+            let mut changed = 0u32;
+            for i in 0..self.lower.len() {
+                match self.row(i, fixed, value) {
+                    None => return Propagation::Infeasible,
+                    Some(c) => changed += c,
+                }
+            }
+            total += changed;
+            if changed == 0 {
+                break;
+            }
+        }
+        Propagation::Feasible { fixed: total }
+    }
+
+    /// Processes row `i`; `None` if it proves infeasibility, else the number of fixings.
+    fn row(&self, i: usize, fixed: &mut Bits, value: &mut Bits) -> Option<u32> {
+        let (lo, up) = (self.lower[i], self.upper[i]);
+        if lo == f64::NEG_INFINITY && up == f64::INFINITY {
+            return Some(0);
+        }
+        let range = self.row_ptr[i]..self.row_ptr[i + 1];
+        let (mut min_act, mut max_act) = (0.0f64, 0.0f64);
+        let (mut min_inf, mut max_inf) = (false, false);
+        let mut free_bins = 0u32;
+        for k in range.clone() {
+            let a = self.vals[k];
+            if a == 0.0 {
+                continue;
+            }
+            let j = self.col_idx[k];
+            let pos = self.bin_pos[j];
+            if pos != CONTINUOUS {
+                let p = pos as usize;
+                if fixed.get(p) {
+                    if value.get(p) {
+                        min_act += a;
+                        max_act += a;
+                    }
+                } else {
+                    free_bins += 1;
+                    if a > 0.0 {
+                        max_act += a;
+                    } else {
+                        min_act += a;
+                    }
+                }
+            } else {
+                let (l, u) = (self.var_lower[j], self.var_upper[j]);
+                let (for_min, for_max) = if a > 0.0 { (l, u) } else { (u, l) };
+                if for_min.is_finite() {
+                    min_act += a * for_min;
+                } else {
+                    min_inf = true;
+                }
+                if for_max.is_finite() {
+                    max_act += a * for_max;
+                } else {
+                    max_inf = true;
+                }
+            }
+        }
+        let up_active = up.is_finite() && !min_inf;
+        let lo_active = lo.is_finite() && !max_inf;
+        if up_active && min_act > up + tol(up) {
+            return None;
+        }
+        if lo_active && max_act < lo - tol(lo) {
+            return None;
+        }
+        if free_bins == 0 || !(up_active || lo_active) {
+            return Some(0);
+        }
+        let mut fixings = 0u32;
+        for k in range {
+            let a = self.vals[k];
+            if a == 0.0 {
+                continue;
+            }
+            let pos = self.bin_pos[self.col_idx[k]];
+            if pos == CONTINUOUS || fixed.get(pos as usize) {
+                continue;
+            }
+            let p = pos as usize;
+            // The value giving the smallest / largest contribution of this binary.
+            let (v_min, v_max) = if a > 0.0 { (false, true) } else { (true, false) };
+            // Moving off v_min raises the min activity by |a|, off v_max lowers the max by |a|.
+            let need_min = up_active && min_act + a.abs() > up + tol(up);
+            let need_max = lo_active && max_act - a.abs() < lo - tol(lo);
+            let v = match (need_min, need_max) {
+                (false, false) => continue,
+                (true, false) => v_min,
+                (false, true) => v_max,
+                (true, true) => return None,
+            };
+            fixed.set(p, true);
+            value.set(p, v);
+            fixings += 1;
+        }
+        Some(fixings)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn prop(rows: &[(&[(usize, f64)], f64, f64)], n: usize, binaries: &[usize]) -> Propagator {
+        let mut ri = Vec::new();
+        let mut ci = Vec::new();
+        let mut vi = Vec::new();
+        for (i, (entries, _, _)) in rows.iter().enumerate() {
+            for &(j, v) in entries.iter() {
+                ri.push(i);
+                ci.push(j);
+                vi.push(v);
+            }
+        }
+        let a = SparseMatrix::from_triplets(rows.len(), n, &ri, &ci, &vi).unwrap();
+        let lower: Vec<f64> = rows.iter().map(|r| r.1).collect();
+        let upper: Vec<f64> = rows.iter().map(|r| r.2).collect();
+        let mut vl = vec![f64::NEG_INFINITY; n];
+        let mut vu = vec![f64::INFINITY; n];
+        for &b in binaries {
+            vl[b] = 0.0;
+            vu[b] = 1.0;
+        }
+        Propagator::new(&a, binaries, &lower, &upper, &vl, &vu, 20)
+    }
+
+    const INF: f64 = f64::INFINITY;
+
+    #[test]
+    fn x_plus_y_equals_one_fixes_the_other() {
+        // x0 + x1 = 1 with x0 fixed to 1 → x1 = 0.
+        let p = prop(&[(&[(0, 1.0), (1, 1.0)], 1.0, 1.0)], 2, &[0, 1]);
+        let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
+        f.set(0, true);
+        v.set(0, true);
+        assert_eq!(p.run(&mut f, &mut v), Propagation::Feasible { fixed: 1 });
+        assert!(f.get(1) && !v.get(1));
+        // Both fixed to 1 → infeasible without any QP.
+        let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
+        for k in 0..2 {
+            f.set(k, true);
+            v.set(k, true);
+        }
+        assert_eq!(p.run(&mut f, &mut v), Propagation::Infeasible);
+    }
+
+    #[test]
+    fn cardinality_and_chains_reach_a_fixed_point() {
+        // x0 + x1 + x2 ≥ 3 fixes all three to 1; then x2 − x3 ≤ 0 fixes x3 = 1 (second pass via
+        // row order: the implication row comes first so a second pass is needed).
+        let p = prop(
+            &[
+                (&[(2, 1.0), (3, -1.0)], -INF, 0.0),
+                (&[(0, 1.0), (1, 1.0), (2, 1.0)], 3.0, INF),
+            ],
+            4,
+            &[0, 1, 2, 3],
+        );
+        let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
+        assert_eq!(p.run(&mut f, &mut v), Propagation::Feasible { fixed: 4 });
+        for k in 0..4 {
+            assert!(f.get(k) && v.get(k), "binary {k}");
+        }
+        // Σ ≤ 1 with x0 = 1 fixes the others to 0.
+        let p = prop(&[(&[(0, 1.0), (1, 1.0), (2, 1.0)], -INF, 1.0)], 3, &[0, 1, 2]);
+        let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
+        f.set(0, true);
+        v.set(0, true);
+        assert_eq!(p.run(&mut f, &mut v), Propagation::Feasible { fixed: 2 });
+        assert!(f.get(1) && !v.get(1) && f.get(2) && !v.get(2));
+    }
+
+    #[test]
+    fn continuous_variables_count_only_when_bounded() {
+        // x0 (binary) + y (continuous) ≤ 0.5 with y unbounded: no information.
+        let mut p = prop(&[(&[(0, 1.0), (1, 1.0)], -INF, 0.5)], 2, &[0]);
+        let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
+        assert_eq!(p.run(&mut f, &mut v), Propagation::Feasible { fixed: 0 });
+        assert!(!f.get(0));
+        // With y ≥ 0 the binary must be 0.
+        p.var_lower[1] = 0.0;
+        assert_eq!(p.run(&mut f, &mut v), Propagation::Feasible { fixed: 1 });
+        assert!(f.get(0) && !v.get(0));
+        // With y ≥ 1 the row is infeasible whatever the binary.
+        let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
+        p.var_lower[1] = 1.0;
+        assert_eq!(p.run(&mut f, &mut v), Propagation::Infeasible);
+        // Big-M: y − 10 x0 ≤ 0 with y ≥ 0.5 forces x0 = 1.
+        let mut p = prop(&[(&[(1, 1.0), (0, -10.0)], -INF, 0.0)], 2, &[0]);
+        p.var_lower[1] = 0.5;
+        let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
+        assert_eq!(p.run(&mut f, &mut v), Propagation::Feasible { fixed: 1 });
+        assert!(f.get(0) && v.get(0));
+    }
+
+    #[test]
+    fn conflicting_sides_of_one_row_are_infeasible() {
+        // 0.5 ≤ x0 ≤ 0.5 (a binary cannot be 0.5).
+        let p = prop(&[(&[(0, 1.0)], 0.5, 0.5)], 1, &[0]);
+        let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
+        assert_eq!(p.run(&mut f, &mut v), Propagation::Infeasible);
+    }
+}

@@ -1,0 +1,554 @@
+//! One control tick of the walking MPC: robot state in, warm-started MIQP solve, plan out.
+//!
+//! [`Mpc`] owns the walking model, the branch-and-bound solver, the contact history and the last
+//! valid plan. Everything is allocated in [`Mpc::new`]; [`Mpc::tick`] allocates nothing of its own
+//! (clarabel allocates once per QP solve, DESIGN.md §3), except when MIQP dumping is switched on.
+//!
+//! When a solve fails (no incumbent within the node limit or the deadline, or a numerical error),
+//! the tick answers with the last valid plan, shifted to the current time and flagged
+//! [`PlanStatus::Fallback`].
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use shared_types::{Foot, FootState, Footstep, Plan, PlanSample, PlanStatus, RobotState, MAX_FOOTSTEPS};
+
+use crate::config::{ControllerConfig, RobotConfig};
+use crate::miqp::{self, BranchAndBound, Settings, Status};
+use crate::model::{Bin, TickParams, WalkingModel};
+
+/// Control periods of contact history kept (must exceed every window that reaches into it).
+pub const HISTORY_LEN: usize = 64;
+
+/// Two positions closer than this are the same foothold [m].
+const SAME_POS: f64 = 1e-6;
+
+/// Why the controller could not be built or could not answer.
+#[derive(Debug)]
+pub enum MpcError {
+    /// The configuration does not fit the model (e.g. a window longer than the history).
+    Config(String),
+    /// The solver could not be set up.
+    Setup(miqp::SetupError),
+    /// The solver rejected a tick's data.
+    Update(miqp::UpdateError),
+    /// The state sample is unusable (non-finite values, no foot in contact, …).
+    BadState(&'static str),
+    /// Writing a `--dump-miqp` file failed.
+    Dump(String),
+}
+
+impl std::fmt::Display for MpcError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MpcError::Config(m) => write!(f, "configuration: {m}"),
+            MpcError::Setup(e) => write!(f, "solver set-up: {e}"),
+            MpcError::Update(e) => write!(f, "solver update: {e}"),
+            MpcError::BadState(m) => write!(f, "bad state sample: {m}"),
+            MpcError::Dump(m) => write!(f, "MIQP dump: {m}"),
+        }
+    }
+}
+
+impl std::error::Error for MpcError {}
+
+/// What one tick did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TickReport {
+    /// How the published plan was obtained.
+    pub status: PlanStatus,
+    /// The solver's outcome.
+    pub solver_status: Status,
+    /// Time spent in the solver.
+    pub solve_time: Duration,
+    /// Branch-and-bound nodes.
+    pub nodes: u32,
+    /// QP relaxations solved.
+    pub qp_solves: u32,
+    /// Certified relative gap.
+    pub gap: f64,
+}
+
+/// Contact state measured at one tick (world frame).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+struct ContactSample {
+    a: [f64; 2],
+    b: [f64; 2],
+    double_support: bool,
+}
+
+/// The contact states of the last [`HISTORY_LEN`] ticks (a fixed-size ring).
+#[derive(Clone, Copy, Debug)]
+struct ContactHistory {
+    ring: [ContactSample; HISTORY_LEN],
+    next: usize,
+    len: usize,
+}
+
+impl Default for ContactHistory {
+    fn default() -> Self {
+        ContactHistory {
+            ring: [ContactSample::default(); HISTORY_LEN],
+            next: 0,
+            len: 0,
+        }
+    }
+}
+
+impl ContactHistory {
+    fn push(&mut self, s: ContactSample) {
+        self.ring[self.next] = s;
+        self.next = (self.next + 1) % HISTORY_LEN;
+        self.len = (self.len + 1).min(HISTORY_LEN);
+    }
+
+    /// The samples, newest first.
+    fn newest_first(&self) -> impl Iterator<Item = ContactSample> + '_ {
+        (1..=self.len).map(move |k| self.ring[(self.next + HISTORY_LEN - k) % HISTORY_LEN])
+    }
+}
+
+/// The walking MPC.
+pub struct Mpc {
+    model: WalkingModel,
+    solver: BranchAndBound,
+    period: f64,
+    com_height: f64,
+    omega2: f64,
+    warm_start: bool,
+    deadline: Option<Duration>,
+    history: ContactHistory,
+    last_swing_left: Option<bool>,
+    have_solution: bool,
+    solution: Vec<f64>,
+    shifted: Vec<f64>,
+    stay: Vec<f64>,
+    last_valid: Option<Plan>,
+    dump_dir: Option<PathBuf>,
+    ticks: u64,
+}
+
+impl Mpc {
+    /// Builds the controller: the model, the solver and every buffer.
+    pub fn new(robot: &RobotConfig, cfg: &ControllerConfig) -> Result<Self, MpcError> {
+        let t = cfg.horizon.period_s;
+        let l = &robot.limits;
+        let span = l.max_step_length_m.max(l.max_step_width_m);
+        let window = [
+            l.min_single_support_s / t,
+            l.min_double_support_s / t,
+            2.0 * span / (l.max_swing_velocity_mps * t),
+        ]
+        .into_iter()
+        .fold(0.0f64, f64::max)
+        .ceil() as usize
+            + 2;
+        if window >= HISTORY_LEN {
+            return Err(MpcError::Config(format!(
+                "the longest history window is {window} control periods, more than the {HISTORY_LEN} kept"
+            )));
+        }
+        let model = WalkingModel::new(robot, cfg);
+        let problem = model.problem();
+        let settings = Settings::default()
+            .rel_gap(cfg.solver.rel_gap)
+            .abs_gap(cfg.solver.abs_gap)
+            .max_nodes(cfg.solver.max_nodes);
+        let solver = BranchAndBound::new(&problem, settings).map_err(MpcError::Setup)?;
+        let n = model.layout().n;
+        Ok(Mpc {
+            model,
+            solver,
+            period: t,
+            com_height: robot.com_height_m,
+            omega2: robot.gravity_mps2 / robot.com_height_m,
+            warm_start: cfg.solver.warm_start,
+            deadline: (cfg.solver.deadline_ms > 0.0)
+                .then(|| Duration::from_secs_f64(cfg.solver.deadline_ms * 1e-3)),
+            history: ContactHistory::default(),
+            last_swing_left: None,
+            have_solution: false,
+            solution: vec![0.0; n],
+            shifted: vec![0.0; n],
+            stay: vec![0.0; n],
+            last_valid: None,
+            dump_dir: None,
+            ticks: 0,
+        })
+    }
+
+    /// Writes every tick's MIQP as `miqp-instance/1` into `dir` (allocates; analysis only).
+    pub fn set_dump_dir(&mut self, dir: Option<&Path>) -> Result<(), MpcError> {
+        if let Some(d) = dir {
+            std::fs::create_dir_all(d)
+                .map_err(|e| MpcError::Dump(format!("{}: {e}", d.display())))?;
+        }
+        self.dump_dir = dir.map(Path::to_path_buf);
+        Ok(())
+    }
+
+    /// The walking model (layout, rows), for inspection.
+    pub fn model(&self) -> &WalkingModel {
+        &self.model
+    }
+
+    /// Answers one state sample: fills `plan` and says how it was obtained.
+    pub fn tick(&mut self, state: &RobotState, plan: &mut Plan) -> Result<TickReport, MpcError> {
+        let params = self.observe(state)?;
+        let origin = [
+            0.5 * (params.a0[0] + params.b0[0]),
+            0.5 * (params.a0[1] + params.b0[1]),
+        ];
+        let local = to_local(&params, origin);
+        self.model.update(&local);
+        let (lo, hi) = self.model.row_bounds();
+        self.solver.update_row_bounds(lo, hi).map_err(MpcError::Update)?;
+        let (vlo, vhi) = self.model.var_bounds();
+        self.solver.update_var_bounds(vlo, vhi).map_err(MpcError::Update)?;
+        let (q, r) = self.model.cost();
+        self.solver.update_q(q).map_err(MpcError::Update)?;
+        self.solver.update_r(r).map_err(MpcError::Update)?;
+        if let Some(dir) = &self.dump_dir {
+            let path = dir.join(format!("tick_{:05}.json", self.ticks));
+            let name = format!("tick {} t={:.3}", self.ticks, state.t);
+            miqp::instance::save(&path, &name, &self.model.problem(), None)
+                .map_err(|e| MpcError::Dump(e.to_string()))?;
+        }
+        self.ticks += 1;
+
+        self.fill_stay(&local);
+        let shifted = self.warm_start && self.have_solution;
+        if shifted {
+            self.fill_shifted();
+        }
+        let deadline = self.deadline.map(|d| Instant::now() + d);
+        let report = {
+            let stay: &[f64] = &self.stay;
+            let sh: &[f64] = &self.shifted;
+            if shifted {
+                self.solver.solve(&[sh, stay], deadline)
+            } else {
+                self.solver.solve(&[stay], deadline)
+            }
+        };
+        let ok = matches!(report.status, Status::Optimal | Status::Feasible);
+        let status = if ok {
+            self.solution.copy_from_slice(self.solver.solution());
+            self.have_solution = true;
+            self.decode(state, &local, origin, plan);
+            if report.status == Status::Optimal {
+                PlanStatus::Optimal
+            } else {
+                PlanStatus::Feasible
+            }
+        } else {
+            self.have_solution = false;
+            self.fallback(state, plan);
+            PlanStatus::Fallback
+        };
+        plan.status = status;
+        plan.solve_time_us = report.solve_time.as_micros() as u64;
+        plan.gap = report.gap;
+        plan.objective = report.objective;
+        plan.nodes = report.nodes;
+        plan.qp_solves = report.qp_solves;
+        if ok {
+            self.last_valid = Some(*plan);
+        }
+        Ok(TickReport {
+            status,
+            solver_status: report.status,
+            solve_time: report.solve_time,
+            nodes: report.nodes,
+            qp_solves: report.qp_solves,
+            gap: report.gap,
+        })
+    }
+
+    /// Validates the sample, records its contact state and derives the tick parameters (world
+    /// frame).
+    fn observe(&mut self, s: &RobotState) -> Result<TickParams, MpcError> {
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if !(finite(&s.com_pos)
+            && finite(&s.com_vel)
+            && finite(&s.cop)
+            && finite(&s.vel_ref)
+            && finite(&s.feet[0].pos)
+            && finite(&s.feet[1].pos)
+            && s.t.is_finite())
+        {
+            return Err(MpcError::BadState("a field is NaN or infinite"));
+        }
+        let l = s.feet[Foot::Left as usize];
+        let r = s.feet[Foot::Right as usize];
+        let (lc, rc) = (l.in_contact != 0, r.in_contact != 0);
+        let sample = match (lc, rc) {
+            (true, true) => ContactSample {
+                a: [l.pos[0].max(r.pos[0]), l.pos[1].max(r.pos[1])],
+                b: [l.pos[0].min(r.pos[0]), l.pos[1].min(r.pos[1])],
+                double_support: true,
+            },
+            (true, false) => ContactSample {
+                a: l.pos,
+                b: l.pos,
+                double_support: false,
+            },
+            (false, true) => ContactSample {
+                a: r.pos,
+                b: r.pos,
+                double_support: false,
+            },
+            (false, false) => return Err(MpcError::BadState("no foot in contact")),
+        };
+        if !sample.double_support {
+            // The foot in the air is the last one that lifted off.
+            self.last_swing_left = Some(!lc);
+        }
+        self.history.push(sample);
+
+        // Walk back through the history for the start of the current phase.
+        let mut phase_steps = u32::MAX;
+        let mut last_event = [false; 4];
+        let mut swing_origin_sum = [0.0; 2];
+        let mut newer = sample;
+        for (back, older) in self.history.newest_first().skip(1).enumerate() {
+            if changed(&older, &newer) {
+                phase_steps = back as u32;
+                last_event = [
+                    (older.a[0] - newer.a[0]).abs() > SAME_POS,
+                    (older.a[1] - newer.a[1]).abs() > SAME_POS,
+                    (older.b[0] - newer.b[0]).abs() > SAME_POS,
+                    (older.b[1] - newer.b[1]).abs() > SAME_POS,
+                ];
+                if older.double_support && !newer.double_support {
+                    swing_origin_sum = [older.a[0] + older.b[0], older.a[1] + older.b[1]];
+                }
+                break;
+            }
+            newer = older;
+        }
+        let delta = !sample.double_support
+            || (l.pos[0] - r.pos[0]) * (l.pos[1] - r.pos[1]) >= 0.0;
+        let acc = |i: usize| self.omega2 * (s.com_pos[i] - s.cop[i]);
+        if !sample.double_support && phase_steps == u32::MAX {
+            // Single support with no recorded lift-off: take the swing foot's position.
+            let sw = if lc { r.pos } else { l.pos };
+            swing_origin_sum = [sample.a[0] + sw[0], sample.a[1] + sw[1]];
+        }
+        Ok(TickParams {
+            com: [
+                [s.com_pos[0], s.com_vel[0], acc(0)],
+                [s.com_pos[1], s.com_vel[1], acc(1)],
+            ],
+            a0: sample.a,
+            b0: sample.b,
+            double_support: sample.double_support,
+            delta,
+            vel_ref: s.vel_ref,
+            phase_steps,
+            last_event,
+            swing_origin_sum,
+            last_swing_left: self.last_swing_left,
+        })
+    }
+
+    /// Candidate: keep the current contact over the whole preview.
+    fn fill_stay(&mut self, p: &TickParams) {
+        let lay = *self.model.layout();
+        self.stay.iter_mut().for_each(|v| *v = 0.0);
+        for s in 0..lay.slots {
+            self.stay[lay.bin(s, Bin::Gamma)] = f64::from(u8::from(p.double_support));
+            self.stay[lay.bin(s, Bin::Delta)] = f64::from(u8::from(p.delta));
+        }
+    }
+
+    /// Candidate: the previous solution shifted by one slot (the last slot keeps its contact).
+    fn fill_shifted(&mut self) {
+        let lay = *self.model.layout();
+        self.shifted.copy_from_slice(&self.solution);
+        for s in 0..lay.slots {
+            for b in [Bin::Gamma, Bin::AlphaX, Bin::AlphaY, Bin::BetaX, Bin::BetaY, Bin::Delta] {
+                let v = if s + 1 < lay.slots {
+                    self.solution[lay.bin(s + 1, b)]
+                } else if matches!(b, Bin::Gamma | Bin::Delta) {
+                    self.solution[lay.bin(s, b)]
+                } else {
+                    0.0
+                };
+                self.shifted[lay.bin(s, b)] = v;
+            }
+        }
+    }
+
+    /// Turns the solution into a plan (world frame).
+    fn decode(&self, state: &RobotState, p: &TickParams, origin: [f64; 2], plan: &mut Plan) {
+        let lay = *self.model.layout();
+        let x = &self.solution;
+        let t = self.period;
+        self.plan_header(state, plan);
+        plan.len = (lay.steps + 1) as u32;
+        let mut com = p.com;
+        let mut feet = state.feet;
+        let mut footsteps = 0usize;
+        plan.samples[0] = PlanSample {
+            com_pos: [com[0][0] + origin[0], com[1][0] + origin[1]],
+            com_vel: [com[0][1], com[1][1]],
+            com_acc: [com[0][2], com[1][2]],
+            jerk: [0.0; 2],
+            cop: [
+                com[0][0] - com[0][2] / self.omega2 + origin[0],
+                com[1][0] - com[1][2] / self.omega2 + origin[1],
+            ],
+            upper: [p.a0[0] + origin[0], p.a0[1] + origin[1]],
+            lower: [p.b0[0] + origin[0], p.b0[1] + origin[1]],
+            double_support: u8::from(p.double_support),
+            delta: u8::from(p.delta),
+            feet,
+        };
+        let mut prev_ds = p.double_support;
+        for j in 1..=lay.steps {
+            let s = lay.slot_of(j);
+            let mut jerk = [0.0; 2];
+            for axis in 0..2 {
+                let u = x[lay.u(j, axis)];
+                jerk[axis] = u;
+                let [h, v, a] = com[axis];
+                com[axis] = [
+                    h + v * t + a * t * t / 2.0 + u * t * t * t / 6.0,
+                    v + a * t + u * t * t / 2.0,
+                    a + u * t,
+                ];
+            }
+            let a = [x[lay.a(s, 0)] + origin[0], x[lay.a(s, 1)] + origin[1]];
+            let b = [x[lay.b(s, 0)] + origin[0], x[lay.b(s, 1)] + origin[1]];
+            let ds = x[lay.bin(s, Bin::Gamma)] > 0.5;
+            let delta = x[lay.bin(s, Bin::Delta)] > 0.5;
+            if j == lay.slot_start(s) && ds != prev_ds {
+                if !ds {
+                    // Lift-off: the foot standing on a (= b) stays.
+                    let stance = nearest_foot(&feet, a);
+                    feet[stance as usize].pos = a;
+                    feet[stance.other() as usize].in_contact = 0;
+                } else {
+                    // Touchdown: the foot in the air lands on the corner of the box that is not
+                    // the stance foot.
+                    let swing = if feet[Foot::Left as usize].in_contact == 0 {
+                        Foot::Left
+                    } else {
+                        Foot::Right
+                    };
+                    let stance = feet[swing.other() as usize].pos;
+                    let (c1, c2) = if delta {
+                        (a, b)
+                    } else {
+                        ([a[0], b[1]], [b[0], a[1]])
+                    };
+                    let land = if dist2(c1, stance) >= dist2(c2, stance) { c1 } else { c2 };
+                    feet[swing as usize] = FootState {
+                        pos: land,
+                        in_contact: 1,
+                    };
+                    if footsteps < MAX_FOOTSTEPS {
+                        plan.footsteps[footsteps] = Footstep {
+                            t: state.t + j as f64 * t,
+                            foot: swing,
+                            pos: land,
+                        };
+                        footsteps += 1;
+                    }
+                }
+                prev_ds = ds;
+            }
+            plan.samples[j] = PlanSample {
+                com_pos: [com[0][0] + origin[0], com[1][0] + origin[1]],
+                com_vel: [com[0][1], com[1][1]],
+                com_acc: [com[0][2], com[1][2]],
+                jerk,
+                cop: [
+                    com[0][0] - com[0][2] / self.omega2 + origin[0],
+                    com[1][0] - com[1][2] / self.omega2 + origin[1],
+                ],
+                upper: a,
+                lower: b,
+                double_support: u8::from(ds),
+                delta: u8::from(delta),
+                feet,
+            };
+        }
+        plan.footstep_count = footsteps as u32;
+    }
+
+    fn plan_header(&self, state: &RobotState, plan: &mut Plan) {
+        plan.seq = self.ticks;
+        plan.state_seq = state.seq;
+        plan.t_start = state.t;
+        plan.period = self.period;
+        plan.com_height = self.com_height;
+    }
+
+    /// The last valid plan, re-sampled from the current time (its last sample repeats).
+    fn fallback(&self, state: &RobotState, plan: &mut Plan) {
+        let Some(last) = &self.last_valid else {
+            // Nothing valid yet: hold the current state.
+            self.plan_header(state, plan);
+            plan.len = 1;
+            plan.footstep_count = 0;
+            let cop = state.cop;
+            plan.samples[0] = PlanSample {
+                com_pos: state.com_pos,
+                com_vel: state.com_vel,
+                cop,
+                feet: state.feet,
+                ..PlanSample::default()
+            };
+            return;
+        };
+        let shift = ((state.t - last.t_start) / last.period).round().max(0.0) as usize;
+        let len = last.len as usize;
+        *plan = *last;
+        self.plan_header(state, plan);
+        plan.t_start = last.t_start + (shift as f64) * last.period;
+        for j in 0..len {
+            plan.samples[j] = last.samples[(j + shift).min(len - 1)];
+            if j + shift >= len {
+                plan.samples[j].jerk = [0.0; 2];
+            }
+        }
+        let mut k = 0;
+        for f in last.footsteps() {
+            if f.t > plan.t_start {
+                plan.footsteps[k] = *f;
+                k += 1;
+            }
+        }
+        plan.footstep_count = k as u32;
+    }
+}
+
+fn changed(a: &ContactSample, b: &ContactSample) -> bool {
+    a.double_support != b.double_support
+        || (0..2).any(|i| (a.a[i] - b.a[i]).abs() > SAME_POS || (a.b[i] - b.b[i]).abs() > SAME_POS)
+}
+
+fn to_local(p: &TickParams, o: [f64; 2]) -> TickParams {
+    let mut l = *p;
+    for i in 0..2 {
+        l.com[i][0] -= o[i];
+        l.a0[i] -= o[i];
+        l.b0[i] -= o[i];
+        l.swing_origin_sum[i] -= if p.double_support { p.swing_origin_sum[i] } else { 2.0 * o[i] };
+    }
+    l
+}
+
+fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)
+}
+
+fn nearest_foot(feet: &[FootState; 2], p: [f64; 2]) -> Foot {
+    if dist2(feet[0].pos, p) <= dist2(feet[1].pos, p) {
+        Foot::Left
+    } else {
+        Foot::Right
+    }
+}

@@ -1,0 +1,214 @@
+//! Messages exchanged between the controller and the robot (or the simulator standing in for it).
+//!
+//! Every type here is `#[repr(C)]`, `Copy` and fixed-size: no heap, no pointers, no nalgebra or
+//! heapless types, so the same structs can later travel through zero-copy shared memory unchanged.
+//! Positions are in the world frame (x forward, y left), in metres; times in seconds.
+
+#![deny(missing_docs)]
+
+/// Largest number of preview steps a [`Plan`] can carry (the default horizon uses 10).
+pub const MAX_PREVIEW: usize = 40;
+/// Largest number of touchdowns listed in a [`Plan`].
+pub const MAX_FOOTSTEPS: usize = 16;
+
+/// Which foot.
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Foot {
+    /// The left foot (larger y when the feet do not cross).
+    #[default]
+    Left = 0,
+    /// The right foot.
+    Right = 1,
+}
+
+impl Foot {
+    /// The other foot.
+    pub fn other(self) -> Foot {
+        match self {
+            Foot::Left => Foot::Right,
+            Foot::Right => Foot::Left,
+        }
+    }
+
+    /// Lower-case name, as written in logs and summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            Foot::Left => "left",
+            Foot::Right => "right",
+        }
+    }
+}
+
+/// Position and contact flag of one foot (feet stay parallel to the ground and to the x axis).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct FootState {
+    /// Centre of the sole, world frame [m].
+    pub pos: [f64; 2],
+    /// 1 when the sole is on the ground, 0 when swinging.
+    pub in_contact: u8,
+}
+
+/// One sample of the robot state, sent by the robot side every control tick.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct RobotState {
+    /// Sequence number, increasing by one per sample.
+    pub seq: u64,
+    /// Time of the sample on the robot clock [s].
+    pub t: f64,
+    /// Horizontal CoM position [m].
+    pub com_pos: [f64; 2],
+    /// Horizontal CoM velocity [m/s].
+    pub com_vel: [f64; 2],
+    /// Measured centre of pressure [m] (from the contact forces).
+    pub cop: [f64; 2],
+    /// Height of the CoM above the ground [m].
+    pub com_height: f64,
+    /// Left and right foot, indexed by [`Foot`] as `usize`.
+    pub feet: [FootState; 2],
+    /// CoM velocity reference the controller must track from now on [m/s].
+    pub vel_ref: [f64; 2],
+}
+
+/// How a plan was obtained.
+#[repr(u8)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum PlanStatus {
+    /// The MIQP was solved to the certified optimality gap.
+    #[default]
+    Optimal = 0,
+    /// A feasible plan whose optimality is not certified (deadline or node limit hit with an incumbent).
+    Feasible = 1,
+    /// The last valid plan shifted to the current time: this tick's solve missed its deadline or failed.
+    Fallback = 2,
+}
+
+impl PlanStatus {
+    /// Lower-case name, as written in logs and summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlanStatus::Optimal => "optimal",
+            PlanStatus::Feasible => "feasible",
+            PlanStatus::Fallback => "fallback",
+        }
+    }
+}
+
+/// One sample of a plan, at `t_start + j * period`.
+///
+/// Sample 0 is the state the plan starts from. For `j ≥ 1`, `jerk` is the constant CoM jerk over
+/// the interval that ends at sample `j`, and the contact fields describe the support from sample
+/// `j` on (an event at sample `j` happens at its instant).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct PlanSample {
+    /// CoM position [m].
+    pub com_pos: [f64; 2],
+    /// CoM velocity [m/s].
+    pub com_vel: [f64; 2],
+    /// CoM acceleration [m/s²].
+    pub com_acc: [f64; 2],
+    /// CoM jerk over the interval ending here [m/s³] (zero at sample 0).
+    pub jerk: [f64; 2],
+    /// Centre of pressure implied by the CoM motion, `h − (z_c/g)·ḧ` [m].
+    pub cop: [f64; 2],
+    /// Upper bound `a` of the centres of the feet in contact [m].
+    pub upper: [f64; 2],
+    /// Lower bound `b` of the centres of the feet in contact [m].
+    pub lower: [f64; 2],
+    /// 1 in double support, 0 in single support.
+    pub double_support: u8,
+    /// Foot configuration δ of the paper (1: one foot holds the upper bound in both directions).
+    pub delta: u8,
+    /// Left and right foot as planned at this sample (a swinging foot keeps its last position).
+    pub feet: [FootState; 2],
+}
+
+/// A planned touchdown.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Footstep {
+    /// Planned touchdown time [s].
+    pub t: f64,
+    /// The foot that lands.
+    pub foot: Foot,
+    /// Landing position [m].
+    pub pos: [f64; 2],
+}
+
+/// The controller's answer to one [`RobotState`].
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Plan {
+    /// Sequence number of the plan.
+    pub seq: u64,
+    /// Sequence number of the state sample this plan answers.
+    pub state_seq: u64,
+    /// Time of sample 0 [s] (robot clock).
+    pub t_start: f64,
+    /// Time between samples [s].
+    pub period: f64,
+    /// CoM height used by the plan [m].
+    pub com_height: f64,
+    /// Number of valid entries of `samples` (preview steps + 1).
+    pub len: u32,
+    /// Number of valid entries of `footsteps`.
+    pub footstep_count: u32,
+    /// How the plan was obtained.
+    pub status: PlanStatus,
+    /// Wall-clock time spent in the solver [µs].
+    pub solve_time_us: u64,
+    /// Certified relative optimality gap of the solve (0 when optimal to tolerance, +inf if unknown).
+    pub gap: f64,
+    /// Objective value of the MIQP solution.
+    pub objective: f64,
+    /// Branch-and-bound nodes explored.
+    pub nodes: u32,
+    /// QP relaxations solved.
+    pub qp_solves: u32,
+    /// The samples; only the first `len` are valid.
+    pub samples: [PlanSample; MAX_PREVIEW + 1],
+    /// Touchdowns in the preview; only the first `footstep_count` are valid.
+    pub footsteps: [Footstep; MAX_FOOTSTEPS],
+}
+
+impl Default for Plan {
+    fn default() -> Self {
+        Plan {
+            seq: 0,
+            state_seq: 0,
+            t_start: 0.0,
+            period: 0.1,
+            com_height: 0.0,
+            len: 0,
+            footstep_count: 0,
+            status: PlanStatus::Fallback,
+            solve_time_us: 0,
+            gap: f64::INFINITY,
+            objective: f64::NAN,
+            nodes: 0,
+            qp_solves: 0,
+            samples: [PlanSample::default(); MAX_PREVIEW + 1],
+            footsteps: [Footstep::default(); MAX_FOOTSTEPS],
+        }
+    }
+}
+
+impl Plan {
+    /// The valid samples.
+    pub fn samples(&self) -> &[PlanSample] {
+        &self.samples[..self.len as usize]
+    }
+
+    /// The valid footsteps.
+    pub fn footsteps(&self) -> &[Footstep] {
+        &self.footsteps[..self.footstep_count as usize]
+    }
+
+    /// Time at which the plan's last sample lies [s].
+    pub fn t_end(&self) -> f64 {
+        self.t_start + self.period * (self.len.saturating_sub(1)) as f64
+    }
+}
