@@ -1,1 +1,42 @@
-//! placeholder
+//! The robot side of the walking controller: a simulator standing in for the robot, the plan
+//! executor, scenarios, and the outputs of a run (DESIGN.md §2, §5).
+//!
+//! - [`simulator`]: cart-table robot at 1 kHz with real feet, contacts, pushes and falls.
+//! - [`executor`]: plan → CoP command (with the low-level DCM feedback), contact events, swing targets.
+//! - [`scenario`]: the scenario TOML files.
+//! - [`runner`]: the lockstep loop and the [`PlanSource`] trait the controller plugs into.
+//! - [`report`]: `summary.json`, `log.csv` and the plots.
+//! - [`in_process`]: the controller running in this process.
+//!
+//! [`run_scenario`] ties them together.
+
+#![deny(missing_docs)]
+
+use std::path::Path;
+
+pub mod executor;
+pub mod in_process;
+pub mod report;
+pub mod runner;
+pub mod scenario;
+pub mod simulator;
+
+#[cfg(test)]
+mod test_support;
+
+pub use report::Summary;
+pub use runner::{PlanSource, PlanSourceError, RunError};
+pub use scenario::Scenario;
+
+/// Runs `scenario` against `source` and writes `summary.json`, `log.csv`, `top_view.png` and
+/// `timeseries.png` into `out_dir` (created if needed). A fall is a result, not an error.
+pub fn run_scenario(
+    scenario: &Scenario,
+    source: &mut dyn PlanSource,
+    out_dir: &Path,
+) -> Result<Summary, RunError> {
+    let log = runner::run_lockstep(scenario, source)?;
+    let summary = report::summarize(&scenario.name, &log);
+    report::write_all(out_dir, &log, &summary)?;
+    Ok(summary)
+}

@@ -10,7 +10,7 @@ use super::problem::{binary_bounds, check_binary_bounds, check_bounds, Problem, 
 use super::propagate::{Propagation, Propagator};
 use super::qp::{QpStatus, QpWorkspace, RowSlots, NO_ROW};
 use super::{
-    Bits, Report, SetupError, Settings, Status, UpdateError, MAX_BINARIES, NODE_STACK_CAPACITY,
+    Bits, Report, Settings, SetupError, Status, UpdateError, MAX_BINARIES, NODE_STACK_CAPACITY,
 };
 
 /// Candidates remembered per solve to skip duplicates.
@@ -163,10 +163,11 @@ impl BranchAndBound {
         &self.settings
     }
 
-    /// Replaces the settings (no re-allocation; `propagation_passes` keeps its set-up value).
+    /// Replaces the settings (no re-allocation).
     pub fn set_settings(&mut self, settings: Settings) -> Result<(), SetupError> {
         settings.validate()?;
         self.settings = settings;
+        self.prop.set_max_passes(settings.propagation_passes);
         Ok(())
     }
 
@@ -298,8 +299,7 @@ impl BranchAndBound {
         }
         self.prop.var_lower.copy_from_slice(lower);
         self.prop.var_upper.copy_from_slice(upper);
-        self.qp
-            .set_continuous_bounds(lower, upper, &self.is_binary);
+        self.qp.set_continuous_bounds(lower, upper, &self.is_binary);
         self.compute_root_fixings();
         Ok(())
     }
@@ -358,7 +358,11 @@ impl BranchAndBound {
 
     fn threshold(&self, incumbent: f64) -> f64 {
         if incumbent.is_finite() {
-            incumbent - self.settings.abs_gap.max(self.settings.rel_gap * incumbent.abs())
+            incumbent
+                - self
+                    .settings
+                    .abs_gap
+                    .max(self.settings.rel_gap * incumbent.abs())
         } else {
             f64::INFINITY
         }
@@ -629,5 +633,395 @@ fn finiteness(field: &'static str, index: usize, was: bool, v: f64) -> Result<()
             index,
             was_finite: was,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::miqp::ProblemError;
+
+    const INF: f64 = f64::INFINITY;
+
+    /// min Σ (x_i − t_i)² over binaries x_0..x_{nb−1} plus one continuous y with (y − 1)²,
+    /// s.t. Σ x ≤ k and x_0 + y ≤ 1.5 (row 1) and the equality x_1 − x_2 = 0 (row 2, if nb ≥ 3).
+    fn toy(targets: &[f64], k: f64) -> Problem {
+        let nb = targets.len();
+        let n = nb + 1;
+        let y = nb;
+        let diag: Vec<usize> = (0..n).collect();
+        let p =
+            SparseMatrix::upper_triangular_from_triplets(n, &diag, &diag, &vec![2.0; n]).unwrap();
+        let mut q: Vec<f64> = targets.iter().map(|t| -2.0 * t).collect();
+        q.push(-2.0);
+        let r = targets.iter().map(|t| t * t).sum::<f64>() + 1.0;
+        let (mut ri, mut ci, mut vi) = (vec![], vec![], vec![]);
+        for j in 0..nb {
+            ri.push(0);
+            ci.push(j);
+            vi.push(1.0);
+        }
+        ri.extend([1, 1]);
+        ci.extend([0, y]);
+        vi.extend([1.0, 1.0]);
+        let mut lower = vec![-INF, -INF];
+        let mut upper = vec![k, 1.5];
+        if nb >= 3 {
+            ri.extend([2, 2]);
+            ci.extend([1, 2]);
+            vi.extend([1.0, -1.0]);
+            lower.push(0.0);
+            upper.push(0.0);
+        }
+        let m = lower.len();
+        let mut var_lower = vec![0.0; n];
+        let mut var_upper = vec![1.0; n];
+        var_lower[y] = -10.0;
+        var_upper[y] = 10.0;
+        Problem {
+            n,
+            p,
+            q,
+            r,
+            a: SparseMatrix::from_triplets(m, n, &ri, &ci, &vi).unwrap(),
+            lower,
+            upper,
+            var_lower,
+            var_upper,
+            binary: (0..nb).collect(),
+        }
+    }
+
+    #[test]
+    fn toy_problem_is_solved_to_optimality() {
+        // Targets favour x = (1, 1, 1, 0) but Σ x ≤ 2 and x1 = x2: best is x0 = 0, x1 = x2 = 1
+        // (cost 0.81 + 0.04 + 0.01 + 0.01 = 0.87, y = 1) vs x0 = 1, x1 = x2 = 0 (0.01 + 0.64 + 0.81
+        // + 0.01 + 0.25 for y = 0.5).
+        let p = toy(&[0.9, 0.8, 0.9, 0.1], 2.0);
+        for propagation in [true, false] {
+            let mut bnb =
+                BranchAndBound::new(&p, Settings::default().propagation(propagation)).unwrap();
+            let rep = bnb.solve(&[], None);
+            assert_eq!(rep.status, Status::Optimal);
+            assert_eq!(&bnb.solution()[..4], &[0.0, 1.0, 1.0, 0.0]);
+            assert!((rep.objective - 0.87).abs() < 1e-6, "{rep:?}");
+            assert!(rep.gap <= 1e-4 && rep.bound <= rep.objective);
+            assert!(p.max_violation(bnb.solution()) < 1e-6);
+        }
+    }
+
+    #[test]
+    fn candidates_give_an_incumbent_before_the_first_node() {
+        let p = toy(&[0.9, 0.8, 0.9, 0.1], 2.0);
+        let mut bnb = BranchAndBound::new(&p, Settings::default().max_nodes(0)).unwrap();
+        let cand = [1.0, 0.0, 0.0, 0.0, 0.3];
+        let rep = bnb.solve(&[&cand], None);
+        assert_eq!(rep.status, Status::Feasible);
+        assert_eq!(
+            (rep.nodes, rep.qp_solves, rep.candidates_accepted),
+            (0, 1, 1)
+        );
+        assert!((rep.objective - 1.72).abs() < 1e-6, "{rep:?}");
+        assert_eq!(&bnb.solution()[..4], &[1.0, 0.0, 0.0, 0.0]);
+        // A candidate that breaks a pure-binary row is rejected by propagation without a QP;
+        // a candidate of the wrong length and a duplicate are ignored.
+        let bad = [1.0, 1.0, 1.0, 0.0, 0.0];
+        let rep = bnb.solve(&[&bad, &cand[..3], &cand, &cand], None);
+        assert_eq!((rep.qp_solves, rep.candidates_accepted), (1, 1));
+        let rep = bnb.solve(&[&bad], None);
+        assert_eq!((rep.status, rep.qp_solves), (Status::NodeLimit, 0));
+        assert!(bnb.solution().iter().all(|v| v.is_nan()));
+        // With the optimum as candidate the search still certifies it; every node is counted.
+        bnb.set_settings(Settings::default()).unwrap();
+        let best = [0.0, 1.0, 1.0, 0.0, 1.0];
+        let rep = bnb.solve(&[&best], None);
+        assert_eq!(rep.status, Status::Optimal);
+        assert_eq!(rep.candidates_accepted, 1);
+        assert_eq!(rep.qp_solves, rep.nodes - rep.propagated_prunes + 1);
+        let cold = bnb.solve(&[], None);
+        assert!(rep.nodes <= cold.nodes, "warm {rep:?} cold {cold:?}");
+    }
+
+    #[test]
+    fn node_limit_without_incumbent() {
+        let p = toy(&[0.5, 0.5, 0.5, 0.5], 2.0);
+        let mut bnb = BranchAndBound::new(&p, Settings::default().max_nodes(1)).unwrap();
+        let rep = bnb.solve(&[], None);
+        assert_eq!((rep.status, rep.nodes), (Status::NodeLimit, 1));
+        assert!(rep.bound.is_finite() && rep.objective == INF && rep.gap == INF);
+    }
+
+    #[test]
+    fn infeasible_is_proven_by_propagation_or_qp() {
+        // Σ x ≤ −1 with binaries: propagation proves it at the root.
+        let p = toy(&[0.5, 0.5, 0.5], -1.0);
+        let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
+        let rep = bnb.solve(&[], None);
+        assert_eq!(
+            (rep.status, rep.qp_solves, rep.propagated_prunes),
+            (Status::Infeasible, 0, 1)
+        );
+        assert_eq!(rep.bound, INF);
+        let mut bnb = BranchAndBound::new(&p, Settings::default().propagation(false)).unwrap();
+        let rep = bnb.solve(&[], None);
+        assert_eq!((rep.status, rep.qp_solves), (Status::Infeasible, 1));
+        // A binary whose bounds leave no value (0.3 ≤ x ≤ 0.7).
+        let mut p = toy(&[0.5, 0.5, 0.5], 2.0);
+        p.var_lower[0] = 0.3;
+        p.var_upper[0] = 0.7;
+        let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
+        assert_eq!(bnb.solve(&[], None).status, Status::Infeasible);
+    }
+
+    /// 40 binaries with cost Σ (x_i − ½)²: every assignment ties, the relaxation bound grows by ¼
+    /// per level, so the tree cannot be pruned before its 2⁴⁰ leaves.
+    fn endless() -> Problem {
+        let n = 40;
+        let diag: Vec<usize> = (0..n).collect();
+        Problem {
+            n,
+            p: SparseMatrix::upper_triangular_from_triplets(n, &diag, &diag, &vec![2.0; n])
+                .unwrap(),
+            q: vec![-1.0; n],
+            r: 0.25 * n as f64,
+            a: SparseMatrix::zeros(0, n),
+            lower: vec![],
+            upper: vec![],
+            var_lower: vec![0.0; n],
+            var_upper: vec![1.0; n],
+            binary: (0..n).collect(),
+        }
+    }
+
+    #[test]
+    fn deadline_returns_feasible_or_time_limit() {
+        let p = endless();
+        let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
+        // Already expired: nothing is solved.
+        let rep = bnb.solve(&[], Some(Instant::now()));
+        assert_eq!(
+            (rep.status, rep.nodes, rep.qp_solves),
+            (Status::TimeLimit, 0, 0)
+        );
+        // Expiring during the search with a candidate incumbent.
+        let cand = vec![1.0; 40];
+        let budget = Duration::from_millis(30);
+        let rep = bnb.solve(&[&cand], Some(Instant::now() + budget));
+        assert_eq!(rep.status, Status::Feasible, "{rep:?}");
+        assert!((rep.objective - 10.0).abs() < 1e-6);
+        assert!(rep.gap > 0.0 && rep.bound < rep.objective);
+        assert!(
+            rep.solve_time < budget + Duration::from_millis(50),
+            "{rep:?}"
+        );
+        // The same through Settings::time_limit, without a candidate: the first dive finds one.
+        bnb.set_settings(Settings::default().time_limit(Some(budget)))
+            .unwrap();
+        let rep = bnb.solve(&[], None);
+        assert_eq!(rep.status, Status::Feasible, "{rep:?}");
+        assert!(rep.nodes > 1 && rep.solve_time < budget + Duration::from_millis(50));
+    }
+
+    #[test]
+    fn pure_qp_and_problem_without_rows() {
+        // min (x − 1)² + (y + 2)², no rows, no bounds, no binaries: one QP at the root.
+        let diag = [0, 1];
+        let p = Problem {
+            n: 2,
+            p: SparseMatrix::upper_triangular_from_triplets(2, &diag, &diag, &[2.0, 2.0]).unwrap(),
+            q: vec![-2.0, 4.0],
+            r: 5.0,
+            a: SparseMatrix::zeros(0, 2),
+            lower: vec![],
+            upper: vec![],
+            var_lower: vec![-INF; 2],
+            var_upper: vec![INF; 2],
+            binary: vec![],
+        };
+        let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
+        assert_eq!(bnb.clarabel_rows(), 0);
+        let rep = bnb.solve(&[], None);
+        assert_eq!(
+            (rep.status, rep.nodes, rep.qp_solves),
+            (Status::Optimal, 1, 1)
+        );
+        assert!(rep.objective.abs() < 1e-7, "{rep:?}");
+        assert!((bnb.solution()[0] - 1.0).abs() < 1e-6 && (bnb.solution()[1] + 2.0).abs() < 1e-6);
+        // Too many binaries is a set-up error.
+        let n = MAX_BINARIES + 1;
+        let big = Problem {
+            n,
+            p: SparseMatrix::zeros(n, n),
+            q: vec![0.0; n],
+            r: 0.0,
+            a: SparseMatrix::zeros(0, n),
+            lower: vec![],
+            upper: vec![],
+            var_lower: vec![0.0; n],
+            var_upper: vec![1.0; n],
+            binary: (0..n).collect(),
+        };
+        assert!(matches!(
+            BranchAndBound::new(&big, Settings::default()),
+            Err(SetupError::TooManyBinaries { .. })
+        ));
+        assert!(matches!(
+            BranchAndBound::new(&p, Settings::default().rel_gap(-1.0)),
+            Err(SetupError::InvalidSettings(_))
+        ));
+    }
+
+    #[test]
+    fn failed_root_relaxation_is_an_error() {
+        // min −y with y free: the relaxation is unbounded (clarabel: dual infeasible), which is
+        // neither solved nor infeasible, so nothing can be proven.
+        let p = Problem {
+            n: 2,
+            p: SparseMatrix::upper_triangular_from_triplets(2, &[0], &[0], &[1.0]).unwrap(),
+            q: vec![0.0, -1.0],
+            r: 0.0,
+            a: SparseMatrix::from_triplets(1, 2, &[0, 0], &[0, 1], &[1.0, 0.0]).unwrap(),
+            lower: vec![-INF],
+            upper: vec![1.0],
+            var_lower: vec![0.0, -INF],
+            var_upper: vec![1.0, INF],
+            binary: vec![0],
+        };
+        let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
+        let cand = [1.0, 0.0];
+        let rep = bnb.solve(&[&cand], None);
+        assert_eq!(rep.status, Status::Error, "{rep:?}");
+        assert_eq!((rep.nodes, rep.qp_solves, rep.qp_failures), (1, 2, 2));
+        assert_eq!(rep.bound, f64::NEG_INFINITY);
+        assert!(!rep.status.has_solution());
+    }
+
+    #[test]
+    fn updates_are_checked_and_applied() {
+        let p = toy(&[0.9, 0.8, 0.9, 0.1], 2.0);
+        let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
+        let (m, n) = (p.m(), p.n);
+        assert!(matches!(
+            bnb.update_q(&[0.0; 3]),
+            Err(UpdateError::LengthMismatch {
+                field: "q",
+                expected: 5,
+                found: 3
+            })
+        ));
+        let mut q = p.q.clone();
+        q[1] = f64::NAN;
+        assert!(matches!(
+            bnb.update_q(&q),
+            Err(UpdateError::Invalid(ProblemError::NotFinite {
+                field: "q",
+                index: 1,
+                ..
+            }))
+        ));
+        assert!(bnb.update_r(INF).is_err());
+        // Row 0 had an infinite lower bound; row 2 is an equality.
+        let mut lo = p.lower.clone();
+        let mut up = p.upper.clone();
+        lo[0] = 0.0;
+        assert_eq!(
+            bnb.update_row_bounds(&lo, &up),
+            Err(UpdateError::FinitenessChanged {
+                field: "lower",
+                index: 0,
+                was_finite: false
+            })
+        );
+        lo[0] = -INF;
+        up[1] = INF;
+        assert_eq!(
+            bnb.update_row_bounds(&lo, &up),
+            Err(UpdateError::FinitenessChanged {
+                field: "upper",
+                index: 1,
+                was_finite: true
+            })
+        );
+        up[1] = 1.5;
+        up[2] = 1.0;
+        assert!(matches!(
+            bnb.update_row_bounds(&lo, &up),
+            Err(UpdateError::EqualityBroken { row: 2, .. })
+        ));
+        up[2] = 0.0;
+        up[0] = f64::NAN;
+        assert!(matches!(
+            bnb.update_row_bounds(&lo, &up),
+            Err(UpdateError::Invalid(ProblemError::InvalidBound {
+                field: "upper",
+                index: 0,
+                ..
+            }))
+        ));
+        up[0] = 2.0;
+        lo[1] = 1.0;
+        assert!(matches!(
+            bnb.update_row_bounds(&lo, &up),
+            Err(UpdateError::FinitenessChanged {
+                field: "lower",
+                index: 1,
+                ..
+            })
+        ));
+        assert!(matches!(
+            bnb.update_row_bounds(&lo[..m - 1], &up),
+            Err(UpdateError::LengthMismatch { field: "lower", .. })
+        ));
+        let mut vl = p.var_lower.clone();
+        let mut vu = p.var_upper.clone();
+        vu[4] = INF;
+        assert_eq!(
+            bnb.update_var_bounds(&vl, &vu),
+            Err(UpdateError::FinitenessChanged {
+                field: "var_upper",
+                index: 4,
+                was_finite: true
+            })
+        );
+        vu[4] = 10.0;
+        vu[0] = 2.0;
+        assert!(matches!(
+            bnb.update_var_bounds(&vl, &vu),
+            Err(UpdateError::Invalid(ProblemError::BinaryBounds {
+                variable: 0,
+                ..
+            }))
+        ));
+        assert!(bnb.update_var_bounds(&vl[..n - 1], &vu).is_err());
+        // A refused update leaves the solver as it was.
+        let rep = bnb.solve(&[], None);
+        assert_eq!(rep.status, Status::Optimal);
+        assert!((rep.objective - 0.87).abs() < 1e-6);
+
+        // Valid updates: fix x0 = 1 through its bounds → x = (1, 0, 0, 0), y = 0.5, cost 1.72.
+        vu[0] = 1.0;
+        vl[0] = 1.0;
+        bnb.update_var_bounds(&vl, &vu).unwrap();
+        let rep = bnb.solve(&[], None);
+        assert!((rep.objective - 1.72).abs() < 1e-6, "{rep:?}");
+        vl[0] = 0.0;
+        bnb.update_var_bounds(&vl, &vu).unwrap();
+        // Σ x ≤ 3 and equality x1 − x2 = 0 kept: x = (1, 1, 1, 0), y = 0.5: 0.01+0.04+0.01+0.01+0.25.
+        let lo = p.lower.clone();
+        let mut up = p.upper.clone();
+        up[0] = 3.0;
+        bnb.update_row_bounds(&lo, &up).unwrap();
+        let rep = bnb.solve(&[], None);
+        assert!((rep.objective - 0.32).abs() < 1e-6, "{rep:?}");
+        // New targets through q and r: all zeros preferred.
+        let targets = [0.1, 0.2, 0.1, 0.1];
+        let mut q: Vec<f64> = targets.iter().map(|t| -2.0 * t).collect();
+        q.push(-2.0);
+        bnb.update_q(&q).unwrap();
+        bnb.update_r(targets.iter().map(|t| t * t).sum::<f64>() + 1.0)
+            .unwrap();
+        let rep = bnb.solve(&[], None);
+        assert_eq!(&bnb.solution()[..4], &[0.0; 4]);
+        assert!((rep.objective - 0.07).abs() < 1e-6, "{rep:?}");
     }
 }

@@ -199,7 +199,13 @@ impl Reader<'_> {
     }
 
     /// Bounds: numbers, `null` = `none` (±∞).
-    fn bounds(&self, v: &Value, field: &str, len: usize, none: f64) -> Result<Vec<f64>, InstanceError> {
+    fn bounds(
+        &self,
+        v: &Value,
+        field: &str,
+        len: usize,
+        none: f64,
+    ) -> Result<Vec<f64>, InstanceError> {
         let a = self.array(v, field)?;
         if a.len() != len {
             return Err(self.err(InstanceErrorKind::Length {
@@ -273,7 +279,9 @@ impl Reader<'_> {
             SparseError::NotFinite { position, .. } => {
                 self.wrong(format!("`{}`[{position}]", sub("vals")), "a finite number")
             }
-            SparseError::LengthMismatch { .. } => self.wrong(format!("`{field}`"), "COO arrays of one length"),
+            SparseError::LengthMismatch { .. } => {
+                self.wrong(format!("`{field}`"), "COO arrays of one length")
+            }
         })
     }
 }
@@ -281,8 +289,7 @@ impl Reader<'_> {
 /// Parses an instance from JSON text; `file` names the source in errors.
 pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
     let rd = Reader { file };
-    let root: Value =
-        serde_json::from_str(text).map_err(|e| rd.err(InstanceErrorKind::Json(e)))?;
+    let root: Value = serde_json::from_str(text).map_err(|e| rd.err(InstanceErrorKind::Json(e)))?;
     let obj = root
         .as_object()
         .ok_or_else(|| rd.wrong("(top level)".to_string(), "an object"))?;
@@ -335,8 +342,9 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
                 .as_object()
                 .ok_or_else(|| rd.wrong("`optimum`".to_string(), "an object"))?;
             let objective = rd.f64(
-                o.get("objective")
-                    .ok_or_else(|| rd.err(InstanceErrorKind::Missing("optimum.objective".into())))?,
+                o.get("objective").ok_or_else(|| {
+                    rd.err(InstanceErrorKind::Missing("optimum.objective".into()))
+                })?,
                 "`optimum.objective`".to_string(),
             )?;
             let x = match o.get("x") {
@@ -512,8 +520,14 @@ mod tests {
             .unwrap(),
             q: vec![-1.0, 0.25, -2.0],
             r: 1.5,
-            a: SparseMatrix::from_triplets(2, 3, &[0, 0, 1, 1], &[0, 2, 1, 2], &[1.0, 1.0, 1.0, -1.0])
-                .unwrap(),
+            a: SparseMatrix::from_triplets(
+                2,
+                3,
+                &[0, 0, 1, 1],
+                &[0, 2, 1, 2],
+                &[1.0, 1.0, 1.0, -1.0],
+            )
+            .unwrap(),
             lower: vec![1.0, f64::NEG_INFINITY],
             upper: vec![1.0, 0.5],
             var_lower: vec![0.0, f64::NEG_INFINITY, -2.0],
@@ -568,11 +582,20 @@ mod tests {
             "{msg}"
         );
         let msg = broken(|v| v["P"]["cols"][1] = json!(7));
-        assert!(msg.contains("`P.cols`[1] = 7 is out of range (n = 3)"), "{msg}");
+        assert!(
+            msg.contains("`P.cols`[1] = 7 is out of range (n = 3)"),
+            "{msg}"
+        );
         let msg = broken(|v| v["lower"][0] = json!("x"));
-        assert!(msg.contains("field `lower`[0] must be a number or null"), "{msg}");
+        assert!(
+            msg.contains("field `lower`[0] must be a number or null"),
+            "{msg}"
+        );
         let msg = broken(|v| v["var_upper"] = json!([1.0]));
-        assert!(msg.contains("field `var_upper` has 1 entries, expected 3"), "{msg}");
+        assert!(
+            msg.contains("field `var_upper` has 1 entries, expected 3"),
+            "{msg}"
+        );
         let msg = broken(|v| {
             v.as_object_mut().unwrap().remove("q");
         });
@@ -585,9 +608,15 @@ mod tests {
         });
         assert!(msg.contains("below the diagonal"), "{msg}");
         let msg = broken(|v| v["binary"][0] = json!(5));
-        assert!(msg.contains("field `binary`[0] = 5 is out of range (n = 3)"), "{msg}");
+        assert!(
+            msg.contains("field `binary`[0] = 5 is out of range (n = 3)"),
+            "{msg}"
+        );
         let msg = broken(|v| v["binary"][0] = json!(2)); // var_lower[2] = -2
-        assert!(msg.contains("binary variable 2 has bounds [-2, inf]"), "{msg}");
+        assert!(
+            msg.contains("binary variable 2 has bounds [-2, inf]"),
+            "{msg}"
+        );
     }
 
     #[test]

@@ -243,7 +243,9 @@ impl SparseMatrix {
             return Err(bad("colptr must have ncols + 1 entries"));
         }
         if self.colptr[0] != 0 || self.colptr[self.ncols] != self.rowval.len() {
-            return Err(bad("colptr must start at 0 and end at the number of entries"));
+            return Err(bad(
+                "colptr must start at 0 and end at the number of entries",
+            ));
         }
         if self.rowval.len() != self.nzval.len() {
             return Err(bad("rowval and nzval must have the same length"));
@@ -263,7 +265,9 @@ impl SparseMatrix {
                     });
                 }
                 if k > s && self.rowval[k] <= self.rowval[k - 1] {
-                    return Err(bad("row indices must be strictly increasing in each column"));
+                    return Err(bad(
+                        "row indices must be strictly increasing in each column",
+                    ));
                 }
                 if !self.nzval[k].is_finite() {
                     return Err(ProblemError::NotFinite {
@@ -420,7 +424,10 @@ impl fmt::Display for ProblemError {
                 index,
                 lower,
                 upper,
-            } => write!(f, "fields `{field}`[{index}]: lower {lower} > upper {upper}"),
+            } => write!(
+                f,
+                "fields `{field}`[{index}]: lower {lower} > upper {upper}"
+            ),
             ProblemError::IndexOutOfRange {
                 field,
                 index,
@@ -634,8 +641,9 @@ mod tests {
 
     #[test]
     fn triplets_sum_duplicates_and_sort() {
-        let m = SparseMatrix::from_triplets(3, 2, &[2, 0, 2, 1], &[0, 0, 0, 1], &[1.0, 2.0, 3.0, 4.0])
-            .unwrap();
+        let m =
+            SparseMatrix::from_triplets(3, 2, &[2, 0, 2, 1], &[0, 0, 0, 1], &[1.0, 2.0, 3.0, 4.0])
+                .unwrap();
         assert_eq!(m.colptr, vec![0, 2, 3]);
         assert_eq!(m.rowval, vec![0, 2, 1]);
         assert_eq!(m.nzval, vec![2.0, 4.0, 4.0]);
@@ -738,8 +746,13 @@ mod tests {
     #[test]
     fn objective_uses_symmetric_upper_triangle() {
         let p = Problem {
-            p: SparseMatrix::upper_triangular_from_triplets(2, &[0, 0, 1], &[0, 1, 1], &[2.0, 1.0, 4.0])
-                .unwrap(),
+            p: SparseMatrix::upper_triangular_from_triplets(
+                2,
+                &[0, 0, 1],
+                &[0, 1, 1],
+                &[2.0, 1.0, 4.0],
+            )
+            .unwrap(),
             q: vec![1.0, -1.0],
             r: 0.5,
             ..small()

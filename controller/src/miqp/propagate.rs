@@ -95,6 +95,11 @@ impl Propagator {
         }
     }
 
+    /// Changes the pass limit (at least one pass).
+    pub(crate) fn set_max_passes(&mut self, passes: u32) {
+        self.max_passes = passes.max(1);
+    }
+
     /// Propagates over all rows, fixing binaries in (`fixed`, `value`) in place. Binary `k` is
     /// fixed when bit `k` of `fixed` is set, to the value of bit `k` of `value`.
     pub(crate) fn run(&self, fixed: &mut Bits, value: &mut Bits) -> Propagation {
@@ -185,7 +190,11 @@ impl Propagator {
             }
             let p = pos as usize;
             // The value giving the smallest / largest contribution of this binary.
-            let (v_min, v_max) = if a > 0.0 { (false, true) } else { (true, false) };
+            let (v_min, v_max) = if a > 0.0 {
+                (false, true)
+            } else {
+                (true, false)
+            };
             // Moving off v_min raises the min activity by |a|, off v_max lowers the max by |a|.
             let need_min = up_active && min_act + a.abs() > up + tol(up);
             let need_max = lo_active && max_act - a.abs() < lo - tol(lo);
@@ -207,7 +216,10 @@ impl Propagator {
 mod tests {
     use super::*;
 
-    fn prop(rows: &[(&[(usize, f64)], f64, f64)], n: usize, binaries: &[usize]) -> Propagator {
+    /// A row for the tests: its `(variable, coefficient)` entries, lower and upper bound.
+    type Row<'a> = (&'a [(usize, f64)], f64, f64);
+
+    fn prop(rows: &[Row], n: usize, binaries: &[usize]) -> Propagator {
         let mut ri = Vec::new();
         let mut ci = Vec::new();
         let mut vi = Vec::new();
@@ -268,7 +280,11 @@ mod tests {
             assert!(f.get(k) && v.get(k), "binary {k}");
         }
         // Σ ≤ 1 with x0 = 1 fixes the others to 0.
-        let p = prop(&[(&[(0, 1.0), (1, 1.0), (2, 1.0)], -INF, 1.0)], 3, &[0, 1, 2]);
+        let p = prop(
+            &[(&[(0, 1.0), (1, 1.0), (2, 1.0)], -INF, 1.0)],
+            3,
+            &[0, 1, 2],
+        );
         let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
         f.set(0, true);
         v.set(0, true);

@@ -122,8 +122,8 @@ impl QpWorkspace {
             next += 1;
             s
         };
-        for i in 0..m {
-            if let RowSlots::Inequality { .. } = rows[i] {
+        for (i, row) in rows.iter_mut().enumerate() {
+            if let RowSlots::Inequality { .. } = *row {
                 let upper = if problem.upper[i].is_finite() {
                     take()
                 } else {
@@ -134,17 +134,17 @@ impl QpWorkspace {
                 } else {
                     NO_ROW
                 };
-                rows[i] = RowSlots::Inequality { upper, lower };
+                *row = RowSlots::Inequality { upper, lower };
             }
         }
         let mut vars = Vec::with_capacity(n);
-        for j in 0..n {
-            let upper = if is_binary[j] || problem.var_upper[j].is_finite() {
+        for (j, &bin) in is_binary.iter().enumerate() {
+            let upper = if bin || problem.var_upper[j].is_finite() {
                 take()
             } else {
                 NO_ROW
             };
-            let lower = if is_binary[j] || problem.var_lower[j].is_finite() {
+            let lower = if bin || problem.var_lower[j].is_finite() {
                 take()
             } else {
                 NO_ROW
@@ -260,7 +260,10 @@ impl QpWorkspace {
         for (i, r) in rows.iter().enumerate() {
             match *r {
                 RowSlots::Equality(s) => b[s as usize] = lower[i],
-                RowSlots::Inequality { upper: su, lower: sl } => {
+                RowSlots::Inequality {
+                    upper: su,
+                    lower: sl,
+                } => {
                     if su != NO_ROW {
                         b[su as usize] = upper[i];
                     }
@@ -305,7 +308,12 @@ impl QpWorkspace {
 
     /// Rewrites the `b` entries of the continuous variables' bound rows (binaries are skipped:
     /// their rows are set per node through [`QpWorkspace::set_var_rows`]).
-    pub(crate) fn set_continuous_bounds(&mut self, lower: &[f64], upper: &[f64], is_binary: &[bool]) {
+    pub(crate) fn set_continuous_bounds(
+        &mut self,
+        lower: &[f64],
+        upper: &[f64],
+        is_binary: &[bool],
+    ) {
         for j in 0..self.vars.len() {
             if is_binary[j] {
                 continue;

@@ -872,3 +872,4 @@ impl WalkingModel {
         }
     }
 }
+#[cfg(test)] mod tests;

@@ -1,0 +1,92 @@
+//! `controller`: the walking controller's command line.
+//!
+//! - `controller solve FILE.json [--time-limit-ms T] [--rel-gap G] [--abs-gap G]`: solves one
+//!   `miqp-instance/1` file with our branch-and-bound and prints the result JSON (DESIGN.md §5).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use controller::miqp::{self, BranchAndBound, Settings};
+
+const USAGE: &str = "usage:
+  controller solve FILE.json [--time-limit-ms T] [--rel-gap G] [--abs-gap G] [--max-nodes N]
+      Solve a miqp-instance/1 file and print the result as JSON.";
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match args.first().map(String::as_str) {
+        Some("solve") => match solve(&args[1..]) {
+            Ok(code) => code,
+            Err(msg) => {
+                eprintln!("controller solve: {msg}\n{USAGE}");
+                ExitCode::from(2)
+            }
+        },
+        Some("-h") | Some("--help") => {
+            println!("{USAGE}");
+            ExitCode::SUCCESS
+        }
+        Some(other) => {
+            eprintln!("controller: unknown command `{other}`\n{USAGE}");
+            ExitCode::from(2)
+        }
+        None => {
+            eprintln!("controller: missing command\n{USAGE}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn parse_value<T: std::str::FromStr>(flag: &str, v: Option<&String>) -> Result<T, String> {
+    let v = v.ok_or_else(|| format!("{flag} needs a value"))?;
+    v.parse()
+        .map_err(|_| format!("{flag}: `{v}` is not a valid value"))
+}
+
+/// `controller solve`: returns the exit code, or a usage error.
+fn solve(args: &[String]) -> Result<ExitCode, String> {
+    let mut file: Option<PathBuf> = None;
+    let mut settings = Settings::default();
+    let mut time_limit: Option<Duration> = None;
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--time-limit-ms" => {
+                let ms: f64 = parse_value(a, it.next())?;
+                if !(ms.is_finite() && ms > 0.0) {
+                    return Err(format!("--time-limit-ms must be positive, got {ms}"));
+                }
+                time_limit = Some(Duration::from_secs_f64(ms * 1e-3));
+            }
+            "--rel-gap" => settings = settings.rel_gap(parse_value(a, it.next())?),
+            "--abs-gap" => settings = settings.abs_gap(parse_value(a, it.next())?),
+            "--max-nodes" => settings = settings.max_nodes(parse_value(a, it.next())?),
+            s if s.starts_with('-') => return Err(format!("unknown option `{s}`")),
+            s => {
+                if file.replace(PathBuf::from(s)).is_some() {
+                    return Err("give exactly one instance file".to_string());
+                }
+            }
+        }
+    }
+    let file = file.ok_or("missing instance file")?;
+    let (problem, _reference) = match miqp::instance::load(&file) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("controller solve: {e}");
+            return Ok(ExitCode::from(1));
+        }
+    };
+    let mut solver = match BranchAndBound::new(&problem, settings) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("controller solve: {}: {e}", file.display());
+            return Ok(ExitCode::from(1));
+        }
+    };
+    let deadline = time_limit.map(|d| Instant::now() + d);
+    let report = solver.solve(&[], deadline);
+    println!("{}", miqp::instance::result_json(&report, solver.solution()));
+    Ok(ExitCode::SUCCESS)
+}
