@@ -332,7 +332,7 @@ impl ControllerConfig {
                 ),
             ));
         }
-        if h.steps % (ratio.round() as usize) != 0 {
+        if !h.steps.is_multiple_of(ratio.round() as usize) {
             return Err(c.err(
                 "horizon.binary_period_s",
                 format!(

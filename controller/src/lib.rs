@@ -7,6 +7,8 @@
 //! - [`mpc`]: one control tick: state in, warm-started solve, plan out.
 
 #![deny(missing_docs)]
+// Per-axis loops over `[f64; 2]` arrays read best with an index.
+#![allow(clippy::needless_range_loop)]
 
 pub mod config;
 pub mod miqp;

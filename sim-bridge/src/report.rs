@@ -548,6 +548,10 @@ type Panel<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 type Chart<'a, 'b> =
     ChartContext<'b, BitMapBackend<'a>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
+/// Width of the legend column on the right of the time panels [px].
+const LEGEND_WIDTH: i32 = 250;
+
+/// A time panel on `area` (left of its legend column).
 fn panel<'a, 'b>(
     area: &'b Panel<'a>,
     t_end: f64,
@@ -562,7 +566,7 @@ fn panel<'a, 'b>(
     };
     let mut chart = ChartBuilder::on(area)
         .margin_left(10)
-        .margin_right(25)
+        .margin_right(15)
         .margin_top(8)
         .margin_bottom(4)
         .x_label_area_size(if x_desc.is_empty() { 26 } else { 50 })
@@ -623,58 +627,71 @@ fn runs(rows: &[LogRow], pred: impl Fn(&LogRow) -> bool) -> Vec<(f64, f64)> {
     out
 }
 
-/// Background of a time panel: push intervals shaded, the fall as a red vertical line.
+/// How a legend entry is drawn.
+#[derive(Clone, Copy)]
+enum Key {
+    Line(RGBColor),
+    Dashed(RGBColor),
+    Band(RGBAColor),
+}
+
+/// Draws legend entries top-down in a legend column.
+fn side_legend(area: &Panel<'_>, entries: &[(String, Key)]) -> PlotResult {
+    let font = ("sans-serif", 16).into_font();
+    for (k, (label, key)) in entries.iter().enumerate() {
+        let y = 20 + 22 * k as i32;
+        match *key {
+            Key::Line(c) => area.draw(&PathElement::new([(6, y), (36, y)], c.stroke_width(3)))?,
+            Key::Dashed(c) => {
+                for x in [6, 19, 32] {
+                    area.draw(&PathElement::new([(x, y), (x + 7, y)], c.stroke_width(3)))?;
+                }
+            }
+            Key::Band(c) => area.draw(&Rectangle::new([(6, y - 7), (36, y + 7)], c.filled()))?,
+        }
+        area.draw(&Text::new(label.clone(), (44, y - 9), font.clone()))?;
+    }
+    Ok(())
+}
+
+/// Background of a time panel: push intervals shaded, the fall as a red vertical line; returns
+/// their legend entries.
 fn mark_events<'a: 'b, 'b>(
     chart: &mut Chart<'a, 'b>,
     log: &RunLog,
     span: Span,
-    with_labels: bool,
-) -> PlotResult {
+) -> Result<Vec<(String, Key)>, Box<dyn std::error::Error>> {
+    let mut keys = Vec::new();
     let pushes = runs(&log.rows, |r| r.force != [0.0, 0.0]);
-    let s =
-        chart.draw_series(pushes.iter().map(|&(a, b)| {
-            Rectangle::new([(a, span.lo), (b, span.hi)], MAGENTA.mix(0.12).filled())
-        }))?;
-    if with_labels && !pushes.is_empty() {
-        s.label("push").legend(|(x, y)| {
-            Rectangle::new([(x, y - 6), (x + 20, y + 6)], MAGENTA.mix(0.25).filled())
-        });
+    let band = MAGENTA.mix(0.12);
+    chart.draw_series(
+        pushes
+            .iter()
+            .map(|&(a, b)| Rectangle::new([(a, span.lo), (b, span.hi)], band.filled())),
+    )?;
+    if !pushes.is_empty() {
+        keys.push(("push".to_string(), Key::Band(MAGENTA.mix(0.25))));
     }
     if let Some(t) = log.fall_time_s {
-        let s = chart.draw_series(LineSeries::new(
+        chart.draw_series(LineSeries::new(
             [(t, span.lo), (t, span.hi)],
             RED.stroke_width(2),
         ))?;
-        if with_labels {
-            s.label("fall")
-                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], RED.stroke_width(2)));
-        }
+        keys.push((format!("fall at {t:.3} s"), Key::Line(RED)));
     }
-    Ok(())
+    Ok(keys)
 }
 
-fn legend<'a: 'b, 'b>(chart: &mut Chart<'a, 'b>) -> PlotResult {
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font(("sans-serif", 15))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .margin(6)
-        .draw()?;
-    Ok(())
-}
-
-fn line_legend(c: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
-    move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(3))
-}
-
-/// `timeseries.png`: stacked panels against time.
+/// `timeseries.png`: stacked panels against time, legends in a column on the right.
 pub fn plot_timeseries(path: &Path, log: &RunLog, title: &str) -> PlotResult {
     let root = BitMapBackend::new(path, (1400, 900)).into_drawing_area();
     root.fill(&WHITE)?;
     let area = root.titled(title, ("sans-serif", 24))?;
-    let panels = area.split_by_breakpoints([] as [i32; 0], [215, 430, 630, 715]);
+    let (w, _) = area.dim_in_pixel();
+    let cells = area.split_by_breakpoints([w as i32 - LEGEND_WIDTH], [215, 430, 630, 715]);
+    // Row-major: (plot, legend) per panel.
+    let plot = |k: usize| &cells[2 * k];
+    let legend_area = |k: usize| &cells[2 * k + 1];
     let rows = &log.rows;
     let t_end = rows.last().map_or(1.0, |r| r.t + DT_S);
     let half = log.foot_half;
@@ -692,48 +709,43 @@ pub fn plot_timeseries(path: &Path, log: &RunLog, title: &str) -> PlotResult {
                 .map(|r| r.cop_cmd[axis].clamp(base.lo - 0.3 * w, base.hi + 0.3 * w))
                 .chain([base.lo, base.hi]),
         );
-        let mut chart = panel(&panels[axis], t_end, span, &format!("{name} [m]"), "")?;
-        mark_events(&mut chart, log, span, axis == 0)?;
-        for (k, sel) in [0usize, 1].into_iter().enumerate() {
-            let s = chart.draw_series(LineSeries::new(
+        let mut chart = panel(plot(axis), t_end, span, &format!("{name} [m]"), "")?;
+        let mut keys = mark_events(&mut chart, log, span)?;
+        for sel in [0, 1] {
+            chart.draw_series(LineSeries::new(
                 rows.iter().filter_map(|r| {
                     support_bounds(r, half, axis).map(|b| (r.t, if sel == 0 { b.0 } else { b.1 }))
                 }),
                 SUPPORT_COLOUR.stroke_width(2),
             ))?;
-            if k == 0 {
-                s.label("support bounds (soles in contact)")
-                    .legend(line_legend(SUPPORT_COLOUR));
-            }
         }
         let inside = |r: &LogRow| (span.lo..=span.hi).contains(&r.cop_cmd[axis]);
-        for (k, (a, b)) in runs(rows, inside).into_iter().enumerate() {
-            let s = chart.draw_series(LineSeries::new(
+        for (a, b) in runs(rows, inside) {
+            chart.draw_series(LineSeries::new(
                 rows.iter()
                     .filter(|r| r.t >= a && r.t < b)
                     .map(|r| (r.t, r.cop_cmd[axis])),
-                CMD_COLOUR.mix(0.7).stroke_width(1),
+                CMD_COLOUR.stroke_width(1),
             ))?;
-            if k == 0 {
-                s.label(format!("CoP {name} commanded"))
-                    .legend(line_legend(CMD_COLOUR));
-            }
         }
-        chart
-            .draw_series(LineSeries::new(
-                rows.iter().map(|r| (r.t, r.cop[axis])),
-                COP_COLOUR.stroke_width(2),
-            ))?
-            .label(format!("CoP {name} applied"))
-            .legend(line_legend(COP_COLOUR));
-        chart
-            .draw_series(LineSeries::new(
-                rows.iter().map(|r| (r.t, r.com_pos[axis])),
-                COM_COLOUR.stroke_width(2),
-            ))?
-            .label(format!("CoM {name}"))
-            .legend(line_legend(COM_COLOUR));
-        legend(&mut chart)?;
+        chart.draw_series(LineSeries::new(
+            rows.iter().map(|r| (r.t, r.cop[axis])),
+            COP_COLOUR.stroke_width(2),
+        ))?;
+        chart.draw_series(LineSeries::new(
+            rows.iter().map(|r| (r.t, r.com_pos[axis])),
+            COM_COLOUR.stroke_width(2),
+        ))?;
+        keys.extend([
+            (format!("CoM {name}"), Key::Line(COM_COLOUR)),
+            (format!("CoP {name} applied"), Key::Line(COP_COLOUR)),
+            (format!("CoP {name} commanded"), Key::Line(CMD_COLOUR)),
+            (
+                "support: soles in contact".to_string(),
+                Key::Line(SUPPORT_COLOUR),
+            ),
+        ]);
+        side_legend(legend_area(axis), &keys)?;
     }
 
     {
@@ -741,36 +753,32 @@ pub fn plot_timeseries(path: &Path, log: &RunLog, title: &str) -> PlotResult {
             .iter()
             .flat_map(|r| [r.com_vel[0], r.com_vel[1], r.vel_ref[0], r.vel_ref[1]]);
         let span = Span::of(values).padded(0.1, 0.1);
-        let mut chart = panel(&panels[2], t_end, span, "velocity [m/s]", "")?;
-        mark_events(&mut chart, log, span, false)?;
+        let mut chart = panel(plot(2), t_end, span, "velocity [m/s]", "")?;
+        let mut keys = mark_events(&mut chart, log, span)?;
         for (axis, c, rc, name) in [
             (0usize, COM_COLOUR, REF_COLOUR, "x"),
             (1, LEFT_COLOUR, REF_Y_COLOUR, "y"),
         ] {
-            chart
-                .draw_series(DashedLineSeries::new(
-                    rows.iter().map(|r| (r.t, r.vel_ref[axis])),
-                    8,
-                    5,
-                    rc.stroke_width(2),
-                ))?
-                .label(format!("reference v{name}"))
-                .legend(line_legend(rc));
-            chart
-                .draw_series(LineSeries::new(
-                    rows.iter().map(|r| (r.t, r.com_vel[axis])),
-                    c.stroke_width(2),
-                ))?
-                .label(format!("CoM v{name}"))
-                .legend(line_legend(c));
+            chart.draw_series(LineSeries::new(
+                rows.iter().map(|r| (r.t, r.com_vel[axis])),
+                c.stroke_width(2),
+            ))?;
+            chart.draw_series(DashedLineSeries::new(
+                rows.iter().map(|r| (r.t, r.vel_ref[axis])),
+                8,
+                5,
+                rc.stroke_width(2),
+            ))?;
+            keys.push((format!("CoM v{name}"), Key::Line(c)));
+            keys.push((format!("reference v{name}"), Key::Dashed(rc)));
         }
-        legend(&mut chart)?;
+        side_legend(legend_area(2), &keys)?;
     }
 
     {
-        let mut chart = ChartBuilder::on(&panels[3])
+        let mut chart = ChartBuilder::on(plot(3))
             .margin_left(10)
-            .margin_right(25)
+            .margin_right(15)
             .margin_top(4)
             .margin_bottom(4)
             .x_label_area_size(26)
@@ -794,42 +802,46 @@ pub fn plot_timeseries(path: &Path, log: &RunLog, title: &str) -> PlotResult {
                 }
             })
             .draw()?;
+        mark_events(&mut chart, log, Span { lo: 0.0, hi: 2.0 })?;
         for foot in [Foot::Left, Foot::Right] {
             let i = foot as usize;
             let base = if foot == Foot::Left { 1.0 } else { 0.0 };
             let c = foot_colour(foot);
-            let bars = runs(rows, |r| r.contact[i]);
-            if foot == Foot::Left {
-                mark_events(&mut chart, log, Span { lo: 0.0, hi: 2.0 }, false)?;
-            }
             chart.draw_series(
-                bars.iter().map(|&(a, b)| {
-                    Rectangle::new([(a, base + 0.15), (b, base + 0.85)], c.filled())
-                }),
+                runs(rows, |r| r.contact[i])
+                    .into_iter()
+                    .map(|(a, b)| Rectangle::new([(a, base + 0.15), (b, base + 0.85)], c.filled())),
             )?;
         }
+        side_legend(
+            legend_area(3),
+            &[(
+                "bars: foot in contact".to_string(),
+                Key::Band(SUPPORT_COLOUR.mix(1.0)),
+            )],
+        )?;
     }
 
     {
         let values = rows.iter().flat_map(|r| [r.force[0], r.force[1]]);
         let span = Span::of(values.chain([0.0])).padded(0.15, 10.0);
-        let mut chart = panel(&panels[4], t_end, span, "push [N]", "t [s]")?;
-        mark_events(&mut chart, log, span, false)?;
-        chart
-            .draw_series(LineSeries::new(
-                rows.iter().map(|r| (r.t, r.force[0])),
-                COM_COLOUR.stroke_width(2),
-            ))?
-            .label("force x")
-            .legend(line_legend(COM_COLOUR));
-        chart
-            .draw_series(LineSeries::new(
-                rows.iter().map(|r| (r.t, r.force[1])),
-                LEFT_COLOUR.stroke_width(2),
-            ))?
-            .label("force y")
-            .legend(line_legend(LEFT_COLOUR));
-        legend(&mut chart)?;
+        let mut chart = panel(plot(4), t_end, span, "push [N]", "t [s]")?;
+        mark_events(&mut chart, log, span)?;
+        chart.draw_series(LineSeries::new(
+            rows.iter().map(|r| (r.t, r.force[0])),
+            COM_COLOUR.stroke_width(2),
+        ))?;
+        chart.draw_series(LineSeries::new(
+            rows.iter().map(|r| (r.t, r.force[1])),
+            LEFT_COLOUR.stroke_width(2),
+        ))?;
+        side_legend(
+            legend_area(4),
+            &[
+                ("force x".to_string(), Key::Line(COM_COLOUR)),
+                ("force y".to_string(), Key::Line(LEFT_COLOUR)),
+            ],
+        )?;
     }
     root.present()?;
     Ok(())

@@ -30,7 +30,7 @@
 //! ```toml
 //! [simulator]
 //! backend = "reduced"                 # default "reduced"
-//! dcm_gain = 2.0                      # low-level DCM feedback gain [1/s], 0 = off (default 2.0)
+//! dcm_gain = 0.0                      # low-level DCM feedback gain [1/s], 0 = off (default 0)
 //! fall_distance_m = 0.15              # CoM this far outside the support = fallen (default 0.15)
 //! ```
 //!
@@ -47,8 +47,10 @@ use serde::Deserialize;
 
 use crate::simulator::{clamp_to_reach, InitialState, DEFAULT_FALL_DISTANCE_M};
 
-/// Default gain of the executor's DCM feedback [1/s].
-pub const DEFAULT_DCM_GAIN: f64 = 2.0;
+/// Default gain of the executor's DCM feedback [1/s]: off, so the MPC alone keeps the balance
+/// (a positive gain stands for a robot's own low-level stabiliser, which can absorb small pushes
+/// that the MPC would otherwise answer with a step).
+pub const DEFAULT_DCM_GAIN: f64 = 0.0;
 
 /// How simulated time advances.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -669,6 +669,7 @@ mod tests {
     fn tiny_push_with_dcm_feedback_is_absorbed() {
         let mut sc = scenario(4.0);
         sc.pushes[0].force_n = [5.0, -2.0];
+        sc.dcm_gain = 2.0;
         let log = crate::runner::run_lockstep(&sc, &mut StandSource::new(0.1)).unwrap();
         assert_eq!(log.fall_time_s, None);
         let last = log.rows.last().unwrap();

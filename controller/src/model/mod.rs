@@ -701,9 +701,11 @@ impl WalkingModel {
                     f64::INFINITY
                 };
                 let allowed = (k.swing_vel * elapsed).min(2.0 * big_m);
+                // Outside single support the origin is meaningless: keep it out of the row.
+                let origin = if in_ss { p.swing_origin_sum[axis] } else { 0.0 };
                 let disp = self
                     .sum_at(p, Some(s), axis)
-                    .plus(&Expr::konst(p.swing_origin_sum[axis]), -1.0);
+                    .plus(&Expr::konst(origin), -1.0);
                 let mut rhs = Expr::konst(allowed + big_m);
                 rhs.add_expr(&self.touchdown(p, s), -big_m);
                 for s3 in 0..s {
@@ -808,7 +810,8 @@ impl WalkingModel {
                     self.var_lower[g] = 1.0;
                 }
             }
-            if n == 0 && lay.ratio == 1 {
+            // Slot 0's events happen one step after this instant, whatever the slot length.
+            if n == 0 {
                 let bins = [Bin::AlphaX, Bin::AlphaY, Bin::BetaX, Bin::BetaY];
                 for (i, b) in bins.into_iter().enumerate() {
                     if p.last_event[i] {

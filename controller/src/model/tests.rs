@@ -81,7 +81,7 @@ impl Contact {
 /// Expands `(state, slots)` phases into one contact state per slot.
 fn phases(list: &[(Contact, usize)]) -> Vec<Contact> {
     list.iter()
-        .flat_map(|&(c, n)| std::iter::repeat(c).take(n))
+        .flat_map(|&(c, n)| std::iter::repeat_n(c, n))
         .collect()
 }
 
@@ -430,6 +430,29 @@ fn feasible_two_alternating_steps() {
 }
 
 #[test]
+fn feasible_step_right_after_a_touchdown() {
+    let lay = *default_model().layout();
+    // The left foot landed ahead at this very instant (a changed in both directions); the right
+    // foot lifts at slot 0, after a double support of one control period (the minimum), and lands
+    // at slot 3. In double support the swing origin is meaningless: a stale one must be ignored.
+    let seq = phases(&[
+        (OnLeft(L0), 3),
+        (
+            Double {
+                left: L0,
+                right: [0.10, -0.07],
+            },
+            7,
+        ),
+    ]);
+    let mut case = build(&lay, DS0, &seq, 1.0);
+    case.params.phase_steps = 0;
+    case.params.last_event = [true, true, false, false];
+    case.params.swing_origin_sum = [-0.5, 0.3];
+    assert_feasible("step right after a touchdown", &case);
+}
+
+#[test]
 fn feasible_long_step_with_long_single_support() {
     // The 0.4 m swing of `swing_velocity` is allowed after 6 slots of single support
     // (0.8 m/s × 0.6 s = 0.48 m).
@@ -595,6 +618,21 @@ fn broken_step_too_long() {
         &[Family::SingleSupport, Family::ShapeEvent, Family::LegSpan],
         true,
     );
+}
+
+#[test]
+fn broken_step_length_only() {
+    // 0.24 ahead (max 0.23) with the leg span (0.39) and the swing (0.28 m in 0.4 s) within their
+    // limits: the step-length limit of double support (20) and the bound on a change at one event
+    // (15) are the ones broken.
+    let case = step_right_after(4, [0.26, -0.07]);
+    let found = assert_broken(
+        "step 0.24",
+        &case,
+        &[Family::SingleSupport, Family::ShapeEvent],
+        true,
+    );
+    assert_eq!(found, vec![Family::ShapeEvent, Family::SingleSupport]);
 }
 
 #[test]
@@ -853,6 +891,25 @@ fn structure_does_not_depend_on_the_state() {
         (1.0, 1.0)
     );
 
+    // Which bounds are finite and which rows are equalities never changes (the solver's update
+    // path relies on it): a solver set up with the first tick takes the second tick's numbers.
+    let finite = |v: &[f64]| v.iter().map(|b| b.is_finite()).collect::<Vec<_>>();
+    let equal = |l: &[f64], u: &[f64]| l.iter().zip(u).map(|(a, b)| a == b).collect::<Vec<_>>();
+    assert_eq!(finite(&prob1.lower), finite(&prob2.lower));
+    assert_eq!(finite(&prob1.upper), finite(&prob2.upper));
+    assert_eq!(finite(&prob1.var_lower), finite(&prob2.var_lower));
+    assert_eq!(finite(&prob1.var_upper), finite(&prob2.var_upper));
+    assert_eq!(
+        equal(&prob1.lower, &prob1.upper),
+        equal(&prob2.lower, &prob2.upper)
+    );
+    let mut bnb = BranchAndBound::new(&prob1, Settings::default()).expect("solver set-up");
+    bnb.update_row_bounds(&prob2.lower, &prob2.upper).unwrap();
+    bnb.update_var_bounds(&prob2.var_lower, &prob2.var_upper)
+        .unwrap();
+    bnb.update_q(&prob2.q).unwrap();
+    bnb.update_r(prob2.r).unwrap();
+
     // Updating back gives exactly the numbers of a fresh model updated once.
     model.update(&p1);
     let mut fresh = default_model();
@@ -908,12 +965,11 @@ fn com_preview_matches_a_triple_integrator() {
             let jerks: Vec<f64> = (1..=lay.steps).map(|j| x[lay.u(j, axis)]).collect();
             let sim = simulate(params.com[axis], &jerks, t);
             for (j, st) in sim.iter().enumerate() {
-                for c in 0..3 {
+                for (c, &want) in st.iter().enumerate() {
                     let e = model.com_expr(&params, j, axis, c).eval(&x);
                     assert!(
-                        (e - st[c]).abs() <= 1e-12,
-                        "axis {axis} step {j} component {c}: expr {e}, simulation {}",
-                        st[c]
+                        (e - want).abs() <= 1e-12,
+                        "axis {axis} step {j} component {c}: expr {e}, simulation {want}"
                     );
                 }
                 let cop = model.cop_expr(&params, j, axis).eval(&x);

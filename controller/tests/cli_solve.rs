@@ -1,0 +1,109 @@
+//! `controller solve FILE.json` on a tick of our own walking MIQP (as `--dump-miqp` writes it),
+//! and its errors on bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use controller::config::{ControllerConfig, RobotConfig};
+use controller::mpc::Mpc;
+use shared_types::{FootState, Plan, PlanStatus, RobotState};
+
+fn config() -> (RobotConfig, ControllerConfig) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
+    (
+        RobotConfig::load(&dir.join("robots/icub.toml")).unwrap(),
+        ControllerConfig::load(&dir.join("controller.toml")).unwrap(),
+    )
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("miqp-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn solve_cli(file: &Path) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_controller"))
+        .arg("solve")
+        .arg(file)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_dumped_tick_solves_to_the_same_optimum() {
+    let (robot, cfg) = config();
+    let mut mpc = Mpc::new(&robot, &cfg).unwrap();
+    let dir = scratch("dump");
+    mpc.set_dump_dir(Some(&dir)).unwrap();
+    // Just after a forward push: the optimum takes a step.
+    let state = RobotState {
+        com_height: robot.com_height_m,
+        com_vel: [0.25, -0.08],
+        feet: [
+            FootState {
+                pos: [0.0, 0.08],
+                in_contact: 1,
+            },
+            FootState {
+                pos: [0.0, -0.08],
+                in_contact: 1,
+            },
+        ],
+        ..RobotState::default()
+    };
+    let mut plan = Plan::default();
+    mpc.tick(&state, &mut plan).unwrap();
+    assert_eq!(plan.status, PlanStatus::Optimal);
+    assert!(plan.footstep_count >= 1, "a step was expected");
+    let file = dir.join("tick_00000.json");
+    let (code, stdout, stderr) = solve_cli(&file);
+    assert_eq!(code, 0, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(v["status"], "optimal", "{stdout}");
+    let obj = v["objective"].as_f64().unwrap();
+    // Both are certified to the default 1e-4 relative gap.
+    let tol = 2e-4 * obj.abs().max(plan.objective.abs()) + 1e-6;
+    assert!(
+        (obj - plan.objective).abs() <= tol,
+        "cli {obj} vs in-process {}",
+        plan.objective
+    );
+    assert!(v["nodes"].as_u64().is_some() && v["solve_time_us"].as_u64().is_some());
+    assert_eq!(v["x"].as_array().unwrap().len(), mpc.model().layout().n);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn bad_instance_files_are_reported_with_the_field() {
+    let dir = scratch("bad");
+    let file = dir.join("broken.json");
+    std::fs::write(
+        &file,
+        r#"{"format": "miqp-instance/1", "name": "x", "n": 2, "m": 1,
+            "P": {"rows": [0], "cols": [0], "vals": [1.0]}, "q": [0.0, 0.0], "r": 0.0,
+            "A": {"rows": [3], "cols": [0], "vals": [1.0]},
+            "lower": [0.0], "upper": [1.0], "var_lower": [null, 0], "var_upper": [null, 1],
+            "binary": [1]}"#,
+    )
+    .unwrap();
+    let (code, _out, err) = solve_cli(&file);
+    assert_eq!(code, 1);
+    assert!(err.contains("broken.json") && err.contains("A.rows"), "{err}");
+    let (code, _out, err) = solve_cli(&dir.join("missing.json"));
+    assert_eq!(code, 1);
+    assert!(err.contains("missing.json"), "{err}");
+    let out = Command::new(env!("CARGO_BIN_EXE_controller"))
+        .args(["solve", "--time-limit-ms", "soon"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--time-limit-ms"));
+    let _ = std::fs::remove_dir_all(dir);
+}
