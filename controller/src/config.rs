@@ -48,7 +48,10 @@ pub fn load_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, Confi
 }
 
 /// Parses TOML text (read from `path`) into `T`.
-pub fn parse_toml<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
+pub fn parse_toml<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    text: &str,
+) -> Result<T, ConfigError> {
     toml::from_str(text).map_err(|e: toml::de::Error| {
         let mut message = e.message().to_string();
         if let Some(span) = e.span() {
@@ -105,9 +108,9 @@ impl Checker<'_> {
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FootConfig {
-    /// Sole length along x [m].
+    /// Sole length along x (m).
     pub length_m: f64,
-    /// Sole width along y [m].
+    /// Sole width along y (m).
     pub width_m: f64,
 }
 
@@ -115,22 +118,22 @@ pub struct FootConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LimitsConfig {
-    /// Largest forward distance between the centres of the two feet in double support [m]
+    /// Largest forward distance between the centres of the two feet in double support (m)
     /// (the step length: how far ahead of the stance foot the swing foot may land).
     pub max_step_length_m: f64,
-    /// Largest lateral distance between the centres of the two feet in double support [m].
+    /// Largest lateral distance between the centres of the two feet in double support (m).
     pub max_step_width_m: f64,
-    /// Largest leg span, `|Δx| + |Δy|` between the two feet in double support [m].
+    /// Largest leg span, `|Δx| + |Δy|` between the two feet in double support (m).
     pub max_leg_span_m: f64,
     /// Smallest lateral distance between the centres of the feet in double support when collision
-    /// avoidance is on [m].
+    /// avoidance is on (m).
     pub min_lateral_separation_m: f64,
-    /// Largest swing-foot speed along each axis [m/s]: a step of size `d` needs a single support of at
+    /// Largest swing-foot speed along each axis (m/s): a step of size `d` needs a single support of at
     /// least `d / max_swing_velocity`.
     pub max_swing_velocity_mps: f64,
-    /// Shortest single-support phase [s].
+    /// Shortest single-support phase (s).
     pub min_single_support_s: f64,
-    /// Shortest double-support phase [s].
+    /// Shortest double-support phase (s).
     pub min_double_support_s: f64,
 }
 
@@ -140,14 +143,14 @@ pub struct LimitsConfig {
 pub struct RobotConfig {
     /// Name of the robot.
     pub name: String,
-    /// Total mass [kg].
+    /// Total mass (kg).
     pub mass_kg: f64,
-    /// Constant height of the CoM [m].
+    /// Constant height of the CoM (m).
     pub com_height_m: f64,
-    /// Gravity [m/s²].
+    /// Gravity (m/s²).
     #[serde(default = "default_gravity")]
     pub gravity_mps2: f64,
-    /// Lateral distance between the foot centres when standing [m].
+    /// Lateral distance between the foot centres when standing (m).
     pub nominal_foot_width_m: f64,
     /// The sole.
     pub foot: FootConfig,
@@ -180,7 +183,10 @@ impl RobotConfig {
         c.positive("limits.max_step_length_m", l.max_step_length_m)?;
         c.positive("limits.max_step_width_m", l.max_step_width_m)?;
         c.positive("limits.max_leg_span_m", l.max_leg_span_m)?;
-        c.non_negative("limits.min_lateral_separation_m", l.min_lateral_separation_m)?;
+        c.non_negative(
+            "limits.min_lateral_separation_m",
+            l.min_lateral_separation_m,
+        )?;
         c.positive("limits.max_swing_velocity_mps", l.max_swing_velocity_mps)?;
         c.positive("limits.min_single_support_s", l.min_single_support_s)?;
         c.positive("limits.min_double_support_s", l.min_double_support_s)?;
@@ -205,12 +211,12 @@ impl RobotConfig {
         Ok(())
     }
 
-    /// Natural frequency of the linear inverted pendulum, `sqrt(g / z_c)` [1/s].
+    /// Natural frequency of the linear inverted pendulum, `sqrt(g / z_c)` (1/s).
     pub fn omega(&self) -> f64 {
         (self.gravity_mps2 / self.com_height_m).sqrt()
     }
 
-    /// Half-size of the sole along x and y [m].
+    /// Half-size of the sole along x and y (m).
     pub fn foot_half(&self) -> [f64; 2] {
         [self.foot.length_m / 2.0, self.foot.width_m / 2.0]
     }
@@ -220,12 +226,12 @@ impl RobotConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HorizonConfig {
-    /// Period T of the continuous variables, which is also the control period [s].
+    /// Period T of the continuous variables, which is also the control period (s).
     pub period_s: f64,
     /// Number of preview steps N (horizon = N·T).
     pub steps: usize,
     /// Period of the binary (contact) variables, an integer multiple of `period_s` that divides the
-    /// horizon [s]. Events can only happen at the start of a binary period.
+    /// horizon (s). Events can only happen at the start of a binary period.
     pub binary_period_s: f64,
 }
 
@@ -273,7 +279,7 @@ pub struct SolverConfig {
     pub abs_gap: f64,
     /// Node limit per tick.
     pub max_nodes: u32,
-    /// Solve budget per tick [ms]; 0 = no deadline (analysis runs).
+    /// Solve budget per tick (ms); 0 = no deadline (analysis runs).
     pub deadline_ms: f64,
     /// Try the previous tick's solution, shifted by one step, as the first incumbent.
     pub warm_start: bool,
@@ -375,8 +381,11 @@ mod tests {
     use super::*;
 
     fn robot_text() -> String {
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/robots/icub.toml"))
-            .unwrap()
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/robots/icub.toml"
+        ))
+        .unwrap()
     }
 
     #[test]

@@ -87,6 +87,9 @@ fn solve(args: &[String]) -> Result<ExitCode, String> {
     };
     let deadline = time_limit.map(|d| Instant::now() + d);
     let report = solver.solve(&[], deadline);
-    println!("{}", miqp::instance::result_json(&report, solver.solution()));
+    println!(
+        "{}",
+        miqp::instance::result_json(&report, solver.solution())
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -11,7 +11,9 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use shared_types::{Foot, FootState, Footstep, Plan, PlanSample, PlanStatus, RobotState, MAX_FOOTSTEPS};
+use shared_types::{
+    Foot, FootState, Footstep, Plan, PlanSample, PlanStatus, RobotState, MAX_FOOTSTEPS,
+};
 
 use crate::config::{ControllerConfig, RobotConfig};
 use crate::miqp::{self, BranchAndBound, Settings, Status};
@@ -20,7 +22,7 @@ use crate::model::{Bin, TickParams, WalkingModel};
 /// Control periods of contact history kept (must exceed every window that reaches into it).
 pub const HISTORY_LEN: usize = 64;
 
-/// Two positions closer than this are the same foothold [m].
+/// Two positions closer than this are the same foothold (m).
 const SAME_POS: f64 = 1e-6;
 
 /// Why the controller could not be built or could not answer.
@@ -202,9 +204,13 @@ impl Mpc {
         let local = to_local(&params, origin);
         self.model.update(&local);
         let (lo, hi) = self.model.row_bounds();
-        self.solver.update_row_bounds(lo, hi).map_err(MpcError::Update)?;
+        self.solver
+            .update_row_bounds(lo, hi)
+            .map_err(MpcError::Update)?;
         let (vlo, vhi) = self.model.var_bounds();
-        self.solver.update_var_bounds(vlo, vhi).map_err(MpcError::Update)?;
+        self.solver
+            .update_var_bounds(vlo, vhi)
+            .map_err(MpcError::Update)?;
         let (q, r) = self.model.cost();
         self.solver.update_q(q).map_err(MpcError::Update)?;
         self.solver.update_r(r).map_err(MpcError::Update)?;
@@ -327,8 +333,7 @@ impl Mpc {
             }
             newer = older;
         }
-        let delta = !sample.double_support
-            || (l.pos[0] - r.pos[0]) * (l.pos[1] - r.pos[1]) >= 0.0;
+        let delta = !sample.double_support || (l.pos[0] - r.pos[0]) * (l.pos[1] - r.pos[1]) >= 0.0;
         let acc = |i: usize| self.omega2 * (s.com_pos[i] - s.cop[i]);
         if !sample.double_support && phase_steps == u32::MAX {
             // Single support with no recorded lift-off: take the swing foot's position.
@@ -367,7 +372,14 @@ impl Mpc {
         let lay = *self.model.layout();
         self.shifted.copy_from_slice(&self.solution);
         for s in 0..lay.slots {
-            for b in [Bin::Gamma, Bin::AlphaX, Bin::AlphaY, Bin::BetaX, Bin::BetaY, Bin::Delta] {
+            for b in [
+                Bin::Gamma,
+                Bin::AlphaX,
+                Bin::AlphaY,
+                Bin::BetaX,
+                Bin::BetaY,
+                Bin::Delta,
+            ] {
                 let v = if s + 1 < lay.slots {
                     self.solution[lay.bin(s + 1, b)]
                 } else if matches!(b, Bin::Gamma | Bin::Delta) {
@@ -443,7 +455,11 @@ impl Mpc {
                     } else {
                         ([a[0], b[1]], [b[0], a[1]])
                     };
-                    let land = if dist2(c1, stance) >= dist2(c2, stance) { c1 } else { c2 };
+                    let land = if dist2(c1, stance) >= dist2(c2, stance) {
+                        c1
+                    } else {
+                        c2
+                    };
                     feet[swing as usize] = FootState {
                         pos: land,
                         in_contact: 1,
@@ -536,7 +552,11 @@ fn to_local(p: &TickParams, o: [f64; 2]) -> TickParams {
         l.com[i][0] -= o[i];
         l.a0[i] -= o[i];
         l.b0[i] -= o[i];
-        l.swing_origin_sum[i] -= if p.double_support { p.swing_origin_sum[i] } else { 2.0 * o[i] };
+        l.swing_origin_sum[i] -= if p.double_support {
+            p.swing_origin_sum[i]
+        } else {
+            2.0 * o[i]
+        };
     }
     l
 }

@@ -95,7 +95,10 @@ fn bad_instance_files_are_reported_with_the_field() {
     .unwrap();
     let (code, _out, err) = solve_cli(&file);
     assert_eq!(code, 1);
-    assert!(err.contains("broken.json") && err.contains("A.rows"), "{err}");
+    assert!(
+        err.contains("broken.json") && err.contains("A.rows"),
+        "{err}"
+    );
     let (code, _out, err) = solve_cli(&dir.join("missing.json"));
     assert_eq!(code, 1);
     assert!(err.contains("missing.json"), "{err}");

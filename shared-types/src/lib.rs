@@ -6,14 +6,16 @@
 
 #![deny(missing_docs)]
 
+use iceoryx2::prelude::ZeroCopySend;
+
 /// Largest number of preview steps a [`Plan`] can carry (the default horizon uses 10).
 pub const MAX_PREVIEW: usize = 40;
 /// Largest number of touchdowns listed in a [`Plan`].
 pub const MAX_FOOTSTEPS: usize = 16;
 
 /// Which foot.
-#[repr(u8)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ZeroCopySend)]
 pub enum Foot {
     /// The left foot (larger y when the feet do not cross).
     #[default]
@@ -42,9 +44,9 @@ impl Foot {
 
 /// Position and contact flag of one foot (feet stay parallel to the ground and to the x axis).
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
 pub struct FootState {
-    /// Centre of the sole, world frame [m].
+    /// Centre of the sole, world frame (m).
     pub pos: [f64; 2],
     /// 1 when the sole is on the ground, 0 when swinging.
     pub in_contact: u8,
@@ -52,29 +54,29 @@ pub struct FootState {
 
 /// One sample of the robot state, sent by the robot side every control tick.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
 pub struct RobotState {
     /// Sequence number, increasing by one per sample.
     pub seq: u64,
-    /// Time of the sample on the robot clock [s].
+    /// Time of the sample on the robot clock (s).
     pub t: f64,
-    /// Horizontal CoM position [m].
+    /// Horizontal CoM position (m).
     pub com_pos: [f64; 2],
-    /// Horizontal CoM velocity [m/s].
+    /// Horizontal CoM velocity (m/s).
     pub com_vel: [f64; 2],
-    /// Measured centre of pressure [m] (from the contact forces).
+    /// Measured centre of pressure (m) (from the contact forces).
     pub cop: [f64; 2],
-    /// Height of the CoM above the ground [m].
+    /// Height of the CoM above the ground (m).
     pub com_height: f64,
     /// Left and right foot, indexed by [`Foot`] as `usize`.
     pub feet: [FootState; 2],
-    /// CoM velocity reference the controller must track from now on [m/s].
+    /// CoM velocity reference the controller must track from now on (m/s).
     pub vel_ref: [f64; 2],
 }
 
 /// How a plan was obtained.
-#[repr(u8)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ZeroCopySend)]
 pub enum PlanStatus {
     /// The MIQP was solved to the certified optimality gap.
     #[default]
@@ -102,21 +104,21 @@ impl PlanStatus {
 /// the interval that ends at sample `j`, and the contact fields describe the support from sample
 /// `j` on (an event at sample `j` happens at its instant).
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
 pub struct PlanSample {
-    /// CoM position [m].
+    /// CoM position (m).
     pub com_pos: [f64; 2],
-    /// CoM velocity [m/s].
+    /// CoM velocity (m/s).
     pub com_vel: [f64; 2],
-    /// CoM acceleration [m/s²].
+    /// CoM acceleration (m/s²).
     pub com_acc: [f64; 2],
-    /// CoM jerk over the interval ending here [m/s³] (zero at sample 0).
+    /// CoM jerk over the interval ending here (m/s³) (zero at sample 0).
     pub jerk: [f64; 2],
-    /// Centre of pressure implied by the CoM motion, `h − (z_c/g)·ḧ` [m].
+    /// Centre of pressure implied by the CoM motion, `h − (z_c/g)·ḧ` (m).
     pub cop: [f64; 2],
-    /// Upper bound `a` of the centres of the feet in contact [m].
+    /// Upper bound `a` of the centres of the feet in contact (m).
     pub upper: [f64; 2],
-    /// Lower bound `b` of the centres of the feet in contact [m].
+    /// Lower bound `b` of the centres of the feet in contact (m).
     pub lower: [f64; 2],
     /// 1 in double support, 0 in single support.
     pub double_support: u8,
@@ -128,29 +130,29 @@ pub struct PlanSample {
 
 /// A planned touchdown.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
 pub struct Footstep {
-    /// Planned touchdown time [s].
+    /// Planned touchdown time (s).
     pub t: f64,
     /// The foot that lands.
     pub foot: Foot,
-    /// Landing position [m].
+    /// Landing position (m).
     pub pos: [f64; 2],
 }
 
 /// The controller's answer to one [`RobotState`].
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 pub struct Plan {
     /// Sequence number of the plan.
     pub seq: u64,
     /// Sequence number of the state sample this plan answers.
     pub state_seq: u64,
-    /// Time of sample 0 [s] (robot clock).
+    /// Time of sample 0 (s) (robot clock).
     pub t_start: f64,
-    /// Time between samples [s].
+    /// Time between samples (s).
     pub period: f64,
-    /// CoM height used by the plan [m].
+    /// CoM height used by the plan (m).
     pub com_height: f64,
     /// Number of valid entries of `samples` (preview steps + 1).
     pub len: u32,
@@ -158,7 +160,7 @@ pub struct Plan {
     pub footstep_count: u32,
     /// How the plan was obtained.
     pub status: PlanStatus,
-    /// Wall-clock time spent in the solver [µs].
+    /// Wall-clock time spent in the solver (µs).
     pub solve_time_us: u64,
     /// Certified relative optimality gap of the solve (0 when optimal to tolerance, +inf if unknown).
     pub gap: f64,
@@ -207,8 +209,59 @@ impl Plan {
         &self.footsteps[..self.footstep_count as usize]
     }
 
-    /// Time at which the plan's last sample lies [s].
+    /// Time at which the plan's last sample lies (s).
     pub fn t_end(&self) -> f64 {
         self.t_start + self.period * (self.len.saturating_sub(1)) as f64
+    }
+}
+
+/// Controller counters, published after every tick.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
+pub struct Telemetry {
+    /// Sequence number of the last plan published.
+    pub plan_seq: u64,
+    /// State samples received.
+    pub states_received: u64,
+    /// State samples rejected by validation.
+    pub states_rejected: u64,
+    /// Ticks run (one per accepted state sample).
+    pub ticks: u64,
+    /// Ticks whose solve hit the deadline.
+    pub deadline_misses: u64,
+    /// Ticks answered with the last valid plan.
+    pub fallbacks: u64,
+    /// Ticks answered by the watchdog thread because the control thread stalled.
+    pub watchdog_fallbacks: u64,
+    /// Ticks solved to the certified gap.
+    pub optimal_ticks: u64,
+    /// Heap allocations made by the last tick (all code in the process).
+    pub allocations_last_tick: u64,
+    /// Largest number of heap allocations of one steady-state tick so far.
+    pub allocations_max_tick: u64,
+    /// Heap allocations of all steady-state ticks so far.
+    pub allocations_total: u64,
+    /// Solve time of the last tick (µs).
+    pub last_solve_us: u64,
+}
+
+/// Names of the iceoryx2 services both sides use (prefixed by the deployment's service root).
+pub mod services {
+    /// Default root of the service names.
+    pub const DEFAULT_ROOT: &str = "miqp_walk";
+    /// Robot → controller: [`crate::RobotState`] samples (publish–subscribe).
+    pub const STATE: &str = "robot_state";
+    /// Robot → controller: "a new state sample is there" (event).
+    pub const STATE_EVENT: &str = "robot_state_event";
+    /// Controller → robot: [`crate::Plan`] (publish–subscribe).
+    pub const PLAN: &str = "plan";
+    /// Controller → robot: "a new plan is there" (event).
+    pub const PLAN_EVENT: &str = "plan_event";
+    /// Controller → anyone: [`crate::Telemetry`] (publish–subscribe).
+    pub const TELEMETRY: &str = "telemetry";
+
+    /// `root/name`, the full service name.
+    pub fn full_name(root: &str, name: &str) -> String {
+        format!("{root}/{name}")
     }
 }

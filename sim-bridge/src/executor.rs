@@ -26,13 +26,13 @@ const T_EPS: f64 = 1e-9;
 /// The planned CoM state and CoP at one instant.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlannedState {
-    /// CoM position [m].
+    /// CoM position (m).
     pub pos: [f64; 2],
-    /// CoM velocity [m/s].
+    /// CoM velocity (m/s).
     pub vel: [f64; 2],
-    /// CoM acceleration [m/s²].
+    /// CoM acceleration (m/s²).
     pub acc: [f64; 2],
-    /// CoP implied by the motion, `h − (z_c/g)·ḧ` [m].
+    /// CoP implied by the motion, `h − (z_c/g)·ḧ` (m).
     pub cop: [f64; 2],
 }
 
@@ -46,7 +46,7 @@ pub struct Executor {
 }
 
 impl Executor {
-    /// An executor for `robot` with DCM feedback gain `dcm_gain` [1/s] (0 = no feedback).
+    /// An executor for `robot` with DCM feedback gain `dcm_gain` (1/s) (0 = no feedback).
     pub fn new(robot: &RobotConfig, dcm_gain: f64) -> Executor {
         Executor {
             z_c: robot.com_height_m,

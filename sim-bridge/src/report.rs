@@ -20,17 +20,17 @@ use crate::simulator::DT_S;
 /// One touchdown, as written in the summary.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FootstepRecord {
-    /// Time of the touchdown [s].
+    /// Time of the touchdown (s).
     pub t: f64,
     /// `"left"` or `"right"`.
     pub foot: String,
-    /// Landing position x [m].
+    /// Landing position x (m).
     pub x: f64,
-    /// Landing position y [m].
+    /// Landing position y (m).
     pub y: f64,
 }
 
-/// Nearest-rank percentiles of the solve time [µs].
+/// Nearest-rank percentiles of the solve time (µs).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SolveStats {
     /// Median.
@@ -83,21 +83,21 @@ pub struct Summary {
     pub scenario: String,
     /// Whether the robot fell.
     pub fell: bool,
-    /// Time of the fall [s], `null` if none.
+    /// Time of the fall (s), `null` if none.
     pub fall_time_s: Option<f64>,
-    /// Simulated time [s] (up to the fall if any).
+    /// Simulated time (s) (up to the fall if any).
     pub simulated_s: f64,
     /// Number of touchdowns.
     pub steps: usize,
     /// Every touchdown, in order.
     pub footsteps: Vec<FootstepRecord>,
-    /// Mean CoM velocity over the last 2 s of the run (the whole run if shorter) [m/s].
+    /// Mean CoM velocity over the last 2 s of the run (the whole run if shorter) (m/s).
     pub com_velocity_mean: [f64; 2],
-    /// RMS over all 1 ms steps of the norm of CoM velocity minus reference [m/s].
+    /// RMS over all 1 ms steps of the norm of CoM velocity minus reference (m/s).
     pub velocity_rms_error: f64,
     /// Control ticks (plans received).
     pub ticks: usize,
-    /// Solver time per tick [µs].
+    /// Solver time per tick (µs).
     pub solve_us: SolveStats,
     /// Branch-and-bound nodes per tick.
     pub nodes: NodeStats,
@@ -113,7 +113,7 @@ pub struct Summary {
     pub feasible_ticks: usize,
     /// Allocations per steady-state tick, `null` until counted.
     pub allocations_per_tick: Option<AllocStats>,
-    /// Smallest `|y_left − y_right|` over the 1 ms steps in double support [m] (`null` if never).
+    /// Smallest `|y_left − y_right|` over the 1 ms steps in double support (m) (`null` if never).
     pub min_lateral_separation_m: Option<f64>,
     /// Whether the left foot was ever at a lower y than the right one.
     pub feet_crossed: bool,

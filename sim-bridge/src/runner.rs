@@ -39,9 +39,9 @@ pub enum PlanSourceError {
     NoPlan(String),
     /// The link to the controller (co-process) is broken.
     Disconnected(String),
-    /// No answer within the time allowed [ms].
+    /// No answer within the time allowed (ms).
     Timeout {
-        /// How long the bridge waited [ms].
+        /// How long the bridge waited (ms).
         waited_ms: f64,
     },
 }
@@ -71,7 +71,7 @@ pub enum RunError {
     Source {
         /// Tick (= state sequence number).
         tick: u64,
-        /// Simulated time [s].
+        /// Simulated time (s).
         t: f64,
         /// What went wrong.
         error: PlanSourceError,
@@ -80,7 +80,7 @@ pub enum RunError {
     InvalidPlan {
         /// Tick (= state sequence number).
         tick: u64,
-        /// Simulated time [s].
+        /// Simulated time (s).
         t: f64,
         /// What is wrong with it.
         reason: String,
@@ -129,23 +129,23 @@ impl From<ConfigError> for RunError {
 /// One simulation step: the state at time `t` and the inputs applied over `[t, t + 1 ms)`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LogRow {
-    /// Time [s].
+    /// Time (s).
     pub t: f64,
-    /// CoM position [m].
+    /// CoM position (m).
     pub com_pos: [f64; 2],
-    /// CoM velocity [m/s].
+    /// CoM velocity (m/s).
     pub com_vel: [f64; 2],
-    /// Applied CoP (the command projected onto the support) [m].
+    /// Applied CoP (the command projected onto the support) (m).
     pub cop: [f64; 2],
-    /// Commanded CoP [m].
+    /// Commanded CoP (m).
     pub cop_cmd: [f64; 2],
-    /// Sole centres, indexed by [`Foot`] [m].
+    /// Sole centres, indexed by [`Foot`] (m).
     pub feet: [[f64; 2]; 2],
     /// Contact flags, indexed by [`Foot`].
     pub contact: [bool; 2],
-    /// External force on the CoM [N].
+    /// External force on the CoM (N).
     pub force: [f64; 2],
-    /// CoM velocity reference [m/s].
+    /// CoM velocity reference (m/s).
     pub vel_ref: [f64; 2],
     /// Sequence number of the plan being executed.
     pub plan_seq: u64,
@@ -156,13 +156,13 @@ pub struct LogRow {
 /// What one tick's plan reported about its solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TickRecord {
-    /// Time of the state sample [s].
+    /// Time of the state sample (s).
     pub t: f64,
     /// Plan sequence number.
     pub plan_seq: u64,
     /// How the plan was obtained.
     pub status: PlanStatus,
-    /// Solver time [µs].
+    /// Solver time (µs).
     pub solve_time_us: u64,
     /// Branch-and-bound nodes.
     pub nodes: u32,
@@ -181,17 +181,17 @@ pub struct RunLog {
     pub ticks: Vec<TickRecord>,
     /// Every touchdown, in order.
     pub touchdowns: Vec<Touchdown>,
-    /// Sole centres at the start, indexed by [`Foot`] [m].
+    /// Sole centres at the start, indexed by [`Foot`] (m).
     pub initial_feet: [[f64; 2]; 2],
-    /// Half-size of the sole along x and y [m].
+    /// Half-size of the sole along x and y (m).
     pub foot_half: [f64; 2],
-    /// Time of the fall, if the robot fell [s].
+    /// Time of the fall, if the robot fell (s).
     pub fall_time_s: Option<f64>,
     /// Lift-offs refused by the simulator (the other foot was not in contact).
     pub refused_liftoffs: u32,
-    /// Control period [s].
+    /// Control period (s).
     pub control_period_s: f64,
-    /// Solve budget a tick is measured against: `solver.deadline_ms` if set, else the period [s].
+    /// Solve budget a tick is measured against: `solver.deadline_ms` if set, else the period (s).
     pub deadline_s: f64,
 }
 

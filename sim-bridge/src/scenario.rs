@@ -30,7 +30,7 @@
 //! ```toml
 //! [simulator]
 //! backend = "reduced"                 # default "reduced"
-//! dcm_gain = 0.0                      # low-level DCM feedback gain [1/s], 0 = off (default 0)
+//! dcm_gain = 0.0                      # low-level DCM feedback gain (1/s), 0 = off (default 0)
 //! fall_distance_m = 0.15              # CoM this far outside the support = fallen (default 0.15)
 //! ```
 //!
@@ -47,7 +47,7 @@ use serde::Deserialize;
 
 use crate::simulator::{clamp_to_reach, InitialState, DEFAULT_FALL_DISTANCE_M};
 
-/// Default gain of the executor's DCM feedback [1/s]: off, so the MPC alone keeps the balance
+/// Default gain of the executor's DCM feedback (1/s): off, so the MPC alone keeps the balance
 /// (a positive gain stands for a robot's own low-level stabiliser, which can absorb small pushes
 /// that the MPC would otherwise answer with a step).
 pub const DEFAULT_DCM_GAIN: f64 = 0.0;
@@ -103,9 +103,9 @@ impl Backend {
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VelocityStep {
-    /// Start time [s].
+    /// Start time (s).
     pub start_s: f64,
-    /// Reference CoM velocity [m/s].
+    /// Reference CoM velocity (m/s).
     pub vel_mps: [f64; 2],
 }
 
@@ -113,11 +113,11 @@ pub struct VelocityStep {
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Push {
-    /// Start time [s].
+    /// Start time (s).
     pub start_s: f64,
-    /// Duration [s].
+    /// Duration (s).
     pub duration_s: f64,
-    /// Horizontal force [N].
+    /// Horizontal force (N).
     pub force_n: [f64; 2],
 }
 
@@ -128,7 +128,7 @@ pub struct Scenario {
     pub path: PathBuf,
     /// Name of the scenario (written in the summary).
     pub name: String,
-    /// Simulated duration [s].
+    /// Simulated duration (s).
     pub duration_s: f64,
     /// Clock mode.
     pub clock: Clock,
@@ -148,13 +148,13 @@ pub struct Scenario {
     pub pushes: Vec<Push>,
     /// Initial state of the robot.
     pub initial: InitialState,
-    /// Gain of the executor's DCM feedback [1/s] (0 = off).
+    /// Gain of the executor's DCM feedback (1/s) (0 = off).
     pub dcm_gain: f64,
-    /// Distance of the CoM from the support polygon beyond which the robot has fallen [m].
+    /// Distance of the CoM from the support polygon beyond which the robot has fallen (m).
     pub fall_distance_m: f64,
 }
 
-/// Tolerance on times [s], well below the 1 ms simulation step.
+/// Tolerance on times (s), well below the 1 ms simulation step.
 const T_TOL: f64 = 1e-9;
 
 impl Scenario {
@@ -171,7 +171,7 @@ impl Scenario {
         Self::from_file(path, file)
     }
 
-    /// The CoM velocity reference at time `t` [m/s].
+    /// The CoM velocity reference at time `t` (m/s).
     pub fn vel_ref_at(&self, t: f64) -> [f64; 2] {
         self.velocity
             .iter()
@@ -180,7 +180,7 @@ impl Scenario {
             .map_or([0.0, 0.0], |v| v.vel_mps)
     }
 
-    /// The total external force at time `t` [N].
+    /// The total external force at time `t` (N).
     pub fn force_at(&self, t: f64) -> [f64; 2] {
         let mut f = [0.0; 2];
         for p in &self.pushes {

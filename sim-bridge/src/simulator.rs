@@ -36,21 +36,21 @@
 use controller::config::{LimitsConfig, RobotConfig};
 use shared_types::{Foot, FootState, RobotState};
 
-/// Simulation step [s].
+/// Simulation step (s).
 pub const DT_S: f64 = 1e-3;
 /// Simulation steps per second.
 pub const STEPS_PER_SECOND: u64 = 1000;
-/// Default fall distance: CoM farther than this from the support polygon means fallen [m].
+/// Default fall distance: CoM farther than this from the support polygon means fallen (m).
 pub const DEFAULT_FALL_DISTANCE_M: f64 = 0.15;
 
 /// Where the robot starts.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct InitialState {
-    /// Horizontal CoM position [m].
+    /// Horizontal CoM position (m).
     pub com_pos: [f64; 2],
-    /// Horizontal CoM velocity [m/s].
+    /// Horizontal CoM velocity (m/s).
     pub com_vel: [f64; 2],
-    /// Centres of the left and right soles (indexed by [`Foot`]), both in contact [m].
+    /// Centres of the left and right soles (indexed by [`Foot`]), both in contact (m).
     pub feet: [[f64; 2]; 2],
 }
 
@@ -69,11 +69,11 @@ impl InitialState {
 /// A touchdown that happened in the simulation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Touchdown {
-    /// Time of the touchdown [s].
+    /// Time of the touchdown (s).
     pub t: f64,
     /// The foot that landed.
     pub foot: Foot,
-    /// Where its sole centre landed [m].
+    /// Where its sole centre landed (m).
     pub pos: [f64; 2],
 }
 
@@ -172,7 +172,7 @@ impl Polygon {
         best
     }
 
-    /// Distance from `p` to the polygon (0 inside) [m].
+    /// Distance from `p` to the polygon (0 inside) (m).
     pub fn distance(&self, p: [f64; 2]) -> f64 {
         dist2(p, self.nearest(p)).sqrt()
     }
@@ -270,22 +270,22 @@ impl Simulator {
         self.step
     }
 
-    /// Current time [s] (`step_count · DT_S`, computed from the integer count).
+    /// Current time (s) (`step_count · DT_S`, computed from the integer count).
     pub fn t(&self) -> f64 {
         self.step as f64 / STEPS_PER_SECOND as f64
     }
 
-    /// Horizontal CoM position [m].
+    /// Horizontal CoM position (m).
     pub fn com_pos(&self) -> [f64; 2] {
         self.com_pos
     }
 
-    /// Horizontal CoM velocity [m/s].
+    /// Horizontal CoM velocity (m/s).
     pub fn com_vel(&self) -> [f64; 2] {
         self.com_vel
     }
 
-    /// CoP applied over the last step (at start: the CoM projected onto the support) [m].
+    /// CoP applied over the last step (at start: the CoM projected onto the support) (m).
     pub fn cop(&self) -> [f64; 2] {
         self.cop
     }
@@ -322,7 +322,7 @@ impl Simulator {
         Polygon::hull(&corners[..n])
     }
 
-    /// Mean of the centres of the feet in contact [m].
+    /// Mean of the centres of the feet in contact (m).
     pub fn support_centre(&self) -> [f64; 2] {
         let mut c = [0.0; 2];
         let mut n = 0.0;
@@ -404,7 +404,7 @@ impl Simulator {
         });
     }
 
-    /// Advances one step of [`DT_S`] with CoP command `cop_cmd` and external force `force` [N] on
+    /// Advances one step of [`DT_S`] with CoP command `cop_cmd` and external force `force` (N) on
     /// the CoM; returns the CoP actually applied (the command projected onto the support polygon).
     pub fn step(&mut self, cop_cmd: [f64; 2], force: [f64; 2]) -> [f64; 2] {
         let p = self.support().nearest(cop_cmd);
@@ -438,7 +438,7 @@ impl Simulator {
         }
     }
 
-    /// Time of the fall, if the robot has fallen [s].
+    /// Time of the fall, if the robot has fallen (s).
     pub fn fall_time(&self) -> Option<f64> {
         self.fall_time
     }

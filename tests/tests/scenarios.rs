@@ -57,7 +57,11 @@ fn push_recovery_steps_then_stands_still() {
     let sc = load("push_recovery.toml");
     let (s, log, dir) = run(&sc, "push");
     assert!(!s.fell, "fell at {:?}", s.fall_time_s);
-    assert!(s.steps >= 1, "the push must trigger a step: {:?}", s.footsteps);
+    assert!(
+        s.steps >= 1,
+        "the push must trigger a step: {:?}",
+        s.footsteps
+    );
     let end = sc.duration_s;
     for f in &s.footsteps {
         assert!(
@@ -90,8 +94,13 @@ fn walking_tracks_the_reference_with_alternating_steps() {
     for w in s.footsteps.windows(2) {
         assert_ne!(w[0].foot, w[1].foot, "same foot twice: {:?}", s.footsteps);
     }
-    let closest = s.min_lateral_separation_m.expect("double support was observed");
-    assert!(closest >= sep - 1e-6, "feet {closest} apart, less than {sep}");
+    let closest = s
+        .min_lateral_separation_m
+        .expect("double support was observed");
+    assert!(
+        closest >= sep - 1e-6,
+        "feet {closest} apart, less than {sep}"
+    );
     assert!(!s.feet_crossed);
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -140,7 +149,11 @@ fn bad_scenario_files_name_the_file_and_field() {
     // A bad robot file is reported with the robot file's name and field.
     let bad_robot = dir.join("robot.toml");
     let text = std::fs::read_to_string(&robot).unwrap();
-    std::fs::write(&bad_robot, text.replace("mass_kg = 33.0", "mass_kg = -33.0")).unwrap();
+    std::fs::write(
+        &bad_robot,
+        text.replace("mass_kg = 33.0", "mass_kg = -33.0"),
+    )
+    .unwrap();
     let path = dir.join("scenario.toml");
     std::fs::write(
         &path,
@@ -151,6 +164,9 @@ fn bad_scenario_files_name_the_file_and_field() {
     )
     .unwrap();
     let err = Scenario::load(&path).expect_err("bad robot").to_string();
-    assert!(err.contains("robot.toml") && err.contains("mass_kg"), "{err}");
+    assert!(
+        err.contains("robot.toml") && err.contains("mass_kg"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -388,7 +388,11 @@ impl WalkingModel {
             v += qi * x[i];
         }
         for &(r, c, p) in &self.structure.p {
-            v += if r == c { 0.5 * p * x[r] * x[r] } else { p * x[r] * x[c] };
+            v += if r == c {
+                0.5 * p * x[r] * x[r]
+            } else {
+                p * x[r] * x[c]
+            };
         }
         v
     }
@@ -546,7 +550,9 @@ impl WalkingModel {
             // (17) b ≤ a.
             em.ge(
                 Family::ShapeOrder,
-                &self.a_at(p, Some(s), axis).plus(&self.b_at(p, Some(s), axis), -1.0),
+                &self
+                    .a_at(p, Some(s), axis)
+                    .plus(&self.b_at(p, Some(s), axis), -1.0),
                 0.0,
             );
             // (18) only one of a_i, b_i changes at a time.
@@ -569,18 +575,38 @@ impl WalkingModel {
         let g_prev = self.gamma_at(p, prev(s));
         // (20) single support ⇒ a = b: a_i − b_i ≤ M_i γ.
         for axis in 0..2 {
-            let mut e = self.a_at(p, Some(s), axis).plus(&self.b_at(p, Some(s), axis), -1.0);
+            let mut e = self
+                .a_at(p, Some(s), axis)
+                .plus(&self.b_at(p, Some(s), axis), -1.0);
             e.add_expr(&g, -self.k.span[axis]);
             em.le(Family::SingleSupport, &e, 0.0);
         }
         // (21)–(22) γ_s = γ_{s−1} XOR e_s.
         let ev = self.event(s);
-        em.le(Family::Alternation, &g.plus(&g_prev, -1.0).plus(&ev, -1.0), 0.0);
-        em.ge(Family::Alternation, &g.plus(&g_prev, -1.0).plus(&ev, 1.0), 0.0);
-        em.ge(Family::Alternation, &g.plus(&g_prev, 1.0).plus(&ev, -1.0), 0.0);
-        em.le(Family::Alternation, &g.plus(&g_prev, 1.0).plus(&ev, 1.0), 2.0);
+        em.le(
+            Family::Alternation,
+            &g.plus(&g_prev, -1.0).plus(&ev, -1.0),
+            0.0,
+        );
+        em.ge(
+            Family::Alternation,
+            &g.plus(&g_prev, -1.0).plus(&ev, 1.0),
+            0.0,
+        );
+        em.ge(
+            Family::Alternation,
+            &g.plus(&g_prev, 1.0).plus(&ev, -1.0),
+            0.0,
+        );
+        em.le(
+            Family::Alternation,
+            &g.plus(&g_prev, 1.0).plus(&ev, 1.0),
+            2.0,
+        );
         // (23) γ_{s−1} = 1 ⇒ δ_s = δ_{s−1}: |δ_s − δ_{s−1}| ≤ 1 − γ_{s−1}.
-        let dd = self.delta_at(p, Some(s)).plus(&self.delta_at(p, prev(s)), -1.0);
+        let dd = self
+            .delta_at(p, Some(s))
+            .plus(&self.delta_at(p, prev(s)), -1.0);
         let slack = Expr::konst(1.0).plus(&g_prev, -1.0);
         em.abs_le(Family::DeltaHold, &dd, &slack);
         // (24) δ = 1 ⇒ α₀ = α₁, β₀ = β₁; δ = 0 ⇒ α₀ = β₁, β₀ = α₁.
@@ -628,9 +654,17 @@ impl WalkingModel {
         // At a lift-off, m records the side that lifted: the left foot holds a_y, so lifting it
         // changes a_y (α₁ = 1). |m_s − α₁| ≤ 1 − L_s.
         let ay = self.bin_at(s, Bin::AlphaY);
-        em.abs_le(Family::NoCrossing, &m.plus(&ay, -1.0), &one.plus(&lift, -1.0));
+        em.abs_le(
+            Family::NoCrossing,
+            &m.plus(&ay, -1.0),
+            &one.plus(&lift, -1.0),
+        );
         // At a touchdown the foot in the air lands on its own side: left ⇒ a_y rises (α₁ = 1).
-        em.abs_le(Family::NoCrossing, &m.plus(&ay, -1.0), &one.plus(&touch, -1.0));
+        em.abs_le(
+            Family::NoCrossing,
+            &m.plus(&ay, -1.0),
+            &one.plus(&touch, -1.0),
+        );
         if self.k.alternate {
             // At a lift-off the other foot than last time lifts: |m_s + m_{s−1} − 1| ≤ 1 − L_s.
             let e = m.plus(&m_prev, 1.0).plus(&one, -1.0);
@@ -652,7 +686,11 @@ impl WalkingModel {
                 }
                 if gap < self.k.min_ds {
                     // D_s ⇒ γ_{s2} = 1: D_s − γ_{s2} ≤ 0.
-                    em.le(Family::MinDuration, &self.touchdown(p, s).plus(&g2, -1.0), 0.0);
+                    em.le(
+                        Family::MinDuration,
+                        &self.touchdown(p, s).plus(&g2, -1.0),
+                        0.0,
+                    );
                 }
             }
         }
@@ -721,7 +759,11 @@ impl WalkingModel {
     fn emit_cop(&self, p: &TickParams, j: usize, em: &mut Emitter<'_>) {
         let lay = self.layout;
         let s = lay.slot_of(j);
-        let before = if j == lay.slot_start(s) { prev(s) } else { Some(s) };
+        let before = if j == lay.slot_start(s) {
+            prev(s)
+        } else {
+            Some(s)
+        };
         for axis in 0..2 {
             let cop = self.cop_expr(p, j, axis);
             let fh = self.k.foot_half[axis];
@@ -749,15 +791,13 @@ impl WalkingModel {
                 em.square(k.w_balance, &e);
                 // J_w (12): S(ĥ − ĥ_ref); the position reference moves with the velocity one.
                 let t = j as f64 * k.period;
-                let refs = [
-                    p.com[axis][0] + p.vel_ref[axis] * t,
-                    p.vel_ref[axis],
-                    0.0,
-                ];
+                let refs = [p.com[axis][0] + p.vel_ref[axis] * t, p.vel_ref[axis], 0.0];
                 let weights = [k.s_pos[axis], k.s_vel[axis], k.s_acc[axis]];
                 for c in 0..3 {
                     if weights[c] > 0.0 {
-                        let e = self.com_expr(p, j, axis, c).plus(&Expr::konst(refs[c]), -1.0);
+                        let e = self
+                            .com_expr(p, j, axis, c)
+                            .plus(&Expr::konst(refs[c]), -1.0);
                         em.square(k.w_track * weights[c], &e);
                     }
                 }
@@ -778,7 +818,9 @@ impl WalkingModel {
     /// the memory before the preview fixed to the last swing foot when known.
     fn update_var_bounds(&mut self, p: &TickParams) {
         let lay = self.layout;
-        self.var_lower.iter_mut().for_each(|v| *v = f64::NEG_INFINITY);
+        self.var_lower
+            .iter_mut()
+            .for_each(|v| *v = f64::NEG_INFINITY);
         self.var_upper.iter_mut().for_each(|v| *v = f64::INFINITY);
         for i in lay.binaries() {
             self.var_lower[i] = 0.0;
@@ -875,4 +917,5 @@ impl WalkingModel {
         }
     }
 }
-#[cfg(test)] mod tests;
+#[cfg(test)]
+mod tests;

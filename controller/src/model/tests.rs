@@ -1006,14 +1006,20 @@ fn objective_matches_the_problem_objective() {
 
 #[test]
 fn objective_hand_computed_simple_cases() {
-    let (_, cfg) = configs();
-    let w = cfg.weights;
-    assert_eq!((w.balance, w.tracking), (1.0, 1.0));
-    assert_eq!(
-        (w.track_position, w.track_velocity, w.track_acceleration),
-        ([0.0; 2], [1.0; 2], [0.0; 2])
-    );
-    assert_eq!((w.single_support, w.step), (1e-3, 1e-3));
+    // Weights stated here, not taken from the shipped file (which may be retuned).
+    let (robot, mut cfg) = configs();
+    cfg.weights.balance = 1.0;
+    cfg.weights.tracking = 1.0;
+    cfg.weights.track_position = [0.0; 2];
+    cfg.weights.track_velocity = [1.0; 2];
+    cfg.weights.track_acceleration = [0.0; 2];
+    cfg.weights.single_support = 1e-3;
+    cfg.weights.step = 1e-3;
+    let model_for = |case: &Case| {
+        let mut m = WalkingModel::new(&robot, &cfg);
+        m.update(&case.params);
+        m
+    };
 
     // Standing, CoM at rest on the centre, zero jerk, tracking 0.2 m/s forward: only the velocity
     // error of 0.2 m/s at each of the 10 steps costs.
