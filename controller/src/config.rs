@@ -285,6 +285,123 @@ pub struct SolverConfig {
     pub warm_start: bool,
 }
 
+/// Largest number of CPUs a [`CpuList`] holds.
+pub const MAX_AFFINITY_CPUS: usize = 16;
+/// CPU indices must be below this (the size of the kernel's `cpu_set_t`).
+pub const CPU_INDEX_LIMIT: i64 = 1024;
+
+/// A short list of CPU indices (`cpu_affinity = [2, 3]`), fixed-size so that the configuration
+/// stays `Copy`. Parsing keeps the values as written; [`ControllerConfig::validate`] checks them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CpuList {
+    cpus: [i64; MAX_AFFINITY_CPUS],
+    len: usize,
+    /// More entries were given than fit (reported by validation).
+    overflow: bool,
+}
+
+impl CpuList {
+    /// A list of the given CPUs (at most [`MAX_AFFINITY_CPUS`] are kept).
+    pub fn new(cpus: &[i64]) -> Self {
+        let mut l = CpuList::default();
+        for &c in cpus {
+            l.push(c);
+        }
+        l
+    }
+
+    fn push(&mut self, c: i64) {
+        if self.len < MAX_AFFINITY_CPUS {
+            self.cpus[self.len] = c;
+            self.len += 1;
+        } else {
+            self.overflow = true;
+        }
+    }
+
+    /// The CPUs, as written.
+    pub fn as_slice(&self) -> &[i64] {
+        &self.cpus[..self.len]
+    }
+
+    /// No CPU given (no pinning).
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+impl<'de> Deserialize<'de> for CpuList {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visit;
+        impl<'de> serde::de::Visitor<'de> for Visit {
+            type Value = CpuList;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a list of CPU indices, e.g. [2, 3]")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<CpuList, A::Error> {
+                let mut l = CpuList::default();
+                while let Some(c) = seq.next_element::<i64>()? {
+                    l.push(c);
+                }
+                Ok(l)
+            }
+        }
+        d.deserialize_seq(Visit)
+    }
+}
+
+/// The `controller run` process: real-time settings, the deadline watchdog, the allocation pool,
+/// logging and debug knobs (`[runtime]`, optional: every field has a default).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RuntimeConfig {
+    /// Lock all memory (`mlockall`) after start-up; only a warning when not permitted.
+    pub mlockall: bool,
+    /// `SCHED_FIFO` priority of the control thread (1–98; the watchdog thread runs one above);
+    /// 0 = leave the scheduler alone.
+    pub sched_fifo_priority: i32,
+    /// CPUs the control and watchdog threads are pinned to; empty = no pinning.
+    pub cpu_affinity: CpuList,
+    /// Guard of the guard: when no plan answered a state within this time after it was received
+    /// (ms), the watchdog thread publishes the last valid plan as a fallback; 0 = no watchdog.
+    /// Must exceed `solver.deadline_ms` when both are set.
+    pub hard_deadline_ms: f64,
+    /// Drop the warm start after this many consecutive failed ticks (ticks whose solve gave no
+    /// plan: time limit, node limit, infeasible or numerical error).
+    pub reset_warm_start_after: u32,
+    /// Longest wait for a state before the loop checks for shutdown (ms); ≤ 500 so that a
+    /// SIGTERM ends the process within a second.
+    pub wait_timeout_ms: f64,
+    /// Size of the real-time allocation pool that serves the steady state (KiB).
+    pub alloc_pool_kib: usize,
+    /// Log a debug summary of the counters every this many ticks (outside the tick); 0 = never.
+    pub log_every_ticks: u64,
+    /// Debug: sleep `debug_delay_ms` inside every N-th tick, before the solve; 0 = off.
+    pub debug_delay_every: u64,
+    /// Debug: the injected delay (ms).
+    pub debug_delay_ms: f64,
+}
+
+impl Default for RuntimeConfig {
+    fn default() -> Self {
+        RuntimeConfig {
+            mlockall: true,
+            sched_fifo_priority: 0,
+            cpu_affinity: CpuList::default(),
+            hard_deadline_ms: 0.0,
+            reset_warm_start_after: 3,
+            wait_timeout_ms: 100.0,
+            alloc_pool_kib: 8192,
+            log_every_ticks: 0,
+            debug_delay_every: 0,
+            debug_delay_ms: 0.0,
+        }
+    }
+}
+
 /// The controller (`config/controller.toml`).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -297,6 +414,9 @@ pub struct ControllerConfig {
     pub constraints: ConstraintsConfig,
     /// Branch-and-bound.
     pub solver: SolverConfig,
+    /// The `controller run` process (optional section).
+    #[serde(default)]
+    pub runtime: RuntimeConfig,
 }
 
 impl ControllerConfig {
@@ -372,6 +492,81 @@ impl ControllerConfig {
         if s.max_nodes == 0 {
             return Err(c.err("solver.max_nodes", "must be at least 1".to_string()));
         }
+        self.validate_runtime(&c)
+    }
+
+    fn validate_runtime(&self, c: &Checker<'_>) -> Result<(), ConfigError> {
+        let r = &self.runtime;
+        if !(0..=98).contains(&r.sched_fifo_priority) {
+            return Err(c.err(
+                "runtime.sched_fifo_priority",
+                format!(
+                    "must be 0 (off) or 1 to 98 (the watchdog runs one above), got {}",
+                    r.sched_fifo_priority
+                ),
+            ));
+        }
+        if r.cpu_affinity.overflow {
+            return Err(c.err(
+                "runtime.cpu_affinity",
+                format!("at most {MAX_AFFINITY_CPUS} CPUs can be given"),
+            ));
+        }
+        if let Some(&bad) = r
+            .cpu_affinity
+            .as_slice()
+            .iter()
+            .find(|&&x| !(0..CPU_INDEX_LIMIT).contains(&x))
+        {
+            return Err(c.err(
+                "runtime.cpu_affinity",
+                format!(
+                    "CPU indices must be between 0 and {}, got {bad}",
+                    CPU_INDEX_LIMIT - 1
+                ),
+            ));
+        }
+        c.non_negative("runtime.hard_deadline_ms", r.hard_deadline_ms)?;
+        if r.hard_deadline_ms > 0.0
+            && self.solver.deadline_ms > 0.0
+            && r.hard_deadline_ms <= self.solver.deadline_ms
+        {
+            return Err(c.err(
+                "runtime.hard_deadline_ms",
+                format!(
+                    "must exceed solver.deadline_ms = {} (or be 0 = no watchdog), got {}",
+                    self.solver.deadline_ms, r.hard_deadline_ms
+                ),
+            ));
+        }
+        if r.reset_warm_start_after == 0 {
+            return Err(c.err(
+                "runtime.reset_warm_start_after",
+                "must be at least 1".to_string(),
+            ));
+        }
+        c.positive("runtime.wait_timeout_ms", r.wait_timeout_ms)?;
+        if r.wait_timeout_ms > 500.0 {
+            return Err(c.err(
+                "runtime.wait_timeout_ms",
+                format!(
+                    "must be at most 500 (shutdown must take under a second), got {}",
+                    r.wait_timeout_ms
+                ),
+            ));
+        }
+        let min_kib = crate::alloc::MIN_POOL_BYTES / 1024;
+        if !(min_kib..=4 * 1024 * 1024).contains(&r.alloc_pool_kib) {
+            return Err(c.err(
+                "runtime.alloc_pool_kib",
+                format!(
+                    "must be between {min_kib} and {} KiB, got {}",
+                    4 * 1024 * 1024,
+                    r.alloc_pool_kib
+                ),
+            ));
+        }
+        c.non_negative("runtime.debug_delay_ms", r.debug_delay_ms)?;
         Ok(())
     }
 }
@@ -417,6 +612,89 @@ mod tests {
         let text = robot_text().replace("mass_kg = 33.0", "mass_kg = \"heavy\"");
         let err = parse_toml::<RobotConfig>(Path::new("r.toml"), &text).unwrap_err();
         assert!(err.message.contains("line"), "{err}");
+    }
+
+    fn controller_text() -> String {
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../config/controller.toml"
+        ))
+        .unwrap()
+    }
+
+    fn runtime_section(fields: &str) -> String {
+        let text = controller_text();
+        let start = text.find("[runtime]").unwrap_or(text.len());
+        format!("{}\n[runtime]\n{fields}\n", &text[..start])
+    }
+
+    #[test]
+    fn runtime_section_is_optional() {
+        let text = runtime_section("");
+        let no_section = &text[..text.find("[runtime]").unwrap()];
+        let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), no_section).unwrap();
+        assert_eq!(cfg.runtime, RuntimeConfig::default());
+        cfg.validate(Path::new("c.toml")).unwrap();
+    }
+
+    #[test]
+    fn runtime_fields_parse() {
+        let text = runtime_section(
+            "mlockall = false\nsched_fifo_priority = 40\ncpu_affinity = [1, 0]\n\
+             hard_deadline_ms = 25.0\nreset_warm_start_after = 5\ndebug_delay_every = 2\n\
+             debug_delay_ms = 20.0",
+        );
+        let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), &text).unwrap();
+        cfg.validate(Path::new("c.toml")).unwrap();
+        let r = cfg.runtime;
+        assert!(!r.mlockall);
+        assert_eq!(r.sched_fifo_priority, 40);
+        assert_eq!(r.cpu_affinity.as_slice(), &[1, 0]);
+        assert_eq!(r.reset_warm_start_after, 5);
+        assert_eq!((r.debug_delay_every, r.debug_delay_ms), (2, 20.0));
+        assert_eq!(r.wait_timeout_ms, RuntimeConfig::default().wait_timeout_ms);
+    }
+
+    #[test]
+    fn bad_runtime_values_name_the_field() {
+        let cases = [
+            ("sched_fifo_priority = 99", "runtime.sched_fifo_priority"),
+            ("sched_fifo_priority = -1", "runtime.sched_fifo_priority"),
+            ("cpu_affinity = [-1]", "runtime.cpu_affinity"),
+            ("cpu_affinity = [4096]", "runtime.cpu_affinity"),
+            (
+                "cpu_affinity = [0,1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,16]",
+                "runtime.cpu_affinity",
+            ),
+            ("hard_deadline_ms = -1.0", "runtime.hard_deadline_ms"),
+            (
+                "reset_warm_start_after = 0",
+                "runtime.reset_warm_start_after",
+            ),
+            ("wait_timeout_ms = 0.0", "runtime.wait_timeout_ms"),
+            ("wait_timeout_ms = 2000.0", "runtime.wait_timeout_ms"),
+            ("alloc_pool_kib = 1", "runtime.alloc_pool_kib"),
+            ("debug_delay_ms = nan", "runtime.debug_delay_ms"),
+        ];
+        for (line, field) in cases {
+            let text = runtime_section(line);
+            let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), &text).unwrap();
+            let err = cfg.validate(Path::new("c.toml")).unwrap_err();
+            assert_eq!(err.field, field, "{line}: {err}");
+            assert!(err.to_string().contains("c.toml"), "{err}");
+        }
+        // The hard deadline must exceed the solve budget.
+        let text = runtime_section("hard_deadline_ms = 5.0")
+            .replace("deadline_ms = 0.0", "deadline_ms = 10.0");
+        let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), &text).unwrap();
+        let err = cfg.validate(Path::new("c.toml")).unwrap_err();
+        assert_eq!(err.field, "runtime.hard_deadline_ms", "{err}");
+        // Unknown keys and wrong types are parse errors naming the file.
+        for line in ["mlock_all = true", "cpu_affinity = 3"] {
+            let err = parse_toml::<ControllerConfig>(Path::new("c.toml"), &runtime_section(line))
+                .unwrap_err();
+            assert!(err.to_string().contains("c.toml"), "{err}");
+        }
     }
 
     #[test]

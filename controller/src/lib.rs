@@ -5,12 +5,26 @@
 //! - [`miqp`]: a generic branch-and-bound MIQP solver over clarabel QP relaxations.
 //! - [`model`]: the walking MIQP of the paper (contact-state variables, CoM preview, constraints, costs).
 //! - [`mpc`]: one control tick: state in, warm-started solve, plan out.
+//! - [`watchdog`]: the last valid plan (the fallback rule) and the deadline watchdog thread.
+//!
+//! The control process (`controller run`):
+//! - [`runtime`]: start-up and the control loop;
+//! - [`ipc`]: the iceoryx2 services and ports of the co-process contract;
+//! - [`alloc`]: the counting global allocator and the real-time pool of the steady state;
+//! - [`rt`]: mlockall, SCHED_FIFO and CPU affinity, with warnings when not permitted;
+//! - [`logging`]: `tracing` with `RUST_LOG` and a non-blocking writer thread.
 
 #![deny(missing_docs)]
 // Per-axis loops over `[f64; 2]` arrays read best with an index.
 #![allow(clippy::needless_range_loop)]
 
+pub mod alloc;
 pub mod config;
+pub mod ipc;
+pub mod logging;
 pub mod miqp;
 pub mod model;
 pub mod mpc;
+pub mod rt;
+pub mod runtime;
+pub mod watchdog;

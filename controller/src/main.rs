@@ -1,21 +1,48 @@
 //! `controller`: the walking controller's command line.
 //!
+//! - `controller run [--config FILE] [--robot FILE] [--ipc-prefix P] [--service-root R]
+//!   [--dump-miqp DIR]`: the control process, talking to the robot (or `sim-bridge`) over
+//!   iceoryx2 until SIGINT/SIGTERM (exit code 0), see `controller::runtime`.
 //! - `controller solve FILE.json [--time-limit-ms T] [--rel-gap G] [--abs-gap G]`: solves one
 //!   `miqp-instance/1` file with our branch-and-bound and prints the result JSON (DESIGN.md §5).
+//!
+//! The process's global allocator is [`CountingAllocator`]: it counts every allocation and, once
+//! `controller run` is in its steady state, serves them from the real-time pool.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use controller::alloc::CountingAllocator;
+use controller::ipc::Endpoint;
 use controller::miqp::{self, BranchAndBound, Settings};
+use controller::runtime::{self, RunOptions};
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+/// Set by the SIGINT/SIGTERM handler; the control loop polls it.
+static STOP: AtomicBool = AtomicBool::new(false);
 
 const USAGE: &str = "usage:
+  controller run [--config FILE] [--robot FILE] [--ipc-prefix P] [--service-root R] [--dump-miqp DIR]
+      Run the controller over iceoryx2 until SIGINT/SIGTERM. Defaults: --config
+      config/controller.toml, --robot config/robots/icub.toml, --service-root miqp_walk,
+      iceoryx2's default prefix. RUST_LOG sets the log filter (default info).
   controller solve FILE.json [--time-limit-ms T] [--rel-gap G] [--abs-gap G] [--max-nodes N]
       Solve a miqp-instance/1 file and print the result as JSON.";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
+        Some("run") => match run_options(&args[1..]) {
+            Ok(opts) => run(&opts),
+            Err(msg) => {
+                eprintln!("controller run: {msg}\n{USAGE}");
+                ExitCode::from(2)
+            }
+        },
         Some("solve") => match solve(&args[1..]) {
             Ok(code) => code,
             Err(msg) => {
@@ -42,6 +69,54 @@ fn parse_value<T: std::str::FromStr>(flag: &str, v: Option<&String>) -> Result<T
     let v = v.ok_or_else(|| format!("{flag} needs a value"))?;
     v.parse()
         .map_err(|_| format!("{flag}: `{v}` is not a valid value"))
+}
+
+/// Parses the options of `controller run`.
+fn run_options(args: &[String]) -> Result<RunOptions, String> {
+    let mut opts = RunOptions {
+        controller: PathBuf::from("config/controller.toml"),
+        robot: PathBuf::from("config/robots/icub.toml"),
+        endpoint: Endpoint::default(),
+        dump_miqp: None,
+    };
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        let mut value = || {
+            it.next()
+                .cloned()
+                .ok_or_else(|| format!("{a} needs a value"))
+        };
+        match a.as_str() {
+            "--config" => opts.controller = PathBuf::from(value()?),
+            "--robot" => opts.robot = PathBuf::from(value()?),
+            "--ipc-prefix" => opts.endpoint.prefix = Some(value()?),
+            "--service-root" => opts.endpoint.service_root = value()?,
+            "--dump-miqp" => opts.dump_miqp = Some(PathBuf::from(value()?)),
+            s => return Err(format!("unknown argument `{s}`")),
+        }
+    }
+    Ok(opts)
+}
+
+/// `controller run`: logging, the signal handler, then the control loop.
+fn run(opts: &RunOptions) -> ExitCode {
+    let log = controller::logging::init();
+    if let Err(e) = ctrlc::set_handler(|| {
+        STOP.store(true, Ordering::Relaxed);
+        controller::miqp::request_shutdown();
+    }) {
+        eprintln!("controller run: cannot install the SIGINT/SIGTERM handler: {e}");
+        return ExitCode::from(1);
+    }
+    let code = match runtime::run(opts, &STOP) {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("controller run: {e}");
+            ExitCode::from(1)
+        }
+    };
+    drop(log);
+    code
 }
 
 /// `controller solve`: returns the exit code, or a usage error.

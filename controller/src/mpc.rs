@@ -1,14 +1,24 @@
 //! One control tick of the walking MPC: robot state in, warm-started MIQP solve, plan out.
 //!
-//! [`Mpc`] owns the walking model, the branch-and-bound solver, the contact history and the last
-//! valid plan. Everything is allocated in [`Mpc::new`]; [`Mpc::tick`] allocates nothing of its own
+//! [`Mpc`] owns the walking model, the branch-and-bound solver, the contact history, the warm
+//! start and a handle on the [`LastValidPlan`] (shared with the watchdog thread of `controller
+//! run`). Everything is allocated in [`Mpc::new`]; [`Mpc::tick`] allocates nothing of its own
 //! (clarabel allocates once per QP solve, DESIGN.md §3), except when MIQP dumping is switched on.
+//! It does not log, and it knows nothing of processes or threads.
 //!
 //! When a solve fails (no incumbent within the node limit or the deadline, or a numerical error),
 //! the tick answers with the last valid plan, shifted to the current time and flagged
-//! [`PlanStatus::Fallback`].
+//! [`PlanStatus::Fallback`] ([`LastValidPlan::fallback_into`], the same rule the watchdog uses).
+//!
+//! Warm start: the last solution, shifted by the ticks since it was found, is the first
+//! candidate incumbent. A *failed* tick is one whose solve gave no solution (time limit, node
+//! limit, infeasible, numerical error); the solution survives up to
+//! `runtime.reset_warm_start_after − 1` consecutive failed ticks and is dropped at the K-th, so a
+//! stale warm start cannot poison later ticks. Rejected states do not reach the solver and do not
+//! count.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use shared_types::{
@@ -18,6 +28,7 @@ use shared_types::{
 use crate::config::{ControllerConfig, RobotConfig};
 use crate::miqp::{self, BranchAndBound, Settings, Status};
 use crate::model::{Bin, TickParams, WalkingModel};
+use crate::watchdog::LastValidPlan;
 
 /// Control periods of contact history kept (must exceed every window that reaches into it).
 pub const HISTORY_LEN: usize = 64;
@@ -69,6 +80,10 @@ pub struct TickReport {
     pub qp_solves: u32,
     /// Certified relative gap.
     pub gap: f64,
+    /// The deadline expired before the solve was certified (the solve hit the deadline).
+    pub deadline_missed: bool,
+    /// This tick was the K-th failed one in a row: the warm start was dropped.
+    pub warm_start_dropped: bool,
 }
 
 /// Contact state measured at one tick (world frame).
@@ -122,10 +137,18 @@ pub struct Mpc {
     history: ContactHistory,
     last_swing_left: Option<bool>,
     have_solution: bool,
+    /// Tick number (`ticks` before the increment) at which `solution` was found.
+    solution_tick: u64,
+    failed_in_a_row: u32,
+    reset_warm_start_after: u32,
     solution: Vec<f64>,
     shifted: Vec<f64>,
     stay: Vec<f64>,
-    last_valid: Option<Plan>,
+    last_valid: Arc<LastValidPlan>,
+    /// The last accepted state (held by a fallback when a rejected state is not finite).
+    last_accepted: Option<RobotState>,
+    debug_delay_every: u64,
+    debug_delay: Duration,
     dump_dir: Option<PathBuf>,
     ticks: u64,
 }
@@ -170,13 +193,61 @@ impl Mpc {
             history: ContactHistory::default(),
             last_swing_left: None,
             have_solution: false,
+            solution_tick: 0,
+            failed_in_a_row: 0,
+            reset_warm_start_after: cfg.runtime.reset_warm_start_after.max(1),
             solution: vec![0.0; n],
             shifted: vec![0.0; n],
             stay: vec![0.0; n],
-            last_valid: None,
+            last_valid: Arc::new(LastValidPlan::new(t, robot.com_height_m)),
+            last_accepted: None,
+            debug_delay_every: cfg.runtime.debug_delay_every,
+            debug_delay: Duration::from_secs_f64(cfg.runtime.debug_delay_ms.max(0.0) * 1e-3),
             dump_dir: None,
             ticks: 0,
         })
+    }
+
+    /// The solve budget per tick (`solver.deadline_ms`), `None` without one.
+    pub fn deadline(&self) -> Option<Duration> {
+        self.deadline
+    }
+
+    /// The last valid plan, shared (the watchdog thread holds a clone of the handle).
+    pub fn last_valid_plan(&self) -> &Arc<LastValidPlan> {
+        &self.last_valid
+    }
+
+    /// Ticks run so far (states that passed validation).
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// Answers a state that [`Mpc::tick`] rejected (or that could not be solved at all) with the
+    /// fallback plan, numbered like a tick. A time that is not finite or goes backwards is
+    /// replaced by the last accepted one; a state that is not finite holds the last accepted
+    /// state when there is no valid plan yet.
+    pub fn fallback(&self, state: &RobotState, plan: &mut Plan) {
+        let mut s = *state;
+        if let Some(last) = &self.last_accepted {
+            if !(s.t.is_finite() && s.t >= last.t) {
+                s.t = last.t;
+            }
+            let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+            if !(finite(&s.com_pos)
+                && finite(&s.com_vel)
+                && finite(&s.cop)
+                && finite(&s.feet[0].pos)
+                && finite(&s.feet[1].pos))
+            {
+                s = RobotState {
+                    seq: state.seq,
+                    t: s.t,
+                    ..*last
+                };
+            }
+        }
+        self.last_valid.fallback_into(&s, self.ticks, plan);
     }
 
     /// Writes every tick's MIQP as `miqp-instance/1` into `dir` (allocates; analysis only).
@@ -194,9 +265,24 @@ impl Mpc {
         &self.model
     }
 
-    /// Answers one state sample: fills `plan` and says how it was obtained.
+    /// Answers one state sample: fills `plan` and says how it was obtained. The solve budget
+    /// (`solver.deadline_ms`) starts now.
     pub fn tick(&mut self, state: &RobotState, plan: &mut Plan) -> Result<TickReport, MpcError> {
+        let deadline = self.deadline.map(|d| Instant::now() + d);
+        self.tick_until(state, plan, deadline)
+    }
+
+    /// [`Mpc::tick`] with an explicit deadline for the solve (e.g. the budget counted from when
+    /// the state was received); `None` = no deadline. A rejected state
+    /// ([`MpcError::BadState`]) leaves the controller unchanged and `plan` unwritten.
+    pub fn tick_until(
+        &mut self,
+        state: &RobotState,
+        plan: &mut Plan,
+        deadline: Option<Instant>,
+    ) -> Result<TickReport, MpcError> {
         let params = self.observe(state)?;
+        self.last_accepted = Some(*state);
         let origin = [
             0.5 * (params.a0[0] + params.b0[0]),
             0.5 * (params.a0[1] + params.b0[1]),
@@ -220,14 +306,17 @@ impl Mpc {
             miqp::instance::save(&path, &name, &self.model.problem(), None)
                 .map_err(|e| MpcError::Dump(e.to_string()))?;
         }
+        let tick = self.ticks;
         self.ticks += 1;
 
         self.fill_stay(&local);
         let shifted = self.warm_start && self.have_solution;
         if shifted {
-            self.fill_shifted();
+            self.fill_shifted((tick - self.solution_tick) as usize);
         }
-        let deadline = self.deadline.map(|d| Instant::now() + d);
+        if self.debug_delay_every > 0 && self.ticks.is_multiple_of(self.debug_delay_every) {
+            std::thread::sleep(self.debug_delay);
+        }
         let report = {
             let stay: &[f64] = &self.stay;
             let sh: &[f64] = &self.shifted;
@@ -237,10 +326,15 @@ impl Mpc {
                 self.solver.solve(&[stay], deadline)
             }
         };
+        let deadline_missed =
+            report.status != Status::Optimal && deadline.is_some_and(|d| Instant::now() >= d);
         let ok = matches!(report.status, Status::Optimal | Status::Feasible);
+        let mut warm_start_dropped = false;
         let status = if ok {
             self.solution.copy_from_slice(self.solver.solution());
             self.have_solution = true;
+            self.solution_tick = tick;
+            self.failed_in_a_row = 0;
             self.decode(state, &local, origin, plan);
             if report.status == Status::Optimal {
                 PlanStatus::Optimal
@@ -248,8 +342,12 @@ impl Mpc {
                 PlanStatus::Feasible
             }
         } else {
-            self.have_solution = false;
-            self.fallback(state, plan);
+            self.failed_in_a_row += 1;
+            if self.failed_in_a_row >= self.reset_warm_start_after && self.have_solution {
+                self.have_solution = false;
+                warm_start_dropped = true;
+            }
+            self.last_valid.fallback_into(state, self.ticks, plan);
             PlanStatus::Fallback
         };
         plan.status = status;
@@ -259,7 +357,7 @@ impl Mpc {
         plan.nodes = report.nodes;
         plan.qp_solves = report.qp_solves;
         if ok {
-            self.last_valid = Some(*plan);
+            self.last_valid.store(plan);
         }
         Ok(TickReport {
             status,
@@ -268,6 +366,8 @@ impl Mpc {
             nodes: report.nodes,
             qp_solves: report.qp_solves,
             gap: report.gap,
+            deadline_missed,
+            warm_start_dropped,
         })
     }
 
@@ -284,6 +384,9 @@ impl Mpc {
             && s.t.is_finite())
         {
             return Err(MpcError::BadState("a field is NaN or infinite"));
+        }
+        if self.last_accepted.is_some_and(|last| s.t < last.t) {
+            return Err(MpcError::BadState("time went backwards"));
         }
         let l = s.feet[Foot::Left as usize];
         let r = s.feet[Foot::Right as usize];
@@ -367,8 +470,9 @@ impl Mpc {
         }
     }
 
-    /// Candidate: the previous solution shifted by one slot (the last slot keeps its contact).
-    fn fill_shifted(&mut self) {
+    /// Candidate: the last solution shifted by `by` slots (one per tick since it was found; the
+    /// last slot's contact is kept to the end of the preview, without events).
+    fn fill_shifted(&mut self, by: usize) {
         let lay = *self.model.layout();
         self.shifted.copy_from_slice(&self.solution);
         for s in 0..lay.slots {
@@ -380,10 +484,10 @@ impl Mpc {
                 Bin::BetaY,
                 Bin::Delta,
             ] {
-                let v = if s + 1 < lay.slots {
-                    self.solution[lay.bin(s + 1, b)]
+                let v = if s + by < lay.slots {
+                    self.solution[lay.bin(s + by, b)]
                 } else if matches!(b, Bin::Gamma | Bin::Delta) {
-                    self.solution[lay.bin(s, b)]
+                    self.solution[lay.bin(lay.slots - 1, b)]
                 } else {
                     0.0
                 };
@@ -500,44 +604,6 @@ impl Mpc {
         plan.t_start = state.t;
         plan.period = self.period;
         plan.com_height = self.com_height;
-    }
-
-    /// The last valid plan, re-sampled from the current time (its last sample repeats).
-    fn fallback(&self, state: &RobotState, plan: &mut Plan) {
-        let Some(last) = &self.last_valid else {
-            // Nothing valid yet: hold the current state.
-            self.plan_header(state, plan);
-            plan.len = 1;
-            plan.footstep_count = 0;
-            let cop = state.cop;
-            plan.samples[0] = PlanSample {
-                com_pos: state.com_pos,
-                com_vel: state.com_vel,
-                cop,
-                feet: state.feet,
-                ..PlanSample::default()
-            };
-            return;
-        };
-        let shift = ((state.t - last.t_start) / last.period).round().max(0.0) as usize;
-        let len = last.len as usize;
-        *plan = *last;
-        self.plan_header(state, plan);
-        plan.t_start = last.t_start + (shift as f64) * last.period;
-        for j in 0..len {
-            plan.samples[j] = last.samples[(j + shift).min(len - 1)];
-            if j + shift >= len {
-                plan.samples[j].jerk = [0.0; 2];
-            }
-        }
-        let mut k = 0;
-        for f in last.footsteps() {
-            if f.t > plan.t_start {
-                plan.footsteps[k] = *f;
-                k += 1;
-            }
-        }
-        plan.footstep_count = k as u32;
     }
 }
 

@@ -4,16 +4,20 @@
 //! - [`simulator`]: cart-table robot at 1 kHz with real feet, contacts, pushes and falls.
 //! - [`executor`]: plan → CoP command (with the low-level DCM feedback), contact events, swing targets.
 //! - [`scenario`]: the scenario TOML files.
-//! - [`runner`]: the lockstep loop and the [`PlanSource`] trait the controller plugs into.
-//! - [`report`]: `summary.json`, `log.csv` and the plots.
-//! - [`in_process`]: the controller running in this process.
+//! - [`runner`]: the lockstep and realtime loops, the [`PlanSource`] trait (lockstep) and the
+//!   [`RealtimeLink`] trait (realtime) the controller plugs into.
+//! - [`report`]: `summary.json`, `log.csv`, `plans.csv` and the plots.
+//! - [`in_process`]: the controller running in this process (lockstep only, deterministic).
+//! - [`coprocess`]: the controller as another process over iceoryx2 (the default), started as a
+//!   child or attached to.
 //!
-//! [`run_scenario`] ties them together.
+//! [`run_scenario`] ties them together for a lockstep source.
 
 #![deny(missing_docs)]
 
 use std::path::Path;
 
+pub mod coprocess;
 pub mod executor;
 pub mod in_process;
 pub mod report;
@@ -25,11 +29,12 @@ pub mod simulator;
 mod test_support;
 
 pub use report::Summary;
-pub use runner::{PlanSource, PlanSourceError, RunError};
+pub use runner::{PlanSource, PlanSourceError, RealtimeLink, RunError};
 pub use scenario::Scenario;
 
-/// Runs `scenario` against `source` and writes `summary.json`, `log.csv`, `top_view.png` and
-/// `timeseries.png` into `out_dir` (created if needed). A fall is a result, not an error.
+/// Runs `scenario` in lockstep against `source` and writes `summary.json`, `log.csv`,
+/// `plans.csv`, `top_view.png` and `timeseries.png` into `out_dir` (created if needed). A fall is
+/// a result, not an error.
 pub fn run_scenario(
     scenario: &Scenario,
     source: &mut dyn PlanSource,

@@ -1,5 +1,5 @@
-//! Run outputs: the summary (numbers a script or a test reads), `log.csv`, `summary.json` and the
-//! two plots `top_view.png` and `timeseries.png`.
+//! Run outputs: the summary (numbers a script or a test reads), `log.csv`, `plans.csv`,
+//! `summary.json` and the two plots `top_view.png` and `timeseries.png`.
 //!
 //! This module owns every statistic of a run and the output formats (DESIGN.md §5). Percentiles are
 //! nearest-rank: the smallest sample with at least p % of the samples at or below it.
@@ -14,7 +14,9 @@ use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 use shared_types::{Foot, PlanStatus};
 
-use crate::runner::{LogRow, RunError, RunLog};
+use std::collections::BTreeSet;
+
+use crate::runner::{LogRow, RealtimeLog, RunError, RunLog, TickRecord};
 use crate::simulator::DT_S;
 
 /// One touchdown, as written in the summary.
@@ -76,6 +78,85 @@ pub struct AllocStats {
     pub mean: f64,
 }
 
+/// Nearest-rank percentiles of a latency (µs).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LatencyStats {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl LatencyStats {
+    /// The statistics of `values` (µs); `None` when empty.
+    pub fn of(values: impl Iterator<Item = f64>) -> Option<LatencyStats> {
+        let mut v: Vec<f64> = values.collect();
+        v.sort_by(f64::total_cmp);
+        Some(LatencyStats {
+            p50: percentile(&v, 50.0)?,
+            p99: percentile(&v, 99.0)?,
+            max: *v.last()?,
+        })
+    }
+}
+
+/// The controller's own counters, from its last telemetry sample (co-process modes).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ControllerCounters {
+    /// Telemetry samples the bridge received.
+    pub telemetry_samples: u64,
+    /// State samples the controller received.
+    pub states_received: u64,
+    /// State samples it rejected in validation.
+    pub states_rejected: u64,
+    /// Ticks it ran.
+    pub ticks: u64,
+    /// Ticks whose solve hit the deadline.
+    pub deadline_misses: u64,
+    /// Ticks answered with the last valid plan.
+    pub fallbacks: u64,
+    /// Ticks answered by its watchdog thread.
+    pub watchdog_fallbacks: u64,
+    /// Ticks solved to the certified gap.
+    pub optimal_ticks: u64,
+    /// Largest number of heap allocations of one steady-state tick.
+    pub allocations_max_tick: u64,
+    /// Heap allocations of all steady-state ticks.
+    pub allocations_total: u64,
+}
+
+/// Timing of a realtime run.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RealtimeSummary {
+    /// 1 ms steps run.
+    pub steps: usize,
+    /// How late the steps started after their deadlines (µs).
+    pub step_late_us: LatencyStats,
+    /// Steps that started more than one step (1 ms) late.
+    pub late_steps: usize,
+    /// States published.
+    pub states_published: u64,
+    /// States no plan answered.
+    pub states_unanswered: u64,
+    /// Plans received after the next state had been published (answered outside their tick).
+    pub plans_after_next_state: usize,
+}
+
+/// How the controller child process ended (co-process mode with a child).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ControllerExit {
+    /// Exit code (`null` if it was ended by a signal).
+    pub code: Option<i32>,
+    /// The signal that ended it, if any.
+    pub signal: Option<i32>,
+    /// Time from the bridge's SIGTERM to its exit (ms) (`null` if it had exited already).
+    pub exit_ms: Option<f64>,
+    /// Whether it had to be killed (SIGKILL) after the grace period.
+    pub killed: bool,
+}
+
 /// The outcome of a run (`summary.json`, DESIGN.md §5).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
@@ -119,6 +200,30 @@ pub struct Summary {
     pub feet_crossed: bool,
     /// Lift-offs the simulator refused (the other foot was not in contact).
     pub refused_liftoffs: u32,
+    /// `"lockstep"` or `"realtime"`.
+    pub clock: String,
+    /// Where the controller ran: `"in_process"`, `"coprocess"` (a child of the bridge) or
+    /// `"attach"` (started separately). Set by the caller; `"in_process"` by default.
+    pub mode: String,
+    /// The run was stopped by SIGINT/SIGTERM before the end of the scenario.
+    pub interrupted: bool,
+    /// State→plan round trip excluding the solve, per plan received from a solve (optimal or
+    /// feasible): (receive instant − publish instant of the state it answers) − `solve_time_us`
+    /// (µs); `null` when not measured (in-process). Fallback plans are left out: their
+    /// `solve_time_us` does not cover the time before the answer (an injected delay, the
+    /// watchdog's wait); `plans.csv` lists the value of every plan.
+    pub ipc_us: Option<LatencyStats>,
+    /// State→plan round trip including the solve (µs); `null` when not measured.
+    pub round_trip_us: Option<LatencyStats>,
+    /// 1 ms steps executed with no planned state: a safe stand before the first plan or past
+    /// the end of the plan being executed.
+    pub stand_steps: u64,
+    /// The controller's own counters (co-process modes), `null` in-process.
+    pub controller: Option<ControllerCounters>,
+    /// Timing of a realtime run, `null` in lockstep.
+    pub realtime: Option<RealtimeSummary>,
+    /// How the controller child process ended, `null` when there was none.
+    pub controller_exit: Option<ControllerExit>,
 }
 
 /// Nearest-rank percentile `p` (0 < p ≤ 100) of sorted data; `None` when empty.
@@ -218,11 +323,65 @@ pub fn summarize(scenario: &str, log: &RunLog) -> Summary {
         fallbacks: count(PlanStatus::Fallback),
         optimal_ticks: count(PlanStatus::Optimal),
         feasible_ticks: count(PlanStatus::Feasible),
-        // The counting allocator comes with the co-process issue; until then this is null.
-        allocations_per_tick: None,
+        allocations_per_tick: log
+            .controller
+            .and_then(|c| c.allocations)
+            .map(|(max, mean)| AllocStats { max, mean }),
         min_lateral_separation_m,
         feet_crossed: rows.iter().any(|r| r.feet[0][1] < r.feet[1][1]),
         refused_liftoffs: log.refused_liftoffs,
+        clock: log.clock.name().to_string(),
+        mode: "in_process".to_string(),
+        interrupted: log.interrupted,
+        ipc_us: LatencyStats::of(
+            log.ticks
+                .iter()
+                .filter(|t| t.status != PlanStatus::Fallback)
+                .filter_map(ipc_us),
+        ),
+        round_trip_us: LatencyStats::of(log.ticks.iter().filter_map(|t| t.round_trip_us)),
+        stand_steps: log.stand_steps,
+        controller: log.controller.map(|c| ControllerCounters {
+            telemetry_samples: c.samples,
+            states_received: c.last.states_received,
+            states_rejected: c.last.states_rejected,
+            ticks: c.last.ticks,
+            deadline_misses: c.last.deadline_misses,
+            fallbacks: c.last.fallbacks,
+            watchdog_fallbacks: c.last.watchdog_fallbacks,
+            optimal_ticks: c.last.optimal_ticks,
+            allocations_max_tick: c.last.allocations_max_tick,
+            allocations_total: c.last.allocations_total,
+        }),
+        realtime: log.realtime.as_ref().map(|rt| realtime_summary(log, rt)),
+        controller_exit: None,
+    }
+}
+
+/// The round trip of one plan excluding its solve (µs), when the round trip was measured.
+pub fn ipc_us(tick: &TickRecord) -> Option<f64> {
+    tick.round_trip_us.map(|rt| rt - tick.solve_time_us as f64)
+}
+
+fn realtime_summary(log: &RunLog, rt: &RealtimeLog) -> RealtimeSummary {
+    let answered: BTreeSet<u64> = log.ticks.iter().map(|t| t.state_seq).collect();
+    let period = log.control_period_s;
+    RealtimeSummary {
+        steps: rt.step_late_us.len(),
+        step_late_us: LatencyStats::of(rt.step_late_us.iter().copied()).unwrap_or(LatencyStats {
+            p50: 0.0,
+            p99: 0.0,
+            max: 0.0,
+        }),
+        late_steps: rt.step_late_us.iter().filter(|&&l| l > DT_S * 1e6).count(),
+        states_published: rt.states_published,
+        states_unanswered: rt.states_published.saturating_sub(answered.len() as u64),
+        // The next state goes out at t + period; a plan taken at that step came after it.
+        plans_after_next_state: log
+            .ticks
+            .iter()
+            .filter(|t| t.received_t >= t.t + period - DT_S / 2.0)
+            .count(),
     }
 }
 
@@ -276,6 +435,38 @@ pub fn write_csv(path: &Path, log: &RunLog) -> Result<(), RunError> {
     write().map_err(io_err(path))
 }
 
+/// Writes `plans.csv` (one row per plan received).
+pub fn write_plans_csv(path: &Path, log: &RunLog) -> Result<(), RunError> {
+    let mut w = BufWriter::new(File::create(path).map_err(io_err(path))?);
+    let mut write = || -> std::io::Result<()> {
+        writeln!(
+            w,
+            "state_seq,t_state,plan_seq,status,solve_us,nodes,qp_solves,gap,received_t,\
+             round_trip_us,ipc_us"
+        )?;
+        let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.1}"));
+        for t in &log.ticks {
+            writeln!(
+                w,
+                "{},{:.3},{},{},{},{},{},{:e},{:.3},{},{}",
+                t.state_seq,
+                t.t,
+                t.plan_seq,
+                t.status.name(),
+                t.solve_time_us,
+                t.nodes,
+                t.qp_solves,
+                t.gap,
+                t.received_t,
+                opt(t.round_trip_us),
+                opt(ipc_us(t))
+            )?;
+        }
+        w.flush()
+    };
+    write().map_err(io_err(path))
+}
+
 /// Writes `summary.json`.
 pub fn write_summary(path: &Path, summary: &Summary) -> Result<(), RunError> {
     let text = serde_json::to_string_pretty(summary).expect("a summary always serialises");
@@ -286,6 +477,7 @@ pub fn write_summary(path: &Path, summary: &Summary) -> Result<(), RunError> {
 pub fn write_all(dir: &Path, log: &RunLog, summary: &Summary) -> Result<(), RunError> {
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     write_csv(&dir.join("log.csv"), log)?;
+    write_plans_csv(&dir.join("plans.csv"), log)?;
     write_summary(&dir.join("summary.json"), summary)?;
     let title = format!(
         "{}: {}, {} step{}",
@@ -850,8 +1042,9 @@ pub fn plot_timeseries(path: &Path, log: &RunLog, title: &str) -> PlotResult {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::runner::TickRecord;
+    use crate::runner::{ControllerReport, TickRecord};
     use crate::simulator::Touchdown;
+    use shared_types::Telemetry;
 
     #[test]
     fn nearest_rank_percentiles() {
@@ -909,6 +1102,7 @@ mod tests {
         let ticks = (0..30)
             .map(|k| TickRecord {
                 t: k as f64 * 0.1,
+                state_seq: k,
                 plan_seq: k,
                 status: match k % 10 {
                     0 => PlanStatus::Fallback,
@@ -919,8 +1113,15 @@ mod tests {
                 nodes: k as u32,
                 qp_solves: 2 * k as u32,
                 gap: 0.0,
+                // Plan 7 arrives with the next state, the others halfway through their tick.
+                received_t: k as f64 * 0.1 + if k == 7 { 0.1 } else { 0.05 },
+                // 100 µs of IPC per unit of k on top of the solve.
+                round_trip_us: Some((1000 * (k + 1) + 100 * (k + 1)) as f64),
             })
             .collect();
+        let mut step_late_us = vec![10.0; 3000];
+        step_late_us[5] = 1500.0;
+        step_late_us[6] = 500.0;
         let log = RunLog {
             rows,
             ticks,
@@ -935,6 +1136,23 @@ mod tests {
             refused_liftoffs: 2,
             control_period_s: 0.1,
             deadline_s: 0.01,
+            clock: crate::scenario::Clock::Realtime,
+            interrupted: true,
+            stand_steps: 4,
+            controller: Some(ControllerReport {
+                last: Telemetry {
+                    ticks: 31,
+                    fallbacks: 3,
+                    allocations_max_tick: 3,
+                    ..Telemetry::default()
+                },
+                samples: 32,
+                allocations: Some((3, 1.5)),
+            }),
+            realtime: Some(RealtimeLog {
+                step_late_us,
+                states_published: 31,
+            }),
         };
         let s = summarize("synthetic", &log);
         assert_eq!(s.scenario, "synthetic");
@@ -980,7 +1198,30 @@ mod tests {
         );
         assert_eq!(s.deadline_misses, 20);
         assert_eq!((s.fallbacks, s.feasible_ticks, s.optimal_ticks), (3, 6, 21));
-        assert_eq!(s.allocations_per_tick, None);
+        assert_eq!(
+            s.allocations_per_tick,
+            Some(AllocStats { max: 3, mean: 1.5 })
+        );
+        assert_eq!(s.clock, "realtime");
+        assert!(s.interrupted);
+        assert_eq!(s.stand_steps, 4);
+        assert_eq!(
+            s.ipc_us,
+            Some(LatencyStats {
+                p50: 1600.0,
+                p99: 3000.0,
+                max: 3000.0
+            })
+        );
+        assert_eq!(s.round_trip_us.unwrap().max, 33000.0);
+        let c = s.controller.unwrap();
+        assert_eq!((c.ticks, c.fallbacks, c.telemetry_samples), (31, 3, 32));
+        let rt = s.realtime.unwrap();
+        assert_eq!((rt.steps, rt.late_steps), (3000, 1));
+        assert_eq!(rt.step_late_us.max, 1500.0);
+        assert_eq!(rt.step_late_us.p50, 10.0);
+        assert_eq!((rt.states_published, rt.states_unanswered), (31, 1));
+        assert_eq!(rt.plans_after_next_state, 1);
         assert!((s.min_lateral_separation_m.unwrap() - 0.02).abs() < 1e-12);
         assert!(s.feet_crossed);
         assert_eq!(s.refused_liftoffs, 2);
@@ -1009,10 +1250,21 @@ mod tests {
             "allocations_per_tick",
             "min_lateral_separation_m",
             "feet_crossed",
+            "clock",
+            "mode",
+            "interrupted",
+            "ipc_us",
+            "round_trip_us",
+            "stand_steps",
+            "controller",
+            "realtime",
+            "controller_exit",
         ] {
             assert!(json.get(key).is_some(), "summary.json lacks {key}");
         }
-        assert!(json["fall_time_s"].is_null() && json["allocations_per_tick"].is_null());
+        assert!(json["fall_time_s"].is_null());
+        assert_eq!(json["allocations_per_tick"]["max"], 3);
+        assert_eq!(json["ipc_us"]["p50"], 1600.0);
         assert_eq!(json["solve_us"]["p99"], 30000);
         let back: Summary = serde_json::from_value(json).unwrap();
         assert_eq!(back, s);
@@ -1022,6 +1274,16 @@ mod tests {
         assert_eq!(lines[0].split(',').count(), 21);
         assert_eq!(lines[1600].split(',').nth(11), Some("0"));
         assert!(lines[1600].ends_with(",0,optimal"));
+        let plans = std::fs::read_to_string(dir.join("plans.csv")).unwrap();
+        let lines: Vec<&str> = plans.lines().collect();
+        assert_eq!(lines.len(), 31);
+        assert_eq!(lines[0].split(',').count(), 11);
+        assert!(
+            lines[1].starts_with("0,0.000,0,fallback,1000,"),
+            "{}",
+            lines[1]
+        );
+        assert!(lines[1].ends_with(",1100.0,100.0"), "{}", lines[1]);
         for png in ["top_view.png", "timeseries.png"] {
             assert!(std::fs::metadata(dir.join(png)).unwrap().len() > 10_000);
         }

@@ -404,7 +404,7 @@ impl BranchAndBound {
     }
 
     fn expired(deadline: Option<Instant>) -> bool {
-        deadline.is_some_and(|d| Instant::now() >= d)
+        super::shutdown_requested() || deadline.is_some_and(|d| Instant::now() >= d)
     }
 
     /// Solves the MIQP.

@@ -29,6 +29,22 @@ pub use problem::{Axis, Problem, ProblemError, SparseError, SparseMatrix};
 use std::fmt;
 use std::time::Duration;
 
+/// Set once the process is shutting down: every solve stops at its next interior-point iteration
+/// or node, as if its deadline had passed.
+static SHUTDOWN: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Stops every branch-and-bound solve in this process, now and from now on (for SIGINT/SIGTERM:
+/// a solve without a deadline can otherwise run for seconds). Safe to call from a signal
+/// handler thread; there is no way back.
+pub fn request_shutdown() {
+    SHUTDOWN.store(true, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// Whether [`request_shutdown`] was called.
+pub fn shutdown_requested() -> bool {
+    SHUTDOWN.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// Largest number of binary variables a [`BranchAndBound`] accepts (node bitsets are `[u64; 4]`).
 pub const MAX_BINARIES: usize = 256;
 

@@ -239,7 +239,8 @@ impl QpWorkspace {
             let deadline_ns = Arc::clone(&deadline_ns);
             solver.set_termination_callback(move |_info| {
                 let d = deadline_ns.load(Ordering::Relaxed);
-                d != u64::MAX && epoch.elapsed().as_nanos() >= u128::from(d)
+                super::shutdown_requested()
+                    || (d != u64::MAX && epoch.elapsed().as_nanos() >= u128::from(d))
             });
         }
         let n_bin = is_binary.iter().filter(|&&b| b).count();

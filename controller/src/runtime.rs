@@ -1,0 +1,389 @@
+//! `controller run`: the control process.
+//!
+//! This module owns the order of start-up and the control loop. Start-up does every allocation:
+//! configuration, the allocation pool, the MPC (model, clarabel set-up, buffers), the iceoryx2
+//! node, services and ports (`update_connections`), the watchdog thread with its own node and
+//! plan publisher; then the real-time settings (`[runtime]`: mlockall, SCHED_FIFO, affinity),
+//! [`crate::alloc::enter_steady_state`], and one `Telemetry` sample with `ticks = 0` ("ready").
+//!
+//! The loop, per state sample (DESIGN.md §2 and the co-process contract):
+//! 1. wait on `STATE_EVENT` with a timeout (`runtime.wait_timeout_ms`: no busy spin, and the stop
+//!    flag set by SIGINT/SIGTERM is seen within that time);
+//! 2. drain the subscriber, keep the newest sample (the skipped ones count as received), note
+//!    when it was received and open it in the [`AnswerSlot`] (the watchdog now guards it);
+//! 3. loan the plan sample and tick the MPC into it in place, with the solve deadline
+//!    `solver.deadline_ms` counted from reception; a rejected state (NaN, no foot in contact,
+//!    time going backwards) is answered with the fallback plan;
+//! 4. claim the state: if the watchdog has not answered it, number the plan, send it and notify
+//!    `PLAN_EVENT`; if it has, the late plan is dropped unsent (the MPC keeps its solution for
+//!    the warm start);
+//! 5. publish `Telemetry`.
+//!
+//! While idle (a wait times out without a state) the loop connects new peers and republishes
+//! the telemetry as a heartbeat, so a peer that subscribes late still sees "ready".
+//!
+//! The tick (steps 2–5) only bumps counters: it does not log, format or allocate anything of
+//! ours; the calling thread's allocations from step 2 to the telemetry loan are its
+//! `allocations_last_tick`. Between ticks the loop may log a debug summary of the counters
+//! (`runtime.log_every_ticks`) and IPC errors.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use shared_types::{Plan, PlanStatus, Telemetry};
+use tracing::{debug, info, warn};
+
+use crate::alloc;
+use crate::config::{ControllerConfig, CpuList, RobotConfig};
+use crate::ipc::{ControllerPorts, Endpoint, IpcError, WatchdogPorts};
+use crate::mpc::{Mpc, MpcError, TickReport};
+use crate::rt::{self, RtOutcome};
+use crate::watchdog::{AnswerSlot, Watchdog};
+
+/// States at the start of a run whose ticks are not counted as steady state in the allocation
+/// maximum and total (the first one connects to the peer's memory, on iceoryx2's first receive).
+pub const WARM_UP_TICKS: u64 = 1;
+
+/// What `controller run` was asked to do.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// The controller file (`--config`).
+    pub controller: PathBuf,
+    /// The robot file (`--robot`).
+    pub robot: PathBuf,
+    /// iceoryx2 prefix and service root.
+    pub endpoint: Endpoint,
+    /// Write every tick's MIQP there (`--dump-miqp`; allocates on every tick).
+    pub dump_miqp: Option<PathBuf>,
+}
+
+/// Why `controller run` stopped with an error (start-up only: the loop keeps running through
+/// per-tick failures).
+#[derive(Debug)]
+pub struct RunError(pub String);
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for RunError {}
+
+fn err(e: impl std::fmt::Display) -> RunError {
+    RunError(e.to_string())
+}
+
+/// The counters of a finished run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunSummary {
+    /// The last telemetry published.
+    pub telemetry: Telemetry,
+    /// Plans the control thread computed but did not publish because the watchdog had answered.
+    pub late_plans: u64,
+    /// Port errors during the loop.
+    pub ipc_errors: u64,
+    /// The allocator's counters at the end of the loop.
+    pub allocations: alloc::Counts,
+}
+
+fn log_outcome(what: &str, o: &RtOutcome) {
+    match o {
+        RtOutcome::Applied(m) => info!("{what}: {m}"),
+        RtOutcome::Off => debug!("{what}: off"),
+        RtOutcome::Warning(m) => warn!("{what}: {m}"),
+    }
+}
+
+fn watchdog_thread_setup(priority: i32, cpus: CpuList) -> Box<dyn FnOnce() + Send> {
+    Box::new(move || {
+        let prio = if priority > 0 { priority + 1 } else { 0 };
+        log_outcome("watchdog thread", &rt::set_fifo_priority(prio));
+        log_outcome("watchdog thread", &rt::set_affinity(&cpus));
+    })
+}
+
+/// Counters kept by the control thread.
+#[derive(Default)]
+struct Counters {
+    telemetry: Telemetry,
+    own_fallbacks: u64,
+    late_plans: u64,
+    ipc_errors: u64,
+    last_ipc_error: Option<IpcError>,
+    mpc_errors: u64,
+    warm_start_resets: u64,
+    /// States taken so far (accepted or rejected).
+    taken: u64,
+}
+
+/// What one tick's closure found out.
+#[derive(Clone, Copy, Default)]
+struct TickOutcome {
+    report: Option<TickReport>,
+    rejected: bool,
+    failed: bool,
+    published_status: Option<PlanStatus>,
+    late: bool,
+}
+
+/// Runs the controller until `stop` is set (by the SIGINT/SIGTERM handler). Returns the final
+/// counters, or the start-up error.
+pub fn run(opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, RunError> {
+    let robot = RobotConfig::load(&opts.robot).map_err(err)?;
+    let cfg = ControllerConfig::load(&opts.controller).map_err(err)?;
+    let rtc = cfg.runtime;
+
+    let pool = alloc::reserve_pool(rtc.alloc_pool_kib * 1024).map_err(err)?;
+    debug!(
+        "allocation pool: {} KiB, {} KiB per size class",
+        pool.bytes / 1024,
+        pool.region_bytes / 1024
+    );
+    let mut mpc = Mpc::new(&robot, &cfg).map_err(err)?;
+    mpc.set_dump_dir(opts.dump_miqp.as_deref()).map_err(err)?;
+    if let Some(d) = &opts.dump_miqp {
+        warn!(
+            "--dump-miqp {}: every tick writes a file (allocates and blocks)",
+            d.display()
+        );
+    }
+    let ports = ControllerPorts::open(&opts.endpoint).map_err(err)?;
+    let cleaned = ports.cleanup_state();
+    if cleaned.cleanups > 0 || cleaned.failed_cleanups > 0 {
+        info!(
+            "stale iceoryx2 nodes: {} cleaned up, {} could not be",
+            cleaned.cleanups, cleaned.failed_cleanups
+        );
+    }
+    let slot = Arc::new(AnswerSlot::new());
+    let watchdog = if rtc.hard_deadline_ms > 0.0 {
+        let endpoint = opts.endpoint.clone();
+        let wd = Watchdog::spawn(
+            Arc::clone(&slot),
+            Arc::clone(mpc.last_valid_plan()),
+            Duration::from_secs_f64(rtc.hard_deadline_ms * 1e-3),
+            move || WatchdogPorts::open(&endpoint),
+            watchdog_thread_setup(rtc.sched_fifo_priority, rtc.cpu_affinity),
+        )
+        .map_err(err)?;
+        Some(wd)
+    } else {
+        None
+    };
+    ports.update_connections().map_err(err)?;
+    let mut scratch = Box::new(Plan::default());
+    let wait = Duration::from_secs_f64(rtc.wait_timeout_ms * 1e-3);
+
+    log_outcome("memory", &rt::lock_memory(rtc.mlockall));
+    log_outcome(
+        "control thread",
+        &rt::set_fifo_priority(rtc.sched_fifo_priority),
+    );
+    log_outcome("control thread", &rt::set_affinity(&rtc.cpu_affinity));
+    info!(
+        "controller ready: services under `{}`{}, solve deadline {}, watchdog {}",
+        opts.endpoint.service_root,
+        opts.endpoint
+            .prefix
+            .as_deref()
+            .map(|p| format!(" (iceoryx2 prefix `{p}`)"))
+            .unwrap_or_default(),
+        mpc.deadline()
+            .map(|d| format!("{} ms", d.as_secs_f64() * 1e3))
+            .unwrap_or_else(|| "off".to_string()),
+        if watchdog.is_some() {
+            format!("{} ms", rtc.hard_deadline_ms)
+        } else {
+            "off".to_string()
+        }
+    );
+
+    let mut c = Counters::default();
+    alloc::enter_steady_state();
+    let publish_idle = |c: &mut Counters| {
+        if let Err(e) = ports.publish_telemetry_with(|| c.telemetry) {
+            c.ipc_errors += 1;
+            c.last_ipc_error = Some(e);
+        }
+    };
+    publish_idle(&mut c);
+
+    let mut logged_errors = 0u64;
+    while !stop.load(Ordering::Relaxed) {
+        // A signal interrupting the wait is a wake-up like any other.
+        let notified = ports.wait_for_state(wait).unwrap_or(true);
+        let before = alloc::thread_counts().allocations;
+        let (state, skipped) = match ports.take_newest_state() {
+            Ok(Some(s)) => s,
+            Ok(None) => {
+                if !notified {
+                    // Idle: connect peers that appeared, and repeat the telemetry.
+                    let _ = ports.update_connections();
+                    publish_idle(&mut c);
+                }
+                continue;
+            }
+            Err(e) => {
+                c.ipc_errors += 1;
+                c.last_ipc_error = Some(e);
+                continue;
+            }
+        };
+        let received = Instant::now();
+        let steady = c.taken >= WARM_UP_TICKS;
+        c.taken += 1;
+        let ticket = slot.open(&state, received);
+        let deadline = mpc.deadline().map(|d| received + d);
+        let mut out = TickOutcome::default();
+        let mut solve =
+            |plan: &mut Plan, out: &mut TickOutcome| match mpc.tick_until(&state, plan, deadline) {
+                Ok(r) => out.report = Some(r),
+                Err(MpcError::BadState(_)) => {
+                    out.rejected = true;
+                    mpc.fallback(&state, plan);
+                }
+                Err(_) => {
+                    out.failed = true;
+                    mpc.fallback(&state, plan);
+                }
+            };
+        let mut ran = false;
+        let sent = ports.plans().publish_with(|plan| {
+            solve(plan, &mut out);
+            ran = true;
+            if slot.claim(ticket) {
+                plan.seq = slot.next_plan_seq();
+                out.published_status = Some(plan.status);
+                true
+            } else {
+                out.late = true;
+                false
+            }
+        });
+        if let Err(e) = sent {
+            c.ipc_errors += 1;
+            c.last_ipc_error = Some(e);
+            if !ran {
+                // No sample to write into: tick anyway (history, warm start) and leave the
+                // answer to the watchdog, if there is one.
+                solve(&mut scratch, &mut out);
+            }
+        }
+
+        let t = &mut c.telemetry;
+        t.states_received += 1 + skipped;
+        t.ticks = mpc.ticks();
+        if out.rejected {
+            t.states_rejected += 1;
+        }
+        if out.failed {
+            c.mpc_errors += 1;
+        }
+        if let Some(r) = &out.report {
+            if r.warm_start_dropped {
+                c.warm_start_resets += 1;
+            }
+            if r.deadline_missed {
+                t.deadline_misses += 1;
+            }
+            if r.status == PlanStatus::Optimal {
+                t.optimal_ticks += 1;
+            }
+            t.last_solve_us = r.solve_time.as_micros() as u64;
+        }
+        if out.late {
+            c.late_plans += 1;
+        }
+        if out.published_status == Some(PlanStatus::Fallback) {
+            c.own_fallbacks += 1;
+        }
+        let wd_fallbacks = watchdog
+            .as_ref()
+            .map_or(0, |w| w.counters().fallbacks.load(Ordering::Relaxed));
+        t.watchdog_fallbacks = wd_fallbacks;
+        t.fallbacks = c.own_fallbacks + wd_fallbacks;
+        let r = ports.publish_telemetry_with(|| {
+            let t = &mut c.telemetry;
+            t.plan_seq = slot.last_plan_seq();
+            let n = alloc::thread_counts().allocations - before;
+            t.allocations_last_tick = n;
+            if steady {
+                t.allocations_max_tick = t.allocations_max_tick.max(n);
+                t.allocations_total += n;
+            }
+            *t
+        });
+        if let Err(e) = r {
+            c.ipc_errors += 1;
+            c.last_ipc_error = Some(e);
+        }
+
+        // Between ticks: logging.
+        if c.ipc_errors > logged_errors {
+            if let Some(e) = c.last_ipc_error {
+                warn!("{} IPC error(s) so far, last: {e}", c.ipc_errors);
+            }
+            logged_errors = c.ipc_errors;
+        }
+        let ticks = c.telemetry.ticks;
+        if rtc.log_every_ticks > 0 && ticks > 0 && ticks.is_multiple_of(rtc.log_every_ticks) {
+            let t = &c.telemetry;
+            debug!(
+                "ticks {} states {} rejected {} misses {} fallbacks {} (watchdog {}) late {} \
+                 optimal {} allocations last/max {}/{}",
+                t.ticks,
+                t.states_received,
+                t.states_rejected,
+                t.deadline_misses,
+                t.fallbacks,
+                t.watchdog_fallbacks,
+                c.late_plans,
+                t.optimal_ticks,
+                t.allocations_last_tick,
+                t.allocations_max_tick
+            );
+        }
+    }
+
+    let allocations = alloc::counts();
+    alloc::leave_steady_state();
+    if let Some(w) = watchdog {
+        w.stop();
+    }
+    drop(ports);
+    match crate::ipc::remove_domain_if_empty(&opts.endpoint) {
+        Ok(true) => debug!("last node of the iceoryx2 domain: management segment removed"),
+        Ok(false) => {}
+        Err(e) => warn!("{e}"),
+    }
+    let t = c.telemetry;
+    info!(
+        "controller stopped: {} ticks, {} states ({} rejected), {} deadline misses, {} \
+         fallbacks ({} by the watchdog, {} late plans dropped), allocations per steady tick \
+         max {} total {}, pool {} / system {} in steady state, {} warm-start resets, {} MPC \
+         errors, {} IPC errors",
+        t.ticks,
+        t.states_received,
+        t.states_rejected,
+        t.deadline_misses,
+        t.fallbacks,
+        t.watchdog_fallbacks,
+        c.late_plans,
+        t.allocations_max_tick,
+        t.allocations_total,
+        allocations.pool_allocations,
+        allocations.steady_system_allocations,
+        c.warm_start_resets,
+        c.mpc_errors,
+        c.ipc_errors
+    );
+    Ok(RunSummary {
+        telemetry: t,
+        late_plans: c.late_plans,
+        ipc_errors: c.ipc_errors,
+        allocations,
+    })
+}

@@ -1,0 +1,188 @@
+//! Allocation-free steady state: 1 000 in-process MPC ticks of a standing robot with small CoM
+//! velocity changes, counted by the controller's own global allocator.
+//!
+//! Per tick the calling thread must allocate exactly once per QP solve (clarabel's timer
+//! `HashMap`, DESIGN.md §3): our own code allocates nothing. With the pool switched on, none of
+//! those allocations may reach the system allocator, and the pool must not grow (no leak).
+//!
+//! Everything runs in one test function: the steady-state switch is process-wide.
+
+use std::path::Path;
+
+use controller::alloc::{self, CountingAllocator};
+use controller::config::{ControllerConfig, RobotConfig};
+use controller::mpc::Mpc;
+use shared_types::{FootState, Plan, PlanStatus, RobotState};
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+fn standing(k: u64, robot: &RobotConfig, period: f64) -> RobotState {
+    let w = robot.nominal_foot_width_m / 2.0;
+    let phase = k as f64 * 0.37;
+    RobotState {
+        seq: k,
+        t: k as f64 * period,
+        com_pos: [0.002 * phase.sin(), 0.001 * phase.cos()],
+        com_vel: [0.02 * (0.5 * phase).sin(), 0.01 * (0.7 * phase).cos()],
+        cop: [0.001 * phase.cos(), 0.0],
+        com_height: robot.com_height_m,
+        feet: [
+            FootState {
+                pos: [0.0, w],
+                in_contact: 1,
+            },
+            FootState {
+                pos: [0.0, -w],
+                in_contact: 1,
+            },
+        ],
+        vel_ref: [0.0, 0.0],
+    }
+}
+
+struct Phase {
+    ticks: u64,
+    allocations: u64,
+    qp_solves: u64,
+    max_per_tick: u64,
+    system: u64,
+    steady_system: u64,
+    /// Every allocation of the thread during the phase (ticks and the loop around them).
+    all: u64,
+    /// A warm-up tick that allocated more than its QP solves: (tick, allocations, solves).
+    first_extra: Option<(u64, u64, u32)>,
+}
+
+/// Runs `n` ticks from state `from`; `strict`: assert allocations == QP solves on every tick.
+fn run_ticks(
+    mpc: &mut Mpc,
+    robot: &RobotConfig,
+    period: f64,
+    from: u64,
+    n: u64,
+    strict: bool,
+) -> Phase {
+    let mut plan = Box::new(Plan::default());
+    let mut p = Phase {
+        ticks: n,
+        allocations: 0,
+        qp_solves: 0,
+        max_per_tick: 0,
+        system: 0,
+        steady_system: 0,
+        all: 0,
+        first_extra: None,
+    };
+    let start = alloc::thread_counts();
+    for k in from..from + n {
+        let state = standing(k, robot, period);
+        let before = alloc::thread_counts().allocations;
+        let report = mpc.tick(&state, &mut plan).expect("tick");
+        let made = alloc::thread_counts().allocations - before;
+        assert_ne!(report.status, PlanStatus::Fallback, "tick {k}");
+        if !strict && made != report.qp_solves as u64 && p.first_extra.is_none() {
+            // Printed after the loop: printing allocates (the harness captures the output).
+            p.first_extra = Some((k, made, report.qp_solves));
+        }
+        assert!(
+            !strict || made == report.qp_solves as u64,
+            "tick {k}: {made} allocations for {} QP solves (our own code allocated)",
+            report.qp_solves
+        );
+        p.allocations += made;
+        p.qp_solves += report.qp_solves as u64;
+        p.max_per_tick = p.max_per_tick.max(made);
+    }
+    let end = alloc::thread_counts();
+    p.system = end.system_allocations - start.system_allocations;
+    p.all = end.allocations - start.allocations;
+    if let Some((k, made, qp)) = p.first_extra {
+        println!("warm-up tick {k}: {made} allocations, {qp} QP solves");
+    }
+    p.steady_system = end.steady_system_allocations - start.steady_system_allocations;
+    p
+}
+
+#[test]
+fn steady_state_ticks_allocate_once_per_qp_solve_and_never_reach_the_system() {
+    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../config"));
+    let robot = RobotConfig::load(&dir.join("robots/icub.toml")).unwrap();
+    let mut cfg = ControllerConfig::load(&dir.join("controller.toml")).unwrap();
+    // No deadline: every tick solves to optimality, so the count is deterministic.
+    cfg.solver.deadline_ms = 0.0;
+    let period = cfg.horizon.period_s;
+    // The shipped 1.0 s horizon (about 8 QP solves of 5 ms per standing tick here) for 100
+    // steady-state ticks, and a 0.6 s horizon (4 solves) for the 1 000-tick run, which keeps
+    // the test short; what allocates does not depend on the horizon.
+    let mut shipped = Mpc::new(&robot, &cfg).unwrap();
+    let mut short_cfg = cfg;
+    short_cfg.horizon.steps = 6;
+    let mut short = Mpc::new(&robot, &short_cfg).unwrap();
+    let pool = alloc::reserve_pool(8 << 20).unwrap();
+
+    // Start-up and the first ticks: the system allocator.
+    let warm = run_ticks(&mut shipped, &robot, period, 0, 20, false);
+    assert_eq!(
+        warm.system, warm.all,
+        "without the pool every allocation goes to the system"
+    );
+    run_ticks(&mut short, &robot, period, 0, 20, false);
+
+    // Steady state: the pool.
+    alloc::enter_steady_state();
+    let full = run_ticks(&mut shipped, &robot, period, 20, 100, true);
+    let first = run_ticks(&mut short, &robot, period, 20, 100, true);
+    let in_use_mid = alloc::counts().pool_blocks_in_use;
+    let rest = run_ticks(&mut short, &robot, period, 120, 900, true);
+    let in_use_end = alloc::counts().pool_blocks_in_use;
+    let counts = alloc::counts();
+    alloc::leave_steady_state();
+
+    for p in [&full, &first, &rest] {
+        assert_eq!(
+            p.steady_system, 0,
+            "a steady-state tick reached the system allocator"
+        );
+    }
+    assert_eq!(
+        in_use_mid, in_use_end,
+        "pool blocks in use grew from {in_use_mid} to {in_use_end} over 900 ticks"
+    );
+    let ticks = first.ticks + rest.ticks;
+    let allocations = first.allocations + rest.allocations;
+    let qp = first.qp_solves + rest.qp_solves;
+    assert_eq!(allocations, qp);
+    let per = |p: &Phase| p.allocations as f64 / p.ticks as f64;
+    println!(
+        "without pool (1.0 s horizon): {} ticks, {} allocations ({:.2}/tick, max {}), all {} \
+         from the system",
+        warm.ticks,
+        warm.allocations,
+        per(&warm),
+        warm.max_per_tick,
+        warm.system
+    );
+    println!(
+        "with pool ({} KiB), 1.0 s horizon: {} ticks, {} allocations = {} QP solves ({:.2}/tick, \
+         max {}), system {}",
+        pool.bytes / 1024,
+        full.ticks,
+        full.allocations,
+        full.qp_solves,
+        per(&full),
+        full.max_per_tick,
+        full.steady_system
+    );
+    println!(
+        "with pool, 0.6 s horizon: {ticks} ticks, {allocations} allocations = {qp} QP solves \
+         ({:.2}/tick, max {}), ours 0, system {}; process-wide in steady state: {} system \
+         allocations, {} system frees, {} pool allocations",
+        allocations as f64 / ticks as f64,
+        first.max_per_tick.max(rest.max_per_tick),
+        first.steady_system + rest.steady_system,
+        counts.steady_system_allocations,
+        counts.steady_system_frees,
+        counts.pool_allocations
+    );
+}

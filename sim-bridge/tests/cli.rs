@@ -1,0 +1,115 @@
+//! The `sim-bridge` command line: usage errors, missing controller binary, modes that exclude
+//! each other. (Being an integration test of this package, it also makes `cargo test` and
+//! `cargo nextest run --workspace` build the `sim-bridge` executable, which the cross-process
+//! tests in `tests/tests/coprocess.rs` run.)
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+fn bridge(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sim-bridge"))
+        .args(args)
+        .output()
+        .expect("sim-bridge runs")
+}
+
+fn scenario() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/push_recovery.toml")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn help_and_usage_errors() {
+    let o = bridge(&["--help"]);
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    for flag in [
+        "--attach",
+        "--in-process",
+        "--ipc-prefix",
+        "--plan-timeout-ms",
+    ] {
+        assert!(text.contains(flag), "--help does not mention {flag}");
+    }
+    let o = bridge(&["--scenario", "x.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--out"), "{}", stderr(&o));
+    let s = scenario();
+    let s = s.to_str().unwrap();
+    let o = bridge(&["--scenario", s, "--out", "o", "--attach", "--in-process"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = bridge(&[
+        "--scenario",
+        s,
+        "--out",
+        "o",
+        "--in-process",
+        "--clock",
+        "realtime",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("realtime"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_missing_controller_binary_is_named() {
+    let out = std::env::temp_dir().join(format!("sb-cli-{}", std::process::id()));
+    let child = Command::new(env!("CARGO_BIN_EXE_sim-bridge"))
+        .args([
+            "--scenario",
+            scenario().to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--controller-bin",
+            "/nonexistent/controller",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("sim-bridge runs");
+    // The bridge's own fresh prefix starts with `mw<its pid>_`.
+    let prefix = format!("mw{}_", child.id());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(
+        e.contains("/nonexistent/controller") && e.contains("--in-process"),
+        "{e}"
+    );
+    assert!(!out.exists(), "no outputs without a run");
+    no_leftovers(&prefix);
+}
+
+fn no_leftovers(prefix: &str) {
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        let left = sim_bridge::coprocess::leftovers(Path::new(dir), prefix);
+        assert!(left.is_empty(), "left behind: {left:?}");
+    }
+}
+
+#[test]
+fn attach_without_a_controller_times_out_clearly() {
+    let out = std::env::temp_dir().join(format!("sb-cli-attach-{}", std::process::id()));
+    let prefix = format!("sbcli{}_", std::process::id());
+    let o = bridge(&[
+        "--scenario",
+        scenario().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--attach",
+        "--ipc-prefix",
+        &prefix,
+        "--ready-timeout-ms",
+        "300",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(
+        e.contains("not ready after 300 ms") && e.contains(&prefix),
+        "{e}"
+    );
+    no_leftovers(&prefix);
+}

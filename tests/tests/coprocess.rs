@@ -1,0 +1,619 @@
+//! Cross-process tests: the real `sim-bridge` and `controller` executables talking over iceoryx2
+//! (issue 3). Every test gives its runs their own `--ipc-prefix` and an output directory in the
+//! temp dir, reaps every process it starts (a guard ends and waits for it, also on panic), and
+//! checks that nothing of its prefix is left under `/dev/shm` or `/tmp/iceoryx2`.
+//!
+//! The executables are taken from the directory of this test's own build
+//! (`target/<profile>/deps/coprocess-…` → `target/<profile>/{controller,sim-bridge}`);
+//! `cargo nextest run --workspace --release` builds both.
+//!
+//! The tests that run in realtime take one lock file between them, so two realtime runs never
+//! compete for the two cores (their timing is what they check).
+
+use std::fs::File;
+use std::os::unix::io::AsRawFd;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// An executable of the workspace, next to this test's build.
+fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("the test executable");
+    let profile_dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>/deps/<test>");
+    let path = profile_dir.join(name);
+    assert!(
+        path.is_file(),
+        "{} is missing: build it first (`cargo build --release -p controller -p sim-bridge`; \
+         `cargo nextest run --workspace --release` builds both)",
+        path.display()
+    );
+    path
+}
+
+/// A prefix for this test alone (letters, digits, `_`).
+fn prefix(test: &str) -> String {
+    format!("st{}{test}_", std::process::id())
+}
+
+/// A fresh directory for one test's files.
+fn temp_dir(test: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("miqp-coprocess-{}-{test}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A child process that is ended (SIGTERM, then SIGKILL) and reaped when dropped.
+struct Proc {
+    child: Option<Child>,
+    what: &'static str,
+}
+
+impl Proc {
+    fn spawn(what: &'static str, cmd: &mut Command) -> Proc {
+        let child = cmd
+            .stdin(Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {what}: {e}"));
+        Proc {
+            child: Some(child),
+            what,
+        }
+    }
+
+    fn pid(&self) -> libc::pid_t {
+        self.child.as_ref().expect("running").id() as libc::pid_t
+    }
+
+    fn signal(&self, sig: libc::c_int) {
+        // SAFETY: kill has no memory-safety preconditions; the pid is our unreaped child.
+        unsafe {
+            libc::kill(self.pid(), sig);
+        }
+    }
+
+    /// Waits at most `limit` for the process to exit; `None` if it is still running.
+    fn wait_for(&mut self, limit: Duration) -> Option<ExitStatus> {
+        let start = Instant::now();
+        loop {
+            let child = self.child.as_mut()?;
+            if let Some(s) = child.try_wait().expect("try_wait") {
+                self.child = None;
+                return Some(s);
+            }
+            if start.elapsed() >= limit {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Waits for the process to exit on its own (panics after `limit`).
+    fn finish(&mut self, limit: Duration) -> ExitStatus {
+        match self.wait_for(limit) {
+            Some(s) => s,
+            None => panic!("{} still running after {limit:?}", self.what),
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if self.child.is_some() {
+            self.signal(libc::SIGTERM);
+            if self.wait_for(Duration::from_secs(3)).is_none() {
+                if let Some(mut c) = self.child.take() {
+                    let _ = c.kill();
+                    let _ = c.wait();
+                }
+            }
+        }
+    }
+}
+
+/// Holds an exclusive lock on a file shared by the realtime tests while alive.
+struct RealtimeLock(#[allow(dead_code)] File);
+
+fn realtime_lock() -> RealtimeLock {
+    let path = std::env::temp_dir().join("miqp-walk-coprocess-realtime.lock");
+    let f = File::create(&path).expect("lock file");
+    // SAFETY: flock on a descriptor we own; blocks until the lock is ours.
+    let r = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX) };
+    assert_eq!(r, 0, "flock {}", path.display());
+    RealtimeLock(f)
+}
+
+/// A copy of a shipped scenario in `dir`, with absolute robot/controller paths, the controller
+/// file `controller` (default: the shipped one), and the given replacements of whole lines
+/// (`key = ...` → `replacement`) or appended lines.
+fn scenario_copy(
+    dir: &Path,
+    base: &str,
+    name: &str,
+    controller: Option<&Path>,
+    lines: &[(&str, &str)],
+) -> PathBuf {
+    let text = std::fs::read_to_string(repo().join("config/scenarios").join(base)).unwrap();
+    let robot = repo().join("config/robots/icub.toml");
+    let ctrl = controller.map_or(repo().join("config/controller.toml"), Path::to_path_buf);
+    let mut out = Vec::new();
+    let mut used = vec![false; lines.len()];
+    for line in text.lines() {
+        let key = line.split('=').next().unwrap_or("").trim();
+        let line = match key {
+            "robot" => format!("robot = {:?}", robot.display().to_string()),
+            "controller" => format!("controller = {:?}", ctrl.display().to_string()),
+            _ => match lines.iter().position(|(k, _)| *k == key) {
+                Some(i) => {
+                    used[i] = true;
+                    lines[i].1.to_string()
+                }
+                None => line.to_string(),
+            },
+        };
+        out.push(line);
+    }
+    for (i, (k, v)) in lines.iter().enumerate() {
+        assert!(
+            used[i],
+            "{base} has no line `{k} = ...` to replace with `{v}`"
+        );
+    }
+    let path = dir.join(name);
+    std::fs::write(&path, out.join("\n") + "\n").unwrap();
+    path
+}
+
+/// A copy of the shipped controller file with some `key = value` lines replaced (each key must
+/// be there once).
+fn controller_copy(dir: &Path, values: &[(&str, &str)]) -> PathBuf {
+    let text = std::fs::read_to_string(repo().join("config/controller.toml")).unwrap();
+    let mut out = Vec::new();
+    let mut used = vec![0; values.len()];
+    for line in text.lines() {
+        let key = line.split('=').next().unwrap_or("").trim();
+        match values.iter().position(|(k, _)| *k == key) {
+            Some(i) if !line.trim_start().starts_with('#') => {
+                used[i] += 1;
+                out.push(format!("{key} = {}", values[i].1));
+            }
+            _ => out.push(line.to_string()),
+        }
+    }
+    for (i, (k, _)) in values.iter().enumerate() {
+        assert_eq!(
+            used[i], 1,
+            "config/controller.toml must set `{k}` exactly once"
+        );
+    }
+    let path = dir.join("controller.toml");
+    std::fs::write(&path, out.join("\n") + "\n").unwrap();
+    path
+}
+
+fn read_summary(out: &Path) -> Value {
+    let p = out.join("summary.json");
+    let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+/// One row of `plans.csv`.
+#[derive(Debug)]
+struct PlanRow {
+    state_seq: u64,
+    t_state: f64,
+    status: String,
+    nodes: u64,
+    received_t: f64,
+}
+
+fn read_plans(out: &Path) -> Vec<PlanRow> {
+    let text = std::fs::read_to_string(out.join("plans.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (cs, ct, cst, cn, cr) = (
+        col("state_seq"),
+        col("t_state"),
+        col("status"),
+        col("nodes"),
+        col("received_t"),
+    );
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            PlanRow {
+                state_seq: f[cs].parse().unwrap(),
+                t_state: f[ct].parse().unwrap(),
+                status: f[cst].to_string(),
+                nodes: f[cn].parse().unwrap(),
+                received_t: f[cr].parse().unwrap(),
+            }
+        })
+        .collect()
+}
+
+fn assert_no_leftovers(prefix: &str) {
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        let left = sim_bridge::coprocess::leftovers(Path::new(dir), prefix);
+        assert!(
+            left.is_empty(),
+            "iceoryx2 resources of prefix {prefix} left behind: {left:?}"
+        );
+    }
+}
+
+/// Runs the bridge to its end and returns its exit status.
+fn run_bridge(args: &[&str], limit: Duration) -> ExitStatus {
+    let mut p = Proc::spawn("sim-bridge", Command::new(bin("sim-bridge")).args(args));
+    p.finish(limit)
+}
+
+/// Runs `scenario` in process and as a co-process (lockstep), and compares what the robot did.
+fn lockstep_matches_in_process(test: &str, scenario: &Path, limit: Duration) {
+    let dir = temp_dir(test);
+    let pre = prefix(test);
+    let (inp, cop) = (dir.join("in_process"), dir.join("coprocess"));
+    let s = scenario.to_str().unwrap();
+    let t0 = Instant::now();
+    let st = run_bridge(
+        &[
+            "--scenario",
+            s,
+            "--out",
+            inp.to_str().unwrap(),
+            "--in-process",
+        ],
+        limit,
+    );
+    assert!(st.success(), "in-process run: {st}");
+    let t1 = Instant::now();
+    let controller = bin("controller");
+    let st = run_bridge(
+        &[
+            "--scenario",
+            s,
+            "--out",
+            cop.to_str().unwrap(),
+            "--controller-bin",
+            controller.to_str().unwrap(),
+            "--ipc-prefix",
+            &pre,
+        ],
+        limit,
+    );
+    assert!(st.success(), "co-process run: {st}");
+    eprintln!(
+        "{test}: in-process {:.1} s, co-process {:.1} s",
+        (t1 - t0).as_secs_f64(),
+        t1.elapsed().as_secs_f64()
+    );
+    let (a, b) = (read_summary(&inp), read_summary(&cop));
+    assert_eq!(a["mode"], "in_process");
+    assert_eq!(b["mode"], "coprocess");
+    assert_eq!(b["clock"], "lockstep");
+    assert_eq!(b["controller_exit"]["code"], 0, "{}", b["controller_exit"]);
+    assert_eq!(a["fell"], b["fell"]);
+    assert_eq!(a["ticks"], b["ticks"]);
+    let (fa, fb) = (
+        a["footsteps"].as_array().unwrap(),
+        b["footsteps"].as_array().unwrap(),
+    );
+    assert_eq!(fa.len(), fb.len(), "footsteps {fa:?} vs {fb:?}");
+    assert!(!fa.is_empty(), "no footstep to compare");
+    for (x, y) in fa.iter().zip(fb) {
+        assert_eq!(x["foot"], y["foot"], "{x} vs {y}");
+        for k in ["t", "x", "y"] {
+            let (u, v) = (x[k].as_f64().unwrap(), y[k].as_f64().unwrap());
+            assert!(
+                (u - v).abs() <= 1e-9,
+                "footstep {k}: {u} vs {v} ({x} vs {y})"
+            );
+        }
+    }
+    // The same solves, tick by tick.
+    let (pa, pb) = (read_plans(&inp), read_plans(&cop));
+    assert_eq!(pa.len(), pb.len());
+    for (x, y) in pa.iter().zip(&pb) {
+        assert_eq!(
+            (x.state_seq, &x.status, x.nodes),
+            (y.state_seq, &y.status, y.nodes),
+            "tick {}",
+            x.state_seq
+        );
+    }
+    let ipc = &b["ipc_us"];
+    eprintln!(
+        "{test}: co-process ipc_us {ipc}, allocations {}",
+        b["allocations_per_tick"]
+    );
+    assert!(ipc["p50"].as_f64().is_some(), "ipc_us measured: {ipc}");
+    assert!(a["ipc_us"].is_null());
+    assert_no_leftovers(&pre);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn lockstep_push_recovery_coprocess_gives_the_in_process_footsteps() {
+    let dir = temp_dir("push-scenario");
+    // The shipped scenario, with absolute paths (the bridge may run from anywhere).
+    let sc = scenario_copy(&dir, "push_recovery.toml", "push.toml", None, &[]);
+    lockstep_matches_in_process("pushls", &sc, Duration::from_secs(300));
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// The walk on a shortened copy (the first 3 s: start-up and the first three steps, at 0.5, 1.7 and 2.9 s): the whole 8 s
+/// walk takes about two minutes per run with today's solver, and the in-process walk test
+/// already runs it in full.
+#[test]
+fn lockstep_walk_coprocess_gives_the_in_process_footsteps() {
+    let dir = temp_dir("walk-scenario");
+    let sc = scenario_copy(
+        &dir,
+        "walk_forward.toml",
+        "walk.toml",
+        None,
+        &[("duration_s", "duration_s = 3.0")],
+    );
+    lockstep_matches_in_process("walkls", &sc, Duration::from_secs(600));
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// The controller settings of the realtime tests: a solve budget of 60 ms (the B&B stops there
+/// and returns its incumbent, or the last valid plan when it has none), the watchdog at 90 ms.
+const DEADLINE_MS: f64 = 60.0;
+
+/// Realtime push recovery with every 5th tick delayed by 70 ms before its solve: more than the
+/// 60 ms budget, less than the 100 ms period. Each such tick misses its deadline and must be
+/// answered with a fallback plan in the same tick; the robot must not fall.
+///
+/// The robot's low-level DCM stabiliser is on (`dcm_gain = 2`): within a 60 ms budget today's
+/// solver returns incumbents that do not step, and without the stabiliser the push then topples
+/// the robot whether or not a tick is delayed (measured: a fall at 1.8–1.9 s with budgets of 60
+/// and 90 ms and no delay at all), which is not what this test is about.
+#[test]
+fn realtime_push_with_injected_delays_answers_every_miss_with_a_fallback_in_its_tick() {
+    let test = "rtdelay";
+    let dir = temp_dir(test);
+    let pre = prefix(test);
+    let ctrl = controller_copy(
+        &dir,
+        &[
+            ("deadline_ms", &format!("{DEADLINE_MS:.1}")),
+            ("hard_deadline_ms", "90.0"),
+            ("debug_delay_every", "5"),
+            ("debug_delay_ms", "70.0"),
+        ],
+    );
+    let sc = scenario_copy(
+        &dir,
+        "push_recovery.toml",
+        "push_rt.toml",
+        Some(&ctrl),
+        &[
+            ("clock", "clock = \"realtime\""),
+            (
+                "simulator",
+                "[simulator]\nbackend = \"reduced\"\ndcm_gain = 2.0",
+            ),
+        ],
+    );
+    let out = dir.join("out");
+    let _lock = realtime_lock();
+    let t0 = Instant::now();
+    let st = run_bridge(
+        &[
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--ipc-prefix",
+            &pre,
+            // Less jitter on a loaded machine (only a warning where not permitted).
+            "--rt-priority",
+            "20",
+        ],
+        Duration::from_secs(60),
+    );
+    let wall = t0.elapsed().as_secs_f64();
+    assert!(st.success(), "{st}");
+    let s = read_summary(&out);
+    eprintln!(
+        "{test}: {wall:.1} s wall; fell {}, fallbacks {}, controller {}, realtime {}, ipc_us {}, \
+         allocations {}",
+        s["fell"],
+        s["fallbacks"],
+        s["controller"],
+        s["realtime"],
+        s["ipc_us"],
+        s["allocations_per_tick"]
+    );
+    assert_eq!(s["clock"], "realtime");
+    assert_eq!(s["fell"], false, "fell at {}", s["fall_time_s"]);
+    let c = &s["controller"];
+    let ticks = c["ticks"].as_u64().unwrap();
+    assert!(ticks >= 50, "the controller ran {ticks} ticks of 60");
+    let delayed = ticks / 5;
+    assert!(
+        c["deadline_misses"].as_u64().unwrap() >= delayed,
+        "{delayed} delayed ticks, controller counted {} misses",
+        c["deadline_misses"]
+    );
+    assert!(c["fallbacks"].as_u64().unwrap() >= delayed, "{c}");
+    let plans = read_plans(&out);
+    let fallbacks: Vec<&PlanRow> = plans.iter().filter(|p| p.status == "fallback").collect();
+    assert!(
+        fallbacks.len() as u64 >= delayed,
+        "{} fallback plans for {delayed} delayed ticks",
+        fallbacks.len()
+    );
+    assert!(s["fallbacks"].as_u64().unwrap() >= delayed);
+    let period = 0.1;
+    for p in &fallbacks {
+        assert!(
+            p.received_t < p.t_state + period - 1e-9,
+            "the fallback for state {} (t = {}) came at {}, after the next state",
+            p.state_seq,
+            p.t_state,
+            p.received_t
+        );
+    }
+    let rt = &s["realtime"];
+    assert_eq!(rt["states_published"], 60);
+    assert_no_leftovers(&pre);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// SIGTERM to the bridge a few seconds into a realtime run: both processes exit with code 0
+/// within 1 s (asserted with slack for a loaded machine: 2 s; the measured times are printed),
+/// the outputs of what was simulated are written, and nothing of the prefix is left.
+#[test]
+fn sigterm_to_the_bridge_stops_both_processes_cleanly() {
+    let test = "sigterm";
+    let dir = temp_dir(test);
+    let pre = prefix(test);
+    let ctrl = controller_copy(
+        &dir,
+        &[
+            ("deadline_ms", &format!("{DEADLINE_MS:.1}")),
+            ("hard_deadline_ms", "90.0"),
+        ],
+    );
+    // The realtime push of the test above without the delays (it does not fall, so the run is
+    // still going when the signal comes).
+    let sc = scenario_copy(
+        &dir,
+        "push_recovery.toml",
+        "push_rt.toml",
+        Some(&ctrl),
+        &[
+            ("clock", "clock = \"realtime\""),
+            (
+                "simulator",
+                "[simulator]\nbackend = \"reduced\"\ndcm_gain = 2.0",
+            ),
+        ],
+    );
+    let out = dir.join("out");
+    let _lock = realtime_lock();
+    let mut bridge = Proc::spawn(
+        "sim-bridge",
+        Command::new(bin("sim-bridge")).args([
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--ipc-prefix",
+            &pre,
+        ]),
+    );
+    std::thread::sleep(Duration::from_millis(2500));
+    assert!(
+        bridge.wait_for(Duration::ZERO).is_none(),
+        "the bridge ended before the signal"
+    );
+    let sent = Instant::now();
+    bridge.signal(libc::SIGTERM);
+    let status = bridge.finish(Duration::from_secs(10));
+    let bridge_s = sent.elapsed().as_secs_f64();
+    let s = read_summary(&out);
+    let exit = &s["controller_exit"];
+    eprintln!(
+        "{test}: the bridge exited {bridge_s:.3} s after SIGTERM ({status}); the controller \
+         {} ms after the bridge's SIGTERM ({exit}); simulated {} s",
+        exit["exit_ms"], s["simulated_s"]
+    );
+    assert!(status.success(), "bridge: {status}");
+    assert_eq!(exit["code"], 0, "controller: {exit}");
+    assert_eq!(exit["killed"], false);
+    let controller_ms = exit["exit_ms"]
+        .as_f64()
+        .expect("the controller was running");
+    assert!(controller_ms < 2000.0, "controller took {controller_ms} ms");
+    assert!(bridge_s < 2.0, "bridge took {bridge_s} s");
+    assert_eq!(s["interrupted"], true);
+    let simulated = s["simulated_s"].as_f64().unwrap();
+    assert!(
+        (1.5..4.0).contains(&simulated),
+        "simulated {simulated} s in 2.5 s"
+    );
+    for f in ["log.csv", "plans.csv", "top_view.png", "timeseries.png"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    assert_no_leftovers(&pre);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A controller started on its own, the bridge attached to it by prefix and root (lockstep, the
+/// first 1.05 s of the push scenario: 11 quick ticks, the push just begun); then SIGTERM to the controller: it exits 0 within 1 s (2 s slack) and
+/// the prefix is clean.
+#[test]
+fn attach_to_a_separately_started_controller() {
+    let test = "attach";
+    let dir = temp_dir(test);
+    let pre = prefix(test);
+    let root = "attach_test";
+    let sc = scenario_copy(
+        &dir,
+        "push_recovery.toml",
+        "stand.toml",
+        None,
+        &[("duration_s", "duration_s = 1.05")],
+    );
+    let mut controller = Proc::spawn(
+        "controller",
+        Command::new(bin("controller")).args([
+            "run",
+            "--config",
+            repo().join("config/controller.toml").to_str().unwrap(),
+            "--robot",
+            repo().join("config/robots/icub.toml").to_str().unwrap(),
+            "--ipc-prefix",
+            &pre,
+            "--service-root",
+            root,
+        ]),
+    );
+    // Let it publish its "ready" telemetry before the bridge exists (the bridge must still
+    // see it as ready).
+    std::thread::sleep(Duration::from_millis(500));
+    let out = dir.join("out");
+    let st = run_bridge(
+        &[
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--attach",
+            "--ipc-prefix",
+            &pre,
+            "--service-root",
+            root,
+        ],
+        Duration::from_secs(120),
+    );
+    assert!(st.success(), "bridge: {st}");
+    let s = read_summary(&out);
+    assert_eq!(s["mode"], "attach");
+    assert_eq!(s["ticks"], 11);
+    assert!(s["controller_exit"].is_null());
+    assert_eq!(s["controller"]["ticks"], 11);
+    let sent = Instant::now();
+    controller.signal(libc::SIGTERM);
+    let status = controller.finish(Duration::from_secs(10));
+    let secs = sent.elapsed().as_secs_f64();
+    eprintln!("{test}: the controller exited {secs:.3} s after SIGTERM ({status})");
+    assert!(status.success(), "controller: {status}");
+    assert!(secs < 2.0, "controller took {secs} s");
+    assert_no_leftovers(&pre);
+    let _ = std::fs::remove_dir_all(dir);
+}
