@@ -184,7 +184,9 @@ pub struct Summary {
     pub nodes: NodeStats,
     /// QP relaxations per tick.
     pub qp_solves: MeanMax,
-    /// Ticks whose solve time exceeded the budget (`solver.deadline_ms`, else the control period).
+    /// Ticks that missed the solve budget: with a co-process controller its own count (solves
+    /// stopped uncertified by `solver.deadline_ms`, delayed ticks included); in process, ticks
+    /// whose solve time exceeded the budget (the control period when there is none).
     pub deadline_misses: usize,
     /// Ticks executing a fallback plan.
     pub fallbacks: usize,
@@ -316,10 +318,14 @@ pub fn summarize(scenario: &str, log: &RunLog) -> Summary {
                 .unwrap_or(0),
         },
         deadline_misses: log
-            .ticks
-            .iter()
-            .filter(|t| t.solve_time_us as f64 > deadline_us)
-            .count(),
+            .controller
+            .map(|c| c.last.deadline_misses as usize)
+            .unwrap_or_else(|| {
+                log.ticks
+                    .iter()
+                    .filter(|t| t.solve_time_us as f64 > deadline_us)
+                    .count()
+            }),
         fallbacks: count(PlanStatus::Fallback),
         optimal_ticks: count(PlanStatus::Optimal),
         feasible_ticks: count(PlanStatus::Feasible),
@@ -1142,6 +1148,8 @@ mod tests {
             controller: Some(ControllerReport {
                 last: Telemetry {
                     ticks: 31,
+                    // The controller's count is the one reported in co-process mode.
+                    deadline_misses: 20,
                     fallbacks: 3,
                     allocations_max_tick: 3,
                     ..Telemetry::default()
