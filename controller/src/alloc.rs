@@ -143,12 +143,19 @@ impl std::fmt::Display for PoolError {
 
 impl std::error::Error for PoolError {}
 
-/// One size class: a spinlock, the head of the free list and the bump pointer of its region.
-/// `free` and `bump` are only touched with `lock` held (the atomics are for `Sync`, not for
-/// lock-freedom).
+/// One size class: a try-lock, the head of the free list, the bump pointer of its region and a
+/// lock-free list of blocks freed while the lock was held.
+///
+/// `free` and `bump` are only touched with `lock` held. The allocation and free paths never wait
+/// for the lock: two real-time threads (control and watchdog, SCHED_FIFO, possibly pinned to one
+/// CPU) would otherwise spin forever on a lock held by a preempted thread. An allocation that
+/// finds the lock taken goes to the system allocator (and is counted as such); a free that finds
+/// it taken pushes the block on `deferred` (push-only Treiber stack: ABA-free, since the only
+/// consumer takes the whole list at once with a swap, under the lock).
 struct Class {
     lock: AtomicBool,
     free: AtomicUsize,
+    deferred: AtomicUsize,
     bump: AtomicUsize,
     end: AtomicUsize,
 }
@@ -158,6 +165,7 @@ impl Class {
         Class {
             lock: AtomicBool::new(false),
             free: AtomicUsize::new(0),
+            deferred: AtomicUsize::new(0),
             bump: AtomicUsize::new(0),
             end: AtomicUsize::new(0),
         }
@@ -176,16 +184,30 @@ impl Class {
         }
     }
 
+    /// Takes the lock if it is free, without waiting.
+    #[inline]
+    fn try_lock(&self) -> bool {
+        self.lock
+            .compare_exchange(false, true, Ordering::Acquire, Ordering::Relaxed)
+            .is_ok()
+    }
+
     #[inline]
     fn unlock(&self) {
         self.lock.store(false, Ordering::Release);
     }
 
-    /// Pops a block of `size` bytes, or 0 when the class is exhausted.
+    /// Pops a block of `size` bytes, or 0 when the class is exhausted or its lock is taken.
     #[inline]
     fn take(&self, size: usize) -> usize {
-        self.lock();
-        let head = self.free.load(Ordering::Relaxed);
+        if !self.try_lock() {
+            return 0;
+        }
+        let mut head = self.free.load(Ordering::Relaxed);
+        if head == 0 {
+            // Blocks freed while the lock was held: the whole list at once.
+            head = self.deferred.swap(0, Ordering::Acquire);
+        }
         let block = if head != 0 {
             // SAFETY: a free block's first word holds the next free block (written by `give`).
             let next = unsafe { *(head as *const usize) };
@@ -207,11 +229,27 @@ impl Class {
     /// Pushes a block back on the free list.
     #[inline]
     fn give(&self, block: usize) {
-        self.lock();
-        // SAFETY: the block belongs to this class (≥ 16 bytes, aligned) and is no longer used.
-        unsafe { *(block as *mut usize) = self.free.load(Ordering::Relaxed) };
-        self.free.store(block, Ordering::Relaxed);
-        self.unlock();
+        if self.try_lock() {
+            // SAFETY: the block belongs to this class (≥ 16 bytes, aligned) and is no longer used.
+            unsafe { *(block as *mut usize) = self.free.load(Ordering::Relaxed) };
+            self.free.store(block, Ordering::Relaxed);
+            self.unlock();
+            return;
+        }
+        let mut head = self.deferred.load(Ordering::Relaxed);
+        loop {
+            // SAFETY: as above; the block is ours until the exchange publishes it.
+            unsafe { *(block as *mut usize) = head };
+            match self.deferred.compare_exchange_weak(
+                head,
+                block,
+                Ordering::Release,
+                Ordering::Relaxed,
+            ) {
+                Ok(_) => return,
+                Err(h) => head = h,
+            }
+        }
     }
 }
 
@@ -433,6 +471,7 @@ pub fn reserve_pool(bytes: usize) -> Result<PoolInfo, PoolError> {
         let start = base + c * region;
         class.lock();
         class.free.store(0, Ordering::Relaxed);
+        class.deferred.store(0, Ordering::Relaxed);
         class.bump.store(start, Ordering::Relaxed);
         class.end.store(start + region, Ordering::Relaxed);
         class.unlock();

@@ -89,6 +89,8 @@ pub struct TickReport {
 /// Contact state measured at one tick (world frame).
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 struct ContactSample {
+    /// Time of the state sample (s).
+    t: f64,
     a: [f64; 2],
     b: [f64; 2],
     double_support: bool,
@@ -310,9 +312,13 @@ impl Mpc {
         self.ticks += 1;
 
         self.fill_stay(&local);
-        let shifted = self.warm_start && self.have_solution;
+        // The binary grid moves with the tick: with slots of `ratio` ticks the old solution lines
+        // up with the new grid only every `ratio` ticks (otherwise no shifted candidate).
+        let ratio = self.model.layout().ratio;
+        let elapsed = (tick - self.solution_tick) as usize;
+        let shifted = self.warm_start && self.have_solution && elapsed.is_multiple_of(ratio);
         if shifted {
-            self.fill_shifted((tick - self.solution_tick) as usize);
+            self.fill_shifted(elapsed / ratio);
         }
         if self.debug_delay_every > 0 && self.ticks.is_multiple_of(self.debug_delay_every) {
             std::thread::sleep(self.debug_delay);
@@ -393,16 +399,19 @@ impl Mpc {
         let (lc, rc) = (l.in_contact != 0, r.in_contact != 0);
         let sample = match (lc, rc) {
             (true, true) => ContactSample {
+                t: s.t,
                 a: [l.pos[0].max(r.pos[0]), l.pos[1].max(r.pos[1])],
                 b: [l.pos[0].min(r.pos[0]), l.pos[1].min(r.pos[1])],
                 double_support: true,
             },
             (true, false) => ContactSample {
+                t: s.t,
                 a: l.pos,
                 b: l.pos,
                 double_support: false,
             },
             (false, true) => ContactSample {
+                t: s.t,
                 a: r.pos,
                 b: r.pos,
                 double_support: false,
@@ -420,9 +429,11 @@ impl Mpc {
         let mut last_event = [false; 4];
         let mut swing_origin_sum = [0.0; 2];
         let mut newer = sample;
-        for (back, older) in self.history.newest_first().skip(1).enumerate() {
+        for older in self.history.newest_first().skip(1) {
             if changed(&older, &newer) {
-                phase_steps = back as u32;
+                // Counted in control periods of the robot clock, not in samples received: a
+                // realtime controller may skip samples.
+                phase_steps = ((s.t - newer.t) / self.period).round().max(0.0) as u32;
                 last_event = [
                     (older.a[0] - newer.a[0]).abs() > SAME_POS,
                     (older.a[1] - newer.a[1]).abs() > SAME_POS,
@@ -431,6 +442,10 @@ impl Mpc {
                 ];
                 if older.double_support && !newer.double_support {
                     swing_origin_sum = [older.a[0] + older.b[0], older.a[1] + older.b[1]];
+                } else if !newer.double_support {
+                    // Single support that did not start with a lift-off we saw (skipped samples,
+                    // the stance foot moved): its lift-off time and origin are unknown.
+                    phase_steps = u32::MAX;
                 }
                 break;
             }
@@ -438,11 +453,6 @@ impl Mpc {
         }
         let delta = !sample.double_support || (l.pos[0] - r.pos[0]) * (l.pos[1] - r.pos[1]) >= 0.0;
         let acc = |i: usize| self.omega2 * (s.com_pos[i] - s.cop[i]);
-        if !sample.double_support && phase_steps == u32::MAX {
-            // Single support with no recorded lift-off: take the swing foot's position.
-            let sw = if lc { r.pos } else { l.pos };
-            swing_origin_sum = [sample.a[0] + sw[0], sample.a[1] + sw[1]];
-        }
         Ok(TickParams {
             com: [
                 [s.com_pos[0], s.com_vel[0], acc(0)],

@@ -289,7 +289,8 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, RunError>
             if r.deadline_missed {
                 t.deadline_misses += 1;
             }
-            if r.status == PlanStatus::Optimal {
+            // Counted only when published: the watchdog may have answered this state first.
+            if out.published_status == Some(PlanStatus::Optimal) {
                 t.optimal_ticks += 1;
             }
             t.last_solve_us = r.solve_time.as_micros() as u64;

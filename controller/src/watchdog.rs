@@ -394,8 +394,9 @@ fn guard<S: PlanSink>(
         // Overdue: claim it and answer with the fallback.
         p.open = false;
         let state = p.state;
-        drop(p);
+        // Numbered before the slot is released, so a newer state's plan gets a higher number.
         let seq = slot.next_plan_seq();
+        drop(p);
         let r = sink.publish(&mut |plan: &mut Plan| last_valid.fallback_into(&state, seq, plan));
         match r {
             Ok(()) => counters.fallbacks.fetch_add(1, Ordering::Relaxed),

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use controller::config::{ControllerConfig, RobotConfig};
-use controller::mpc::Mpc;
+use controller::mpc::{Mpc, MpcError};
 use shared_types::{Plan, RobotState};
 
 use crate::runner::{PlanSource, PlanSourceError};
@@ -29,10 +29,16 @@ impl InProcess {
 
 impl PlanSource for InProcess {
     fn plan(&mut self, state: &RobotState, plan: &mut Plan) -> Result<(), PlanSourceError> {
-        self.mpc
-            .tick(state, plan)
-            .map(|_| ())
-            .map_err(|e| PlanSourceError::NoPlan(e.to_string()))
+        match self.mpc.tick(state, plan) {
+            Ok(_) => Ok(()),
+            // As the co-process controller does: a state that fails validation is answered
+            // with the last valid plan, and the run goes on.
+            Err(MpcError::BadState(_)) => {
+                self.mpc.fallback(state, plan);
+                Ok(())
+            }
+            Err(e) => Err(PlanSourceError::NoPlan(e.to_string())),
+        }
     }
 }
 

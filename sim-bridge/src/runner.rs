@@ -652,9 +652,10 @@ fn finite(v: &[f64]) -> bool {
 /// Structural checks on a received plan (it must be executable from `state` on).
 fn check_plan(plan: &Plan, state: &RobotState) -> Result<(), String> {
     let len = plan.len as usize;
-    if !(2..=MAX_PREVIEW + 1).contains(&len) {
+    // A single sample is the controller's "no valid plan yet" answer: the executor stands.
+    if !(1..=MAX_PREVIEW + 1).contains(&len) {
         return Err(format!(
-            "len = {len}, must be between 2 and {}",
+            "len = {len}, must be between 1 and {}",
             MAX_PREVIEW + 1
         ));
     }
@@ -772,7 +773,7 @@ mod tests {
             fn plan(&mut self, s: &RobotState, p: &mut Plan) -> Result<(), PlanSourceError> {
                 StandSource::new(0.1).plan(s, p)?;
                 match self.0 {
-                    0 => p.len = 1,
+                    0 => p.len = 0,
                     1 => p.t_start = s.t + 0.1,
                     2 => p.samples[3].jerk[1] = f64::NAN,
                     _ => return Err(PlanSourceError::NoPlan("solver crashed".into())),
@@ -785,6 +786,24 @@ mod tests {
             let e = run_lockstep(&sc, &mut Bad(k)).unwrap_err();
             assert!(e.to_string().contains(needle), "{e}");
         }
+    }
+
+    #[test]
+    fn a_single_sample_plan_means_stand() {
+        // The controller's answer when it has no valid plan yet: one sample, the current state.
+        struct Hold;
+        impl PlanSource for Hold {
+            fn plan(&mut self, s: &RobotState, p: &mut Plan) -> Result<(), PlanSourceError> {
+                StandSource::new(0.1).plan(s, p)?;
+                p.len = 1;
+                Ok(())
+            }
+        }
+        let mut sc = scenario(1.0);
+        sc.pushes.clear();
+        let log = run_lockstep(&sc, &mut Hold).unwrap();
+        assert_eq!(log.fall_time_s, None);
+        assert_eq!(log.ticks.len(), 10);
     }
 
     #[test]

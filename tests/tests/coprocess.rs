@@ -467,6 +467,15 @@ fn realtime_push_with_injected_delays_answers_every_miss_with_a_fallback_in_its_
             p.received_t
         );
     }
+    // The controller delays its ticks 5, 10, 15, …: with no state skipped those answer the
+    // states numbered 4, 9, 14, … (from 0), and each of them must be a fallback.
+    if c["states_received"] == c["ticks"] {
+        for seq in (4..ticks).step_by(5) {
+            let answers: Vec<&PlanRow> = plans.iter().filter(|p| p.state_seq == seq).collect();
+            assert_eq!(answers.len(), 1, "state {seq} got {} plans", answers.len());
+            assert_eq!(answers[0].status, "fallback", "state {seq} was delayed");
+        }
+    }
     let rt = &s["realtime"];
     assert_eq!(rt["states_published"], 60);
     assert_no_leftovers(&pre);

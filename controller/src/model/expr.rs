@@ -8,8 +8,10 @@
 
 use heapless::Vec as HVec;
 
-/// Most terms an expression can hold (a CoP sample depends on up to N jerks plus four bounds).
-pub const MAX_TERMS: usize = 96;
+/// Most terms an expression can hold. The longest rows are the swing-velocity ones: four
+/// bounds and up to four binaries per slot of the preview; a CoP sample needs N jerks plus four
+/// bounds.
+pub const MAX_TERMS: usize = 4 * shared_types::MAX_PREVIEW + 32;
 
 /// `Σ coef·x[var] + constant`.
 #[derive(Clone, Debug, Default)]

@@ -17,7 +17,7 @@ use crate::config::{ControllerConfig, RobotConfig};
 use crate::miqp::{BranchAndBound, Settings, Status};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Tolerance of the violation checks on hand-built sequences.
 const TOL: f64 = 1e-7;
@@ -1101,4 +1101,15 @@ fn objective_equals_balance_tracking_and_regularisers() {
         "objective {v}, J_b + J_w + q = {want}"
     );
     assert!(j_b > 0.0 && j_w > 0.0);
+}
+
+#[test]
+fn the_longest_horizon_the_config_allows_builds() {
+    let (robot, mut cfg) = configs();
+    for steps in [15, 20, 30, shared_types::MAX_PREVIEW] {
+        cfg.horizon.steps = steps;
+        cfg.validate(Path::new("test")).unwrap();
+        let model = WalkingModel::new(&robot, &cfg);
+        assert_eq!(model.layout().steps, steps);
+    }
 }
