@@ -37,10 +37,7 @@ use crate::watchdog::PlanSink;
 /// The iceoryx2 service flavour: inter-process, single-threaded ports.
 pub type Ipc = ipc::Service;
 
-/// Subscriber buffer of every publish–subscribe service (samples).
-pub const SUBSCRIBER_BUFFER: usize = 4;
-/// Publishers of `PLAN`: the control thread and the watchdog.
-pub const PLAN_PUBLISHERS: usize = 2;
+pub use shared_types::services::{PLAN_PUBLISHERS, SUBSCRIBER_BUFFER};
 
 /// Where the controller's services live.
 #[derive(Clone, Debug, PartialEq, Eq)]

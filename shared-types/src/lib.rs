@@ -260,6 +260,12 @@ pub mod services {
     /// Controller → anyone: [`crate::Telemetry`] (publish–subscribe).
     pub const TELEMETRY: &str = "telemetry";
 
+    /// Subscriber buffer of every publish–subscribe service (samples; safe overflow, history 0).
+    /// Both sides open the services with the same settings, or iceoryx2 refuses the second one.
+    pub const SUBSCRIBER_BUFFER: usize = 4;
+    /// Publishers of [`PLAN`]: the controller's control thread and its watchdog thread.
+    pub const PLAN_PUBLISHERS: usize = 2;
+
     /// `root/name`, the full service name.
     pub fn full_name(root: &str, name: &str) -> String {
         format!("{root}/{name}")

@@ -59,10 +59,7 @@ use crate::runner::{ControllerReport, PlanSource, PlanSourceError, RealtimeLink,
 
 type Ipc = ipc::Service;
 
-/// Subscriber buffer of every publish–subscribe service (samples), part of the contract.
-pub const SUBSCRIBER_BUFFER: usize = 4;
-/// Publishers of the `PLAN` service: the control thread and the watchdog thread.
-pub const PLAN_PUBLISHERS: usize = 2;
+pub use shared_types::services::{PLAN_PUBLISHERS, SUBSCRIBER_BUFFER};
 /// Default bound on the wait for the controller's "ready" telemetry.
 pub const DEFAULT_READY_TIMEOUT: Duration = Duration::from_secs(30);
 /// Default bound on the lockstep wait for one plan (`--plan-timeout-ms`).
