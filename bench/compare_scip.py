@@ -1,15 +1,14 @@
 #!/usr/bin/env python3
 """Solve miqp-instance/1 files (DESIGN.md §5) with SCIP and with `controller solve`, and compare.
 
-SCIP runs single-threaded with a relative gap of 1e-6 (tighter than ours), so its answer is the
-reference. The objective ½xᵀPx + qᵀx + r goes in as an epigraph: minimise t + qᵀx + r subject to
-the convex quadratic constraint ½xᵀPx ≤ t. The objective reported for either solver is recomputed
-exactly from its x, so SCIP's feasibility tolerance on that constraint cannot shift it.
+SCIP runs single-threaded with a relative gap of 1e-6 and an absolute gap of 1e-9 (tighter than
+ours), so its answer is the reference; see SCIP_PARAMS. ½xᵀPx goes in as a sum of epigraphs of squares (see
+quadratic_part()); the objective reported for either solver is recomputed exactly from its x.
 
 Agreement: both infeasible, or both optimal with
-    |ours − scip| ≤ max(1e-4·|scip|, 1e-6) + |SCIP primal − SCIP dual bound|
+    |ours − scip| ≤ max(1e-4·|scip|, 1e-6) + (scip − SCIP's dual bound)
 and our x satisfying bounds, rows and integrality to --feas-tol. If SCIP hits its time limit the
-instance counts as unverified, unless our objective lies outside SCIP's proven bounds.
+instance counts as unverified, unless our answer contradicts SCIP's bounds or solution.
 
     python3 bench/compare_scip.py /tmp/meas/push_recovery_dump [--limit N] [--time-limit S] [--json OUT]
 """
@@ -22,10 +21,20 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 from pyscipopt import Model, quicksum
 
 REPO = Path(__file__).resolve().parent.parent
 SCIP_OPTIMAL = {"optimal", "gaplimit"}
+SIGMA = 10.0  # scale of the squared terms, see quadratic_part(); 100 made the LPs stall
+SCIP_PARAMS = {
+    "parallel/maxnthreads": 1,
+    "limits/gap": 1e-6,            # relative; ours is 1e-4
+    "limits/absgap": 1e-9,         # needed where the optimum is 0; ours is 1e-6
+    "numerics/feastol": 1e-7,      # default 1e-6 lets rows slip enough to move small optima; 1e-9 makes presolve
+                                   # declare feasible ticks infeasible
+    "heuristics/mpec/freq": -1,    # took ~70% of the time on our ticks and never found a solution
+}
 
 
 def fin(v):
@@ -57,6 +66,38 @@ def violation(inst, x):
     return worst
 
 
+def quadratic_part(m, inst, x):
+    """A linear expression in new variables whose minimum over them is ½xᵀPx, in a form SCIP can
+    see is convex.
+
+    SCIP's presolve makes its numerical convexity test fail on our dense, rank-deficient P (it then
+    branches spatially and never closes the gap), so P = Σ λ_k v_k v_kᵀ is split into eigenvectors:
+    ½xᵀPx = min ½ Σ_k w_k/σ² over w_k ≥ u_k², u_k = σ √λ_k v_kᵀx. Each square is a separate
+    one-dimensional convex constraint, and σ scales its feasibility tolerance down by σ².
+    Eigenvalues below 1e-12·λ_max are dropped. A P that is not PSD goes in as it is, via t ≥ ½xᵀPx.
+    """
+    n, P = inst["n"], inst["P"]
+    dense = np.zeros((n, n))
+    for i, j, v in zip(P["rows"], P["cols"], P["vals"]):
+        dense[i, j] += v
+        if i != j:
+            dense[j, i] += v
+    lam, vec = np.linalg.eigh(dense)
+    top = max(lam.max(initial=0.0), 1e-300)
+    if lam.min(initial=0.0) < -1e-9 * top:
+        t = m.addVar("t", lb=None)
+        m.addCons(quicksum(0.5 * dense[i, j] * x[i] * x[j] for i in range(n) for j in range(n) if dense[i, j]) <= t)
+        return t
+    w = []
+    for k in np.nonzero(lam > 1e-12 * top)[0]:
+        coef = SIGMA * math.sqrt(lam[k]) * vec[:, k]
+        u = m.addVar(f"u{k}", lb=None)
+        w.append(m.addVar(f"w{k}", lb=0.0))
+        m.addCons(quicksum(float(c) * x[j] for j, c in enumerate(coef) if abs(c) > 1e-14) == u, f"u{k}")
+        m.addCons(u * u <= w[-1], f"sq{k}")
+    return quicksum(w) * (0.5 / SIGMA**2)
+
+
 def build_scip(inst):
     """The instance as a SCIP model; returns (model, x)."""
     m = Model()
@@ -84,28 +125,24 @@ def build_scip(inst):
                 m.addCons(expr >= lo, f"r{i}_lo")
             if hi is not None:
                 m.addCons(expr <= hi, f"r{i}_hi")
-    P = inst["P"]
-    t = m.addVar("t", lb=None)
-    quad = quicksum(v * (0.5 if i == j else 1.0) * x[i] * x[j] for i, j, v in zip(P["rows"], P["cols"], P["vals"]))
-    m.addCons(quad <= t, "epigraph")
-    m.setObjective(t + quicksum(qj * xj for qj, xj in zip(inst["q"], x)) + inst["r"], "minimize")
+    m.setObjective(quadratic_part(m, inst, x) + quicksum(qj * xj for qj, xj in zip(inst["q"], x)) + inst["r"], "minimize")
     return m, x
 
 
 def solve_scip(inst, time_limit):
     m, x = build_scip(inst)
     m.hideOutput()
-    m.setParam("parallel/maxnthreads", 1)
-    m.setParam("limits/gap", 1e-6)
+    for key, value in SCIP_PARAMS.items():
+        m.setParam(key, value)
     m.setParam("limits/time", time_limit)
     m.optimize()
     res = {"status": m.getStatus(), "time_s": m.getSolvingTime(), "nodes": m.getNNodes(),
-           "objective": None, "primal": None, "dual": fin(m.getDualbound())}
+           "objective": None, "primal": None, "dual": fin(m.getDualbound()), "viol": None}
     if m.getNSols() > 0:
         sol = m.getBestSol()
         xs = [sol[v] for v in x]
         res["primal"] = m.getPrimalbound()
-        res["objective"] = objective(inst, xs)
+        res["objective"], res["viol"] = objective(inst, xs), violation(inst, xs)
     return res
 
 
@@ -122,7 +159,7 @@ def solve_ours(controller, path, time_limit):
 def compare(name, inst, scip, ours, feas_tol):
     row = {"name": name, "scip_status": scip["status"], "our_status": ours["status"],
            "scip_obj": scip["objective"], "scip_dual": scip["dual"], "scip_time_s": scip["time_s"],
-           "scip_nodes": scip["nodes"], "our_time_s": ours.get("time_s"), "our_nodes": ours.get("nodes"),
+           "scip_nodes": scip["nodes"], "scip_viol": scip["viol"], "our_time_s": ours.get("time_s"), "our_nodes": ours.get("nodes"),
            "our_gap": ours.get("gap"), "our_obj": None, "rel_diff": None, "margin": None, "our_viol": None}
     x = ours.pop("x", None)
     if x is not None and ours["status"] in ("optimal", "feasible"):
@@ -137,7 +174,7 @@ def compare(name, inst, scip, ours, feas_tol):
         return row | {"verdict": "disagree", "why": f"our x violates constraints by {row['our_viol']:.2e}"}
     if s_opt and o_opt:
         s, o = scip["objective"], row["our_obj"]
-        slack = abs(scip["primal"] - scip["dual"]) if scip["dual"] is not None else math.inf
+        slack = max(0.0, s - scip["dual"]) if scip["dual"] is not None else math.inf
         row["margin"] = max(1e-4 * abs(s), 1e-6) + slack
         row["rel_diff"] = (o - s) / max(abs(s), 1e-12)
         ok = abs(o - s) <= row["margin"]
@@ -205,7 +242,7 @@ def main():
     print(f"\ninstances: {len(rows)}   agree: {len(agree)}   disagree: {len(disagree)}   "
           f"unverified: {len(rows) - len(agree) - len(disagree)}")
     if margins:
-        print(f"margin used: max(1e-4*|scip|, 1e-6) + SCIP's |primal-dual|; "
+        print(f"margin used: max(1e-4*|scip|, 1e-6) + (scip - SCIP dual bound); "
               f"median {statistics.median(margins):.2e}, max {max(margins):.2e}")
     for r in disagree:
         print(f"  DISAGREE {r['name']}: {r['why']}")

@@ -73,13 +73,20 @@ fn field_from_message(msg: &str) -> String {
     parts.next().map(str::to_string).unwrap_or_default()
 }
 
-/// Checks values after parsing; each `check` names the field it guards.
-struct Checker<'a> {
+/// Checks values after parsing; each check names the field it guards (used by every file this
+/// workspace reads: robot, controller, scenario).
+pub struct Checker<'a> {
     file: &'a Path,
 }
 
-impl Checker<'_> {
-    fn err(&self, field: &str, message: String) -> ConfigError {
+impl<'a> Checker<'a> {
+    /// A checker for values read from `file`.
+    pub fn new(file: &'a Path) -> Self {
+        Checker { file }
+    }
+
+    /// The error for `field` of this file.
+    pub fn err(&self, field: &str, message: String) -> ConfigError {
         ConfigError {
             file: self.file.to_path_buf(),
             field: field.to_string(),
@@ -87,7 +94,8 @@ impl Checker<'_> {
         }
     }
 
-    fn positive(&self, field: &str, v: f64) -> Result<(), ConfigError> {
+    /// `v` is finite and > 0.
+    pub fn positive(&self, field: &str, v: f64) -> Result<(), ConfigError> {
         if v.is_finite() && v > 0.0 {
             Ok(())
         } else {
@@ -95,11 +103,33 @@ impl Checker<'_> {
         }
     }
 
-    fn non_negative(&self, field: &str, v: f64) -> Result<(), ConfigError> {
+    /// `v` is finite and ≥ 0.
+    pub fn non_negative(&self, field: &str, v: f64) -> Result<(), ConfigError> {
         if v.is_finite() && v >= 0.0 {
             Ok(())
         } else {
             Err(self.err(field, format!("must be a finite number ≥ 0, got {v}")))
+        }
+    }
+
+    /// Both components of `v` are finite.
+    pub fn finite2(&self, field: &str, v: [f64; 2]) -> Result<(), ConfigError> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.err(field, format!("must hold finite numbers, got {v:?}")))
+        }
+    }
+
+    /// A start time `t` lies before the end of a run of `duration` seconds.
+    pub fn before_end(&self, field: &str, t: f64, duration: f64) -> Result<(), ConfigError> {
+        if t < duration {
+            Ok(())
+        } else {
+            Err(self.err(
+                field,
+                format!("starts at {t} s, not before the end of the run (duration_s = {duration})"),
+            ))
         }
     }
 }
@@ -172,7 +202,7 @@ impl RobotConfig {
 
     /// Checks every value; `path` is only used to name the file in errors.
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
-        let c = Checker { file: path };
+        let c = Checker::new(path);
         c.positive("mass_kg", self.mass_kg)?;
         c.positive("com_height_m", self.com_height_m)?;
         c.positive("gravity_mps2", self.gravity_mps2)?;
@@ -434,7 +464,7 @@ impl ControllerConfig {
 
     /// Checks every value; `path` is only used to name the file in errors.
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
-        let c = Checker { file: path };
+        let c = Checker::new(path);
         let h = &self.horizon;
         c.positive("horizon.period_s", h.period_s)?;
         c.positive("horizon.binary_period_s", h.binary_period_s)?;

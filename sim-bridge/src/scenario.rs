@@ -41,7 +41,7 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use controller::config::{load_toml, ConfigError, ControllerConfig, RobotConfig};
+use controller::config::{load_toml, Checker, ConfigError, ControllerConfig, RobotConfig};
 use serde::de::{self, MapAccess, Visitor};
 use serde::Deserialize;
 
@@ -193,7 +193,7 @@ impl Scenario {
     }
 
     fn from_file(path: &Path, file: ScenarioFile) -> Result<Scenario, ConfigError> {
-        let c = Check { file: path };
+        let c = Checker::new(path);
         if file.name.trim().is_empty() {
             return Err(c.err("name", "must not be empty".into()));
         }
@@ -300,7 +300,7 @@ impl Scenario {
 }
 
 /// Finds a file named in a scenario: relative to the CWD, else to the scenario's `../..`.
-fn resolve(scenario: &Path, p: &Path, field: &str, c: &Check) -> Result<PathBuf, ConfigError> {
+fn resolve(scenario: &Path, p: &Path, field: &str, c: &Checker) -> Result<PathBuf, ConfigError> {
     if p.is_absolute() || p.exists() {
         return Ok(p.to_path_buf());
     }
@@ -317,56 +317,6 @@ fn resolve(scenario: &Path, p: &Path, field: &str, c: &Check) -> Result<PathBuf,
             from_root.display()
         ),
     ))
-}
-
-/// Checks values; each check names the field it guards.
-struct Check<'a> {
-    file: &'a Path,
-}
-
-impl Check<'_> {
-    fn err(&self, field: &str, message: String) -> ConfigError {
-        ConfigError {
-            file: self.file.to_path_buf(),
-            field: field.to_string(),
-            message,
-        }
-    }
-
-    fn positive(&self, field: &str, v: f64) -> Result<(), ConfigError> {
-        if v.is_finite() && v > 0.0 {
-            Ok(())
-        } else {
-            Err(self.err(field, format!("must be a positive number, got {v}")))
-        }
-    }
-
-    fn non_negative(&self, field: &str, v: f64) -> Result<(), ConfigError> {
-        if v.is_finite() && v >= 0.0 {
-            Ok(())
-        } else {
-            Err(self.err(field, format!("must be a finite number ≥ 0, got {v}")))
-        }
-    }
-
-    fn finite2(&self, field: &str, v: [f64; 2]) -> Result<(), ConfigError> {
-        if v.iter().all(|x| x.is_finite()) {
-            Ok(())
-        } else {
-            Err(self.err(field, format!("must hold finite numbers, got {v:?}")))
-        }
-    }
-
-    fn before_end(&self, field: &str, t: f64, duration: f64) -> Result<(), ConfigError> {
-        if t < duration {
-            Ok(())
-        } else {
-            Err(self.err(
-                field,
-                format!("starts at {t} s, not before the end of the run (duration_s = {duration})"),
-            ))
-        }
-    }
 }
 
 #[derive(Deserialize)]
