@@ -2,13 +2,14 @@
 """Solve miqp-instance/1 files (DESIGN.md §5) with SCIP and with `controller solve`, and compare.
 
 SCIP runs single-threaded with a relative gap of 1e-6 and an absolute gap of 1e-9 (tighter than
-ours), so its answer is the reference; see SCIP_PARAMS. ½xᵀPx goes in as a sum of epigraphs of squares (see
-quadratic_part()); the objective reported for either solver is recomputed exactly from its x.
+ours), so its answer is the reference; see SCIP_PARAMS. ½xᵀPx goes in as a sum of epigraphs of
+squares (see quadratic_part()); either solver's objective is recomputed exactly from its x.
 
 Agreement: both infeasible, or both optimal with
     |ours − scip| ≤ max(1e-4·|scip|, 1e-6) + (scip − SCIP's dual bound)
 and our x satisfying bounds, rows and integrality to --feas-tol. If SCIP hits its time limit the
-instance counts as unverified, unless our answer contradicts SCIP's bounds or solution.
+instance counts as unverified, unless our answer contradicts SCIP's bound or solution. Times are
+each solver's own solve time (SCIP's getSolvingTime, our solve_time_us), not process or model set-up.
 
     python3 bench/compare_scip.py /tmp/meas/push_recovery_dump [--limit N] [--time-limit S] [--json OUT]
 """
@@ -18,7 +19,6 @@ import math
 import statistics
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,13 +26,15 @@ from pyscipopt import Model, quicksum
 
 REPO = Path(__file__).resolve().parent.parent
 SCIP_OPTIMAL = {"optimal", "gaplimit"}
-SIGMA = 10.0  # scale of the squared terms, see quadratic_part(); 100 made the LPs stall
+SCIP_FINISHED = SCIP_OPTIMAL | {"infeasible", "unbounded", "inforunbd"}
+DROP = 1e-9    # factor entries below DROP·(largest in their row) are roundoff and dropped (they stalled LPs)
+SIGMA = 10.0   # scale of the squared terms, see quadratic_part(); 100 made the LPs stall
 SCIP_PARAMS = {
     "parallel/maxnthreads": 1,
     "limits/gap": 1e-6,            # relative; ours is 1e-4
     "limits/absgap": 1e-9,         # needed where the optimum is 0; ours is 1e-6
-    "numerics/feastol": 1e-7,      # default 1e-6 lets rows slip enough to move small optima; 1e-9 makes presolve
-                                   # declare feasible ticks infeasible
+    "numerics/feastol": 1e-7,      # 1e-6 (default) moves optima of ~1e-4 visibly; 1e-9 made presolve
+                                   # declare a feasible tick infeasible
     "heuristics/mpec/freq": -1,    # took ~70% of the time on our ticks and never found a solution
 }
 
@@ -86,14 +88,16 @@ def quadratic_part(m, inst, x):
     top = max(lam.max(initial=0.0), 1e-300)
     if lam.min(initial=0.0) < -1e-9 * top:
         t = m.addVar("t", lb=None)
-        m.addCons(quicksum(0.5 * dense[i, j] * x[i] * x[j] for i in range(n) for j in range(n) if dense[i, j]) <= t)
+        m.addCons(quicksum(0.5 * dense[i, j] * x[i] * x[j]
+                           for i in range(n) for j in range(n) if dense[i, j]) <= t)
         return t
     w = []
     for k in np.nonzero(lam > 1e-12 * top)[0]:
         coef = SIGMA * math.sqrt(lam[k]) * vec[:, k]
         u = m.addVar(f"u{k}", lb=None)
         w.append(m.addVar(f"w{k}", lb=0.0))
-        m.addCons(quicksum(float(c) * x[j] for j, c in enumerate(coef) if abs(c) > 1e-14) == u, f"u{k}")
+        big = DROP * abs(coef).max()
+        m.addCons(quicksum(float(c) * x[j] for j, c in enumerate(coef) if abs(c) > big) == u, f"u{k}")
         m.addCons(u * u <= w[-1], f"sq{k}")
     return quicksum(w) * (0.5 / SIGMA**2)
 
@@ -125,7 +129,8 @@ def build_scip(inst):
                 m.addCons(expr >= lo, f"r{i}_lo")
             if hi is not None:
                 m.addCons(expr <= hi, f"r{i}_hi")
-    m.setObjective(quadratic_part(m, inst, x) + quicksum(qj * xj for qj, xj in zip(inst["q"], x)) + inst["r"], "minimize")
+    linear = quicksum(qj * xj for qj, xj in zip(inst["q"], x))
+    m.setObjective(quadratic_part(m, inst, x) + linear + inst["r"], "minimize")
     return m, x
 
 
@@ -159,8 +164,9 @@ def solve_ours(controller, path, time_limit):
 def compare(name, inst, scip, ours, feas_tol):
     row = {"name": name, "scip_status": scip["status"], "our_status": ours["status"],
            "scip_obj": scip["objective"], "scip_dual": scip["dual"], "scip_time_s": scip["time_s"],
-           "scip_nodes": scip["nodes"], "scip_viol": scip["viol"], "our_time_s": ours.get("time_s"), "our_nodes": ours.get("nodes"),
-           "our_gap": ours.get("gap"), "our_obj": None, "rel_diff": None, "margin": None, "our_viol": None}
+           "scip_nodes": scip["nodes"], "scip_viol": scip["viol"], "our_time_s": ours.get("time_s"),
+           "our_nodes": ours.get("nodes"), "our_gap": ours.get("gap"), "our_obj": None, "our_viol": None,
+           "abs_diff": None, "rel_diff": None, "margin": None}
     x = ours.pop("x", None)
     if x is not None and ours["status"] in ("optimal", "feasible"):
         row["our_obj"], row["our_viol"] = objective(inst, x), violation(inst, x)
@@ -176,11 +182,12 @@ def compare(name, inst, scip, ours, feas_tol):
         s, o = scip["objective"], row["our_obj"]
         slack = max(0.0, s - scip["dual"]) if scip["dual"] is not None else math.inf
         row["margin"] = max(1e-4 * abs(s), 1e-6) + slack
-        row["rel_diff"] = (o - s) / max(abs(s), 1e-12)
+        row["abs_diff"] = o - s
+        row["rel_diff"] = (o - s) / abs(s) if abs(s) >= 1e-6 else None  # meaningless near 0
         ok = abs(o - s) <= row["margin"]
         return row | {"verdict": "agree" if ok else "disagree",
                       "why": f"|ours-scip| = {abs(o - s):.3e} vs margin {row['margin']:.3e}"}
-    if scip["status"] == "timelimit" and ours["status"] in ("optimal", "infeasible"):
+    if scip["status"] not in SCIP_FINISHED:
         o = row["our_obj"]
         if o is not None and scip["dual"] is not None and o < scip["dual"] - max(1e-4 * abs(scip["dual"]), 1e-6):
             return row | {"verdict": "disagree", "why": "ours below SCIP's proven lower bound"}
@@ -188,7 +195,7 @@ def compare(name, inst, scip, ours, feas_tol):
             return row | {"verdict": "disagree", "why": "ours infeasible, SCIP found a solution"}
         if o is not None and scip["objective"] is not None and scip["objective"] < o - max(1e-4 * abs(o), 1e-6):
             return row | {"verdict": "disagree", "why": "SCIP found a better solution than our optimum"}
-        return row | {"verdict": "unverified", "why": "SCIP hit its time limit"}
+        return row | {"verdict": "unverified", "why": f"SCIP did not finish ({scip['status']})"}
     return row | {"verdict": "disagree", "why": f"status scip={scip['status']} ours={ours['status']}"}
 
 
@@ -237,7 +244,7 @@ def main():
 
     agree = [r for r in rows if r["verdict"] == "agree"]
     disagree = [r for r in rows if r["verdict"] == "disagree"]
-    unfinished = [r for r in rows if r["scip_status"] not in SCIP_OPTIMAL | {"infeasible"}]
+    unfinished = [r for r in rows if r["scip_status"] not in SCIP_FINISHED]
     margins = [r["margin"] for r in rows if r["margin"] is not None]
     print(f"\ninstances: {len(rows)}   agree: {len(agree)}   disagree: {len(disagree)}   "
           f"unverified: {len(rows) - len(agree) - len(disagree)}")
