@@ -418,14 +418,8 @@ mod tests {
             t,
             com_pos: [0.01, 0.0],
             feet: [
-                FootState {
-                    pos: [0.0, 0.08],
-                    in_contact: 1,
-                },
-                FootState {
-                    pos: [0.0, -0.08],
-                    in_contact: 1,
-                },
+                FootState::planted([0.0, 0.08]),
+                FootState::planted([0.0, -0.08]),
             ],
             ..RobotState::default()
         }

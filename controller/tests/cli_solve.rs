@@ -47,14 +47,8 @@ fn a_dumped_tick_solves_to_the_same_optimum() {
         com_height: robot.com_height_m,
         com_vel: [0.25, -0.08],
         feet: [
-            FootState {
-                pos: [0.0, 0.08],
-                in_contact: 1,
-            },
-            FootState {
-                pos: [0.0, -0.08],
-                in_contact: 1,
-            },
+            FootState::planted([0.0, 0.08]),
+            FootState::planted([0.0, -0.08]),
         ],
         ..RobotState::default()
     };

@@ -21,14 +21,8 @@ fn pushed() -> RobotState {
         com_height: 0.53,
         com_vel: [0.25, -0.08],
         feet: [
-            FootState {
-                pos: [0.0, 0.08],
-                in_contact: 1,
-            },
-            FootState {
-                pos: [0.0, -0.08],
-                in_contact: 1,
-            },
+            FootState::planted([0.0, 0.08]),
+            FootState::planted([0.0, -0.08]),
         ],
         ..RobotState::default()
     }

@@ -192,14 +192,8 @@ fn standing(seq: u64) -> RobotState {
         com_vel: [0.01 * (seq as f64).sin(), 0.0],
         com_height: 0.53,
         feet: [
-            FootState {
-                pos: [0.0, 0.08],
-                in_contact: 1,
-            },
-            FootState {
-                pos: [0.0, -0.08],
-                in_contact: 1,
-            },
+            FootState::planted([0.0, 0.08]),
+            FootState::planted([0.0, -0.08]),
         ],
         ..RobotState::default()
     }

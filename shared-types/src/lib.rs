@@ -52,6 +52,13 @@ pub struct FootState {
     pub in_contact: u8,
 }
 
+impl FootState {
+    /// A foot on the ground at `pos`.
+    pub fn planted(pos: [f64; 2]) -> Self {
+        FootState { pos, in_contact: 1 }
+    }
+}
+
 /// One sample of the robot state, sent by the robot side every control tick.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
