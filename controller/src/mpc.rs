@@ -15,7 +15,7 @@
 //! limit, infeasible, numerical error); the solution survives up to
 //! `runtime.reset_warm_start_after − 1` consecutive failed ticks and is dropped at the K-th, so a
 //! stale warm start cannot poison later ticks. Rejected states do not reach the solver and do not
-//! count.
+//! count. `--dump-miqp` files carry the candidates of their tick as `warm_start`.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -302,12 +302,6 @@ impl Mpc {
         let (q, r) = self.model.cost();
         self.solver.update_q(q).map_err(MpcError::Update)?;
         self.solver.update_r(r).map_err(MpcError::Update)?;
-        if let Some(dir) = &self.dump_dir {
-            let path = dir.join(format!("tick_{:05}.json", self.ticks));
-            let name = format!("tick {} t={:.3}", self.ticks, state.t);
-            miqp::instance::save(&path, &name, &self.model.problem(), None)
-                .map_err(|e| MpcError::Dump(e.to_string()))?;
-        }
         let tick = self.ticks;
         self.ticks += 1;
 
@@ -320,18 +314,16 @@ impl Mpc {
         if shifted {
             self.fill_shifted(elapsed / ratio);
         }
+        // The candidates: the last solution shifted (when it lines up), then "stay".
+        let both: [&[f64]; 2] = [&self.shifted, &self.stay];
+        let candidates = if shifted { &both[..] } else { &both[1..] };
+        if self.dump_dir.is_some() {
+            self.dump(tick, state.t, candidates)?;
+        }
         if self.debug_delay_every > 0 && self.ticks.is_multiple_of(self.debug_delay_every) {
             std::thread::sleep(self.debug_delay);
         }
-        let report = {
-            let stay: &[f64] = &self.stay;
-            let sh: &[f64] = &self.shifted;
-            if shifted {
-                self.solver.solve(&[sh, stay], deadline)
-            } else {
-                self.solver.solve(&[stay], deadline)
-            }
-        };
+        let report = self.solver.solve(candidates, deadline);
         let deadline_missed =
             report.status != Status::Optimal && deadline.is_some_and(|d| Instant::now() >= d);
         let ok = matches!(report.status, Status::Optimal | Status::Feasible);
@@ -375,6 +367,23 @@ impl Mpc {
             deadline_missed,
             warm_start_dropped,
         })
+    }
+
+    /// Writes this tick's MIQP with the candidates its solve is given (`--dump-miqp`) as the
+    /// file's `warm_start`.
+    fn dump(&self, tick: u64, t: f64, candidates: &[&[f64]]) -> Result<(), MpcError> {
+        let Some(dir) = &self.dump_dir else {
+            return Ok(());
+        };
+        let instance = miqp::instance::Instance {
+            name: format!("tick {tick} t={t:.3}"),
+            problem: self.model.problem(),
+            optimum: None,
+            warm_start: candidates.iter().map(|c| c.to_vec()).collect(),
+        };
+        instance
+            .save(dir.join(format!("tick_{tick:05}.json")))
+            .map_err(|e| MpcError::Dump(e.to_string()))
     }
 
     /// Validates the sample, records its contact state and derives the tick parameters (world

@@ -7,8 +7,15 @@
 //!   "A": {"rows": [...], "cols": [...], "vals": [...]},   // COO
 //!   "lower": [...], "upper": [...], "var_lower": [...], "var_upper": [...],  // null = unbounded
 //!   "binary": [...],
-//!   "optimum": {"objective": ..., "x": [...], "solver": "..."} }             // optional
+//!   "optimum": {"objective": ..., "x": [...], "solver": "..."},              // optional
+//!   "warm_start": [[x0...], [x1...]] }                                       // optional
 //! ```
+//!
+//! `warm_start` holds the candidate incumbents the controller offered the solver at that tick
+//! (full-length `x` vectors, `n` numbers each, in the order given to
+//! [`super::BranchAndBound::solve`]): with them a file replays exactly the warm-started solve of
+//! the tick, without them only the cold one. `--dump-miqp` writes it; files without it load with
+//! no candidates.
 //!
 //! Loading checks every field and reports the file and the field, e.g.
 //! `instance.json: field `A.rows`[17] = 40 is out of range (m = 30)`. This is set-up code: it
@@ -45,6 +52,26 @@ pub struct Instance {
     pub problem: Problem,
     /// The `optimum` field, if present.
     pub optimum: Option<Reference>,
+    /// The `warm_start` field: candidate incumbents (each of length `problem.n`), in the order
+    /// they are offered to the solver; empty when absent.
+    pub warm_start: Vec<Vec<f64>>,
+}
+
+impl Instance {
+    /// The instance as a JSON value (the problem must be valid for the file to load back; the
+    /// warm start must hold finite numbers). `warm_start` is written only when not empty.
+    pub fn to_json(&self) -> Value {
+        let mut v = to_json(&self.name, &self.problem, self.optimum.as_ref());
+        if !self.warm_start.is_empty() {
+            v["warm_start"] = json!(self.warm_start);
+        }
+        v
+    }
+
+    /// Writes the instance file.
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), InstanceError> {
+        write_json(path.as_ref(), &self.to_json())
+    }
 }
 
 /// What is wrong with an instance file.
@@ -363,6 +390,26 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
             })
         }
     };
+    let warm_start = match obj.get("warm_start") {
+        None | Some(Value::Null) => Vec::new(),
+        Some(v) => {
+            let list = rd.array(v, "warm_start")?;
+            let mut out = Vec::with_capacity(list.len());
+            for (i, c) in list.iter().enumerate() {
+                let field = format!("warm_start[{i}]");
+                let x = rd.f64s(c, &field)?;
+                if x.len() != n {
+                    return Err(rd.err(InstanceErrorKind::Length {
+                        field: format!("`{field}`"),
+                        expected: n,
+                        found: x.len(),
+                    }));
+                }
+                out.push(x);
+            }
+            out
+        }
+    };
     let problem = Problem {
         n,
         p,
@@ -382,6 +429,7 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
         name,
         problem,
         optimum,
+        warm_start,
     })
 }
 
@@ -419,7 +467,8 @@ fn coo_json(m: &SparseMatrix) -> Value {
     json!({ "rows": rows, "cols": cols, "vals": vals })
 }
 
-/// The instance as a JSON value (the problem must be valid for the file to load back).
+/// The instance as a JSON value, without a warm start (the problem must be valid for the file
+/// to load back).
 pub fn to_json(name: &str, problem: &Problem, optimum: Option<&Reference>) -> Value {
     let mut v = json!({
         "format": FORMAT,
@@ -442,15 +491,18 @@ pub fn to_json(name: &str, problem: &Problem, optimum: Option<&Reference>) -> Va
     v
 }
 
-/// Writes an instance file.
+/// Writes an instance file without a warm start (see [`Instance::save`] for one with it).
 pub fn save(
     path: impl AsRef<Path>,
     name: &str,
     problem: &Problem,
     optimum: Option<&Reference>,
 ) -> Result<(), InstanceError> {
-    let path = path.as_ref();
-    let mut text = to_json(name, problem, optimum).to_string();
+    write_json(path.as_ref(), &to_json(name, problem, optimum))
+}
+
+fn write_json(path: &Path, v: &Value) -> Result<(), InstanceError> {
+    let mut text = v.to_string();
     text.push('\n');
     std::fs::write(path, text).map_err(|e| InstanceError {
         file: path.display().to_string(),
@@ -563,6 +615,33 @@ mod tests {
         assert_eq!(load(&path).unwrap().1, None);
     }
 
+    #[test]
+    fn warm_start_round_trips_and_is_optional() {
+        let inst = Instance {
+            name: "warm".into(),
+            problem: sample(),
+            optimum: None,
+            warm_start: vec![vec![1.0, 0.5, -0.25], vec![0.0, 0.0, 0.0]],
+        };
+        let path = tmp("warm_start.json");
+        inst.save(&path).unwrap();
+        assert_eq!(read(&path).unwrap(), inst);
+        // Without candidates the field is not written, and a file without it loads with none.
+        let cold = Instance {
+            warm_start: Vec::new(),
+            ..inst.clone()
+        };
+        assert!(cold.to_json().get("warm_start").is_none());
+        cold.save(&path).unwrap();
+        assert_eq!(read(&path).unwrap().warm_start, Vec::<Vec<f64>>::new());
+        let mut v = inst.to_json();
+        v["warm_start"] = Value::Null;
+        assert!(parse(&v.to_string(), "null.json")
+            .unwrap()
+            .warm_start
+            .is_empty());
+    }
+
     fn broken(edit: impl FnOnce(&mut Value)) -> String {
         let mut v = to_json("broken", &sample(), None);
         edit(&mut v);
@@ -610,6 +689,26 @@ mod tests {
         let msg = broken(|v| v["binary"][0] = json!(5));
         assert!(
             msg.contains("field `binary`[0] = 5 is out of range (n = 3)"),
+            "{msg}"
+        );
+        let msg = broken(|v| v["warm_start"] = json!([[1.0, 0.0, 0.0], [1.0, 0.0]]));
+        assert!(
+            msg.ends_with("field `warm_start[1]` has 2 entries, expected 3"),
+            "{msg}"
+        );
+        let msg = broken(|v| v["warm_start"] = json!([[1.0, "a", 0.0]]));
+        assert!(
+            msg.ends_with("field `warm_start[0]`[1] must be a number"),
+            "{msg}"
+        );
+        let msg = broken(|v| v["warm_start"] = json!([1.0, 0.0, 0.0]));
+        assert!(
+            msg.ends_with("field `warm_start[0]` must be an array"),
+            "{msg}"
+        );
+        let msg = broken(|v| v["warm_start"] = json!({"x": 1}));
+        assert!(
+            msg.ends_with("field `warm_start` must be an array"),
             "{msg}"
         );
         let msg = broken(|v| v["binary"][0] = json!(2)); // var_lower[2] = -2
