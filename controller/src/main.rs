@@ -5,6 +5,9 @@
 //!   iceoryx2 until SIGINT/SIGTERM (exit code 0), see `controller::runtime`.
 //! - `controller solve FILE.json [--time-limit-ms T] [--rel-gap G] [--abs-gap G]`: solves one
 //!   `miqp-instance/1` file with our branch-and-bound and prints the result JSON (DESIGN.md §5).
+//! - `controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE]`: solves every
+//!   tick of `--dump-miqp` directories cold and warm-started and prints time and node
+//!   statistics per scenario, see `controller::bench`.
 //!
 //! The process's global allocator is [`CountingAllocator`]: it counts every allocation and, once
 //! `controller run` is in its steady state, serves them from the real-time pool.
@@ -15,6 +18,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use controller::alloc::CountingAllocator;
+use controller::bench::{self, BenchOptions};
 use controller::ipc::Endpoint;
 use controller::miqp::{self, BranchAndBound, Settings};
 use controller::runtime::{self, RunOptions};
@@ -31,7 +35,12 @@ const USAGE: &str = "usage:
       config/controller.toml, --robot config/robots/icub.toml, --service-root miqp_walk,
       iceoryx2's default prefix. RUST_LOG sets the log filter (default info).
   controller solve FILE.json [--time-limit-ms T] [--rel-gap G] [--abs-gap G] [--max-nodes N]
-      Solve a miqp-instance/1 file and print the result as JSON.";
+      Solve a miqp-instance/1 file and print the result as JSON.
+  controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE]
+      Solve every tick_*.json of each --dump-miqp directory (one scenario each) cold and
+      warm-started, with the [solver] settings of --config (default config/controller.toml)
+      and no deadline; print time and node statistics per scenario. --json writes every
+      number, --baseline compares with such a file. Exit code 1 if cold and warm disagree.";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -40,6 +49,23 @@ fn main() -> ExitCode {
             Ok(opts) => run(&opts),
             Err(msg) => {
                 eprintln!("controller run: {msg}\n{USAGE}");
+                ExitCode::from(2)
+            }
+        },
+        Some("bench") => match BenchOptions::parse(&args[1..]) {
+            Ok(opts) => match bench::main(&opts) {
+                Ok(0) => ExitCode::SUCCESS,
+                Ok(n) => {
+                    eprintln!("controller bench: cold and warm disagree on {n} instance(s)");
+                    ExitCode::from(1)
+                }
+                Err(e) => {
+                    eprintln!("controller bench: {e}");
+                    ExitCode::from(1)
+                }
+            },
+            Err(msg) => {
+                eprintln!("controller bench: {msg}\n{USAGE}");
                 ExitCode::from(2)
             }
         },
