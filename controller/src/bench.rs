@@ -16,8 +16,8 @@
 //!
 //! The table has one row per scenario and mode, then the rows over all scenarios (scenario
 //! `(all)`): ticks, optimal ticks, solve time p50/p90/p99/max (ms), branch-and-bound nodes
-//! p50/p90/max/mean, QP solves mean/max and the largest relative gap. Percentiles are
-//! nearest-rank ([`percentile`]). Below it: mean warm nodes / mean cold nodes per scenario, and
+//! p50/p90/max/mean, QP solves mean/max and the largest gap ([`certified_gap`]: at most
+//! `rel_gap` on every certified solve). Percentiles are nearest-rank ([`percentile`]). Below it: mean warm nodes / mean cold nodes per scenario, and
 //! the number of instances on which cold and warm disagree: a solution in one mode and not in the
 //! other, or objectives further apart than `2 · max(abs_gap, rel_gap · |objective|)`.
 //!
@@ -249,7 +249,7 @@ pub struct SolveRecord {
     pub objective: Option<f64>,
     /// Best proven lower bound, `null` when not finite.
     pub bound: Option<f64>,
-    /// Relative gap, `null` without an incumbent.
+    /// Relative gap as the solver reports it ([`Report::gap`]), `null` without an incumbent.
     pub gap: Option<f64>,
     /// Branch-and-bound nodes.
     pub nodes: u32,
@@ -383,7 +383,7 @@ pub struct SummaryRow {
     pub nodes: NodeStats,
     /// QP relaxations.
     pub qp_solves: QpStats,
-    /// Largest relative gap, `null` when some solve has no incumbent.
+    /// Largest [`certified_gap`], `null` when some solve has no incumbent or no finite bound.
     pub max_gap: Option<f64>,
 }
 
@@ -587,7 +587,27 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     Ok(report(config.display().to_string(), settings, scenarios))
 }
 
-fn summarize(scenario: &str, mode: Mode, solves: &[&SolveRecord]) -> SummaryRow {
+/// The gap of a solve on the scale of its certificate: `(objective − bound) / max(|objective|,
+/// abs_gap / rel_gap)`, which is at most `rel_gap` exactly when the solve met
+/// `objective − bound ≤ max(abs_gap, rel_gap · |objective|)`. Unlike [`Report::gap`] it stays
+/// small on a tick whose optimum is 0 (standing still), certified by `abs_gap` alone. With
+/// `rel_gap = 0` it is [`Report::gap`]. `None` without an incumbent or a finite bound.
+pub fn certified_gap(s: &SolveRecord, settings: &SolverSettings) -> Option<f64> {
+    let (objective, bound) = (s.objective?, s.bound?);
+    let floor = if settings.rel_gap > 0.0 {
+        settings.abs_gap / settings.rel_gap
+    } else {
+        1e-10
+    };
+    Some(((objective - bound) / objective.abs().max(floor)).max(0.0))
+}
+
+fn summarize(
+    scenario: &str,
+    mode: Mode,
+    solves: &[&SolveRecord],
+    settings: &SolverSettings,
+) -> SummaryRow {
     let mut times: Vec<f64> = solves.iter().map(|s| s.time_ms).collect();
     times.sort_by(f64::total_cmp);
     let mut nodes: Vec<u32> = solves.iter().map(|s| s.nodes).collect();
@@ -597,7 +617,7 @@ fn summarize(scenario: &str, mode: Mode, solves: &[&SolveRecord]) -> SummaryRow 
     let pn = |p| percentile(&nodes, p).unwrap_or(0);
     let max_gap = solves
         .iter()
-        .try_fold(0.0f64, |m, s| s.gap.map(|g| m.max(g)));
+        .try_fold(0.0f64, |m, s| certified_gap(s, settings).map(|g| m.max(g)));
     SummaryRow {
         scenario: scenario.to_string(),
         mode,
@@ -654,7 +674,7 @@ pub fn report(
     for (name, ticks) in groups {
         for mode in [Mode::Cold, Mode::Warm] {
             let solves: Vec<&SolveRecord> = ticks.iter().map(|t| t.solve(mode)).collect();
-            summary.push(summarize(name, mode, &solves));
+            summary.push(summarize(name, mode, &solves, &settings));
         }
         ratios.push(node_ratio(name, &ticks));
     }
@@ -777,6 +797,28 @@ pub fn table(r: &BenchReport, baseline: Option<&[SummaryRow]>) -> String {
             }
         }
         out.push('\n');
+    }
+    if let Some(base) = baseline {
+        let names = |rows: &[SummaryRow]| {
+            let mut v: Vec<String> = rows
+                .iter()
+                .filter(|s| s.scenario != ALL)
+                .map(|s| s.scenario.clone())
+                .collect();
+            v.sort();
+            v.dedup();
+            v
+        };
+        let (ours, theirs) = (names(&r.summary), names(base));
+        if ours != theirs {
+            let _ = writeln!(
+                out,
+                "note: the baseline has the scenarios [{}], this run [{}]: the {ALL} rows \
+                 compare different sets",
+                theirs.join(", "),
+                ours.join(", ")
+            );
+        }
     }
     out.push_str("\nmean warm nodes / mean cold nodes:\n");
     for nr in &r.warm_cold_node_ratio {
@@ -921,6 +963,20 @@ mod tests {
             &solve("node_limit", None, 100, 1.0),
             &SETTINGS
         ));
+    }
+
+    #[test]
+    fn certified_gap_is_on_the_certificate_scale() {
+        let mut s = solve("optimal", Some(1e-17), 1, 1.0);
+        s.bound = Some(-1.5e-9); // certified by abs_gap = 1e-6
+        let g = certified_gap(&s, &SETTINGS).unwrap();
+        assert!((g - 1.5e-7).abs() < 1e-12, "{g}");
+        s.objective = Some(100.0);
+        s.bound = Some(99.995); // certified by rel_gap = 1e-4
+        let g = certified_gap(&s, &SETTINGS).unwrap();
+        assert!((g - 5e-5).abs() < 1e-9 && g <= SETTINGS.rel_gap, "{g}");
+        s.bound = None;
+        assert_eq!(certified_gap(&s, &SETTINGS), None);
     }
 
     #[test]
