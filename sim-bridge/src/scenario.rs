@@ -454,6 +454,15 @@ mod tests {
         assert_eq!(walk.vel_ref_at(4.0), [0.2, 0.0]);
         assert_eq!(walk.dcm_gain, DEFAULT_DCM_GAIN);
         assert_eq!(walk.fall_distance_m, DEFAULT_FALL_DISTANCE_M);
+        let start_stop = Scenario::load(&scenarios_dir().join("walk_start_stop.toml")).unwrap();
+        assert_eq!(start_stop.name, "walk_start_stop");
+        assert_eq!(start_stop.duration_s, 8.0);
+        assert!(start_stop.pushes.is_empty());
+        assert_eq!(start_stop.vel_ref_at(0.499), [0.0, 0.0]);
+        assert_eq!(start_stop.vel_ref_at(0.5), [0.2, 0.0]);
+        assert_eq!(start_stop.vel_ref_at(4.999), [0.2, 0.0]);
+        assert_eq!(start_stop.vel_ref_at(5.0), [0.0, 0.0]);
+        assert_eq!(start_stop.vel_ref_at(8.0), [0.0, 0.0]);
     }
 
     #[test]
