@@ -32,7 +32,7 @@
 # Relative paths are taken from the directory the script is started in. Exit code non-zero if
 # the build, a run or the bench fails (the bench fails when cold and warm solves disagree).
 # Time: ~1.5 s per walking tick and ~0.1 s per standing tick for each of the run, the cold and
-# the warm solve; the full run takes well over half an hour on 2 cores.
+# the warm solve; the full run took 14 min on 2 cores (bench/README.md), --quick 8 min.
 set -euo pipefail
 
 usage() {
