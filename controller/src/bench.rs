@@ -8,11 +8,14 @@
 //! (`miqp-instance/1`, sorted by name) are the ticks, its file name is the scenario's name. The
 //! solver settings are the `[solver]` section of `--config` (default `config/controller.toml`,
 //! found relative to the working directory, else to the repository root): `rel_gap`, `abs_gap`,
-//! `max_nodes`, and no deadline.
+//! `max_nodes`, `node_solver`, and no deadline.
 //!
-//! Every instance is set up once ([`BranchAndBound::new`], not timed) and solved twice: *cold*
-//! (no candidate incumbents) and *warm* (the file's `warm_start` candidates, in their order). The
-//! time of a solve is [`Report::solve_time`].
+//! Every instance is solved twice (set-up not timed; the time of a solve is
+//! [`Report::solve_time`]): *cold*, by a fresh [`BranchAndBound`] without candidate incumbents,
+//! and *warm*, as the controller does it: one solver for the whole directory, given each tick's
+//! data through its `update_*` methods (so it keeps what it learnt on the previous tick, such as
+//! the dense node solver's root working set) and the file's `warm_start` candidates in their
+//! order. The node solver is the config's `node_solver`.
 //!
 //! The table has one row per scenario and mode, then the rows over all scenarios (scenario
 //! `(all)`): ticks, optimal ticks, solve time p50/p90/p99/max (ms), branch-and-bound nodes
@@ -35,7 +38,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{ConfigError, ControllerConfig};
 use crate::miqp::instance::{self, Instance, InstanceError};
-use crate::miqp::{BranchAndBound, Report, Settings, SetupError, Status};
+use crate::miqp::{BranchAndBound, NodeSolver, Report, SetupError, Status, UpdateError};
 
 /// The `format` string of the `--json` output.
 pub const FORMAT: &str = "miqp-bench/1";
@@ -230,7 +233,7 @@ impl Mode {
 }
 
 /// The solver settings used.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SolverSettings {
     /// Relative gap.
     pub rel_gap: f64,
@@ -238,6 +241,10 @@ pub struct SolverSettings {
     pub abs_gap: f64,
     /// Node limit per solve.
     pub max_nodes: u32,
+    /// The node QP solver (`dual_active_set` or `clarabel`; empty in files from before it was
+    /// recorded, which all used clarabel).
+    #[serde(default)]
+    pub node_solver: String,
 }
 
 /// One solve of one instance.
@@ -524,6 +531,22 @@ pub fn agree(cold: &SolveRecord, warm: &SolveRecord, s: &SolverSettings) -> bool
     }
 }
 
+/// Gives `bnb` the tick data of `p` (same matrices, other `q`, `r` and bounds). An error means the
+/// instance does not fit the solver (other matrices or finiteness); the caller sets up anew.
+fn update(bnb: &mut BranchAndBound, p: &crate::miqp::Problem) -> Result<(), UpdateError> {
+    if bnb.n() != p.n || bnb.m() != p.m() || !bnb.same_matrices(p) {
+        return Err(UpdateError::LengthMismatch {
+            field: "A",
+            expected: bnb.m(),
+            found: p.m(),
+        });
+    }
+    bnb.update_q(&p.q)?;
+    bnb.update_r(p.r)?;
+    bnb.update_row_bounds(&p.lower, &p.upper)?;
+    bnb.update_var_bounds(&p.var_lower, &p.var_upper)
+}
+
 /// Reads the config and every instance, then solves each instance cold and warm. Progress goes
 /// to stderr (one line per scenario).
 pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
@@ -536,11 +559,13 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         rel_gap: cfg.solver.rel_gap,
         abs_gap: cfg.solver.abs_gap,
         max_nodes: cfg.solver.max_nodes,
+        node_solver: match cfg.solver.node_solver {
+            NodeSolver::Clarabel => "clarabel",
+            NodeSolver::DualActiveSet => "dual_active_set",
+        }
+        .to_string(),
     };
-    let solver_settings = Settings::default()
-        .rel_gap(settings.rel_gap)
-        .abs_gap(settings.abs_gap)
-        .max_nodes(settings.max_nodes);
+    let solver_settings = cfg.solver.settings();
     let loaded = load_all(&opts.dirs)?;
     let mut scenarios = Vec::with_capacity(loaded.len());
     for sc in loaded {
@@ -552,14 +577,27 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         );
         let started = std::time::Instant::now();
         let mut ticks = Vec::with_capacity(sc.files.len());
+        // Warm: one solver for the whole run, as in the controller (it keeps what it learnt
+        // on the previous tick, e.g. the dense node solver's root working set), updated with
+        // each tick's data and given the tick's candidates.
+        let mut warm_bnb: Option<BranchAndBound> = None;
         for (file, inst) in &sc.files {
-            let mut bnb = BranchAndBound::new(&inst.problem, solver_settings).map_err(|error| {
-                BenchError::Setup {
+            let setup = |p| {
+                BranchAndBound::new(p, solver_settings).map_err(|error| BenchError::Setup {
                     file: file.clone(),
                     error,
-                }
-            })?;
-            let cold = SolveRecord::new(&bnb.solve(&[], None));
+                })
+            };
+            // Cold: a fresh solver, no candidates.
+            let cold = SolveRecord::new(&setup(&inst.problem)?.solve(&[], None));
+            let reused = match warm_bnb.as_mut() {
+                Some(b) => update(b, &inst.problem).is_ok(),
+                None => false,
+            };
+            if !reused {
+                warm_bnb = Some(setup(&inst.problem)?);
+            }
+            let bnb = warm_bnb.as_mut().expect("set up above");
             let candidates: Vec<&[f64]> = inst.warm_start.iter().map(Vec::as_slice).collect();
             let warm = SolveRecord::new(&bnb.solve(&candidates, None));
             ticks.push(TickRecord {
@@ -721,8 +759,16 @@ pub fn table(r: &BenchReport, baseline: Option<&[SummaryRow]>) -> String {
         .max("scenario".len());
     let _ = writeln!(
         out,
-        "solver: rel_gap {:e}, abs_gap {:e}, max_nodes {}, no deadline ({})",
-        r.settings.rel_gap, r.settings.abs_gap, r.settings.max_nodes, r.config
+        "solver: rel_gap {:e}, abs_gap {:e}, max_nodes {}, node_solver {}, no deadline ({})",
+        r.settings.rel_gap,
+        r.settings.abs_gap,
+        r.settings.max_nodes,
+        if r.settings.node_solver.is_empty() {
+            "clarabel"
+        } else {
+            &r.settings.node_solver
+        },
+        r.config
     );
     // Column groups: 4 times of 8 characters, nodes 3 × 6 + 8, QP solves 7 + 6.
     let _ = writeln!(
@@ -932,6 +978,7 @@ mod tests {
         rel_gap: 1e-4,
         abs_gap: 1e-6,
         max_nodes: 100,
+        node_solver: String::new(),
     };
 
     #[test]

@@ -313,6 +313,23 @@ pub struct SolverConfig {
     pub deadline_ms: f64,
     /// Try the previous tick's solution, shifted by one step, as the first incumbent.
     pub warm_start: bool,
+    /// Which solver answers the node QPs: `"dual_active_set"` (default: the dense solver
+    /// warm-started from the parent node, clarabel as its fallback) or `"clarabel"` (every node
+    /// by clarabel, the reference path).
+    #[serde(default)]
+    pub node_solver: crate::miqp::NodeSolver,
+}
+
+impl SolverConfig {
+    /// The branch-and-bound settings this section asks for (no time limit: the deadline is
+    /// passed per solve).
+    pub fn settings(&self) -> crate::miqp::Settings {
+        crate::miqp::Settings::default()
+            .rel_gap(self.rel_gap)
+            .abs_gap(self.abs_gap)
+            .max_nodes(self.max_nodes)
+            .node_solver(self.node_solver)
+    }
 }
 
 /// Largest number of CPUs a [`CpuList`] holds.

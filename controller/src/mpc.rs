@@ -26,7 +26,7 @@ use shared_types::{
 };
 
 use crate::config::{ControllerConfig, RobotConfig};
-use crate::miqp::{self, BranchAndBound, Settings, Status};
+use crate::miqp::{self, BranchAndBound, Status};
 use crate::model::{Bin, TickParams, WalkingModel};
 use crate::watchdog::LastValidPlan;
 
@@ -78,6 +78,8 @@ pub struct TickReport {
     pub nodes: u32,
     /// QP relaxations solved.
     pub qp_solves: u32,
+    /// Of those, solved by clarabel (each allocates once: its `Timers` map).
+    pub clarabel_solves: u32,
     /// Certified relative gap.
     pub gap: f64,
     /// The deadline expired before the solve was certified (the solve hit the deadline).
@@ -177,11 +179,8 @@ impl Mpc {
         }
         let model = WalkingModel::new(robot, cfg);
         let problem = model.problem();
-        let settings = Settings::default()
-            .rel_gap(cfg.solver.rel_gap)
-            .abs_gap(cfg.solver.abs_gap)
-            .max_nodes(cfg.solver.max_nodes);
-        let solver = BranchAndBound::new(&problem, settings).map_err(MpcError::Setup)?;
+        let solver =
+            BranchAndBound::new(&problem, cfg.solver.settings()).map_err(MpcError::Setup)?;
         let n = model.layout().n;
         Ok(Mpc {
             model,
@@ -354,6 +353,7 @@ impl Mpc {
         plan.objective = report.objective;
         plan.nodes = report.nodes;
         plan.qp_solves = report.qp_solves;
+        plan.clarabel_solves = report.clarabel_solves;
         if ok {
             self.last_valid.store(plan);
         }
@@ -363,6 +363,7 @@ impl Mpc {
             solve_time: report.solve_time,
             nodes: report.nodes,
             qp_solves: report.qp_solves,
+            clarabel_solves: report.clarabel_solves,
             gap: report.gap,
             deadline_missed,
             warm_start_dropped,

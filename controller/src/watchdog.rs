@@ -95,6 +95,7 @@ impl LastValidPlan {
         out.objective = f64::NAN;
         out.nodes = 0;
         out.qp_solves = 0;
+        out.clarabel_solves = 0;
     }
 }
 

@@ -1,8 +1,8 @@
 //! Allocation-free steady state: 1 000 in-process MPC ticks of a standing robot with small CoM
 //! velocity changes, counted by the controller's own global allocator.
 //!
-//! Per tick the calling thread must allocate exactly once per QP solve (clarabel's timer
-//! `HashMap`, DESIGN.md §3): our own code allocates nothing. With the pool switched on, none of
+//! Per tick the calling thread must allocate exactly once per clarabel QP solve (clarabel's timer
+//! `HashMap`, DESIGN.md §3): our own code, the dense node solver included, allocates nothing. With the pool switched on, none of
 //! those allocations may reach the system allocator, and the pool must not grow (no leak).
 //!
 //! Everything runs in one test function: the steady-state switch is process-wide.
@@ -11,6 +11,7 @@ use std::path::Path;
 
 use controller::alloc::{self, CountingAllocator};
 use controller::config::{ControllerConfig, RobotConfig};
+use controller::miqp::NodeSolver;
 use controller::mpc::Mpc;
 use shared_types::{FootState, Plan, PlanStatus, RobotState};
 
@@ -44,7 +45,10 @@ fn standing(k: u64, robot: &RobotConfig, period: f64) -> RobotState {
 struct Phase {
     ticks: u64,
     allocations: u64,
+    /// clarabel's solves (one allocation each).
     qp_solves: u64,
+    /// Every QP solve, the dense node solver's included.
+    all_qp: u64,
     max_per_tick: u64,
     system: u64,
     steady_system: u64,
@@ -54,7 +58,8 @@ struct Phase {
     first_extra: Option<(u64, u64, u32)>,
 }
 
-/// Runs `n` ticks from state `from`; `strict`: assert allocations == QP solves on every tick.
+/// Runs `n` ticks from state `from`; `strict`: assert allocations == clarabel solves on every
+/// tick.
 fn run_ticks(
     mpc: &mut Mpc,
     robot: &RobotConfig,
@@ -68,6 +73,7 @@ fn run_ticks(
         ticks: n,
         allocations: 0,
         qp_solves: 0,
+        all_qp: 0,
         max_per_tick: 0,
         system: 0,
         steady_system: 0,
@@ -81,17 +87,18 @@ fn run_ticks(
         let report = mpc.tick(&state, &mut plan).expect("tick");
         let made = alloc::thread_counts().allocations - before;
         assert_ne!(report.status, PlanStatus::Fallback, "tick {k}");
-        if !strict && made != report.qp_solves as u64 && p.first_extra.is_none() {
+        if !strict && made != report.clarabel_solves as u64 && p.first_extra.is_none() {
             // Printed after the loop: printing allocates (the harness captures the output).
-            p.first_extra = Some((k, made, report.qp_solves));
+            p.first_extra = Some((k, made, report.clarabel_solves));
         }
         assert!(
-            !strict || made == report.qp_solves as u64,
-            "tick {k}: {made} allocations for {} QP solves (our own code allocated)",
-            report.qp_solves
+            !strict || made == report.clarabel_solves as u64,
+            "tick {k}: {made} allocations for {} clarabel solves (our own code allocated)",
+            report.clarabel_solves
         );
         p.allocations += made;
-        p.qp_solves += report.qp_solves as u64;
+        p.qp_solves += report.clarabel_solves as u64;
+        p.all_qp += report.qp_solves as u64;
         p.max_per_tick = p.max_per_tick.max(made);
     }
     let end = alloc::thread_counts();
@@ -105,19 +112,21 @@ fn run_ticks(
 }
 
 #[test]
-fn steady_state_ticks_allocate_once_per_qp_solve_and_never_reach_the_system() {
+fn steady_state_ticks_allocate_once_per_clarabel_solve_and_never_reach_the_system() {
     let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../config"));
     let robot = RobotConfig::load(&dir.join("robots/icub.toml")).unwrap();
     let mut cfg = ControllerConfig::load(&dir.join("controller.toml")).unwrap();
     // No deadline: every tick solves to optimality, so the count is deterministic.
     cfg.solver.deadline_ms = 0.0;
     let period = cfg.horizon.period_s;
-    // The shipped 1.0 s horizon (about 8 QP solves of 5 ms per standing tick here) for 100
-    // steady-state ticks, and a 0.6 s horizon (4 solves) for the 1 000-tick run, which keeps
-    // the test short; what allocates does not depend on the horizon.
+    // The shipped 1.0 s horizon and node solver (the dense dual active set: no allocation at
+    // all) for 100 steady-state ticks, and a 0.6 s horizon with every node solved by clarabel
+    // (one allocation per solve, served by the pool) for the 1 000-tick run, which keeps the
+    // test short; what allocates does not depend on the horizon.
     let mut shipped = Mpc::new(&robot, &cfg).unwrap();
     let mut short_cfg = cfg;
     short_cfg.horizon.steps = 6;
+    short_cfg.solver.node_solver = NodeSolver::Clarabel;
     let mut short = Mpc::new(&robot, &short_cfg).unwrap();
     let pool = alloc::reserve_pool(8 << 20).unwrap();
 
@@ -153,6 +162,11 @@ fn steady_state_ticks_allocate_once_per_qp_solve_and_never_reach_the_system() {
     let allocations = first.allocations + rest.allocations;
     let qp = first.qp_solves + rest.qp_solves;
     assert_eq!(allocations, qp);
+    assert!(
+        qp >= ticks,
+        "the clarabel path ran ({qp} solves in {ticks} ticks)"
+    );
+    assert!(full.all_qp >= full.ticks, "the shipped path solved QPs");
     let per = |p: &Phase| p.allocations as f64 / p.ticks as f64;
     println!(
         "without pool (1.0 s horizon): {} ticks, {} allocations ({:.2}/tick, max {}), all {} \
@@ -164,10 +178,11 @@ fn steady_state_ticks_allocate_once_per_qp_solve_and_never_reach_the_system() {
         warm.system
     );
     println!(
-        "with pool ({} KiB), 1.0 s horizon: {} ticks, {} allocations = {} QP solves ({:.2}/tick, \
-         max {}), system {}",
+        "with pool ({} KiB), 1.0 s horizon: {} ticks, {} QP solves, {} allocations = {} clarabel \
+         solves ({:.2}/tick, max {}), system {}",
         pool.bytes / 1024,
         full.ticks,
+        full.all_qp,
         full.allocations,
         full.qp_solves,
         per(&full),
@@ -175,7 +190,8 @@ fn steady_state_ticks_allocate_once_per_qp_solve_and_never_reach_the_system() {
         full.steady_system
     );
     println!(
-        "with pool, 0.6 s horizon: {ticks} ticks, {allocations} allocations = {qp} QP solves \
+        "with pool, 0.6 s horizon, clarabel nodes: {ticks} ticks, {allocations} allocations = {qp} \
+         clarabel solves \
          ({:.2}/tick, max {}), ours 0, system {}; process-wide in steady state: {} system \
          allocations, {} system frees, {} pool allocations",
         allocations as f64 / ticks as f64,

@@ -6,7 +6,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use controller::miqp::instance::{self, result_json};
-use controller::miqp::{BranchAndBound, Settings, Status};
+use controller::miqp::{BranchAndBound, NodeSolver, Settings, Status};
 
 /// Counts the allocations of the current thread (tests run on several threads).
 struct Counting;
@@ -102,10 +102,17 @@ fn hand_written_instance_solves_to_its_known_optimum() {
 }
 
 #[test]
-fn solving_allocates_only_once_per_qp() {
+fn solving_allocates_only_once_per_clarabel_qp() {
+    for node_solver in [NodeSolver::Clarabel, NodeSolver::DualActiveSet] {
+        allocations_per_tick(node_solver);
+    }
+}
+
+fn allocations_per_tick(node_solver: NodeSolver) {
     let path = write_instance("alloc.json");
     let (problem, _) = instance::load(&path).unwrap();
-    let mut bnb = BranchAndBound::new(&problem, Settings::default()).unwrap();
+    let settings = Settings::default().node_solver(node_solver);
+    let mut bnb = BranchAndBound::new(&problem, settings).unwrap();
     let candidate = [1.0, 0.0, 0.0, 1.0];
     let mut q = problem.q.clone();
     let _ = bnb.solve(&[&candidate], None); // warm-up
@@ -123,9 +130,12 @@ fn solving_allocates_only_once_per_qp() {
         assert_eq!(report.status, Status::Optimal);
         assert_eq!(
             used,
-            u64::from(report.qp_solves),
-            "tick {tick}: {used} allocations for {} QP solves",
-            report.qp_solves
+            u64::from(report.clarabel_solves),
+            "{node_solver:?}, tick {tick}: {used} allocations for {} clarabel solves",
+            report.clarabel_solves
         );
+        if node_solver == NodeSolver::Clarabel {
+            assert_eq!(report.clarabel_solves, report.qp_solves);
+        }
     }
 }

@@ -329,17 +329,17 @@ fn run_answers_every_state_and_exits_cleanly_on_sigterm() {
             (seq, seq, plan.seq)
         );
         println!(
-            "tick {seq}: {} allocations, {} QP solves",
-            t.allocations_last_tick, plan.qp_solves
+            "tick {seq}: {} allocations, {} QP solves ({} by clarabel)",
+            t.allocations_last_tick, plan.qp_solves, plan.clarabel_solves
         );
         if seq > 1 {
-            // Steady state over iceoryx2: clarabel's one per QP solve, plus one `Rc` per loaned
-            // sample (the plan and this telemetry).
+            // Steady state over iceoryx2: clarabel's one per QP it solves (the dense node
+            // solver allocates nothing), plus one `Rc` per loaned sample (plan and telemetry).
             assert_eq!(
                 t.allocations_last_tick,
-                plan.qp_solves as u64 + 2,
-                "tick {seq}: {} QP solves",
-                plan.qp_solves
+                plan.clarabel_solves as u64 + 2,
+                "tick {seq}: {} clarabel solves",
+                plan.clarabel_solves
             );
         }
     }

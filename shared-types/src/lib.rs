@@ -177,6 +177,8 @@ pub struct Plan {
     pub nodes: u32,
     /// QP relaxations solved.
     pub qp_solves: u32,
+    /// Of those, the ones clarabel solved (the rest: the dense dual active-set node solver).
+    pub clarabel_solves: u32,
     /// The samples; only the first `len` are valid.
     pub samples: [PlanSample; MAX_PREVIEW + 1],
     /// Touchdowns in the preview; only the first `footstep_count` are valid.
@@ -199,6 +201,7 @@ impl Default for Plan {
             objective: f64::NAN,
             nodes: 0,
             qp_solves: 0,
+            clarabel_solves: 0,
             samples: [PlanSample::default(); MAX_PREVIEW + 1],
             footsteps: [Footstep::default(); MAX_FOOTSTEPS],
         }

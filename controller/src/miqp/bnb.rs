@@ -6,11 +6,13 @@
 
 use std::time::{Duration, Instant};
 
+use super::dual::{DualActiveSet, DualStatus};
 use super::problem::{binary_bounds, check_binary_bounds, check_bounds, Problem, SparseMatrix};
 use super::propagate::{Propagation, Propagator};
 use super::qp::{QpStatus, QpWorkspace, RowSlots, NO_ROW};
 use super::{
-    Bits, Report, Settings, SetupError, Status, UpdateError, MAX_BINARIES, NODE_STACK_CAPACITY,
+    Bits, NodeSolver, Report, Settings, SetupError, Status, UpdateError, MAX_BINARIES,
+    NODE_STACK_CAPACITY,
 };
 
 /// Candidates remembered per solve to skip duplicates.
@@ -25,6 +27,18 @@ struct Node {
     fixed: Bits,
     value: Bits,
     bound: f64,
+    /// Sequence number of the node solve that created this node (its parent).
+    parent: u32,
+}
+
+/// How one node's QP relaxation ended, whichever solver answered.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum NodeQp {
+    /// Solved; the lower bound (without `r`). The minimiser is in `node_x()`.
+    Solved(f64),
+    Infeasible,
+    Interrupted,
+    Failed,
 }
 
 /// Why the search stopped early.
@@ -77,6 +91,8 @@ pub struct BranchAndBound {
     binaries: Vec<usize>,
     is_binary: Vec<bool>,
     p: SparseMatrix,
+    /// `A` as given (to recognise problems with the same matrices).
+    a: SparseMatrix,
     q: Vec<f64>,
     r: f64,
     /// Binaries fixed by their variable bounds, and the problem has a binary with no value left.
@@ -89,6 +105,22 @@ pub struct BranchAndBound {
     tried: heapless::Vec<Bits, MAX_TRIED_CANDIDATES>,
     best_x: Vec<f64>,
     work_x: Vec<f64>,
+    /// The dense node solver (None: `P` is not positive semidefinite, clarabel only).
+    dual: Option<DualActiveSet>,
+    /// Whether the last node QP's minimiser is the dense solver's (else clarabel's).
+    x_from_dual: bool,
+    /// Per stack position: the working set and minimiser of the parent of the node stored there.
+    ws_pool: Vec<usize>,
+    side_pool: Vec<i8>,
+    mu_pool: Vec<f64>,
+    ws_len: Vec<usize>,
+    x_pool: Vec<f64>,
+    /// The root's working set and minimiser of the last solve (warm start of the next one).
+    root_ws: Vec<usize>,
+    root_x: Vec<f64>,
+    /// Sequence number of the last node solve and of the state the dense solver holds.
+    seq: u32,
+    dual_seq: u32,
 }
 
 impl BranchAndBound {
@@ -111,6 +143,7 @@ impl BranchAndBound {
             is_binary[b] = true;
         }
         let qp = QpWorkspace::new(problem, &is_binary)?;
+        let dual = DualActiveSet::new(problem).ok();
         let prop = Propagator::new(
             &problem.a,
             &binaries,
@@ -126,6 +159,7 @@ impl BranchAndBound {
             binaries,
             is_binary,
             p: problem.p.clone(),
+            a: problem.a.clone(),
             q: problem.q.clone(),
             r: problem.r,
             root_fixed: Bits::ZERO,
@@ -137,6 +171,17 @@ impl BranchAndBound {
             tried: heapless::Vec::new(),
             best_x: vec![f64::NAN; n],
             work_x: vec![0.0; n],
+            dual,
+            x_from_dual: false,
+            ws_pool: vec![0; NODE_STACK_CAPACITY * n],
+            side_pool: vec![0; NODE_STACK_CAPACITY * n],
+            mu_pool: vec![0.0; NODE_STACK_CAPACITY * n],
+            ws_len: vec![0; NODE_STACK_CAPACITY],
+            x_pool: vec![0.0; NODE_STACK_CAPACITY * n],
+            root_ws: Vec::with_capacity(n),
+            root_x: vec![0.0; n],
+            seq: 0,
+            dual_seq: u32::MAX,
         };
         bnb.compute_root_fixings();
         Ok(bnb)
@@ -156,6 +201,14 @@ impl BranchAndBound {
     /// the two bound rows of every binary).
     pub fn clarabel_rows(&self) -> usize {
         self.qp.clarabel_rows()
+    }
+
+    /// Whether `problem` has the matrices (`P`, `A`) and the binaries this solver was set up
+    /// with, so that it can be solved through `update_*` instead of a new set-up.
+    pub fn same_matrices(&self, problem: &Problem) -> bool {
+        let mut binary = problem.binary.clone();
+        binary.sort_unstable();
+        self.p == problem.p && self.a == problem.a && self.binaries == binary
     }
 
     /// The settings in use.
@@ -211,6 +264,9 @@ impl BranchAndBound {
         }
         self.q.copy_from_slice(q);
         self.qp.set_q(q);
+        if let Some(d) = &mut self.dual {
+            d.set_q(q);
+        }
         Ok(())
     }
 
@@ -266,6 +322,9 @@ impl BranchAndBound {
         self.prop.lower.copy_from_slice(lower);
         self.prop.upper.copy_from_slice(upper);
         self.qp.set_row_bounds(lower, upper);
+        if let Some(d) = &mut self.dual {
+            d.set_row_bounds(lower, upper);
+        }
         Ok(())
     }
 
@@ -300,6 +359,11 @@ impl BranchAndBound {
         self.prop.var_lower.copy_from_slice(lower);
         self.prop.var_upper.copy_from_slice(upper);
         self.qp.set_continuous_bounds(lower, upper, &self.is_binary);
+        if let Some(d) = &mut self.dual {
+            for j in (0..self.n).filter(|&j| !self.is_binary[j]) {
+                d.set_var_bounds(j, lower[j], upper[j]);
+            }
+        }
         self.compute_root_fixings();
         Ok(())
     }
@@ -314,8 +378,90 @@ impl BranchAndBound {
                 (0.0, 1.0)
             };
             self.qp.set_var_rows(j, lo, hi);
+            if let Some(d) = &mut self.dual {
+                d.set_var_bounds(j, lo, hi);
+            }
         }
         self.qp.flush();
+    }
+
+    /// The minimiser of the last node QP.
+    fn node_x(&self) -> &[f64] {
+        match &self.dual {
+            Some(d) if self.x_from_dual => d.x(),
+            _ => self.qp.x(),
+        }
+    }
+
+    /// Solves the relaxation of `node` (its binaries already applied): the dense dual
+    /// active-set solver first, warm-started from the parent's working set (`slot`: the stack
+    /// position the node was popped from, `None` for the root and candidates, which start from the
+    /// last root), clarabel when the dense solver is off or fails.
+    fn solve_node(&mut self, node: &Node, slot: Option<usize>, s: &mut Search) -> NodeQp {
+        self.seq = self.seq.wrapping_add(1);
+        // The dense solver's early stop compares bounds without the constant `r`.
+        let threshold = self.threshold(s.incumbent) - self.r;
+        if self.settings.node_solver == NodeSolver::DualActiveSet {
+            if let Some(d) = &mut self.dual {
+                let n = self.n;
+                let continues = slot.is_some() && node.parent == self.dual_seq;
+                let x0: &[f64] = match slot {
+                    _ if continues => &[],
+                    Some(i) => {
+                        let len = self.ws_len[i];
+                        d.load_working_set(
+                            &self.ws_pool[i * n..i * n + len],
+                            &self.side_pool[i * n..i * n + len],
+                            &self.mu_pool[i * n..i * n + len],
+                        );
+                        &self.x_pool[i * n..(i + 1) * n]
+                    }
+                    None => {
+                        d.load_working_set(&self.root_ws, &[], &[]);
+                        &self.root_x
+                    }
+                };
+                // Continuing from the parent: the proximal centre is the parent's minimiser,
+                // which the solver holds.
+                let r = if continues {
+                    self.work_x.copy_from_slice(d.x());
+                    d.solve(&self.work_x, threshold, self.settings.int_tol)
+                } else {
+                    d.solve(x0, threshold, self.settings.int_tol)
+                };
+                self.dual_seq = self.seq;
+                s.report.qp_solves += 1;
+                s.report.qp_iterations += r.iterations;
+                match r.status {
+                    DualStatus::Solved => {
+                        self.x_from_dual = true;
+                        return NodeQp::Solved(r.bound);
+                    }
+                    // Not trusted as a proof: on ill-conditioned working sets the exchange
+                    // test meets "certificates" that are rounding (measured: all of them on
+                    // some walking ticks). clarabel decides.
+                    DualStatus::Infeasible => {
+                        s.report.dual_infeasible += 1;
+                        self.dual_seq = u32::MAX;
+                    }
+                    DualStatus::Failed => {
+                        s.report.dual_failures += 1;
+                        self.dual_seq = u32::MAX;
+                    }
+                }
+            }
+        }
+        self.x_from_dual = false;
+        let r = self.qp.solve();
+        s.report.qp_solves += 1;
+        s.report.clarabel_solves += 1;
+        s.report.qp_iterations += r.iterations;
+        match r.status {
+            QpStatus::Solved => NodeQp::Solved(r.bound),
+            QpStatus::Infeasible => NodeQp::Infeasible,
+            QpStatus::Interrupted => NodeQp::Interrupted,
+            QpStatus::Failed(_) => NodeQp::Failed,
+        }
     }
 
     fn objective(&self, x: &[f64]) -> f64 {
@@ -337,7 +483,11 @@ impl BranchAndBound {
 
     /// Copies the QP solution with rounded binaries into `work_x`; returns its objective.
     fn round_into_work(&mut self) -> f64 {
-        self.work_x.copy_from_slice(self.qp.x());
+        let x = match &self.dual {
+            Some(d) if self.x_from_dual => d.x(),
+            _ => self.qp.x(),
+        };
+        self.work_x.copy_from_slice(x);
         for &j in &self.binaries {
             self.work_x[j] = if self.work_x[j] >= 0.5 { 1.0 } else { 0.0 };
         }
@@ -356,6 +506,11 @@ impl BranchAndBound {
         }
     }
 
+    /// The gap allowed at objective value `v`: max(abs_gap, rel_gap · |v|).
+    fn gap_tolerance(&self, v: f64) -> f64 {
+        self.settings.abs_gap.max(self.settings.rel_gap * v.abs())
+    }
+
     fn threshold(&self, incumbent: f64) -> f64 {
         if incumbent.is_finite() {
             incumbent
@@ -372,7 +527,7 @@ impl BranchAndBound {
     /// index first: the model orders binaries by time; a tie-break is not needed because the
     /// first one wins), with whether the child `= 1` is nearer.
     fn fractional(&self, fixed: &Bits) -> Option<(usize, bool)> {
-        let x = self.qp.x();
+        let x = self.node_x();
         for (k, &j) in self.binaries.iter().enumerate() {
             if fixed.get(k) {
                 continue;
@@ -395,6 +550,28 @@ impl BranchAndBound {
             child.fixed.set(k, true);
             child.value.set(k, v);
             child.bound = bound;
+            child.parent = self.seq;
+            let i = self.stack.len();
+            if i < NODE_STACK_CAPACITY {
+                let n = self.n;
+                let x = match &self.dual {
+                    Some(d) if self.x_from_dual => d.x(),
+                    _ => self.qp.x(),
+                };
+                self.x_pool[i * n..(i + 1) * n].copy_from_slice(x);
+                let len = match &self.dual {
+                    Some(d) if self.x_from_dual => {
+                        let ws = d.working_set();
+                        let (sides, mus) = d.working_state();
+                        self.ws_pool[i * n..i * n + ws.len()].copy_from_slice(ws);
+                        self.side_pool[i * n..i * n + ws.len()].copy_from_slice(sides);
+                        self.mu_pool[i * n..i * n + ws.len()].copy_from_slice(mus);
+                        ws.len()
+                    }
+                    _ => 0,
+                };
+                self.ws_len[i] = len;
+            }
             if self.stack.push(child).is_err() {
                 // Cannot happen (see NODE_STACK_CAPACITY); stay correct if it does.
                 search.uncertain = true;
@@ -445,6 +622,10 @@ impl BranchAndBound {
                 qp_iterations: 0,
                 propagated_prunes: 0,
                 qp_failures: 0,
+                clarabel_solves: 0,
+                dual_failures: 0,
+                dual_infeasible: 0,
+                inexact_leaves: 0,
                 candidates_accepted: 0,
                 solve_time: Duration::ZERO,
             },
@@ -463,6 +644,7 @@ impl BranchAndBound {
             fixed: self.root_fixed,
             value: self.root_value,
             bound: f64::NEG_INFINITY,
+            parent: u32::MAX,
         };
         for cand in candidates {
             if Self::expired(deadline) {
@@ -492,18 +674,15 @@ impl BranchAndBound {
                 continue;
             }
             self.apply_node(&node.fixed, &node.value);
-            let r = self.qp.solve();
-            s.report.qp_solves += 1;
-            s.report.qp_iterations += r.iterations;
-            match r.status {
-                QpStatus::Solved => {
+            match self.solve_node(&node, None, s) {
+                NodeQp::Solved(_) => {
                     if self.offer_incumbent(s) {
                         s.report.candidates_accepted += 1;
                     }
                 }
-                QpStatus::Interrupted => return Stop::Time,
-                QpStatus::Failed(_) => s.report.qp_failures += 1,
-                QpStatus::Infeasible => {}
+                NodeQp::Interrupted => return Stop::Time,
+                NodeQp::Failed => s.report.qp_failures += 1,
+                NodeQp::Infeasible => {}
             }
         }
 
@@ -531,17 +710,27 @@ impl BranchAndBound {
                 continue;
             }
             self.apply_node(&node.fixed, &node.value);
-            let r = self.qp.solve();
-            s.report.qp_solves += 1;
-            s.report.qp_iterations += r.iterations;
-            match r.status {
-                QpStatus::Infeasible => {}
-                QpStatus::Interrupted => {
+            let slot = if is_root {
+                None
+            } else {
+                Some(self.stack.len())
+            };
+            let qp = self.solve_node(&node, slot, s);
+            if is_root && self.x_from_dual {
+                if let (NodeQp::Solved(_), Some(d)) = (qp, &self.dual) {
+                    self.root_ws.clear();
+                    self.root_ws.extend_from_slice(d.working_set());
+                    self.root_x.copy_from_slice(d.x());
+                }
+            }
+            match qp {
+                NodeQp::Infeasible => {}
+                NodeQp::Interrupted => {
                     let _ = self.stack.push(node);
                     return Stop::Time;
                 }
-                QpStatus::Solved => {
-                    let bound = node.bound.max(r.bound + self.r);
+                NodeQp::Solved(qp_bound) => {
+                    let bound = node.bound.max(qp_bound + self.r);
                     if bound >= self.threshold(s.incumbent) {
                         s.closed_bound = s.closed_bound.min(bound);
                         continue;
@@ -549,13 +738,54 @@ impl BranchAndBound {
                     match self.fractional(&node.fixed) {
                         Some((k, one_first)) => self.branch(&node, k, one_first, bound, s),
                         None => {
-                            // Integral relaxation: this subtree is solved.
+                            // Integral relaxation: the rounded minimiser solves this subtree —
+                            // if the node QP was solved exactly. The dense solver's proximal
+                            // iterations may stop short of the optimum; then clarabel solves the
+                            // node again, exactly.
+                            let obj = self.round_into_work();
+                            if self.x_from_dual && obj - bound > self.gap_tolerance(obj) {
+                                s.report.inexact_leaves += 1;
+                                self.x_from_dual = false;
+                                let r = self.qp.solve();
+                                s.report.qp_solves += 1;
+                                s.report.clarabel_solves += 1;
+                                s.report.qp_iterations += r.iterations;
+                                match r.status {
+                                    QpStatus::Solved => {
+                                        let exact = bound.max(r.bound + self.r);
+                                        if exact >= self.threshold(s.incumbent) {
+                                            s.closed_bound = s.closed_bound.min(exact);
+                                            continue;
+                                        }
+                                        match self.fractional(&node.fixed) {
+                                            Some((k, one_first)) => {
+                                                self.branch(&node, k, one_first, exact, s)
+                                            }
+                                            None => {
+                                                s.closed_bound = s.closed_bound.min(exact);
+                                                self.offer_incumbent(s);
+                                            }
+                                        }
+                                        continue;
+                                    }
+                                    QpStatus::Interrupted => {
+                                        let _ = self.stack.push(node);
+                                        return Stop::Time;
+                                    }
+                                    // The dense solver found a feasible point, so this is
+                                    // numerical trouble: keep the valid bound, lose the proof.
+                                    QpStatus::Infeasible | QpStatus::Failed(_) => {
+                                        s.report.qp_failures += 1;
+                                        s.uncertain = true;
+                                    }
+                                }
+                            }
                             s.closed_bound = s.closed_bound.min(bound);
                             self.offer_incumbent(s);
                         }
                     }
                 }
-                QpStatus::Failed(_) => {
+                NodeQp::Failed => {
                     s.report.qp_failures += 1;
                     if is_root {
                         s.uncertain = true;
@@ -565,7 +795,7 @@ impl BranchAndBound {
                     let first_free = (0..self.binaries.len()).find(|&k| !node.fixed.get(k));
                     match first_free {
                         Some(k) => {
-                            let x = self.qp.x()[self.binaries[k]];
+                            let x = self.node_x()[self.binaries[k]];
                             let one_first = x.is_finite() && x >= 0.5;
                             self.branch(&node, k, one_first, node.bound, s);
                         }
@@ -595,7 +825,8 @@ impl BranchAndBound {
         let certified = has_inc && !s.uncertain && s.incumbent - bound <= tol;
         let status = match stop {
             Stop::None => match (has_inc, s.uncertain) {
-                (true, false) => Status::Optimal,
+                (true, false) if certified => Status::Optimal,
+                (true, false) => Status::Feasible,
                 (true, true) => Status::Feasible,
                 (false, false) => Status::Infeasible,
                 (false, true) => Status::Error,
@@ -762,9 +993,25 @@ mod tests {
             (Status::Infeasible, 0, 1)
         );
         assert_eq!(rep.bound, INF);
-        let mut bnb = BranchAndBound::new(&p, Settings::default().propagation(false)).unwrap();
+        // Without propagation a QP proves it: clarabel's; the dense solver's report is not
+        // taken as a proof, so clarabel confirms it.
+        let clarabel = Settings::default()
+            .propagation(false)
+            .node_solver(NodeSolver::Clarabel);
+        let mut bnb = BranchAndBound::new(&p, clarabel).unwrap();
         let rep = bnb.solve(&[], None);
         assert_eq!((rep.status, rep.qp_solves), (Status::Infeasible, 1));
+        let mut bnb = BranchAndBound::new(&p, Settings::default().propagation(false)).unwrap();
+        let rep = bnb.solve(&[], None);
+        assert_eq!(
+            (
+                rep.status,
+                rep.qp_solves,
+                rep.clarabel_solves,
+                rep.dual_infeasible
+            ),
+            (Status::Infeasible, 2, 1, 1)
+        );
         // A binary whose bounds leave no value (0.3 ≤ x ≤ 0.7).
         let mut p = toy(&[0.5, 0.5, 0.5], 2.0);
         p.var_lower[0] = 0.3;
@@ -887,13 +1134,20 @@ mod tests {
             var_upper: vec![1.0, INF],
             binary: vec![0],
         };
-        let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
-        let cand = [1.0, 0.0];
-        let rep = bnb.solve(&[&cand], None);
-        assert_eq!(rep.status, Status::Error, "{rep:?}");
-        assert_eq!((rep.nodes, rep.qp_solves, rep.qp_failures), (1, 2, 2));
-        assert_eq!(rep.bound, f64::NEG_INFINITY);
-        assert!(!rep.status.has_solution());
+        for ns in [NodeSolver::Clarabel, NodeSolver::DualActiveSet] {
+            let mut bnb = BranchAndBound::new(&p, Settings::default().node_solver(ns)).unwrap();
+            let cand = [1.0, 0.0];
+            let rep = bnb.solve(&[&cand], None);
+            assert_eq!(rep.status, Status::Error, "{rep:?}");
+            // The dense solver gives up on both QPs (unbounded) and clarabel fails on them.
+            assert_eq!(
+                (rep.nodes, rep.clarabel_solves, rep.qp_failures),
+                (1, 2, 2),
+                "{ns:?}"
+            );
+            assert_eq!(rep.bound, f64::NEG_INFINITY);
+            assert!(!rep.status.has_solution());
+        }
     }
 
     #[test]

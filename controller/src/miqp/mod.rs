@@ -1,4 +1,6 @@
-//! Generic mixed-integer convex QP solver: branch-and-bound over clarabel QP relaxations.
+//! Generic mixed-integer convex QP solver: branch-and-bound over QP relaxations, solved by a
+//! dense dual active-set solver of our own (warm-started from the parent node) with clarabel as
+//! its fallback and reference.
 //!
 //! This module owns the MIQP *solver* and nothing about walking: the problem description
 //! ([`Problem`], [`SparseMatrix`]), the solver ([`BranchAndBound`], set up once from a problem and
@@ -6,18 +8,25 @@
 //! ([`Report`], [`Status`]) and the `miqp-instance/1` file format ([`instance`]).
 //!
 //! The split follows OpEn: a [`Problem`] is plain data; [`BranchAndBound::new`] does every
-//! allocation (clarabel set-up, the row-wise copy of `A` for propagation, the node stack, the
-//! solution buffers); afterwards `update_*` and [`BranchAndBound::solve`] allocate nothing in our
-//! code. The one allocation left per QP relaxation is clarabel's own (its `Timers` `HashMap` in
-//! `solve()`, DESIGN.md §3), so a branch-and-bound solve allocates exactly
-//! [`Report::qp_solves`] times.
+//! allocation (clarabel set-up, the dense solver's factorisations, the row-wise copy of `A` for
+//! propagation, the node stack and the per-node warm-start pool, the solution buffers);
+//! afterwards `update_*` and [`BranchAndBound::solve`] allocate nothing in our code. The one
+//! allocation left per QP relaxation *solved by clarabel* is clarabel's own (its `Timers`
+//! `HashMap` in `solve()`, DESIGN.md §3), so a solve allocates exactly
+//! [`Report::clarabel_solves`] times.
 //!
 //! Algorithm (see [`BranchAndBound::solve`]): candidate incumbents first (e.g. the previous tick's
 //! plan shifted by one step), then depth-first branch-and-bound with pure-binary bound
 //! propagation before every node's QP, branching on the lowest-index fractional binary and
-//! exploring first the child nearer the relaxed value.
+//! exploring first the child nearer the relaxed value. Node QPs ([`NodeSolver`]): the dense dual
+//! active-set solver continues from its parent's working set and multipliers (the nearer child
+//! right after its parent, the other from a copy kept with the node), the root from the previous
+//! solve's root; clarabel answers a node the dense solver gives up on, confirms every
+//! infeasibility it reports, and re-solves an integral node whose dense solution is not within
+//! the gap of its bound.
 
 mod bnb;
+mod dual;
 pub mod instance;
 mod problem;
 mod propagate;
@@ -95,6 +104,21 @@ pub struct Settings {
     pub propagation: bool,
     /// Largest number of passes over the rows per propagation. Default 20.
     pub propagation_passes: u32,
+    /// Which solver answers the node QPs. Default [`NodeSolver::DualActiveSet`].
+    pub node_solver: NodeSolver,
+}
+
+/// The solver of the QP relaxations (`[solver] node_solver` in the controller config).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NodeSolver {
+    /// clarabel's interior-point method for every node (exact, ~6 ms per node on our ticks).
+    Clarabel,
+    /// The dense dual active-set solver, warm-started from the parent node's working set, with
+    /// clarabel as the fallback of any node it cannot solve (iteration limit, numerical trouble,
+    /// an infeasibility claim) and for problems whose `P` is not positive semidefinite.
+    #[default]
+    DualActiveSet,
 }
 
 impl Default for Settings {
@@ -107,6 +131,7 @@ impl Default for Settings {
             time_limit: None,
             propagation: true,
             propagation_passes: 20,
+            node_solver: NodeSolver::DualActiveSet,
         }
     }
 }
@@ -140,6 +165,11 @@ impl Settings {
     /// Sets [`Settings::propagation`].
     pub fn propagation(mut self, on: bool) -> Self {
         self.propagation = on;
+        self
+    }
+    /// Sets [`Settings::node_solver`].
+    pub fn node_solver(mut self, v: NodeSolver) -> Self {
+        self.node_solver = v;
         self
     }
     /// Sets [`Settings::propagation_passes`].
@@ -206,9 +236,20 @@ pub struct Report {
     pub gap: f64,
     /// Branch-and-bound nodes processed (candidates are not nodes).
     pub nodes: u32,
-    /// QP relaxations solved by clarabel, candidates included.
+    /// QP relaxations solved (by either solver), candidates included; a node the dense solver
+    /// gives up on and clarabel then solves counts twice.
     pub qp_solves: u32,
-    /// Total clarabel interior-point iterations.
+    /// Of those, the ones solved by clarabel (each allocates once, see the module docs).
+    pub clarabel_solves: u32,
+    /// Dense dual active-set solves that gave up (clarabel answered the node instead).
+    pub dual_failures: u32,
+    /// Nodes the dense solver found infeasible; clarabel re-solves them (its answer counts).
+    pub dual_infeasible: u32,
+    /// Integral nodes whose dense solve stopped short of the optimum by more than the gap, so
+    /// that clarabel solved them again.
+    pub inexact_leaves: u32,
+    /// Total iterations: clarabel's interior-point iterations plus the dense solver's
+    /// active-set changes.
     pub qp_iterations: u32,
     /// Nodes pruned by propagation alone (no QP solved for them).
     pub propagated_prunes: u32,

@@ -1,0 +1,1050 @@
+//! A dense dual active-set QP solver for the branch-and-bound nodes, warm-started from the
+//! parent's working set (DESIGN.md §4).
+//!
+//! Every node QP of one branch-and-bound solve has the same Hessian `P` and constraint matrix `A`;
+//! only `q` (per tick) and the bounds (per tick, and the binaries' bounds per node) change. So all
+//! the linear algebra that depends on `P` and `A` is done once, at set-up:
+//!
+//! - `P` may be singular (the walking cost has no curvature in the support-box widths, the
+//!   swing-foot memories and the binaries), so a QP is solved by *proximal-point* iterations: each
+//!   solves `min ½xᵀPx + qᵀx + ε/2 |x − x̄|²` (strictly convex) with `x̄` the previous iterate.
+//!   `P + εI = L Lᵀ` is factored once (nalgebra).
+//! - With `u = Lᵀx + v`, `v = L⁻¹(q − εx̄)`, a proximal problem is the least-distance problem
+//!   `min ½|u|²` s.t. `lower_i + M_i·v ≤ M_i·u ≤ upper_i + M_i·v`, `M_i = L⁻¹ a_i`, for every
+//!   row `a_i` of `A` and every variable-bound row `e_j`. Stored once: the `M_i`, their Gram
+//!   matrix `M_i·M_j` and `D_i = L⁻ᵀ M_i = (P + εI)⁻¹ a_iᵀ`, so an iteration does no dot
+//!   product or triangular solve of length `n` beyond one `x` update.
+//! - Each proximal problem is solved by a dual active-set method (Goldfarb–Idnani, in the
+//!   least-distance form of DAQP): a working set `W` of linearly independent active rows whose
+//!   multipliers have the right signs, and the Cholesky factor of `M_W M_Wᵀ`, updated on every
+//!   addition and removal in O(|W|²). Phase 1 refits the multipliers to new data on `W` (new `q`,
+//!   new bounds, a new proximal centre), dropping rows whose multiplier would change sign. Phase 2
+//!   moves the most violated row to its bound along the direction that keeps `W` fixed, taken on
+//!   `x` directly from the violation measured in `x` (the least-distance targets are ~1e6 on our
+//!   ticks, so tiny violations would be lost in their rounding), limited by the first multiplier
+//!   that reaches zero (that row leaves). A dependent row is exchanged for the first row whose
+//!   multiplier reaches zero; if none does, the node is reported infeasible.
+//! - In the directions where `P` is flat, `x` is `|u| · 1e-16 / √ε` away from the working rows;
+//!   before a QP is declared solved those rows are made to hold exactly in `x`
+//!   (`x += (P + εI)⁻¹ A_Wᵀ G⁻¹ r` with `r` their residual).
+//!
+//! **Bound.** An exact proximal minimiser `x_k` gives `f* ≥ f(x_k) − ε|x_k − x̄|·|x* − x_k|`
+//! (its optimality condition and the convexity of `f`); the reported bound is
+//! `f(x_k) − ε|x_k − x̄|·D` with `D = 10(1 + |x_k|)` a generous bound on the distance to the
+//! optimum. The iterations stop once that slack is below [`PROX_SLACK`], or early (see
+//! [`DualActiveSet::solve`]) when the exact value cannot change what branch-and-bound does with the
+//! node. The branch-and-bound does not take an infeasibility report of this solver as a proof
+//! (ill-conditioned working sets meet certificates that are rounding) and has clarabel decide;
+//! the random-QP test below and `controller/tests/node_solver.rs` cross-check it with clarabel.
+//!
+//! After [`DualActiveSet::new`] nothing here allocates. Memory: `(m + n)²` floats for the Gram
+//! matrix (4.9 MB for the shipped 1.0 s horizon).
+
+use nalgebra::DMatrix;
+
+use super::problem::Problem;
+
+/// Proximal weight ε. Measured on 25 push and walking ticks (total solve time, dense / clarabel
+/// only): 1e-6: 0.43 (434 false infeasibility reports, all re-solved by clarabel); 1e-5: 0.30;
+/// 1e-4: 0.29 (29 reports); 1e-3: 0.71 (slow convergence: 550 integral nodes re-solved).
+const EPS: f64 = 1e-4;
+/// Largest accepted bound slack `ε|x − x̄|·D` before the proximal iterations stop.
+const PROX_SLACK: f64 = 1e-10;
+/// Proximal iterations per solve at most.
+const MAX_OUTER: u32 = 60;
+/// Row violation accepted as feasible (row units).
+const PRIMAL_TOL: f64 = 1e-9;
+/// A row whose component outside span(M_W) has squared norm below this fraction of `|M_k|²` is
+/// linearly dependent on the working set.
+const DEP_TOL: f64 = 1e-10;
+
+/// How a node QP ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum DualStatus {
+    /// Solved: `x()` is feasible within [`PRIMAL_TOL`] and the bound is valid.
+    Solved,
+    /// Primal infeasible (a violated row no multiplier can absorb).
+    Infeasible,
+    /// Iteration limit or numerical trouble: use another solver for this node.
+    Failed,
+}
+
+/// Outcome of [`DualActiveSet::solve`].
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct DualResult {
+    pub(crate) status: DualStatus,
+    /// Lower bound on the QP optimum (without the problem's constant `r`).
+    pub(crate) bound: f64,
+    /// Active-set iterations (additions, removals and exchanges) over all proximal iterations.
+    pub(crate) iterations: u32,
+    /// Proximal iterations.
+    pub(crate) outer: u32,
+}
+
+/// Side of an active row.
+const LOWER: i8 = 1;
+const UPPER: i8 = -1;
+const EQUAL: i8 = 0;
+
+/// The dense dual active-set solver (see the [module docs](self)).
+pub(crate) struct DualActiveSet {
+    n: usize,
+    /// Rows of `A`; rows `m..m + n` are the variable bounds.
+    m: usize,
+    /// `L` of `P + εI = L Lᵀ`, column-major (`l[i + j·n]`), and its transpose.
+    l: Vec<f64>,
+    lt: Vec<f64>,
+    /// Upper triangle of `P`, dense column-major, for objective values.
+    p: Vec<f64>,
+    /// `M_i` for every row, column `i` at `mt[i·n..(i + 1)·n]`.
+    mt: Vec<f64>,
+    /// `M_i · M_j`, row-major `total × total`.
+    gram: Vec<f64>,
+    /// `D_i = L⁻ᵀ M_i`, row `i` at `dmat[i·n..(i + 1)·n]`.
+    dmat: Vec<f64>,
+    /// `|M_i|²`.
+    m_norm2: Vec<f64>,
+    /// CSR copy of `A` for the feasibility check, and `1/|a_i|`.
+    row_ptr: Vec<usize>,
+    col: Vec<usize>,
+    val: Vec<f64>,
+    inv_anorm: Vec<f64>,
+    q: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    /// Proximal weight.
+    eps: f64,
+    dep_tol: f64,
+    /// The binary variables (for the early stop).
+    binaries: Vec<usize>,
+    /// Working set: row, side, multiplier, target value `b` (in u-space) per position.
+    w: Vec<usize>,
+    side: Vec<i8>,
+    mu: Vec<f64>,
+    mu_star: Vec<f64>,
+    bw: Vec<f64>,
+    in_w: Vec<bool>,
+    /// Cholesky factor of `M_W M_Wᵀ`, lower, row-major with stride `n`.
+    g: Vec<f64>,
+    /// Scratch.
+    tmp: Vec<f64>,
+    tmp2: Vec<f64>,
+    v: Vec<f64>,
+    x: Vec<f64>,
+    /// Primal step direction.
+    dx: Vec<f64>,
+    xbar: Vec<f64>,
+    ax: Vec<f64>,
+    max_iter: u32,
+}
+
+/// What the set-up found wrong (the caller keeps clarabel only).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct NotConvex;
+
+impl DualActiveSet {
+    /// Factors `P + εI` and computes every `M_i`. Fails if `P + εI` is not positive definite
+    /// (`P` not positive semidefinite).
+    pub(crate) fn new(problem: &Problem) -> Result<Self, NotConvex> {
+        let n = problem.n;
+        let m = problem.m();
+        let total = m + n;
+        let mut h = DMatrix::<f64>::zeros(n, n);
+        let mut p = vec![0.0; n * n];
+        for (i, j, v) in problem.p.triplets() {
+            h[(i, j)] += v;
+            if i != j {
+                h[(j, i)] += v;
+            }
+            p[i + j * n] += v;
+        }
+        let eps = EPS;
+        for i in 0..n {
+            h[(i, i)] += eps;
+        }
+        let chol = nalgebra::Cholesky::new(h).ok_or(NotConvex)?;
+        let lmat = chol.l();
+        let l: Vec<f64> = lmat.as_slice().to_vec();
+        let lt: Vec<f64> = lmat.transpose().as_slice().to_vec();
+
+        // CSR of A.
+        let mut counts = vec![0usize; m + 1];
+        for (i, _, _) in problem.a.triplets() {
+            counts[i + 1] += 1;
+        }
+        for i in 0..m {
+            counts[i + 1] += counts[i];
+        }
+        let row_ptr = counts.clone();
+        let nnz = row_ptr[m];
+        let mut fill = row_ptr.clone();
+        let mut col = vec![0usize; nnz];
+        let mut val = vec![0.0; nnz];
+        for (i, j, v) in problem.a.triplets() {
+            col[fill[i]] = j;
+            val[fill[i]] = v;
+            fill[i] += 1;
+        }
+        let mut inv_anorm = vec![1.0; total];
+        for i in 0..m {
+            let s: f64 = val[row_ptr[i]..row_ptr[i + 1]].iter().map(|v| v * v).sum();
+            inv_anorm[i] = if s > 0.0 { 1.0 / s.sqrt() } else { 0.0 };
+        }
+
+        // M_i = L⁻¹ a_i by forward substitution.
+        let mut mt = vec![0.0; total * n];
+        let mut m_norm2 = vec![0.0; total];
+        let mut rhs = vec![0.0; n];
+        for i in 0..total {
+            rhs.fill(0.0);
+            if i < m {
+                for k in row_ptr[i]..row_ptr[i + 1] {
+                    rhs[col[k]] = val[k];
+                }
+            } else {
+                rhs[i - m] = 1.0;
+            }
+            let out = &mut mt[i * n..(i + 1) * n];
+            forward(&lt, n, &rhs, out);
+            m_norm2[i] = out.iter().map(|v| v * v).sum();
+        }
+
+        // Gram matrix of all rows (M_i · M_j = a_i (P + εI)⁻¹ a_jᵀ) and D_i = L⁻ᵀ M_i =
+        // (P + εI)⁻¹ a_iᵀ: an iteration then needs no dot product or triangular solve of length n.
+        let mut gram = vec![0.0; total * total];
+        for i in 0..total {
+            for j in i..total {
+                let g = dot(&mt[i * n..(i + 1) * n], &mt[j * n..(j + 1) * n]);
+                gram[i * total + j] = g;
+                gram[j * total + i] = g;
+            }
+        }
+        let mut dmat = vec![0.0; total * n];
+        for i in 0..total {
+            let (src, dst) = (&mt[i * n..(i + 1) * n], &mut dmat[i * n..(i + 1) * n]);
+            backward(&l, n, src, dst);
+        }
+
+        let mut lo = vec![f64::NEG_INFINITY; total];
+        let mut hi = vec![f64::INFINITY; total];
+        lo[..m].copy_from_slice(&problem.lower);
+        hi[..m].copy_from_slice(&problem.upper);
+        lo[m..].copy_from_slice(&problem.var_lower);
+        hi[m..].copy_from_slice(&problem.var_upper);
+        for &b in &problem.binary {
+            lo[m + b] = lo[m + b].max(0.0);
+            hi[m + b] = hi[m + b].min(1.0);
+        }
+        Ok(DualActiveSet {
+            n,
+            m,
+            l,
+            lt,
+            p,
+            mt,
+            gram,
+            dmat,
+            m_norm2,
+            row_ptr,
+            col,
+            val,
+            inv_anorm,
+            q: problem.q.clone(),
+            lo,
+            hi,
+            binaries: problem.binary.clone(),
+            eps,
+            dep_tol: DEP_TOL,
+            w: Vec::with_capacity(n),
+            side: Vec::with_capacity(n),
+            mu: Vec::with_capacity(n),
+            mu_star: vec![0.0; n],
+            bw: Vec::with_capacity(n),
+            in_w: vec![false; total],
+            g: vec![0.0; n * n],
+            tmp: vec![0.0; n],
+            tmp2: vec![0.0; n],
+            v: vec![0.0; n],
+            x: vec![0.0; n],
+            dx: vec![0.0; n],
+            xbar: vec![0.0; n],
+            ax: vec![0.0; total],
+            max_iter: (10 * (total + n)) as u32,
+        })
+    }
+
+    /// Replaces `q`.
+    pub(crate) fn set_q(&mut self, q: &[f64]) {
+        self.q.copy_from_slice(q);
+    }
+
+    /// Replaces the row bounds of `A`.
+    pub(crate) fn set_row_bounds(&mut self, lower: &[f64], upper: &[f64]) {
+        self.lo[..self.m].copy_from_slice(lower);
+        self.hi[..self.m].copy_from_slice(upper);
+    }
+
+    /// Sets the bounds of variable `j`.
+    pub(crate) fn set_var_bounds(&mut self, j: usize, lo: f64, hi: f64) {
+        self.lo[self.m + j] = lo;
+        self.hi[self.m + j] = hi;
+    }
+
+    /// The rows of the current working set.
+    pub(crate) fn working_set(&self) -> &[usize] {
+        &self.w
+    }
+
+    /// The minimiser of the last solve.
+    pub(crate) fn x(&self) -> &[f64] {
+        &self.x
+    }
+
+    /// The sides (1 lower, −1 upper, 0 equality) and multipliers of the working set.
+    pub(crate) fn working_state(&self) -> (&[i8], &[f64]) {
+        (&self.side, &self.mu)
+    }
+
+    /// Replaces the working set by `rows` with their `sides` and multipliers `mus` (as returned
+    /// by [`Self::working_set`] and [`Self::working_state`]; empty `mus` = all zero), factorised
+    /// from scratch. Dependent rows and rows whose active bound no longer exists are left out;
+    /// `solve` fixes the sides against the current bounds.
+    pub(crate) fn load_working_set(&mut self, rows: &[usize], sides: &[i8], mus: &[f64]) {
+        self.clear_working_set();
+        for (i, &r) in rows.iter().enumerate() {
+            if r >= self.lo.len() || self.in_w[r] || self.w.len() >= self.n {
+                continue;
+            }
+            let side = sides.get(i).copied().unwrap_or(LOWER);
+            let mu = mus.get(i).copied().unwrap_or(0.0);
+            if self.schur(r) > self.dep_tol * self.m_norm2[r] {
+                self.append(r, side, if mu.is_finite() { mu } else { 0.0 });
+            }
+        }
+    }
+
+    /// Empties the working set.
+    pub(crate) fn clear_working_set(&mut self) {
+        for &r in &self.w {
+            self.in_w[r] = false;
+        }
+        self.w.clear();
+        self.side.clear();
+        self.mu.clear();
+        self.bw.clear();
+    }
+
+    /// Solves the QP with the current data, from the current working set and multipliers, with
+    /// `x0` as the first proximal centre.
+    ///
+    /// The proximal iterations stop early, with the valid bound of the current iterate, when that
+    /// bound already reaches `threshold` (the node will be pruned), or when the iterate is
+    /// feasible with an objective below `threshold` and a binary farther than `int_tol` from 0
+    /// and 1 (the node cannot be pruned, whatever the exact optimum: it will be branched on).
+    /// Integral iterates are converged, since they may close their subtree.
+    pub(crate) fn solve(&mut self, x0: &[f64], threshold: f64, int_tol: f64) -> DualResult {
+        let mut res = DualResult {
+            status: DualStatus::Failed,
+            bound: f64::NEG_INFINITY,
+            iterations: 0,
+            outer: 0,
+        };
+        if x0.iter().all(|v| v.is_finite()) {
+            self.xbar.copy_from_slice(x0);
+        } else {
+            self.xbar.fill(0.0);
+        }
+        self.fix_sides();
+        let n = self.n;
+        loop {
+            res.outer += 1;
+            // v = L⁻¹ (q − ε x̄).
+            for j in 0..n {
+                self.tmp[j] = self.q[j] - self.eps * self.xbar[j];
+            }
+            forward(&self.lt, n, &self.tmp, &mut self.v);
+            for p in 0..self.w.len() {
+                self.bw[p] = self.target(self.w[p], self.side[p]);
+            }
+            match self.inner(&mut res.iterations) {
+                DualStatus::Solved => {}
+                s => {
+                    res.status = s;
+                    return res;
+                }
+            }
+            let mut d2 = 0.0;
+            let mut x2 = 0.0;
+            for j in 0..n {
+                let d = self.x[j] - self.xbar[j];
+                d2 += d * d;
+                x2 += self.x[j] * self.x[j];
+            }
+            let slack = self.eps * d2.sqrt() * 10.0 * (1.0 + x2.sqrt());
+            let f = self.objective();
+            if !f.is_finite() {
+                return res;
+            }
+            let fractional = || {
+                self.binaries
+                    .iter()
+                    .any(|&j| (self.x[j] - self.x[j].round()).abs() > int_tol)
+            };
+            if slack <= PROX_SLACK
+                || res.outer >= MAX_OUTER
+                || f - slack >= threshold
+                || (f < threshold && fractional())
+            {
+                res.status = DualStatus::Solved;
+                res.bound = f - slack;
+                return res;
+            }
+            self.xbar.copy_from_slice(&self.x);
+        }
+    }
+
+    /// `½xᵀPx + qᵀx` at `x()`.
+    fn objective(&self) -> f64 {
+        let n = self.n;
+        let x = &self.x;
+        let mut f = 0.0;
+        for j in 0..n {
+            let colp = &self.p[j * n..j * n + j + 1];
+            let mut s = 0.5 * colp[j] * x[j];
+            for i in 0..j {
+                s += colp[i] * x[i];
+            }
+            f += x[j] * s + self.q[j] * x[j];
+        }
+        f
+    }
+
+    /// After a bound change: equalities become free-sign, sides whose bound vanished are dropped.
+    fn fix_sides(&mut self) {
+        let mut p = 0;
+        while p < self.w.len() {
+            let r = self.w[p];
+            let (lo, hi) = (self.lo[r], self.hi[r]);
+            let side = if lo == hi {
+                EQUAL
+            } else {
+                match self.side[p] {
+                    LOWER if lo.is_finite() => LOWER,
+                    UPPER if hi.is_finite() => UPPER,
+                    _ => {
+                        // A former equality, or a bound that vanished: pick by the multiplier.
+                        if self.mu[p] > 0.0 && lo.is_finite() {
+                            LOWER
+                        } else if self.mu[p] < 0.0 && hi.is_finite() {
+                            UPPER
+                        } else if self.mu[p] == 0.0 && lo.is_finite() {
+                            LOWER
+                        } else if self.mu[p] == 0.0 && hi.is_finite() {
+                            UPPER
+                        } else {
+                            self.mu[p] = 0.0;
+                            self.remove(p);
+                            continue;
+                        }
+                    }
+                }
+            };
+            self.side[p] = side;
+            p += 1;
+        }
+    }
+
+    /// The least-distance target `b` of row `r` on `side` (with the current `v`).
+    fn target(&self, r: usize, side: i8) -> f64 {
+        let bound = if side == UPPER {
+            self.hi[r]
+        } else {
+            self.lo[r]
+        };
+        bound + dot(self.col_m(r), &self.v)
+    }
+
+    fn col_m(&self, r: usize) -> &[f64] {
+        &self.mt[r * self.n..(r + 1) * self.n]
+    }
+
+    /// Squared norm of the part of `M_r` outside span(M_W); leaves `L_G⁻¹ M_W M_r` in `tmp`.
+    fn schur(&mut self, r: usize) -> f64 {
+        let n = self.n;
+        let nw = self.w.len();
+        let total = self.lo.len();
+        let grow = &self.gram[r * total..(r + 1) * total];
+        for p in 0..nw {
+            self.tmp2[p] = grow[self.w[p]];
+        }
+        // Forward solve with the row-major lower factor.
+        for p in 0..nw {
+            let row = &self.g[p * n..p * n + p + 1];
+            let mut s = self.tmp2[p];
+            for c in 0..p {
+                s -= row[c] * self.tmp[c];
+            }
+            self.tmp[p] = s / row[p];
+        }
+        self.m_norm2[r] - dot(&self.tmp[..nw], &self.tmp[..nw])
+    }
+
+    /// Appends row `r` (its `schur` was just computed and is `s2 > 0`).
+    fn append(&mut self, r: usize, side: i8, mu: f64) {
+        let n = self.n;
+        let nw = self.w.len();
+        let s2 = self.m_norm2[r] - dot(&self.tmp[..nw], &self.tmp[..nw]);
+        self.g[nw * n..nw * n + nw].copy_from_slice(&self.tmp[..nw]);
+        self.g[nw * n + nw] = s2.max(f64::MIN_POSITIVE).sqrt();
+        self.w.push(r);
+        self.side.push(side);
+        self.mu.push(mu);
+        let b = self.target(r, side);
+        self.bw.push(b);
+        self.in_w[r] = true;
+    }
+
+    /// Removes position `p` from the working set (Givens re-triangularisation, O(|W|²)).
+    fn remove(&mut self, p: usize) {
+        let n = self.n;
+        let nw = self.w.len();
+        for r in p + 1..nw {
+            let (dst, src) = ((r - 1) * n, r * n);
+            self.g.copy_within(src..src + r + 1, dst);
+        }
+        for c in p..nw.saturating_sub(1) {
+            let a = self.g[c * n + c];
+            let b = self.g[c * n + c + 1];
+            let h = a.hypot(b);
+            let (cs, sn) = if h > 0.0 { (a / h, b / h) } else { (1.0, 0.0) };
+            for row in c..nw - 1 {
+                let x = self.g[row * n + c];
+                let y = self.g[row * n + c + 1];
+                self.g[row * n + c] = cs * x + sn * y;
+                self.g[row * n + c + 1] = -sn * x + cs * y;
+            }
+            if self.g[c * n + c] < 0.0 {
+                for row in c..nw - 1 {
+                    self.g[row * n + c] = -self.g[row * n + c];
+                }
+            }
+        }
+        self.in_w[self.w[p]] = false;
+        self.w.remove(p);
+        self.side.remove(p);
+        self.mu.remove(p);
+        self.bw.remove(p);
+    }
+
+    /// Solves `M_W M_Wᵀ y = rhs` (both of length |W|) into `out`.
+    fn gram_solve(g: &[f64], n: usize, nw: usize, rhs: &[f64], out: &mut [f64]) {
+        out[..nw].copy_from_slice(&rhs[..nw]);
+        Self::gram_solve_in_place(g, n, nw, out);
+    }
+
+    /// [`Self::gram_solve`] with the right-hand side in `out`.
+    fn gram_solve_in_place(g: &[f64], n: usize, nw: usize, out: &mut [f64]) {
+        for p in 0..nw {
+            let row = &g[p * n..p * n + p + 1];
+            let mut s = out[p];
+            for c in 0..p {
+                s -= row[c] * out[c];
+            }
+            out[p] = s / row[p];
+        }
+        for p in (0..nw).rev() {
+            let mut s = out[p];
+            for r in p + 1..nw {
+                s -= g[r * n + p] * out[r];
+            }
+            out[p] = s / g[p * n + p];
+        }
+    }
+
+    /// Value `a_r · x` of row `r` at `x`.
+    fn row_value(&self, r: usize) -> f64 {
+        if r < self.m {
+            let mut s = 0.0;
+            for k in self.row_ptr[r]..self.row_ptr[r + 1] {
+                s += self.val[k] * self.x[self.col[k]];
+            }
+            s
+        } else {
+            self.x[r - self.m]
+        }
+    }
+
+    /// Makes the working rows hold exactly in `x`: `x += L⁻ᵀ M_Wᵀ G⁻¹ r` with `r` their residual
+    /// in `x`, and `μ += G⁻¹ r`. In the directions where `P` is flat, `x` comes out of
+    /// `L⁻ᵀ (u − v)` with an error of about `|u| · 1e-16 / √ε` (1e-8 on our ticks, as large as the
+    /// feasibility tolerance); the correction is computed from the small residual directly, so its
+    /// own error is relative to it.
+    fn correct_x(&mut self) {
+        let n = self.n;
+        let nw = self.w.len();
+        let mut worst = 0.0f64;
+        for p in 0..nw {
+            let r = self.w[p];
+            let bound = if self.side[p] == UPPER {
+                self.hi[r]
+            } else {
+                self.lo[r]
+            };
+            let res = bound - self.row_value(r);
+            self.tmp[p] = res;
+            worst = worst.max(res.abs());
+        }
+        if worst <= 1e-13 {
+            return;
+        }
+        Self::gram_solve_in_place(&self.g, n, nw, &mut self.tmp);
+        for p in 0..nw {
+            let r = self.w[p];
+            let c = self.tmp[p];
+            self.mu[p] += c;
+            for (x, d) in self.x.iter_mut().zip(&self.dmat[r * n..(r + 1) * n]) {
+                *x += c * d;
+            }
+        }
+    }
+
+    /// `u = M_Wᵀ μ` and `x = L⁻ᵀ (u − v)`.
+    fn primal(&mut self) {
+        let n = self.n;
+        backward(&self.l, n, &self.v, &mut self.x);
+        for j in 0..n {
+            self.x[j] = -self.x[j];
+        }
+        for p in 0..self.w.len() {
+            let mu = self.mu[p];
+            if mu != 0.0 {
+                let r = self.w[p];
+                for (x, d) in self.x.iter_mut().zip(&self.dmat[r * n..(r + 1) * n]) {
+                    *x += mu * d;
+                }
+            }
+        }
+    }
+
+    /// The most violated row outside the working set: (row, side, direction σ = ±1 towards the
+    /// violated bound, violation), or None.
+    fn most_violated(&mut self) -> Option<(usize, i8, f64, f64)> {
+        let m = self.m;
+        let mut best: Option<(usize, i8, f64)> = None;
+        let mut best_score = 0.0;
+        for i in 0..m + self.n {
+            if self.in_w[i] {
+                continue;
+            }
+            let (lo, hi) = (self.lo[i], self.hi[i]);
+            if lo == f64::NEG_INFINITY && hi == f64::INFINITY {
+                continue;
+            }
+            let ax = self.row_value(i);
+            self.ax[i] = ax;
+            let (viol, side) = if ax < lo - PRIMAL_TOL {
+                (lo - ax, if lo == hi { EQUAL } else { LOWER })
+            } else if ax > hi + PRIMAL_TOL {
+                (ax - hi, if lo == hi { EQUAL } else { UPPER })
+            } else {
+                continue;
+            };
+            // A violated empty row proves infeasibility (the exchange finds no blocking row).
+            let score = if self.inv_anorm[i] > 0.0 {
+                viol * self.inv_anorm[i]
+            } else {
+                f64::INFINITY
+            };
+            if score > best_score {
+                best_score = score;
+                best = Some((i, side, viol));
+            }
+        }
+        best.map(|(i, side, viol)| {
+            let sigma = if self.ax[i] < self.lo[i] { 1.0 } else { -1.0 };
+            (i, side, sigma, viol)
+        })
+    }
+
+    /// Dual active-set iterations on the current least-distance problem.
+    ///
+    /// Phase 1 fits the multipliers to the current data on the working set (removing rows whose
+    /// multiplier would change sign), then `x` is computed once. Phase 2 is Goldfarb–Idnani:
+    /// the most violated row `k` is moved towards its bound along the direction that keeps the
+    /// working rows fixed, the step limited by the first multiplier reaching zero (that row
+    /// leaves) or by the violation (then `k` joins). Steps are taken on `x` directly, from the
+    /// violation measured in `x`, so tiny violations are resolved exactly instead of being lost
+    /// in the rounding of the least-distance targets.
+    fn inner(&mut self, iterations: &mut u32) -> DualStatus {
+        let n = self.n;
+        loop {
+            *iterations += 1;
+            if *iterations > self.max_iter {
+                return DualStatus::Failed;
+            }
+            let nw = self.w.len();
+            Self::gram_solve(&self.g, n, nw, &self.bw, &mut self.mu_star);
+            if !self.mu_star[..nw].iter().all(|v| v.is_finite()) {
+                return DualStatus::Failed;
+            }
+            let mut block: Option<usize> = None;
+            let mut t_min = f64::INFINITY;
+            for p in 0..nw {
+                let s = f64::from(self.side[p]);
+                if self.side[p] != EQUAL && s * self.mu_star[p] < 0.0 {
+                    let den = self.mu[p] - self.mu_star[p];
+                    let t = if den != 0.0 { self.mu[p] / den } else { 0.0 };
+                    if t < t_min {
+                        t_min = t;
+                        block = Some(p);
+                    }
+                }
+            }
+            match block {
+                None => {
+                    self.mu[..nw].copy_from_slice(&self.mu_star[..nw]);
+                    break;
+                }
+                Some(b) => {
+                    let t = t_min.clamp(0.0, 1.0);
+                    for p in 0..nw {
+                        self.mu[p] += t * (self.mu_star[p] - self.mu[p]);
+                    }
+                    self.mu[b] = 0.0;
+                    self.remove(b);
+                }
+            }
+        }
+        self.primal();
+        self.correct_x();
+
+        let mut drift_fixes = 0;
+        loop {
+            let Some((k, side, sigma, mut viol)) = self.most_violated() else {
+                // The steps are exact up to rounding relative to their size; clean the working
+                // rows once and check again.
+                self.correct_x();
+                if self.most_violated().is_none() {
+                    return DualStatus::Solved;
+                }
+                continue;
+            };
+            let mut mu_k = 0.0;
+            loop {
+                *iterations += 1;
+                if *iterations > self.max_iter {
+                    return DualStatus::Failed;
+                }
+                let nw = self.w.len();
+                let s2 = self.schur(k);
+                // r = G⁻¹ M_W M_k: M_k's coordinates on the working rows (tmp holds L_G⁻¹ g).
+                for p in (0..nw).rev() {
+                    let mut s = self.tmp[p];
+                    for r in p + 1..nw {
+                        s -= self.g[r * n + p] * self.tmp2[r];
+                    }
+                    self.tmp2[p] = s / self.g[p * n + p];
+                }
+                let independent = nw < n && s2 > self.dep_tol * self.m_norm2[k];
+                let t_full = if independent {
+                    viol / s2
+                } else {
+                    f64::INFINITY
+                };
+                // Ratio test on μ_W − tσr, ignoring coefficients at rounding level; ties go to
+                // the largest coefficient (best-conditioned exchange).
+                let pmax = self.tmp2[..nw].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                let noise = 1e-9 * pmax;
+                let mut block: Option<usize> = None;
+                let mut t_part = f64::INFINITY;
+                let mut p_best = 0.0;
+                for p in 0..nw {
+                    if self.side[p] == EQUAL {
+                        continue;
+                    }
+                    let dp = sigma * self.tmp2[p];
+                    if f64::from(self.side[p]) * dp > noise {
+                        let t = (self.mu[p] / dp).max(0.0);
+                        let tie = (t - t_part).abs() <= 1e-12 * t_part.abs().max(1e-12);
+                        if (t < t_part && !tie) || (tie && dp.abs() > p_best) {
+                            t_part = t.min(t_part);
+                            p_best = dp.abs();
+                            block = Some(p);
+                        }
+                    }
+                }
+                if !independent && block.is_none() {
+                    // Farkas certificate — unless the violation is only the drift of the working
+                    // rows: with them at their bounds, row k would be at Σ r_j bound_j.
+                    let mut implied = 0.0;
+                    for p in 0..nw {
+                        let r = self.w[p];
+                        let b = if self.side[p] == UPPER {
+                            self.hi[r]
+                        } else {
+                            self.lo[r]
+                        };
+                        implied += self.tmp2[p] * b;
+                    }
+                    let bound_k = if sigma > 0.0 { self.lo[k] } else { self.hi[k] };
+                    let margin = sigma * (bound_k - implied);
+                    if margin > 10.0 * PRIMAL_TOL * (1.0 + pmax) {
+                        return DualStatus::Infeasible;
+                    }
+                    if drift_fixes >= 2 {
+                        return DualStatus::Failed;
+                    }
+                    drift_fixes += 1;
+                    self.correct_x();
+                    break;
+                }
+                let full = t_full <= t_part;
+                let t = if full { t_full } else { t_part };
+                if !t.is_finite() {
+                    return DualStatus::Failed;
+                }
+                if independent && t > 0.0 {
+                    // Primal step x += tσ (D_k − Σ r_p D_p), D_i = L⁻ᵀ M_i.
+                    self.dx.copy_from_slice(&self.dmat[k * n..(k + 1) * n]);
+                    for p in 0..nw {
+                        let c = self.tmp2[p];
+                        let r = self.w[p];
+                        for (d, e) in self.dx.iter_mut().zip(&self.dmat[r * n..(r + 1) * n]) {
+                            *d -= c * e;
+                        }
+                    }
+                    let step = t * sigma;
+                    for j in 0..n {
+                        self.x[j] += step * self.dx[j];
+                    }
+                    viol -= t * s2;
+                }
+                for p in 0..nw {
+                    self.mu[p] -= t * sigma * self.tmp2[p];
+                }
+                mu_k += t * sigma;
+                if full {
+                    let side = if side == EQUAL {
+                        EQUAL
+                    } else if sigma > 0.0 {
+                        LOWER
+                    } else {
+                        UPPER
+                    };
+                    // `tmp` still holds this iteration's L_G⁻¹ M_W M_k, as `append` needs.
+                    self.append(k, side, mu_k);
+                    break;
+                }
+                let b = block.expect("a partial step has a blocking row");
+                self.mu[b] = 0.0;
+                self.remove(b);
+            }
+        }
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut s = [0.0f64; 4];
+    let chunks = a.len() / 4;
+    for c in 0..chunks {
+        for k in 0..4 {
+            s[k] += a[4 * c + k] * b[4 * c + k];
+        }
+    }
+    let mut t = s[0] + s[1] + s[2] + s[3];
+    for i in 4 * chunks..a.len() {
+        t += a[i] * b[i];
+    }
+    t
+}
+
+/// Solves `L y = rhs` with `lt` = `Lᵀ` column-major (= `L` row-major).
+fn forward(lt: &[f64], n: usize, rhs: &[f64], out: &mut [f64]) {
+    for i in 0..n {
+        let row = &lt[i * n..i * n + i + 1];
+        let s = rhs[i] - dot(&row[..i], &out[..i]);
+        out[i] = s / row[i];
+    }
+}
+
+/// Solves `Lᵀ x = rhs` with `l` = `L` column-major.
+fn backward(l: &[f64], n: usize, rhs: &[f64], out: &mut [f64]) {
+    for i in (0..n).rev() {
+        let col = &l[i * n..(i + 1) * n];
+        let s = rhs[i] - dot(&col[i + 1..], &out[i + 1..]);
+        out[i] = s / col[i];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::miqp::problem::SparseMatrix;
+    use crate::miqp::qp::{QpStatus, QpWorkspace};
+
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
+        }
+        fn range(&mut self, a: f64, b: f64) -> f64 {
+            a + (b - a) * self.next()
+        }
+    }
+
+    /// A random convex QP with a rank-deficient `P`, redundant and dependent rows, equalities,
+    /// one-sided rows and variable bounds; feasible around a planted point unless `infeasible`.
+    fn random_qp(seed: u64, infeasible: bool) -> Problem {
+        let mut rng = Rng(seed.wrapping_mul(0x9E3779B97F4A7C15) | 1);
+        let n = 4 + (rng.next() * 14.0) as usize;
+        let rank = 1 + (rng.next() * n as f64) as usize;
+        let mut b = vec![0.0; rank * n];
+        for v in b.iter_mut() {
+            *v = rng.range(-1.0, 1.0);
+        }
+        let (mut pi, mut pj, mut pv) = (vec![], vec![], vec![]);
+        for i in 0..n {
+            for j in i..n {
+                let s: f64 = (0..rank).map(|r| b[r * n + i] * b[r * n + j]).sum();
+                pi.push(i);
+                pj.push(j);
+                pv.push(s);
+            }
+        }
+        let x0: Vec<f64> = (0..n).map(|_| rng.range(-1.0, 1.0)).collect();
+        let m_base = 2 + (rng.next() * 2.0 * n as f64) as usize;
+        let mut rows: Vec<Vec<f64>> = Vec::new();
+        for _ in 0..m_base {
+            let mut r = vec![0.0; n];
+            for v in r.iter_mut() {
+                if rng.next() < 0.5 {
+                    *v = rng.range(-2.0, 2.0);
+                }
+            }
+            rows.push(r);
+        }
+        // Duplicates, negations and sums of rows (dependent rows).
+        for _ in 0..m_base / 2 {
+            let a = (rng.next() * rows.len() as f64) as usize;
+            let c = (rng.next() * rows.len() as f64) as usize;
+            let kind = rng.next();
+            let r: Vec<f64> = if kind < 0.3 {
+                rows[a].clone()
+            } else if kind < 0.5 {
+                rows[a].iter().map(|v| -v).collect()
+            } else {
+                rows[a].iter().zip(&rows[c]).map(|(x, y)| x + y).collect()
+            };
+            rows.push(r);
+        }
+        let m = rows.len();
+        let (mut ai, mut aj, mut av) = (vec![], vec![], vec![]);
+        let mut lower = vec![];
+        let mut upper = vec![];
+        for (i, r) in rows.iter().enumerate() {
+            for (j, &v) in r.iter().enumerate() {
+                if v != 0.0 {
+                    ai.push(i);
+                    aj.push(j);
+                    av.push(v);
+                }
+            }
+            let ax: f64 = r.iter().zip(&x0).map(|(a, x)| a * x).sum();
+            let kind = if i < m_base {
+                rng.next()
+            } else {
+                rng.range(0.1, 1.0)
+            };
+            let (l, u) = if kind < 0.1 {
+                (ax, ax)
+            } else if kind < 0.4 {
+                (ax - rng.range(0.0, 0.5), f64::INFINITY)
+            } else if kind < 0.7 {
+                (f64::NEG_INFINITY, ax + rng.range(0.0, 0.5))
+            } else {
+                (ax - rng.range(0.0, 0.5), ax + rng.range(0.0, 0.5))
+            };
+            lower.push(l);
+            upper.push(u);
+        }
+        if infeasible {
+            // Two copies of the first row with disjoint ranges.
+            let r = rows[0].clone();
+            let ax: f64 = r.iter().zip(&x0).map(|(a, x)| a * x).sum();
+            for (k, (l, u)) in [(ax + 1.0, f64::INFINITY), (f64::NEG_INFINITY, ax - 1.0)]
+                .into_iter()
+                .enumerate()
+            {
+                for (j, &v) in r.iter().enumerate() {
+                    if v != 0.0 {
+                        ai.push(m + k);
+                        aj.push(j);
+                        av.push(v);
+                    }
+                }
+                lower.push(l);
+                upper.push(u);
+            }
+        }
+        let mr = lower.len();
+        let mut var_lower = vec![f64::NEG_INFINITY; n];
+        let mut var_upper = vec![f64::INFINITY; n];
+        for j in 0..n {
+            // Keep every QP bounded: a box around the planted point.
+            var_lower[j] = x0[j] - rng.range(0.0, 2.0);
+            var_upper[j] = x0[j] + rng.range(0.0, 2.0);
+        }
+        Problem {
+            n,
+            p: SparseMatrix::upper_triangular_from_triplets(n, &pi, &pj, &pv).unwrap(),
+            q: (0..n).map(|_| rng.range(-3.0, 3.0)).collect(),
+            r: 0.0,
+            a: SparseMatrix::from_triplets(mr, n, &ai, &aj, &av).unwrap(),
+            lower,
+            upper,
+            var_lower,
+            var_upper,
+            binary: vec![],
+        }
+    }
+
+    #[test]
+    fn agrees_with_clarabel_on_random_degenerate_qps() {
+        let mut solved = 0;
+        for seed in 0..400u64 {
+            let infeasible = seed % 5 == 4;
+            let p = random_qp(seed, infeasible);
+            let mut qp = QpWorkspace::new(&p, &vec![false; p.n]).unwrap();
+            let c = qp.solve();
+            let mut d = DualActiveSet::new(&p).unwrap();
+            let r = d.solve(&vec![0.0; p.n], f64::INFINITY, 0.0);
+            match c.status {
+                QpStatus::Solved => {
+                    assert_eq!(r.status, DualStatus::Solved, "seed {seed}: {r:?} vs {c:?}");
+                    let tol = 1e-6 * (1.0 + c.bound.abs());
+                    assert!(
+                        (r.bound - c.bound).abs() < tol,
+                        "seed {seed}: dual {} clarabel {}",
+                        r.bound,
+                        c.bound
+                    );
+                    assert!(
+                        p.max_violation(d.x()) < 1e-7,
+                        "seed {seed}: viol {:e} {r:?}",
+                        p.max_violation(d.x())
+                    );
+                    solved += 1;
+                }
+                QpStatus::Infeasible => {
+                    assert_eq!(r.status, DualStatus::Infeasible, "seed {seed}: {r:?}")
+                }
+                s => panic!("seed {seed}: clarabel {s:?}"),
+            }
+        }
+        assert!(solved > 250, "{solved}");
+    }
+}

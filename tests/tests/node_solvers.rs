@@ -1,0 +1,87 @@
+//! The two node-QP solvers of the branch-and-bound against each other on real ticks: the MIQPs
+//! of a closed-loop walk and of a push recovery (dumped by the controller while it runs them) are
+//! solved with every node by clarabel and with the dense dual active-set solver (the default),
+//! cold and with the tick's warm-start candidates. Both must certify every tick and agree on the
+//! optimum within the gap.
+
+use std::path::{Path, PathBuf};
+
+use controller::miqp::instance;
+use controller::miqp::{BranchAndBound, NodeSolver, Settings, Status};
+use sim_bridge::in_process::InProcess;
+use sim_bridge::{run_scenario, Scenario};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Runs `file` for `duration_s` in process with `--dump-miqp`; returns the dump directory.
+fn dump(file: &str, duration_s: f64) -> PathBuf {
+    let mut sc = Scenario::load(&repo().join("config/scenarios").join(file)).unwrap();
+    sc.duration_s = duration_s;
+    let base = std::env::temp_dir().join(format!(
+        "miqp-node-solvers-{}-{}",
+        std::process::id(),
+        file.trim_end_matches(".toml")
+    ));
+    let _ = std::fs::remove_dir_all(&base);
+    let dumps = base.join("dumps");
+    let mut source = InProcess::new(&sc.robot, &sc.controller, Some(&dumps)).unwrap();
+    let summary = run_scenario(&sc, &mut source, &base.join("run")).unwrap();
+    assert!(!summary.fell, "{file} fell");
+    dumps
+}
+
+fn compare(dir: &Path) {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 10, "{} ticks dumped", files.len());
+    let mut dense_qps = 0;
+    for f in &files {
+        let inst = instance::read(f).unwrap();
+        let candidates: Vec<&[f64]> = inst.warm_start.iter().map(Vec::as_slice).collect();
+        for cands in [&[][..], &candidates[..]] {
+            let mut out = Vec::new();
+            for ns in [NodeSolver::Clarabel, NodeSolver::DualActiveSet] {
+                let settings = Settings::default().node_solver(ns);
+                let mut bnb = BranchAndBound::new(&inst.problem, settings).unwrap();
+                let r = bnb.solve(cands, None);
+                assert_eq!(r.status, Status::Optimal, "{}: {ns:?} {r:?}", f.display());
+                let viol = inst.problem.max_violation(bnb.solution());
+                assert!(viol < 1e-6, "{}: {ns:?} violates by {viol:e}", f.display());
+                if ns == NodeSolver::DualActiveSet {
+                    dense_qps += r.qp_solves - r.clarabel_solves;
+                }
+                out.push(r.objective);
+            }
+            let tol = 2.0 * 1e-6f64.max(1e-4 * out[0].abs());
+            assert!(
+                (out[0] - out[1]).abs() <= tol,
+                "{}: clarabel {} vs dual active set {}",
+                f.display(),
+                out[0],
+                out[1]
+            );
+        }
+    }
+    assert!(
+        dense_qps > files.len() as u32,
+        "the dense solver answered nodes"
+    );
+    let _ = std::fs::remove_dir_all(dir.parent().unwrap());
+}
+
+#[test]
+fn node_solvers_agree_on_walking_ticks() {
+    compare(&dump("walk_forward.toml", 2.0));
+}
+
+#[test]
+fn node_solvers_agree_on_push_recovery_ticks() {
+    // The push starts at 1.0 s; the ticks right after it are the hardest of the scenario.
+    compare(&dump("push_recovery.toml", 2.0));
+}
