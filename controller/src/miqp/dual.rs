@@ -480,10 +480,7 @@ impl DualActiveSet {
         // Forward solve with the row-major lower factor.
         for p in 0..nw {
             let row = &self.g[p * n..p * n + p + 1];
-            let mut s = self.tmp2[p];
-            for c in 0..p {
-                s -= row[c] * self.tmp[c];
-            }
+            let s = self.tmp2[p] - dot(&row[..p], &self.tmp[..p]);
             self.tmp[p] = s / row[p];
         }
         self.m_norm2[r] - dot(&self.tmp[..nw], &self.tmp[..nw])
@@ -546,18 +543,17 @@ impl DualActiveSet {
     fn gram_solve_in_place(g: &[f64], n: usize, nw: usize, out: &mut [f64]) {
         for p in 0..nw {
             let row = &g[p * n..p * n + p + 1];
-            let mut s = out[p];
-            for c in 0..p {
-                s -= row[c] * out[c];
-            }
+            let s = out[p] - dot(&row[..p], &out[..p]);
             out[p] = s / row[p];
         }
-        for p in (0..nw).rev() {
-            let mut s = out[p];
-            for r in p + 1..nw {
-                s -= g[r * n + p] * out[r];
+        // Lᵀ y = z, by rows of L (contiguous) rather than by its columns.
+        for r in (0..nw).rev() {
+            let row = &g[r * n..r * n + r + 1];
+            let y = out[r] / row[r];
+            out[r] = y;
+            for (o, l) in out[..r].iter_mut().zip(&row[..r]) {
+                *o -= l * y;
             }
-            out[p] = s / g[p * n + p];
         }
     }
 
@@ -738,12 +734,14 @@ impl DualActiveSet {
                 let nw = self.w.len();
                 let s2 = self.schur(k);
                 // r = G⁻¹ M_W M_k: M_k's coordinates on the working rows (tmp holds L_G⁻¹ g).
-                for p in (0..nw).rev() {
-                    let mut s = self.tmp[p];
-                    for r in p + 1..nw {
-                        s -= self.g[r * n + p] * self.tmp2[r];
+                self.tmp2[..nw].copy_from_slice(&self.tmp[..nw]);
+                for r in (0..nw).rev() {
+                    let row = &self.g[r * n..r * n + r + 1];
+                    let y = self.tmp2[r] / row[r];
+                    self.tmp2[r] = y;
+                    for (o, l) in self.tmp2[..r].iter_mut().zip(&row[..r]) {
+                        *o -= l * y;
                     }
-                    self.tmp2[p] = s / self.g[p * n + p];
                 }
                 let independent = nw < n && s2 > self.dep_tol * self.m_norm2[k];
                 let t_full = if independent {
