@@ -448,6 +448,10 @@ impl BranchAndBound {
                         s.report.dual_failures += 1;
                         self.dual_seq = u32::MAX;
                     }
+                    DualStatus::Interrupted => {
+                        self.dual_seq = u32::MAX;
+                        return NodeQp::Interrupted;
+                    }
                 }
             }
         }
@@ -605,6 +609,9 @@ impl BranchAndBound {
             (Some(d), Some(t)) => Some(d.min(start + t)),
         };
         self.qp.set_deadline(deadline);
+        if let Some(d) = &mut self.dual {
+            d.set_deadline(deadline);
+        }
         self.best_x.fill(f64::NAN);
         self.stack.clear();
         self.tried.clear();

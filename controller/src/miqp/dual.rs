@@ -67,6 +67,8 @@ pub(crate) enum DualStatus {
     Infeasible,
     /// Iteration limit or numerical trouble: use another solver for this node.
     Failed,
+    /// The deadline passed (or shutdown was requested) during the solve.
+    Interrupted,
 }
 
 /// Outcome of [`DualActiveSet::solve`].
@@ -114,6 +116,8 @@ pub(crate) struct DualActiveSet {
     hi: Vec<f64>,
     /// Proximal weight.
     eps: f64,
+    /// Deadline of the current branch-and-bound solve.
+    deadline: Option<std::time::Instant>,
     dep_tol: f64,
     /// The binary variables (for the early stop).
     binaries: Vec<usize>,
@@ -254,6 +258,7 @@ impl DualActiveSet {
             hi,
             binaries: problem.binary.clone(),
             eps,
+            deadline: None,
             dep_tol: DEP_TOL,
             w: Vec::with_capacity(n),
             side: Vec::with_capacity(n),
@@ -533,6 +538,27 @@ impl DualActiveSet {
         self.bw.remove(p);
     }
 
+    /// The iteration limit, and every 32 iterations the deadline and the shutdown flag.
+    fn stop(&self, iterations: u32) -> Option<DualStatus> {
+        if iterations > self.max_iter {
+            return Some(DualStatus::Failed);
+        }
+        if iterations % 32 == 0
+            && (super::shutdown_requested()
+                || self
+                    .deadline
+                    .is_some_and(|d| std::time::Instant::now() >= d))
+        {
+            return Some(DualStatus::Interrupted);
+        }
+        None
+    }
+
+    /// Sets the deadline checked inside the iterations (`None`: none).
+    pub(crate) fn set_deadline(&mut self, deadline: Option<std::time::Instant>) {
+        self.deadline = deadline;
+    }
+
     /// Solves `M_W M_Wᵀ y = rhs` (both of length |W|) into `out`.
     fn gram_solve(g: &[f64], n: usize, nw: usize, rhs: &[f64], out: &mut [f64]) {
         out[..nw].copy_from_slice(&rhs[..nw]);
@@ -675,8 +701,8 @@ impl DualActiveSet {
         let n = self.n;
         loop {
             *iterations += 1;
-            if *iterations > self.max_iter {
-                return DualStatus::Failed;
+            if let Some(s) = self.stop(*iterations) {
+                return s;
             }
             let nw = self.w.len();
             Self::gram_solve(&self.g, n, nw, &self.bw, &mut self.mu_star);
@@ -728,8 +754,8 @@ impl DualActiveSet {
             let mut mu_k = 0.0;
             loop {
                 *iterations += 1;
-                if *iterations > self.max_iter {
-                    return DualStatus::Failed;
+                if let Some(s) = self.stop(*iterations) {
+                    return s;
                 }
                 let nw = self.w.len();
                 let s2 = self.schur(k);
