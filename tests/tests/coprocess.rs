@@ -320,15 +320,27 @@ fn lockstep_matches_in_process(test: &str, scenario: &Path, limit: Duration) {
             );
         }
     }
-    // The same solves, tick by tick.
+    // The same solves, tick by tick. The two runs' states differ in their last bits (the
+    // controller binary and the bridge's in-process library round differently, 1e-16 in the
+    // MIQP data): the status must be the same, the node counts nearly so (the dense node
+    // solver's branch-and-bound tree changes by a few nodes under rounding-level changes:
+    // measured 425 vs 421 on the push tick).
     let (pa, pb) = (read_plans(&inp), read_plans(&cop));
     assert_eq!(pa.len(), pb.len());
     for (x, y) in pa.iter().zip(&pb) {
         assert_eq!(
-            (x.state_seq, &x.status, x.nodes),
-            (y.state_seq, &y.status, y.nodes),
+            (x.state_seq, &x.status),
+            (y.state_seq, &y.status),
             "tick {}",
             x.state_seq
+        );
+        let (nx, ny) = (x.nodes as f64, y.nodes as f64);
+        assert!(
+            (nx - ny).abs() <= 5.0 + 0.05 * nx.max(ny),
+            "tick {}: {} vs {} nodes",
+            x.state_seq,
+            x.nodes,
+            y.nodes
         );
     }
     let ipc = &b["ipc_us"];
@@ -369,17 +381,18 @@ fn lockstep_walk_coprocess_gives_the_in_process_footsteps() {
 }
 
 /// The controller settings of the realtime tests: a solve budget of 60 ms (the B&B stops there
-/// and returns its incumbent, or the last valid plan when it has none), the watchdog at 90 ms.
+/// and returns its incumbent, or the last valid plan when it has none), the watchdog at 90 ms,
+/// and the contact binaries every 0.2 s as in `config/controller_realtime.toml` (every tick of
+/// the push is then certified well within the budget: solve p99 15 ms measured).
 const DEADLINE_MS: f64 = 60.0;
+const BINARY_PERIOD_S: &str = "0.2";
 
 /// Realtime push recovery with every 5th tick delayed by 70 ms before its solve: more than the
 /// 60 ms budget, less than the 100 ms period. Each such tick misses its deadline and must be
 /// answered with a fallback plan in the same tick; the robot must not fall.
 ///
-/// The robot's low-level DCM stabiliser is on (`dcm_gain = 2`): within a 60 ms budget today's
-/// solver returns incumbents that do not step, and without the stabiliser the push then topples
-/// the robot whether or not a tick is delayed (measured: a fall at 1.8–1.9 s with budgets of 60
-/// and 90 ms and no delay at all), which is not what this test is about.
+/// The robot's low-level DCM stabiliser is off (`dcm_gain = 0`): the MPC alone must recover,
+/// through the fallbacks.
 #[test]
 fn realtime_push_with_injected_delays_answers_every_miss_with_a_fallback_in_its_tick() {
     let test = "rtdelay";
@@ -390,6 +403,7 @@ fn realtime_push_with_injected_delays_answers_every_miss_with_a_fallback_in_its_
         &[
             ("deadline_ms", &format!("{DEADLINE_MS:.1}")),
             ("hard_deadline_ms", "90.0"),
+            ("binary_period_s", BINARY_PERIOD_S),
             ("debug_delay_every", "5"),
             ("debug_delay_ms", "70.0"),
         ],
@@ -403,7 +417,7 @@ fn realtime_push_with_injected_delays_answers_every_miss_with_a_fallback_in_its_
             ("clock", "clock = \"realtime\""),
             (
                 "simulator",
-                "[simulator]\nbackend = \"reduced\"\ndcm_gain = 2.0",
+                "[simulator]\nbackend = \"reduced\"\ndcm_gain = 0.0",
             ),
         ],
     );
@@ -495,6 +509,7 @@ fn sigterm_to_the_bridge_stops_both_processes_cleanly() {
         &[
             ("deadline_ms", &format!("{DEADLINE_MS:.1}")),
             ("hard_deadline_ms", "90.0"),
+            ("binary_period_s", BINARY_PERIOD_S),
         ],
     );
     // The realtime push of the test above without the delays (it does not fall, so the run is
@@ -508,7 +523,7 @@ fn sigterm_to_the_bridge_stops_both_processes_cleanly() {
             ("clock", "clock = \"realtime\""),
             (
                 "simulator",
-                "[simulator]\nbackend = \"reduced\"\ndcm_gain = 2.0",
+                "[simulator]\nbackend = \"reduced\"\ndcm_gain = 0.0",
             ),
         ],
     );
