@@ -262,6 +262,10 @@ pub struct SolveRecord {
     pub nodes: u32,
     /// QP relaxations solved (candidates included).
     pub qp_solves: u32,
+    /// Of those, solved by clarabel (the dense node solver's fallbacks, or all with
+    /// `node_solver = "clarabel"`; absent in files from before it was recorded).
+    #[serde(default)]
+    pub clarabel_solves: u32,
     /// Candidates that became an incumbent.
     pub candidates_accepted: u32,
     /// Solve time (ms).
@@ -293,6 +297,7 @@ impl SolveRecord {
             gap: if has { finite(r.gap) } else { None },
             nodes: r.nodes,
             qp_solves: r.qp_solves,
+            clarabel_solves: r.clarabel_solves,
             candidates_accepted: r.candidates_accepted,
             time_ms: r.solve_time.as_secs_f64() * 1e3,
         }
@@ -969,6 +974,7 @@ mod tests {
             gap: objective.map(|_| 0.0),
             nodes,
             qp_solves: nodes + 1,
+            clarabel_solves: 0,
             candidates_accepted: 0,
             time_ms,
         }
