@@ -543,7 +543,7 @@ impl DualActiveSet {
         if iterations > self.max_iter {
             return Some(DualStatus::Failed);
         }
-        if iterations % 32 == 0
+        if iterations.is_multiple_of(32)
             && (super::shutdown_requested()
                 || self
                     .deadline
