@@ -50,8 +50,10 @@ for steps in 10 15 20; do
             run="$out/$name/$sc"
             mkdir -p "$out/$name"
             echo "== $name $sc"
-            if timeout "$limit" ./target/release/sim-bridge --scenario "$copy" --out "$run" \
-                --in-process >"$run.log" 2>&1; then
+            status=0
+            timeout "$limit" ./target/release/sim-bridge --scenario "$copy" --out "$run" \
+                --in-process >"$run.log" 2>&1 || status=$?
+            if [ "$status" -eq 0 ]; then
                 python3 - "$run" "$horizon" "$grid" "$sc" >>"$table" <<'PY'
 import csv, json, sys
 run, horizon, grid, sc = sys.argv[1:]
@@ -64,8 +66,10 @@ print(f"{horizon:<8} {grid:<5} {sc:<14} {s['optimal_ticks']:>3}/{s['ticks']:<5} 
       f"{u['p50']/1e3:8.2f} {u['p90']/1e3:8.2f} {u['p99']/1e3:8.2f} {u['max']/1e3:8.2f} "
       f"{nodes[len(nodes)//2]:6d} {nodes[-1]:6d} {sum(nodes)/len(nodes):7.1f}  {robot}")
 PY
-            else
+            elif [ "$status" -eq 124 ]; then
                 printf '%-8s %-5s %-14s did not finish within %s s\n' "$horizon" "$grid" "$sc" "$limit" >>"$table"
+            else
+                printf '%-8s %-5s %-14s refused: %s\n' "$horizon" "$grid" "$sc" "$(tail -n 1 "$run.log")" >>"$table"
             fi
             tail -n 1 "$table"
         done

@@ -218,8 +218,14 @@ fn main() -> ExitCode {
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
-        // SIGINT, SIGTERM (ctrlc's `termination` feature) and SIGHUP: stop the loop.
-        if let Err(e) = ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed)) {
+        // SIGINT, SIGTERM (ctrlc's `termination` feature) and SIGHUP: stop the loop, and stop
+        // an in-process solve at its next iteration (a tick of a long horizon can take minutes;
+        // without this the signal waited for it). No effect in co-process mode: this process
+        // solves nothing.
+        if let Err(e) = ctrlc::set_handler(move || {
+            stop.store(true, Ordering::Relaxed);
+            controller::miqp::request_shutdown();
+        }) {
             eprintln!("sim-bridge: cannot install the signal handler: {e}");
             return ExitCode::from(1);
         }
