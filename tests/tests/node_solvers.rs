@@ -46,6 +46,7 @@ fn compare(dir: &Path) {
         let candidates: Vec<&[f64]> = inst.warm_start.iter().map(Vec::as_slice).collect();
         for cands in [&[][..], &candidates[..]] {
             let mut out = Vec::new();
+            let mut bounds = Vec::new();
             for ns in [NodeSolver::Clarabel, NodeSolver::DualActiveSet] {
                 let settings = Settings::default().node_solver(ns);
                 let mut bnb = BranchAndBound::new(&inst.problem, settings).unwrap();
@@ -57,8 +58,17 @@ fn compare(dir: &Path) {
                     dense_qps += r.qp_solves - r.clarabel_solves;
                 }
                 out.push(r.objective);
+                bounds.push(r.bound);
             }
             let tol = 2.0 * 1e-6f64.max(1e-4 * out[0].abs());
+            // Each solver's proven bound must hold for the other's solution.
+            for (b, o) in [(bounds[0], out[1]), (bounds[1], out[0])] {
+                assert!(
+                    b <= o + 1e-9 * (1.0 + o.abs()),
+                    "{}: bound {b} above the other solver's objective {o}",
+                    f.display()
+                );
+            }
             assert!(
                 (out[0] - out[1]).abs() <= tol,
                 "{}: clarabel {} vs dual active set {}",

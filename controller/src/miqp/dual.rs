@@ -35,7 +35,9 @@
 //! [`DualActiveSet::solve`]) when the exact value cannot change what branch-and-bound does with the
 //! node. The branch-and-bound does not take an infeasibility report of this solver as a proof
 //! (ill-conditioned working sets meet certificates that are rounding) and has clarabel decide;
-//! the random-QP test below and `controller/tests/node_solver.rs` cross-check it with clarabel.
+//! the random-QP test below and `tests/tests/node_solvers.rs` cross-check it with clarabel. `D` is a
+//! heuristic, not a proof (the jerks have no box); every cross-check so far agrees (README
+//! "Performance"), but a bound that holds by construction is still to be done.
 //!
 //! After [`DualActiveSet::new`] nothing here allocates. Memory: `(m + n)²` floats for the Gram
 //! matrix (4.9 MB for the shipped 1.0 s horizon).
@@ -747,7 +749,17 @@ impl DualActiveSet {
                 // rows once and check again.
                 self.correct_x();
                 if self.most_violated().is_none() {
-                    return DualStatus::Solved;
+                    // The bound needs a dual-feasible working set: the ratio test ignores
+                    // rounding-level coefficients and `correct_x` moves μ, so check the signs.
+                    let big = self.mu.iter().fold(1.0f64, |a, m| a.max(m.abs()));
+                    let wrong = (0..self.w.len()).any(|p| {
+                        self.side[p] != EQUAL && -f64::from(self.side[p]) * self.mu[p] > 1e-9 * big
+                    });
+                    return if wrong {
+                        DualStatus::Failed
+                    } else {
+                        DualStatus::Solved
+                    };
                 }
                 continue;
             };
