@@ -455,6 +455,11 @@ impl BranchAndBound {
                 }
             }
         }
+        self.clarabel_node(s)
+    }
+
+    /// Solves the current node's relaxation (binaries already applied) with clarabel.
+    fn clarabel_node(&mut self, s: &mut Search) -> NodeQp {
         self.x_from_dual = false;
         let r = self.qp.solve();
         s.report.qp_solves += 1;
@@ -752,14 +757,9 @@ impl BranchAndBound {
                             let obj = self.round_into_work();
                             if self.x_from_dual && obj - bound > self.gap_tolerance(obj) {
                                 s.report.inexact_leaves += 1;
-                                self.x_from_dual = false;
-                                let r = self.qp.solve();
-                                s.report.qp_solves += 1;
-                                s.report.clarabel_solves += 1;
-                                s.report.qp_iterations += r.iterations;
-                                match r.status {
-                                    QpStatus::Solved => {
-                                        let exact = bound.max(r.bound + self.r);
+                                match self.clarabel_node(s) {
+                                    NodeQp::Solved(qp_bound) => {
+                                        let exact = bound.max(qp_bound + self.r);
                                         if exact >= self.threshold(s.incumbent) {
                                             s.closed_bound = s.closed_bound.min(exact);
                                             continue;
@@ -775,13 +775,13 @@ impl BranchAndBound {
                                         }
                                         continue;
                                     }
-                                    QpStatus::Interrupted => {
+                                    NodeQp::Interrupted => {
                                         let _ = self.stack.push(node);
                                         return Stop::Time;
                                     }
                                     // The dense solver found a feasible point, so this is
                                     // numerical trouble: keep the valid bound, lose the proof.
-                                    QpStatus::Infeasible | QpStatus::Failed(_) => {
+                                    NodeQp::Infeasible | NodeQp::Failed => {
                                         s.report.qp_failures += 1;
                                         s.uncertain = true;
                                     }
