@@ -132,6 +132,13 @@ pub enum BenchError {
         /// Why.
         error: SetupError,
     },
+    /// The instance's objective floor does not fit its problem.
+    Floor {
+        /// The instance file.
+        file: PathBuf,
+        /// Why.
+        error: UpdateError,
+    },
     /// The `--baseline` file is unreadable or not a bench report.
     Baseline {
         /// The file.
@@ -172,6 +179,9 @@ impl fmt::Display for BenchError {
             BenchError::Config(e) => write!(f, "{e}"),
             BenchError::Instance(e) => write!(f, "{e}"),
             BenchError::Setup { file, error } => write!(f, "{}: {error}", file.display()),
+            BenchError::Floor { file, error } => {
+                write!(f, "{}: `objective_floor`: {error}", file.display())
+            }
             BenchError::Baseline { file, message } => {
                 write!(f, "{}: not a usable baseline: {message}", file.display())
             }
@@ -266,6 +276,12 @@ pub struct SolveRecord {
     /// `node_solver = "clarabel"`; absent in files from before it was recorded).
     #[serde(default)]
     pub clarabel_solves: u32,
+    /// Nodes closed by the objective floor without a QP (absent in older files).
+    #[serde(default)]
+    pub floor_prunes: u32,
+    /// Proximal iterations of the dense node solver (absent in older files).
+    #[serde(default)]
+    pub prox_iterations: u32,
     /// Candidates that became an incumbent.
     pub candidates_accepted: u32,
     /// Solve time (ms).
@@ -298,6 +314,8 @@ impl SolveRecord {
             nodes: r.nodes,
             qp_solves: r.qp_solves,
             clarabel_solves: r.clarabel_solves,
+            floor_prunes: r.floor_prunes,
+            prox_iterations: r.prox_iterations,
             candidates_accepted: r.candidates_accepted,
             time_ms: r.solve_time.as_secs_f64() * 1e3,
         }
@@ -538,7 +556,8 @@ pub fn agree(cold: &SolveRecord, warm: &SolveRecord, s: &SolverSettings) -> bool
 
 /// Gives `bnb` the tick data of `p` (same matrices, other `q`, `r` and bounds). An error means the
 /// instance does not fit the solver (other matrices or finiteness); the caller sets up anew.
-fn update(bnb: &mut BranchAndBound, p: &crate::miqp::Problem) -> Result<(), UpdateError> {
+fn update(bnb: &mut BranchAndBound, inst: &Instance) -> Result<(), UpdateError> {
+    let p = &inst.problem;
     if bnb.n() != p.n || bnb.m() != p.m() || !bnb.same_matrices(p) {
         return Err(UpdateError::LengthMismatch {
             field: "A",
@@ -548,6 +567,7 @@ fn update(bnb: &mut BranchAndBound, p: &crate::miqp::Problem) -> Result<(), Upda
     }
     bnb.update_q(&p.q)?;
     bnb.update_r(p.r)?;
+    bnb.update_objective_floor(inst.objective_floor.unwrap_or(f64::NEG_INFINITY))?;
     bnb.update_row_bounds(&p.lower, &p.upper)?;
     bnb.update_var_bounds(&p.var_lower, &p.var_upper)
 }
@@ -587,20 +607,31 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         // each tick's data and given the tick's candidates.
         let mut warm_bnb: Option<BranchAndBound> = None;
         for (file, inst) in &sc.files {
-            let setup = |p| {
-                BranchAndBound::new(p, solver_settings).map_err(|error| BenchError::Setup {
+            // A solver for the instance, with its objective floor (the controller gives it too).
+            let setup = || {
+                let setup_error = |error| BenchError::Setup {
                     file: file.clone(),
                     error,
-                })
+                };
+                let mut bnb =
+                    BranchAndBound::new(&inst.problem, solver_settings).map_err(setup_error)?;
+                if let Some(c0) = inst.objective_floor {
+                    bnb.update_objective_floor(c0)
+                        .map_err(|error| BenchError::Floor {
+                            file: file.clone(),
+                            error,
+                        })?;
+                }
+                Ok::<_, BenchError>(bnb)
             };
             // Cold: a fresh solver, no candidates.
-            let cold = SolveRecord::new(&setup(&inst.problem)?.solve(&[], None));
+            let cold = SolveRecord::new(&setup()?.solve(&[], None));
             let reused = match warm_bnb.as_mut() {
-                Some(b) => update(b, &inst.problem).is_ok(),
+                Some(b) => update(b, inst).is_ok(),
                 None => false,
             };
             if !reused {
-                warm_bnb = Some(setup(&inst.problem)?);
+                warm_bnb = Some(setup()?);
             }
             let bnb = warm_bnb.as_mut().expect("set up above");
             let candidates: Vec<&[f64]> = inst.warm_start.iter().map(Vec::as_slice).collect();
@@ -975,6 +1006,8 @@ mod tests {
             nodes,
             qp_solves: nodes + 1,
             clarabel_solves: 0,
+            floor_prunes: 0,
+            prox_iterations: 0,
             candidates_accepted: 0,
             time_ms,
         }

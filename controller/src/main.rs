@@ -172,20 +172,29 @@ fn solve(args: &[String]) -> Result<ExitCode, String> {
         }
     }
     let file = file.ok_or("missing instance file")?;
-    let (problem, _reference) = match miqp::instance::load(&file) {
-        Ok(p) => p,
+    let instance = match miqp::instance::read(&file) {
+        Ok(i) => i,
         Err(e) => {
             eprintln!("controller solve: {e}");
             return Ok(ExitCode::from(1));
         }
     };
-    let mut solver = match BranchAndBound::new(&problem, settings) {
+    let mut solver = match BranchAndBound::new(&instance.problem, settings) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("controller solve: {}: {e}", file.display());
             return Ok(ExitCode::from(1));
         }
     };
+    if let Some(c0) = instance.objective_floor {
+        if let Err(e) = solver.update_objective_floor(c0) {
+            eprintln!(
+                "controller solve: {}: `objective_floor`: {e}",
+                file.display()
+            );
+            return Ok(ExitCode::from(1));
+        }
+    }
     let deadline = time_limit.map(|d| Instant::now() + d);
     let report = solver.solve(&[], deadline);
     println!(

@@ -301,6 +301,9 @@ impl Mpc {
         let (q, r) = self.model.cost();
         self.solver.update_q(q).map_err(MpcError::Update)?;
         self.solver.update_r(r).map_err(MpcError::Update)?;
+        self.solver
+            .update_objective_floor(self.model.objective_floor())
+            .map_err(MpcError::Update)?;
         let tick = self.ticks;
         self.ticks += 1;
 
@@ -381,6 +384,7 @@ impl Mpc {
             problem: self.model.problem(),
             optimum: None,
             warm_start: candidates.iter().map(|c| c.to_vec()).collect(),
+            objective_floor: Some(self.model.objective_floor()).filter(|c| c.is_finite()),
         };
         instance
             .save(dir.join(format!("tick_{tick:05}.json")))

@@ -41,6 +41,9 @@ enum NodeQp {
     Failed,
 }
 
+/// Fraction of the gap tolerance down to which the dense solver tightens a node's bound.
+const SLACK_FRACTION: f64 = 1e-2;
+
 /// Why the search stopped early.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Stop {
@@ -95,6 +98,10 @@ pub struct BranchAndBound {
     a: SparseMatrix,
     q: Vec<f64>,
     r: f64,
+    /// `c₀` of [`Self::update_objective_floor`] (`-∞`: none), and whether `P` leaves the
+    /// binaries out (needed for a floor).
+    floor: f64,
+    binaries_linear: bool,
     /// Binaries fixed by their variable bounds, and the problem has a binary with no value left.
     root_fixed: Bits,
     root_value: Bits,
@@ -143,7 +150,17 @@ impl BranchAndBound {
             is_binary[b] = true;
         }
         let qp = QpWorkspace::new(problem, &is_binary)?;
+        let binaries_linear = problem
+            .p
+            .triplets()
+            .all(|(i, j, _)| !is_binary[i] && !is_binary[j]);
         let dual = DualActiveSet::new(problem).ok();
+        if dual.is_none() && settings.node_solver == NodeSolver::DualActiveSet {
+            tracing::warn!(
+                "the dense node solver cannot certify this problem (P not positive definite on \
+                 the variables without a finite box); every node is solved by clarabel"
+            );
+        }
         let prop = Propagator::new(
             &problem.a,
             &binaries,
@@ -162,6 +179,8 @@ impl BranchAndBound {
             a: problem.a.clone(),
             q: problem.q.clone(),
             r: problem.r,
+            floor: f64::NEG_INFINITY,
+            binaries_linear,
             root_fixed: Bits::ZERO,
             root_value: Bits::ZERO,
             root_conflict: false,
@@ -284,6 +303,49 @@ impl BranchAndBound {
         Ok(())
     }
 
+    /// Sets the objective floor: a constant `c₀` such that every `x` (feasible or not) has
+    /// `½xᵀPx + qᵀx + r ≥ c₀ + Σ_j q_j x_j`, the sum over the binaries `j` (with the current `q`).
+    /// That holds when the objective is a sum of squares free of binaries plus terms linear in
+    /// the binaries, `c₀` being those terms' constant (the walking model's
+    /// [`crate::model::WalkingModel::objective_floor`]). A node whose floor
+    /// `c₀ + Σ_fixed q_j v_j + Σ_free min(0, q_j)` reaches the pruning threshold is closed without
+    /// a QP. `-∞` (the default) switches it off. The caller vouches for `c₀`; this solver only
+    /// checks that `P` has no entry on a binary (otherwise no such `c₀` can hold for all `x`).
+    pub fn update_objective_floor(&mut self, c0: f64) -> Result<(), UpdateError> {
+        if c0.is_nan() || c0 == f64::INFINITY {
+            return Err(super::ProblemError::NotFinite {
+                field: "objective_floor",
+                index: 0,
+                value: c0,
+            }
+            .into());
+        }
+        if c0.is_finite() && !self.binaries_linear {
+            return Err(UpdateError::FloorWithCurvedBinaries);
+        }
+        self.floor = c0;
+        Ok(())
+    }
+
+    /// The objective floor of a node (see [`Self::update_objective_floor`]).
+    fn node_floor(&self, fixed: &Bits, value: &Bits) -> f64 {
+        if self.floor == f64::NEG_INFINITY {
+            return f64::NEG_INFINITY;
+        }
+        let mut lb = self.floor;
+        for (k, &j) in self.binaries.iter().enumerate() {
+            let c = self.q[j];
+            if fixed.get(k) {
+                if value.get(k) {
+                    lb += c;
+                }
+            } else {
+                lb += c.min(0.0);
+            }
+        }
+        lb
+    }
+
     /// Replaces the row bounds. Which bounds are finite and which rows are equalities must be as
     /// at set-up.
     pub fn update_row_bounds(&mut self, lower: &[f64], upper: &[f64]) -> Result<(), UpdateError> {
@@ -401,6 +463,13 @@ impl BranchAndBound {
         self.seq = self.seq.wrapping_add(1);
         // The dense solver's early stop compares bounds without the constant `r`.
         let threshold = self.threshold(s.incumbent) - self.r;
+        // A bound tighter than a small part of the gap tolerance changes nothing.
+        let reference = if s.incumbent.is_finite() {
+            s.incumbent
+        } else {
+            0.0
+        };
+        let slack_tol = SLACK_FRACTION * self.gap_tolerance(reference);
         if self.settings.node_solver == NodeSolver::DualActiveSet {
             if let Some(d) = &mut self.dual {
                 let n = self.n;
@@ -423,15 +492,29 @@ impl BranchAndBound {
                 };
                 // Continuing from the parent: the proximal centre is the parent's minimiser,
                 // which the solver holds.
-                let r = if continues {
+                d.set_slack_tolerance(slack_tol);
+                if continues {
                     self.work_x.copy_from_slice(d.x());
-                    d.solve(&self.work_x, threshold, self.settings.int_tol)
                 } else {
-                    d.solve(x0, threshold, self.settings.int_tol)
-                };
-                self.dual_seq = self.seq;
+                    self.work_x.copy_from_slice(x0);
+                }
+                let warm = !d.working_set().is_empty();
+                let mut r = d.solve(&self.work_x, threshold, self.settings.int_tol);
                 s.report.qp_solves += 1;
                 s.report.qp_iterations += r.iterations;
+                s.report.prox_iterations += r.outer;
+                // A warm working set can hold rows that are dependent in all but rounding, which
+                // makes the solver give up or "prove" infeasibility; from an empty working set
+                // it usually solves the node (measured: nearly every such report was false).
+                if warm && matches!(r.status, DualStatus::Infeasible | DualStatus::Failed) {
+                    d.clear_working_set();
+                    r = d.solve(&self.work_x, threshold, self.settings.int_tol);
+                    s.report.qp_solves += 1;
+                    s.report.dual_retries += 1;
+                    s.report.qp_iterations += r.iterations;
+                    s.report.prox_iterations += r.outer;
+                }
+                self.dual_seq = self.seq;
                 match r.status {
                     DualStatus::Solved => {
                         self.x_from_dual = true;
@@ -633,6 +716,9 @@ impl BranchAndBound {
                 qp_solves: 0,
                 qp_iterations: 0,
                 propagated_prunes: 0,
+                floor_prunes: 0,
+                prox_iterations: 0,
+                dual_retries: 0,
                 qp_failures: 0,
                 clarabel_solves: 0,
                 dual_failures: 0,
@@ -719,6 +805,12 @@ impl BranchAndBound {
                 && self.prop.run(&mut node.fixed, &mut node.value) == Propagation::Infeasible
             {
                 s.report.propagated_prunes += 1;
+                continue;
+            }
+            let floor = self.node_floor(&node.fixed, &node.value);
+            if floor >= self.threshold(s.incumbent) {
+                s.report.floor_prunes += 1;
+                s.closed_bound = s.closed_bound.min(floor);
                 continue;
             }
             self.apply_node(&node.fixed, &node.value);
@@ -946,6 +1038,74 @@ mod tests {
             assert!(rep.gap <= 1e-4 && rep.bound <= rep.objective);
             assert!(p.max_violation(bnb.solution()) < 1e-6);
         }
+    }
+
+    /// `min (y − 2.5)² + 0.3 Σ x_j` s.t. `y ≤ Σ x_j`, 8 binaries: two steps (0.85) beat three
+    /// (0.9). The cost is a square free of binaries plus a linear binary cost, so `c₀ = 0`.
+    fn steps_problem() -> Problem {
+        let nb = 8;
+        let n = nb + 1;
+        let (mut ri, mut ci, mut vi) = (vec![0], vec![nb], vec![1.0]);
+        for j in 0..nb {
+            ri.push(0);
+            ci.push(j);
+            vi.push(-1.0);
+        }
+        let mut q = vec![0.3; n];
+        q[nb] = -5.0;
+        let mut var_lower = vec![0.0; n];
+        let mut var_upper = vec![1.0; n];
+        var_lower[nb] = -10.0;
+        var_upper[nb] = 10.0;
+        Problem {
+            n,
+            p: SparseMatrix::upper_triangular_from_triplets(n, &[nb], &[nb], &[2.0]).unwrap(),
+            q,
+            r: 6.25,
+            a: SparseMatrix::from_triplets(1, n, &ri, &ci, &vi).unwrap(),
+            lower: vec![-INF],
+            upper: vec![0.0],
+            var_lower,
+            var_upper,
+            binary: (0..nb).collect(),
+        }
+    }
+
+    #[test]
+    fn objective_floor_prunes_without_changing_the_optimum() {
+        let p = steps_problem();
+        let mut plain = BranchAndBound::new(&p, Settings::default()).unwrap();
+        let without = plain.solve(&[], None);
+        let mut floored = BranchAndBound::new(&p, Settings::default()).unwrap();
+        floored.update_objective_floor(0.0).unwrap();
+        let with = floored.solve(&[], None);
+        for rep in [&without, &with] {
+            assert_eq!(rep.status, Status::Optimal, "{rep:?}");
+            assert!((rep.objective - 0.85).abs() < 1e-6, "{rep:?}");
+            assert!(rep.bound <= rep.objective);
+        }
+        assert_eq!(without.floor_prunes, 0);
+        assert!(with.floor_prunes > 0, "{with:?}");
+        assert!(
+            with.qp_solves < without.qp_solves,
+            "{with:?} vs {without:?}"
+        );
+        assert_eq!(floored.solution().iter().take(8).sum::<f64>(), 2.0);
+        // Switched off again: no node is pruned by it.
+        floored.update_objective_floor(f64::NEG_INFINITY).unwrap();
+        assert_eq!(floored.solve(&[], None).floor_prunes, 0);
+    }
+
+    #[test]
+    fn objective_floor_needs_binaries_without_curvature() {
+        let p = toy(&[0.9, 0.8, 0.9, 0.1], 2.0);
+        let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
+        assert_eq!(
+            bnb.update_objective_floor(0.0),
+            Err(UpdateError::FloorWithCurvedBinaries)
+        );
+        assert!(bnb.update_objective_floor(f64::NAN).is_err());
+        assert!(bnb.update_objective_floor(f64::NEG_INFINITY).is_ok());
     }
 
     #[test]

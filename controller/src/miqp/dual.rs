@@ -28,16 +28,23 @@
 //!   before a QP is declared solved those rows are made to hold exactly in `x`
 //!   (`x += (P + εI)⁻¹ A_Wᵀ G⁻¹ r` with `r` their residual).
 //!
-//! **Bound.** An exact proximal minimiser `x_k` gives `f* ≥ f(x_k) − ε|x_k − x̄|·|x* − x_k|`
-//! (its optimality condition and the convexity of `f`); the reported bound is
-//! `f(x_k) − ε|x_k − x̄|·D` with `D = 10(1 + |x_k|)` a generous bound on the distance to the
-//! optimum. The iterations stop once that slack is below [`PROX_SLACK`], or early (see
-//! [`DualActiveSet::solve`]) when the exact value cannot change what branch-and-bound does with the
-//! node. The branch-and-bound does not take an infeasibility report of this solver as a proof
-//! (ill-conditioned working sets meet certificates that are rounding) and has clarabel decide;
-//! the random-QP test below and `tests/tests/node_solvers.rs` cross-check it with clarabel. `D` is a
-//! heuristic, not a proof (the jerks have no box); every cross-check so far agrees (README
-//! "Performance"), but a bound that holds by construction is still to be done.
+//! **Bound.** An exact proximal minimiser `x_k` (centre `x̄`, `d = x_k − x̄`) minimises
+//! `f(x) + ε dᵀx` over the node's feasible set `X`, so for every `x ∈ X`, with `z = x − x_k`,
+//! `f(x) ≥ f(x_k) + ½zᵀPz − ε dᵀz`. Split the variables into the *boxed* ones `B` (binaries and
+//! every variable with two finite bounds) and the *free* ones `F`, on which `P` must be positive
+//! definite ([`DualActiveSet::new`] refuses the problem otherwise). Minimising over `z_F` exactly
+//! and dropping the Schur complement term `½z_Bᵀ(P_BB − P_BF P_FF⁻¹ P_FB)z_B ≥ 0` leaves a linear
+//! function of `z_B` over the box, so
+//! `f* ≥ f(x_k) − ½ε² d_Fᵀ P_FF⁻¹ d_F − ε Σ_{j∈B} max(g_j(l_j − x_kj), g_j(u_j − x_kj))`
+//! with `g = d_B − P_BF P_FF⁻¹ d_F`. This holds by construction (given an exact proximal step,
+//! which the working-set solve gives up to rounding). On the walking MIQP the free variables are
+//! the jerks (regularised, so `P_FF ≻ 0`) and the boxes of the support bounds `a`, `b` are the
+//! ones their event rows imply (`model`). The iterations stop once that slack is below
+//! a tolerance (at least [`PROX_SLACK`]), or early (see [`DualActiveSet::solve`]) when the exact value cannot change
+//! what branch-and-bound does with the node. The branch-and-bound does not take an infeasibility
+//! report of this solver as a proof (ill-conditioned working sets meet certificates that are
+//! rounding) and has clarabel decide; the random-QP test below and `tests/tests/node_solvers.rs`
+//! cross-check it with clarabel.
 //!
 //! After [`DualActiveSet::new`] nothing here allocates. Memory: `(m + n)²` floats for the Gram
 //! matrix (4.9 MB for the shipped 1.0 s horizon).
@@ -50,8 +57,11 @@ use super::problem::Problem;
 /// only): 1e-6: 0.43 (434 false infeasibility reports, all re-solved by clarabel); 1e-5: 0.30;
 /// 1e-4: 0.29 (29 reports); 1e-3: 0.71 (slow convergence: 550 integral nodes re-solved).
 const EPS: f64 = 1e-4;
-/// Largest accepted bound slack `ε|x − x̄|·D` before the proximal iterations stop.
+/// Smallest bound slack (module docs) the proximal iterations are asked to reach.
 const PROX_SLACK: f64 = 1e-10;
+/// Ratios `ρ` of successive proximal steps between which the centre is extrapolated.
+const EXTRAPOLATE_MIN_RHO: f64 = 0.3;
+const EXTRAPOLATE_MAX_RHO: f64 = 0.99;
 /// Proximal iterations per solve at most.
 const MAX_OUTER: u32 = 60;
 /// Row violation accepted as feasible (row units).
@@ -123,6 +133,20 @@ pub(crate) struct DualActiveSet {
     dep_tol: f64,
     /// The binary variables (for the early stop).
     binaries: Vec<usize>,
+    /// Variables without a finite box (`P` is positive definite on them), and the others.
+    free: Vec<usize>,
+    boxed: Vec<usize>,
+    /// Cholesky factor of `P_ff` (free × free), column-major lower.
+    l_ff: Vec<f64>,
+    /// `P_fb` (free × boxed), column-major (`p_fb[i + k·nf]`).
+    p_fb: Vec<f64>,
+    /// Bound slack at which the proximal iterations stop.
+    slack_tol: f64,
+    /// The last proximal step `x − x̄`.
+    d_prev: Vec<f64>,
+    /// Scratch of length `|free|`.
+    d_f: Vec<f64>,
+    t_f: Vec<f64>,
     /// Working set: row, side, multiplier, target value `b` (in u-space) per position.
     w: Vec<usize>,
     side: Vec<i8>,
@@ -150,7 +174,8 @@ pub(crate) struct NotConvex;
 
 impl DualActiveSet {
     /// Factors `P + εI` and computes every `M_i`. Fails if `P + εI` is not positive definite
-    /// (`P` not positive semidefinite).
+    /// (`P` not positive semidefinite), or if `P` is not positive definite on the variables
+    /// without a finite box (no certified bound: see the module docs).
     pub(crate) fn new(problem: &Problem) -> Result<Self, NotConvex> {
         let n = problem.n;
         let m = problem.m();
@@ -231,6 +256,43 @@ impl DualActiveSet {
             backward(&l, n, src, dst);
         }
 
+        // The certified bound (module docs) needs P positive definite on the variables without
+        // a finite box.
+        let mut is_binary = vec![false; n];
+        for &b in &problem.binary {
+            is_binary[b] = true;
+        }
+        let (free, boxed): (Vec<usize>, Vec<usize>) = (0..n).partition(|&j| {
+            let boxed = problem.var_lower[j].is_finite() && problem.var_upper[j].is_finite();
+            !is_binary[j] && !boxed
+        });
+        let nf = free.len();
+        let mut pff = DMatrix::<f64>::zeros(nf, nf);
+        for (a, &i) in free.iter().enumerate() {
+            for (b, &j) in free.iter().enumerate() {
+                let (r, c) = if i <= j { (i, j) } else { (j, i) };
+                pff[(a, b)] = p[r + c * n];
+            }
+        }
+        let l_ff: Vec<f64> = if nf == 0 {
+            Vec::new()
+        } else {
+            let c = nalgebra::Cholesky::new(pff).ok_or(NotConvex)?;
+            c.l().as_slice().to_vec()
+        };
+        // A factor with a pivot this small is singular in all but rounding.
+        let max_diag = free.iter().map(|&j| p[j + j * n]).fold(0.0, f64::max);
+        if (0..nf).any(|a| l_ff[a + a * nf].powi(2) <= 1e-12 * max_diag) {
+            return Err(NotConvex);
+        }
+        let mut p_fb = vec![0.0; nf * boxed.len()];
+        for (k, &j) in boxed.iter().enumerate() {
+            for (a, &i) in free.iter().enumerate() {
+                let (r, c) = if i <= j { (i, j) } else { (j, i) };
+                p_fb[a + k * nf] = p[r + c * n];
+            }
+        }
+
         let mut lo = vec![f64::NEG_INFINITY; total];
         let mut hi = vec![f64::INFINITY; total];
         lo[..m].copy_from_slice(&problem.lower);
@@ -259,6 +321,14 @@ impl DualActiveSet {
             lo,
             hi,
             binaries: problem.binary.clone(),
+            d_f: vec![0.0; nf],
+            d_prev: vec![0.0; n],
+            slack_tol: PROX_SLACK,
+            t_f: vec![0.0; nf],
+            free,
+            boxed,
+            l_ff,
+            p_fb,
             eps,
             deadline: None,
             dep_tol: DEP_TOL,
@@ -363,6 +433,7 @@ impl DualActiveSet {
         }
         self.fix_sides();
         let n = self.n;
+        let mut plain_last = false;
         loop {
             res.outer += 1;
             // v = L⁻¹ (q − ε x̄).
@@ -380,16 +451,9 @@ impl DualActiveSet {
                     return res;
                 }
             }
-            let mut d2 = 0.0;
-            let mut x2 = 0.0;
-            for j in 0..n {
-                let d = self.x[j] - self.xbar[j];
-                d2 += d * d;
-                x2 += self.x[j] * self.x[j];
-            }
-            let slack = self.eps * d2.sqrt() * 10.0 * (1.0 + x2.sqrt());
+            let slack = self.bound_slack();
             let f = self.objective();
-            if !f.is_finite() {
+            if !f.is_finite() || !slack.is_finite() {
                 return res;
             }
             let fractional = || {
@@ -397,7 +461,7 @@ impl DualActiveSet {
                     .iter()
                     .any(|&j| (self.x[j] - self.x[j].round()).abs() > int_tol)
             };
-            if slack <= PROX_SLACK
+            if slack <= self.slack_tol
                 || res.outer >= MAX_OUTER
                 || f - slack >= threshold
                 || (f < threshold && fractional())
@@ -406,7 +470,87 @@ impl DualActiveSet {
                 res.bound = f - slack;
                 return res;
             }
+            self.next_centre(&mut plain_last);
+        }
+    }
+
+    /// The certified slack `f(x) − bound` of the exact proximal minimiser `x = x()` with centre
+    /// `x̄` (module docs): `½ε²·d_Fᵀ P_FF⁻¹ d_F + ε Σ_B max(g_j(l_j − x_j), g_j(u_j − x_j))` with
+    /// `d = x − x̄`, `g = d_B − P_BF P_FF⁻¹ d_F`, `F` the free and `B` the boxed variables.
+    /// Infinite when a needed bound is missing.
+    fn bound_slack(&mut self) -> f64 {
+        let nf = self.free.len();
+        for (a, &j) in self.free.iter().enumerate() {
+            self.d_f[a] = self.x[j] - self.xbar[j];
+        }
+        // t = P_FF⁻¹ d_F through the factor; |L⁻¹ d_F|² = d_Fᵀ P_FF⁻¹ d_F.
+        let mut quad = 0.0;
+        for i in 0..nf {
+            let mut s = self.d_f[i];
+            for k in 0..i {
+                s -= self.l_ff[i + k * nf] * self.t_f[k];
+            }
+            self.t_f[i] = s / self.l_ff[i + i * nf];
+            quad += self.t_f[i] * self.t_f[i];
+        }
+        for i in (0..nf).rev() {
+            let mut s = self.t_f[i];
+            for k in i + 1..nf {
+                s -= self.l_ff[k + i * nf] * self.t_f[k];
+            }
+            self.t_f[i] = s / self.l_ff[i + i * nf];
+        }
+        let mut lin = 0.0;
+        for (k, &j) in self.boxed.iter().enumerate() {
+            let coupling = dot(&self.p_fb[k * nf..(k + 1) * nf], &self.t_f);
+            let g = (self.x[j] - self.xbar[j]) - coupling;
+            let (lo, hi) = (self.lo[self.m + j], self.hi[self.m + j]);
+            let term = if g > 0.0 {
+                g * (hi - self.x[j])
+            } else if g < 0.0 {
+                g * (lo - self.x[j])
+            } else {
+                0.0
+            };
+            // A missing bound in the direction of g: no finite bound (NaN from ∞·0 cannot occur:
+            // g ≠ 0 here).
+            lin += term.max(0.0);
+            if !term.is_finite() {
+                return f64::INFINITY;
+            }
+        }
+        0.5 * self.eps * self.eps * quad + self.eps * lin
+    }
+
+    /// The next proximal centre. With the working set settled, the proximal iterates converge
+    /// linearly, `d_{k+1} ≈ ρ d_k` with `ρ = ε/(ε + λ)` for the smallest curvature `λ` along the
+    /// face (≈ 0.85 on walking ticks: the jerk regulariser is tiny), so after a plain step the
+    /// centre is extrapolated to the limit of that geometric sequence, `x + ρ/(1 − ρ)·d`
+    /// (Aitken). Any centre gives a valid bound, so this only changes how fast the slack
+    /// shrinks.
+    fn next_centre(&mut self, plain_last: &mut bool) {
+        let n = self.n;
+        let (mut num, mut den) = (0.0, 0.0);
+        for j in 0..n {
+            let d = self.x[j] - self.xbar[j];
+            num += d * self.d_prev[j];
+            den += self.d_prev[j] * self.d_prev[j];
+            self.d_prev[j] = d;
+        }
+        let rho = if *plain_last && den > 0.0 {
+            num / den
+        } else {
+            0.0
+        };
+        if (EXTRAPOLATE_MIN_RHO..EXTRAPOLATE_MAX_RHO).contains(&rho) {
+            let omega = rho / (1.0 - rho);
+            for j in 0..n {
+                self.xbar[j] = self.x[j] + omega * self.d_prev[j];
+            }
+            *plain_last = false;
+        } else {
             self.xbar.copy_from_slice(&self.x);
+            *plain_last = true;
         }
     }
 
@@ -557,6 +701,17 @@ impl DualActiveSet {
     }
 
     /// Sets the deadline checked inside the iterations (`None`: none).
+    /// The bound slack at which the proximal iterations stop (at least [`PROX_SLACK`]); the
+    /// branch-and-bound sets it to a small fraction of its gap tolerance, below which a tighter
+    /// bound changes nothing.
+    pub(crate) fn set_slack_tolerance(&mut self, tol: f64) {
+        self.slack_tol = if tol.is_finite() {
+            tol.max(PROX_SLACK)
+        } else {
+            PROX_SLACK
+        };
+    }
+
     pub(crate) fn set_deadline(&mut self, deadline: Option<std::time::Instant>) {
         self.deadline = deadline;
     }
@@ -1082,5 +1237,74 @@ mod tests {
             }
         }
         assert!(solved > 250, "{solved}");
+    }
+
+    /// A variable with neither a box nor curvature: no certified bound exists, so the solver
+    /// refuses the problem (the branch-and-bound then uses clarabel).
+    #[test]
+    fn refuses_a_free_variable_without_curvature() {
+        let mut p = random_qp(3, false);
+        p.var_lower[0] = f64::NEG_INFINITY;
+        p.var_upper[0] = f64::INFINITY;
+        // P with no entry touching variable 0.
+        let (mut pi, mut pj, mut pv) = (vec![], vec![], vec![]);
+        for (i, j, v) in p.p.triplets() {
+            if i != 0 && j != 0 {
+                pi.push(i);
+                pj.push(j);
+                pv.push(v);
+            }
+        }
+        p.p = SparseMatrix::upper_triangular_from_triplets(p.n, &pi, &pj, &pv).unwrap();
+        assert!(DualActiveSet::new(&p).is_err());
+    }
+
+    /// With unboxed, strongly convex variables next to boxed flat ones, every early (inexact)
+    /// proximal bound is below the exact optimum, and the converged one equals it.
+    #[test]
+    fn early_bounds_are_below_the_optimum() {
+        let mut checked = 0;
+        for seed in 0..200u64 {
+            let mut p = random_qp(seed, false);
+            // Free the first half of the variables and give them curvature.
+            let nf = p.n / 2;
+            let (mut pi, mut pj, mut pv) = (vec![], vec![], vec![]);
+            for (i, j, v) in p.p.triplets() {
+                pi.push(i);
+                pj.push(j);
+                pv.push(v + if i == j && i < nf { 0.5 } else { 0.0 });
+            }
+            p.p = SparseMatrix::upper_triangular_from_triplets(p.n, &pi, &pj, &pv).unwrap();
+            for j in 0..nf {
+                p.var_lower[j] = f64::NEG_INFINITY;
+                p.var_upper[j] = f64::INFINITY;
+            }
+            let mut qp = QpWorkspace::new(&p, &vec![false; p.n]).unwrap();
+            let c = qp.solve();
+            if c.status != QpStatus::Solved {
+                continue;
+            }
+            let mut d = DualActiveSet::new(&p).unwrap();
+            let exact = d.solve(&vec![0.0; p.n], f64::INFINITY, 0.0);
+            assert_eq!(exact.status, DualStatus::Solved, "seed {seed}");
+            let tol = 1e-6 * (1.0 + c.bound.abs());
+            assert!((exact.bound - c.bound).abs() < tol, "seed {seed}");
+            // One proximal iteration from far away: a threshold below every value stops it
+            // at the first iterate (the bound cannot prune, the iterate is not fractional, so
+            // force the stop with threshold = -inf: f − slack ≥ −∞).
+            let mut d = DualActiveSet::new(&p).unwrap();
+            let far: Vec<f64> = (0..p.n).map(|j| 3.0 * (j as f64 % 3.0 - 1.0)).collect();
+            let early = d.solve(&far, f64::NEG_INFINITY, 0.0);
+            assert_eq!(early.status, DualStatus::Solved, "seed {seed}");
+            assert_eq!(early.outer, 1, "seed {seed}");
+            assert!(
+                early.bound <= c.bound + tol,
+                "seed {seed}: {} > {}",
+                early.bound,
+                c.bound
+            );
+            checked += 1;
+        }
+        assert!(checked > 100, "{checked}");
     }
 }

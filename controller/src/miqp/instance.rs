@@ -8,7 +8,8 @@
 //!   "lower": [...], "upper": [...], "var_lower": [...], "var_upper": [...],  // null = unbounded
 //!   "binary": [...],
 //!   "optimum": {"objective": ..., "x": [...], "solver": "..."},              // optional
-//!   "warm_start": [[x0...], [x1...]] }                                       // optional
+//!   "warm_start": [[x0...], [x1...]],                                        // optional
+//!   "objective_floor": c0 }                                                   // optional
 //! ```
 //!
 //! `warm_start` holds the candidate incumbents the controller offered the solver at that tick
@@ -16,6 +17,10 @@
 //! [`super::BranchAndBound::solve`]): with them a file replays exactly the warm-started solve of
 //! the tick, without them only the cold one. `--dump-miqp` writes it; files without it load with
 //! no candidates.
+//!
+//! `objective_floor` is what the model knows about its cost: `f(x) ≥ c₀ + Σ_j q_j x_j` over the
+//! binaries `j`, for every `x` ([`super::BranchAndBound::update_objective_floor`]). Other solvers
+//! may ignore it; ours prunes with it, as the controller does.
 //!
 //! Loading checks every field and reports the file and the field, e.g.
 //! `instance.json: field `A.rows`[17] = 40 is out of range (m = 30)`. This is set-up code: it
@@ -55,6 +60,8 @@ pub struct Instance {
     /// The `warm_start` field: candidate incumbents (each of length `problem.n`), in the order
     /// they are offered to the solver; empty when absent.
     pub warm_start: Vec<Vec<f64>>,
+    /// The `objective_floor` field, if present (finite).
+    pub objective_floor: Option<f64>,
 }
 
 impl Instance {
@@ -64,6 +71,9 @@ impl Instance {
         let mut v = to_json(&self.name, &self.problem, self.optimum.as_ref());
         if !self.warm_start.is_empty() {
             v["warm_start"] = json!(self.warm_start);
+        }
+        if let Some(c0) = self.objective_floor {
+            v["objective_floor"] = json!(c0);
         }
         v
     }
@@ -376,7 +386,17 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
             )?;
             let x = match o.get("x") {
                 None | Some(Value::Null) => None,
-                Some(x) => Some(rd.f64s(x, "optimum.x")?),
+                Some(x) => {
+                    let x = rd.f64s(x, "optimum.x")?;
+                    if x.len() != n {
+                        return Err(rd.err(InstanceErrorKind::Length {
+                            field: "`optimum.x`".to_string(),
+                            expected: n,
+                            found: x.len(),
+                        }));
+                    }
+                    Some(x)
+                }
             };
             let solver = match o.get("solver") {
                 None | Some(Value::Null) => None,
@@ -410,6 +430,10 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
             out
         }
     };
+    let objective_floor = match obj.get("objective_floor") {
+        None | Some(Value::Null) => None,
+        Some(v) => Some(rd.f64(v, "`objective_floor`".to_string())?),
+    };
     let problem = Problem {
         n,
         p,
@@ -430,6 +454,7 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
         problem,
         optimum,
         warm_start,
+        objective_floor,
     })
 }
 
@@ -550,7 +575,14 @@ pub fn result_json(report: &Report, x: &[f64]) -> Value {
         "bound": num(report.bound),
         "limit": limit,
         "qp_iterations": report.qp_iterations,
+        "prox_iterations": report.prox_iterations,
         "propagated_prunes": report.propagated_prunes,
+        "floor_prunes": report.floor_prunes,
+        "clarabel_solves": report.clarabel_solves,
+        "dual_failures": report.dual_failures,
+        "dual_retries": report.dual_retries,
+        "dual_infeasible": report.dual_infeasible,
+        "inexact_leaves": report.inexact_leaves,
         "qp_failures": report.qp_failures,
     })
 }
@@ -622,6 +654,7 @@ mod tests {
             problem: sample(),
             optimum: None,
             warm_start: vec![vec![1.0, 0.5, -0.25], vec![0.0, 0.0, 0.0]],
+            objective_floor: Some(-0.5),
         };
         let path = tmp("warm_start.json");
         inst.save(&path).unwrap();
@@ -709,6 +742,16 @@ mod tests {
         let msg = broken(|v| v["warm_start"] = json!({"x": 1}));
         assert!(
             msg.ends_with("field `warm_start` must be an array"),
+            "{msg}"
+        );
+        let msg = broken(|v| v["optimum"] = json!({"objective": 1.0, "x": [1.0, 0.0]}));
+        assert!(
+            msg.ends_with("field `optimum.x` has 2 entries, expected 3"),
+            "{msg}"
+        );
+        let msg = broken(|v| v["objective_floor"] = json!("low"));
+        assert!(
+            msg.ends_with("field `objective_floor` must be a number"),
             "{msg}"
         );
         let msg = broken(|v| v["binary"][0] = json!(2)); // var_lower[2] = -2

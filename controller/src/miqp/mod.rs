@@ -243,6 +243,9 @@ pub struct Report {
     pub clarabel_solves: u32,
     /// Dense dual active-set solves that gave up (clarabel answered the node instead).
     pub dual_failures: u32,
+    /// Dense solves repeated from an empty working set after the warm-started one gave up or
+    /// reported infeasibility (each also counts as a QP solve).
+    pub dual_retries: u32,
     /// Nodes the dense solver found infeasible; clarabel re-solves them (its answer counts).
     pub dual_infeasible: u32,
     /// Integral nodes whose dense solve stopped short of the optimum by more than the gap, so
@@ -251,8 +254,13 @@ pub struct Report {
     /// Total iterations: clarabel's interior-point iterations plus the dense solver's
     /// active-set changes.
     pub qp_iterations: u32,
+    /// Proximal-point iterations of the dense solver (each a QP with a new centre).
+    pub prox_iterations: u32,
     /// Nodes pruned by propagation alone (no QP solved for them).
     pub propagated_prunes: u32,
+    /// Nodes pruned by the objective floor alone (no QP solved for them; see
+    /// [`BranchAndBound::update_objective_floor`]).
+    pub floor_prunes: u32,
     /// QP solves that failed numerically (neither solved nor infeasible).
     pub qp_failures: u32,
     /// Candidates that became an incumbent.
@@ -324,6 +332,8 @@ pub enum UpdateError {
         /// Whether the bound was finite at set-up.
         was_finite: bool,
     },
+    /// An objective floor was given, but `P` has an entry on a binary.
+    FloorWithCurvedBinaries,
     /// A row that was an equality at set-up (`lower == upper`) is given different bounds.
     EqualityBroken {
         /// The row.
@@ -359,6 +369,10 @@ impl fmt::Display for UpdateError {
                     "`{field}`[{index}] was {a} at set-up and cannot become {b}"
                 )
             }
+            UpdateError::FloorWithCurvedBinaries => write!(
+                f,
+                "an objective floor needs a cost without quadratic terms on the binaries"
+            ),
             UpdateError::EqualityBroken { row, lower, upper } => write!(
                 f,
                 "row {row} was an equality at set-up; new bounds [{lower}, {upper}] differ"

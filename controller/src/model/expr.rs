@@ -128,6 +128,8 @@ pub enum Emitter<'a> {
         q: &'a mut [f64],
         /// Constant cost.
         r: &'a mut f64,
+        /// The part of `r` from linear terms ([`Emitter::linear`]).
+        r_linear: &'a mut f64,
         /// Next row to write.
         row: usize,
     },
@@ -150,6 +152,10 @@ pub struct Structure {
     pub q: Vec<f64>,
     /// Constant cost at set-up.
     pub r: f64,
+    /// The part of `r` from linear terms at set-up.
+    pub r_linear: f64,
+    /// Every variable of a linear term (with repeats).
+    pub linear_vars: Vec<usize>,
 }
 
 impl Emitter<'_> {
@@ -231,14 +237,17 @@ impl Emitter<'_> {
             Emitter::Setup(s) => {
                 for &(v, c) in e.terms.iter() {
                     s.q[v] += c;
+                    s.linear_vars.push(v);
                 }
                 s.r += e.constant;
+                s.r_linear += e.constant;
             }
-            Emitter::Tick { q, r, .. } => {
+            Emitter::Tick { q, r, r_linear, .. } => {
                 for &(v, c) in e.terms.iter() {
                     q[v] += c;
                 }
                 **r += e.constant;
+                **r_linear += e.constant;
             }
         }
     }

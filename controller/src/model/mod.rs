@@ -223,6 +223,10 @@ pub struct WalkingModel {
     var_upper: Vec<f64>,
     q: Vec<f64>,
     r: f64,
+    /// The part of `r` from the linear terms, and whether the cost has the shape
+    /// [`WalkingModel::objective_floor`] needs.
+    r_linear: f64,
+    floor_valid: bool,
 }
 
 impl WalkingModel {
@@ -285,10 +289,15 @@ impl WalkingModel {
             var_upper: vec![f64::INFINITY; layout.n],
             q: vec![0.0; layout.n],
             r: 0.0,
+            r_linear: 0.0,
+            floor_valid: false,
         };
         let params = TickParams::default();
         let mut s = std::mem::take(&mut model.structure);
         model.emit(&params, &mut Emitter::Setup(&mut s));
+        let binary = |v: usize| layout.binaries().contains(&v);
+        model.floor_valid = s.linear_vars.iter().all(|&v| binary(v))
+            && s.p.iter().all(|&(i, j, _)| !binary(i) && !binary(j));
         model.structure = s;
         model.lower = model.structure.lower.clone();
         model.upper = model.structure.upper.clone();
@@ -339,12 +348,14 @@ impl WalkingModel {
         let mut q = std::mem::take(&mut self.q);
         q.iter_mut().for_each(|v| *v = 0.0);
         let mut r = 0.0;
+        let mut r_linear = 0.0;
         {
             let mut em = Emitter::Tick {
                 lower: &mut lower,
                 upper: &mut upper,
                 q: &mut q,
                 r: &mut r,
+                r_linear: &mut r_linear,
                 row: 0,
             };
             self.emit(params, &mut em);
@@ -356,7 +367,21 @@ impl WalkingModel {
         self.upper = upper;
         self.q = q;
         self.r = r;
+        self.r_linear = r_linear;
         self.update_var_bounds(params);
+    }
+
+    /// A constant `c₀` with `f(x) ≥ c₀ + Σ_j q_j x_j` over the binaries `j`, for every `x`: the
+    /// cost is a sum of weighted squares (≥ 0) free of binaries plus terms linear in the
+    /// binaries, so `c₀` is the constant of those linear terms. `-∞` if the cost is not of that
+    /// shape (checked at set-up). The branch-and-bound prunes nodes with it before any QP
+    /// ([`crate::miqp::BranchAndBound::update_objective_floor`]).
+    pub fn objective_floor(&self) -> f64 {
+        if self.floor_valid {
+            self.r_linear
+        } else {
+            f64::NEG_INFINITY
+        }
     }
 
     /// Rows of `x` that are violated by more than `tol`, with their family.
@@ -825,6 +850,22 @@ impl WalkingModel {
         for i in lay.binaries() {
             self.var_lower[i] = 0.0;
             self.var_upper[i] = 1.0;
+        }
+        // The bounds a, b move by at most `span` per event (15), and with one slot per step the
+        // events of a bound are isolated (15), so slots 0..=s hold at most ⌈(s + 1)/2⌉ of them
+        // (else s + 1). These boxes are implied by the rows (the feasible set is the same); they
+        // make every variable without curvature bounded, which the node solver's certified
+        // bound needs, and the narrower they are the tighter that bound (`miqp::dual`).
+        for s in 0..lay.slots {
+            let events = if lay.ratio == 1 { s / 2 + 1 } else { s + 1 };
+            for axis in 0..2 {
+                let reach = events as f64 * self.k.span[axis];
+                let (a, b) = (lay.a(s, axis), lay.b(s, axis));
+                self.var_lower[a] = p.a0[axis] - reach;
+                self.var_upper[a] = p.a0[axis] + reach;
+                self.var_lower[b] = p.b0[axis] - reach;
+                self.var_upper[b] = p.b0[axis] + reach;
+            }
         }
         if lay.memory {
             for s in 0..lay.slots {

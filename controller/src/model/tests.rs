@@ -1004,6 +1004,37 @@ fn objective_matches_the_problem_objective() {
     }
 }
 
+/// The objective floor holds for every `x` (random, far from feasible) and is tight: with the
+/// squares zero it is reached (the standing tick's optimum is 0 with no step).
+#[test]
+fn objective_floor_is_below_the_objective_everywhere() {
+    let mut model = default_model();
+    let (standing, walking) = very_different_params();
+    let mut rng = SmallRng::seed_from_u64(12);
+    for params in [standing, walking] {
+        model.update(&params);
+        let c0 = model.objective_floor();
+        assert!(c0.is_finite(), "the walking cost has the floor's shape");
+        let problem = model.problem();
+        for _ in 0..200 {
+            let x: Vec<f64> = (0..model.layout().n)
+                .map(|_| rng.gen_range(-3.0..3.0))
+                .collect();
+            let floor: f64 = c0
+                + model
+                    .layout()
+                    .binaries()
+                    .map(|j| problem.q[j] * x[j])
+                    .sum::<f64>();
+            let f = problem.objective(&x);
+            assert!(
+                f >= floor - 1e-12 * f.abs().max(1.0),
+                "f {f} < floor {floor}"
+            );
+        }
+    }
+}
+
 #[test]
 fn objective_hand_computed_simple_cases() {
     // Weights stated here, not taken from the shipped file (which may be retuned).
