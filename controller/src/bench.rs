@@ -132,7 +132,7 @@ pub enum BenchError {
         /// Why.
         error: SetupError,
     },
-    /// The instance's objective floor does not fit its problem.
+    /// The instance's objective floor or difference boxes do not fit its problem.
     Floor {
         /// The instance file.
         file: PathBuf,
@@ -180,7 +180,7 @@ impl fmt::Display for BenchError {
             BenchError::Instance(e) => write!(f, "{e}"),
             BenchError::Setup { file, error } => write!(f, "{}: {error}", file.display()),
             BenchError::Floor { file, error } => {
-                write!(f, "{}: `objective_floor`: {error}", file.display())
+                write!(f, "{}: {error}", file.display())
             }
             BenchError::Baseline { file, message } => {
                 write!(f, "{}: not a usable baseline: {message}", file.display())
@@ -607,7 +607,7 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         // each tick's data and given the tick's candidates.
         let mut warm_bnb: Option<BranchAndBound> = None;
         for (file, inst) in &sc.files {
-            // A solver for the instance, with its objective floor (the controller gives it too).
+            // A solver for the instance, with its floor and difference boxes (as the controller's).
             let setup = || {
                 let setup_error = |error| BenchError::Setup {
                     file: file.clone(),
@@ -615,13 +615,11 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
                 };
                 let mut bnb =
                     BranchAndBound::new(&inst.problem, solver_settings).map_err(setup_error)?;
-                if let Some(c0) = inst.objective_floor {
-                    bnb.update_objective_floor(c0)
-                        .map_err(|error| BenchError::Floor {
-                            file: file.clone(),
-                            error,
-                        })?;
-                }
+                inst.apply_hints(&mut bnb)
+                    .map_err(|error| BenchError::Floor {
+                        file: file.clone(),
+                        error,
+                    })?;
                 Ok::<_, BenchError>(bnb)
             };
             // Cold: a fresh solver, no candidates.

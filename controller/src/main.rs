@@ -186,14 +186,9 @@ fn solve(args: &[String]) -> Result<ExitCode, String> {
             return Ok(ExitCode::from(1));
         }
     };
-    if let Some(c0) = instance.objective_floor {
-        if let Err(e) = solver.update_objective_floor(c0) {
-            eprintln!(
-                "controller solve: {}: `objective_floor`: {e}",
-                file.display()
-            );
-            return Ok(ExitCode::from(1));
-        }
+    if let Err(e) = instance.apply_hints(&mut solver) {
+        eprintln!("controller solve: {}: {e}", file.display());
+        return Ok(ExitCode::from(1));
     }
     let deadline = time_limit.map(|d| Instant::now() + d);
     let report = solver.solve(&[], deadline);

@@ -179,8 +179,11 @@ impl Mpc {
         }
         let model = WalkingModel::new(robot, cfg);
         let problem = model.problem();
-        let solver =
+        let mut solver =
             BranchAndBound::new(&problem, cfg.solver.settings()).map_err(MpcError::Setup)?;
+        solver
+            .set_difference_boxes(&model.difference_boxes())
+            .map_err(MpcError::Update)?;
         let n = model.layout().n;
         Ok(Mpc {
             model,
@@ -385,6 +388,7 @@ impl Mpc {
             optimum: None,
             warm_start: candidates.iter().map(|c| c.to_vec()).collect(),
             objective_floor: Some(self.model.objective_floor()).filter(|c| c.is_finite()),
+            difference_boxes: self.model.difference_boxes(),
         };
         instance
             .save(dir.join(format!("tick_{tick:05}.json")))

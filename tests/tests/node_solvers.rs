@@ -50,6 +50,11 @@ fn compare(dir: &Path) {
             for ns in [NodeSolver::Clarabel, NodeSolver::DualActiveSet] {
                 let settings = Settings::default().node_solver(ns);
                 let mut bnb = BranchAndBound::new(&inst.problem, settings).unwrap();
+                // The dense path runs as the controller does (objective floor, difference boxes);
+                // the clarabel path without them is the independent reference.
+                if ns == NodeSolver::DualActiveSet {
+                    inst.apply_hints(&mut bnb).unwrap();
+                }
                 let r = bnb.solve(cands, None);
                 assert_eq!(r.status, Status::Optimal, "{}: {ns:?} {r:?}", f.display());
                 let viol = inst.problem.max_violation(bnb.solution());

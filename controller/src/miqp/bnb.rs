@@ -11,8 +11,8 @@ use super::problem::{binary_bounds, check_binary_bounds, check_bounds, Problem, 
 use super::propagate::{Propagation, Propagator};
 use super::qp::{QpStatus, QpWorkspace, RowSlots, NO_ROW};
 use super::{
-    Bits, NodeSolver, Report, Settings, SetupError, Status, UpdateError, MAX_BINARIES,
-    NODE_STACK_CAPACITY,
+    Bits, DifferenceBox, NodeSolver, Report, Settings, SetupError, Status, UpdateError,
+    MAX_BINARIES, NODE_STACK_CAPACITY,
 };
 
 /// Candidates remembered per solve to skip duplicates.
@@ -325,6 +325,23 @@ impl BranchAndBound {
         }
         self.floor = c0;
         Ok(())
+    }
+
+    /// Declares implied bounds on differences of continuous variables (`lower ≤ x_i − x_j ≤
+    /// upper` on the whole feasible set; the walking model's support widths `a − b`). Only the
+    /// dense node solver's certified bound uses them: in the coordinates `(x_i + x_j)/2` and
+    /// `x_i − x_j` it is much tighter when the boxes of `x_i`, `x_j` are wide and the difference
+    /// is narrow, so fewer proximal iterations are needed. The caller vouches for the bounds.
+    /// An invalid list (index out of range, a binary, a variable in two pairs, bounds not finite
+    /// or inverted) or one that leaves a free coordinate without curvature changes nothing and
+    /// is an error. Replaces any earlier list.
+    pub fn set_difference_boxes(&mut self, pairs: &[DifferenceBox]) -> Result<(), UpdateError> {
+        match &mut self.dual {
+            Some(d) => d
+                .set_difference_boxes(pairs)
+                .map_err(|_| UpdateError::DifferenceBoxes),
+            None => Ok(()),
+        }
     }
 
     /// The objective floor of a node (see [`Self::update_objective_floor`]).

@@ -52,10 +52,14 @@
 use nalgebra::DMatrix;
 
 use super::problem::Problem;
+use super::DifferenceBox;
 
-/// Proximal weight ε. Measured on 25 push and walking ticks (total solve time, dense / clarabel
-/// only): 1e-6: 0.43 (434 false infeasibility reports, all re-solved by clarabel); 1e-5: 0.30;
-/// 1e-4: 0.29 (29 reports); 1e-3: 0.71 (slow convergence: 550 integral nodes re-solved).
+/// Proximal weight ε. The certified bound's slack is proportional to ε, so a smaller ε stops the
+/// proximal iterations sooner, but it also conditions the least-distance problem worse. Measured
+/// on the 460 benchmark ticks (warm, certified bound, `bench/README.md`): 1e-4: p50 9.6 ms,
+/// p99 453 ms, 8 clarabel solves in all; 3e-5: p50 8.4 ms, p99 371 ms, 37 clarabel solves, but
+/// cold ticks up to 2.0 s (false infeasibility reports, each re-solved by clarabel); 1e-5 and
+/// 3e-6: cold ticks up to 2.8 s for the same reason (all 243 reports on one tick were false).
 const EPS: f64 = 1e-4;
 /// Smallest bound slack (module docs) the proximal iterations are asked to reach.
 const PROX_SLACK: f64 = 1e-10;
@@ -133,20 +137,14 @@ pub(crate) struct DualActiveSet {
     dep_tol: f64,
     /// The binary variables (for the early stop).
     binaries: Vec<usize>,
-    /// Variables without a finite box (`P` is positive definite on them), and the others.
-    free: Vec<usize>,
-    boxed: Vec<usize>,
-    /// Cholesky factor of `P_ff` (free × free), column-major lower.
-    l_ff: Vec<f64>,
-    /// `P_fb` (free × boxed), column-major (`p_fb[i + k·nf]`).
-    p_fb: Vec<f64>,
+    /// The coordinates of the certified bound and what it needs of `P` (module docs).
+    cert: Certificate,
+    /// Which variables are binary (to rebuild `cert`).
+    is_binary: Vec<bool>,
     /// Bound slack at which the proximal iterations stop.
     slack_tol: f64,
     /// The last proximal step `x − x̄`.
     d_prev: Vec<f64>,
-    /// Scratch of length `|free|`.
-    d_f: Vec<f64>,
-    t_f: Vec<f64>,
     /// Working set: row, side, multiplier, target value `b` (in u-space) per position.
     w: Vec<usize>,
     side: Vec<i8>,
@@ -262,36 +260,14 @@ impl DualActiveSet {
         for &b in &problem.binary {
             is_binary[b] = true;
         }
-        let (free, boxed): (Vec<usize>, Vec<usize>) = (0..n).partition(|&j| {
-            let boxed = problem.var_lower[j].is_finite() && problem.var_upper[j].is_finite();
-            !is_binary[j] && !boxed
-        });
-        let nf = free.len();
-        let mut pff = DMatrix::<f64>::zeros(nf, nf);
-        for (a, &i) in free.iter().enumerate() {
-            for (b, &j) in free.iter().enumerate() {
-                let (r, c) = if i <= j { (i, j) } else { (j, i) };
-                pff[(a, b)] = p[r + c * n];
-            }
-        }
-        let l_ff: Vec<f64> = if nf == 0 {
-            Vec::new()
-        } else {
-            let c = nalgebra::Cholesky::new(pff).ok_or(NotConvex)?;
-            c.l().as_slice().to_vec()
-        };
-        // A factor with a pivot this small is singular in all but rounding.
-        let max_diag = free.iter().map(|&j| p[j + j * n]).fold(0.0, f64::max);
-        if (0..nf).any(|a| l_ff[a + a * nf].powi(2) <= 1e-12 * max_diag) {
-            return Err(NotConvex);
-        }
-        let mut p_fb = vec![0.0; nf * boxed.len()];
-        for (k, &j) in boxed.iter().enumerate() {
-            for (a, &i) in free.iter().enumerate() {
-                let (r, c) = if i <= j { (i, j) } else { (j, i) };
-                p_fb[a + k * nf] = p[r + c * n];
-            }
-        }
+        let cert = Certificate::new(
+            &p,
+            n,
+            &problem.var_lower,
+            &problem.var_upper,
+            &is_binary,
+            &[],
+        )?;
 
         let mut lo = vec![f64::NEG_INFINITY; total];
         let mut hi = vec![f64::INFINITY; total];
@@ -321,14 +297,10 @@ impl DualActiveSet {
             lo,
             hi,
             binaries: problem.binary.clone(),
-            d_f: vec![0.0; nf],
             d_prev: vec![0.0; n],
             slack_tol: PROX_SLACK,
-            t_f: vec![0.0; nf],
-            free,
-            boxed,
-            l_ff,
-            p_fb,
+            cert,
+            is_binary,
             eps,
             deadline: None,
             dep_tol: DEP_TOL,
@@ -475,40 +447,49 @@ impl DualActiveSet {
     }
 
     /// The certified slack `f(x) − bound` of the exact proximal minimiser `x = x()` with centre
-    /// `x̄` (module docs): `½ε²·d_Fᵀ P_FF⁻¹ d_F + ε Σ_B max(g_j(l_j − x_j), g_j(u_j − x_j))` with
-    /// `d = x − x̄`, `g = d_B − P_BF P_FF⁻¹ d_F`, `F` the free and `B` the boxed variables.
-    /// Infinite when a needed bound is missing.
+    /// `x̄` (module docs), in the coordinates `ζ` of [`Certificate`]:
+    /// `½ε²·d_Fᵀ P_FF⁻¹ d_F + ε Σ_B max(g_c(l_c − ζ_c), g_c(u_c − ζ_c))` with `d = Tᵀ(x − x̄)`,
+    /// `g = d_B − P_BF P_FF⁻¹ d_F`. Infinite when a needed bound is missing.
     fn bound_slack(&mut self) -> f64 {
-        let nf = self.free.len();
-        for (a, &j) in self.free.iter().enumerate() {
-            self.d_f[a] = self.x[j] - self.xbar[j];
+        let c = &mut self.cert;
+        let nf = c.free.len();
+        for j in 0..self.n {
+            self.tmp[j] = self.x[j] - self.xbar[j];
+        }
+        for (a, co) in c.free.iter().enumerate() {
+            c.d_f[a] = co.dual(&self.tmp);
         }
         // t = P_FF⁻¹ d_F through the factor; |L⁻¹ d_F|² = d_Fᵀ P_FF⁻¹ d_F.
         let mut quad = 0.0;
         for i in 0..nf {
-            let mut s = self.d_f[i];
+            let mut s = c.d_f[i];
             for k in 0..i {
-                s -= self.l_ff[i + k * nf] * self.t_f[k];
+                s -= c.l_ff[i + k * nf] * c.t_f[k];
             }
-            self.t_f[i] = s / self.l_ff[i + i * nf];
-            quad += self.t_f[i] * self.t_f[i];
+            c.t_f[i] = s / c.l_ff[i + i * nf];
+            quad += c.t_f[i] * c.t_f[i];
         }
         for i in (0..nf).rev() {
-            let mut s = self.t_f[i];
+            let mut s = c.t_f[i];
             for k in i + 1..nf {
-                s -= self.l_ff[k + i * nf] * self.t_f[k];
+                s -= c.l_ff[k + i * nf] * c.t_f[k];
             }
-            self.t_f[i] = s / self.l_ff[i + i * nf];
+            c.t_f[i] = s / c.l_ff[i + i * nf];
         }
         let mut lin = 0.0;
-        for (k, &j) in self.boxed.iter().enumerate() {
-            let coupling = dot(&self.p_fb[k * nf..(k + 1) * nf], &self.t_f);
-            let g = (self.x[j] - self.xbar[j]) - coupling;
-            let (lo, hi) = (self.lo[self.m + j], self.hi[self.m + j]);
+        for (k, co) in c.boxed.iter().enumerate() {
+            let coupling = dot(&c.p_fb[k * nf..(k + 1) * nf], &c.t_f);
+            let g = co.dual(&self.tmp) - coupling;
+            let value = co.value(&self.x);
+            let (lo, hi) = match *co {
+                Coord::Var(j) => (self.lo[self.m + j], self.hi[self.m + j]),
+                Coord::Diff(_, _, lo, hi) => (lo, hi),
+                Coord::Mid(..) => (f64::NEG_INFINITY, f64::INFINITY),
+            };
             let term = if g > 0.0 {
-                g * (hi - self.x[j])
+                g * (hi - value)
             } else if g < 0.0 {
-                g * (lo - self.x[j])
+                g * (lo - value)
             } else {
                 0.0
             };
@@ -520,6 +501,29 @@ impl DualActiveSet {
             }
         }
         0.5 * self.eps * self.eps * quad + self.eps * lin
+    }
+
+    /// Declares implied bounds on differences of variables, `lower ≤ x_i − x_j ≤ upper` for
+    /// every feasible `x`: the certified bound then works in the coordinates
+    /// `(x_i + x_j)/2` (free, with the curvature `P` gives it) and `x_i − x_j` (in its box)
+    /// instead of `x_i`, `x_j` in their boxes, which is much tighter when the boxes of `x_i`
+    /// and `x_j` are wide and their difference is not. The caller vouches for the bounds.
+    /// Fails (the previous coordinates are kept) if `P` is not positive definite on the free
+    /// coordinates.
+    pub(crate) fn set_difference_boxes(
+        &mut self,
+        pairs: &[DifferenceBox],
+    ) -> Result<(), NotConvex> {
+        let cert = Certificate::new(
+            &self.p,
+            self.n,
+            &self.lo[self.m..],
+            &self.hi[self.m..],
+            &self.is_binary,
+            pairs,
+        )?;
+        self.cert = cert;
+        Ok(())
     }
 
     /// The next proximal centre. With the working set settled, the proximal iterates converge
@@ -1034,6 +1038,151 @@ impl DualActiveSet {
     }
 }
 
+/// A coordinate of the certified bound. With `z = T ζ`, `T` maps these coordinates back to the
+/// variables; for a difference pair `(i, j)`, `z_i = ζ_mid + ζ_diff/2`, `z_j = ζ_mid − ζ_diff/2`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Coord {
+    /// Variable `j` itself.
+    Var(usize),
+    /// `(x_i + x_j)/2` of a difference pair (free).
+    Mid(usize, usize),
+    /// `x_i − x_j` of a difference pair, within `[lo, hi]` (boxed).
+    Diff(usize, usize, f64, f64),
+}
+
+impl Coord {
+    /// `t_cᵀ v`: the coordinate's component of a vector of the dual kind (gradients, `x − x̄`).
+    fn dual(self, v: &[f64]) -> f64 {
+        match self {
+            Coord::Var(j) => v[j],
+            Coord::Mid(i, j) => v[i] + v[j],
+            Coord::Diff(i, j, ..) => 0.5 * (v[i] - v[j]),
+        }
+    }
+
+    /// The coordinate's value at `x` (`(T⁻¹ x)_c`).
+    fn value(self, x: &[f64]) -> f64 {
+        match self {
+            Coord::Var(j) => x[j],
+            Coord::Mid(i, j) => 0.5 * (x[i] + x[j]),
+            Coord::Diff(i, j, ..) => x[i] - x[j],
+        }
+    }
+
+    /// The column of `T`: at most two `(variable, coefficient)` entries.
+    fn column(self) -> [(usize, f64); 2] {
+        match self {
+            Coord::Var(j) => [(j, 1.0), (j, 0.0)],
+            Coord::Mid(i, j) => [(i, 1.0), (j, 1.0)],
+            Coord::Diff(i, j, ..) => [(i, 0.5), (j, -0.5)],
+        }
+    }
+}
+
+/// What the certified bound needs, set up once: the free coordinates `F` (no box; `P` must be
+/// positive definite on them), the boxed ones `B`, the factor of `P_FF = (TᵀPT)_FF` and
+/// `P_FB = (TᵀPT)_FB`.
+struct Certificate {
+    free: Vec<Coord>,
+    boxed: Vec<Coord>,
+    /// Cholesky factor of `P_FF`, column-major lower.
+    l_ff: Vec<f64>,
+    /// `P_FB`, column-major (`p_fb[a + k·|F|]`).
+    p_fb: Vec<f64>,
+    /// Scratch of length `|F|`.
+    d_f: Vec<f64>,
+    t_f: Vec<f64>,
+}
+
+impl Certificate {
+    /// From the dense upper triangle `p` (column-major), the variable bounds (finite on both
+    /// sides = boxed), the binaries (always boxed) and the difference pairs.
+    fn new(
+        p: &[f64],
+        n: usize,
+        var_lower: &[f64],
+        var_upper: &[f64],
+        is_binary: &[bool],
+        pairs: &[DifferenceBox],
+    ) -> Result<Self, NotConvex> {
+        let mut paired = vec![false; n];
+        let (mut free, mut boxed) = (Vec::new(), Vec::new());
+        for d in pairs {
+            let ok = d.i < n
+                && d.j < n
+                && d.i != d.j
+                && !is_binary[d.i]
+                && !is_binary[d.j]
+                && !paired[d.i]
+                && !paired[d.j]
+                && d.lower.is_finite()
+                && d.upper.is_finite()
+                && d.lower <= d.upper;
+            if !ok {
+                return Err(NotConvex);
+            }
+            paired[d.i] = true;
+            paired[d.j] = true;
+            free.push(Coord::Mid(d.i, d.j));
+            boxed.push(Coord::Diff(d.i, d.j, d.lower, d.upper));
+        }
+        for j in (0..n).filter(|&j| !paired[j]) {
+            if is_binary[j] || (var_lower[j].is_finite() && var_upper[j].is_finite()) {
+                boxed.push(Coord::Var(j));
+            } else {
+                free.push(Coord::Var(j));
+            }
+        }
+        let pij = |a: usize, b: usize| {
+            let (r, c) = if a <= b { (a, b) } else { (b, a) };
+            p[r + c * n]
+        };
+        let entry = |c: Coord, d: Coord| {
+            let mut s = 0.0;
+            for (a, x) in c.column() {
+                for (b, y) in d.column() {
+                    if x != 0.0 && y != 0.0 {
+                        s += x * y * pij(a, b);
+                    }
+                }
+            }
+            s
+        };
+        let nf = free.len();
+        let mut pff = DMatrix::<f64>::zeros(nf, nf);
+        for (a, &c) in free.iter().enumerate() {
+            for (b, &d) in free.iter().enumerate() {
+                pff[(a, b)] = entry(c, d);
+            }
+        }
+        let max_diag = (0..nf).map(|a| pff[(a, a)]).fold(0.0, f64::max);
+        let l_ff: Vec<f64> = if nf == 0 {
+            Vec::new()
+        } else {
+            let c = nalgebra::Cholesky::new(pff).ok_or(NotConvex)?;
+            c.l().as_slice().to_vec()
+        };
+        // A factor with a pivot this small is singular in all but rounding.
+        if (0..nf).any(|a| l_ff[a + a * nf].powi(2) <= 1e-12 * max_diag) {
+            return Err(NotConvex);
+        }
+        let mut p_fb = vec![0.0; nf * boxed.len()];
+        for (k, &d) in boxed.iter().enumerate() {
+            for (a, &c) in free.iter().enumerate() {
+                p_fb[a + k * nf] = entry(c, d);
+            }
+        }
+        Ok(Certificate {
+            d_f: vec![0.0; nf],
+            t_f: vec![0.0; nf],
+            free,
+            boxed,
+            l_ff,
+            p_fb,
+        })
+    }
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let mut s = [0.0f64; 4];
     let chunks = a.len() / 4;
@@ -1301,6 +1450,87 @@ mod tests {
                 early.bound <= c.bound + tol,
                 "seed {seed}: {} > {}",
                 early.bound,
+                c.bound
+            );
+            checked += 1;
+        }
+        assert!(checked > 100, "{checked}");
+    }
+
+    /// Two free variables with curvature only on their sum and an implied box on their
+    /// difference (a row): certifiable only in the coordinates (mid, difference), and there
+    /// every early bound is below the optimum.
+    #[test]
+    fn difference_boxes_certify_flat_differences() {
+        let mut checked = 0;
+        for seed in 0..200u64 {
+            let mut p = random_qp(seed, false);
+            let (mut pi, mut pj, mut pv) = (vec![0, 0, 1], vec![0, 1, 1], vec![1.0, 1.0, 1.0]);
+            for (i, j, v) in p.p.triplets() {
+                if i > 1 && j > 1 {
+                    pi.push(i);
+                    pj.push(j);
+                    pv.push(v);
+                }
+            }
+            p.p = SparseMatrix::upper_triangular_from_triplets(p.n, &pi, &pj, &pv).unwrap();
+            // x0 − x1 ∈ [lo, lo + 1] as a row; both variables unboxed.
+            let lo = p.var_lower[0] - p.var_upper[1];
+            let (mut ai, mut aj, mut av) = (vec![], vec![], vec![]);
+            for (i, j, v) in p.a.triplets() {
+                ai.push(i);
+                aj.push(j);
+                av.push(v);
+            }
+            let m = p.m();
+            ai.extend([m, m]);
+            aj.extend([0, 1]);
+            av.extend([1.0, -1.0]);
+            p.a = SparseMatrix::from_triplets(m + 1, p.n, &ai, &aj, &av).unwrap();
+            p.lower.push(lo);
+            p.upper.push(lo + 1.0);
+            for j in 0..2 {
+                p.var_lower[j] = f64::NEG_INFINITY;
+                p.var_upper[j] = f64::INFINITY;
+            }
+            assert!(
+                DualActiveSet::new(&p).is_err(),
+                "seed {seed}: x0 − x1 is flat and free"
+            );
+            let mut qp = QpWorkspace::new(&p, &vec![false; p.n]).unwrap();
+            let c = qp.solve();
+            if c.status != QpStatus::Solved {
+                continue;
+            }
+            let pair = [DifferenceBox {
+                i: 0,
+                j: 1,
+                lower: lo,
+                upper: lo + 1.0,
+            }];
+            // Not through new(): the problem itself has no certificate without the pair.
+            let mut q = p.clone();
+            q.var_lower[0] = -1e3;
+            q.var_upper[0] = 1e3;
+            let mut d = DualActiveSet::new(&q).unwrap();
+            d.set_var_bounds(0, f64::NEG_INFINITY, f64::INFINITY);
+            d.set_difference_boxes(&pair).unwrap();
+            let far: Vec<f64> = (0..p.n).map(|j| 3.0 * (j as f64 % 3.0 - 1.0)).collect();
+            let early = d.solve(&far, f64::NEG_INFINITY, 0.0);
+            let tol = 1e-6 * (1.0 + c.bound.abs());
+            assert_eq!(early.status, DualStatus::Solved, "seed {seed}");
+            assert!(
+                early.bound <= c.bound + tol,
+                "seed {seed}: {} > {}",
+                early.bound,
+                c.bound
+            );
+            let exact = d.solve(d.x().to_vec().as_slice(), f64::INFINITY, 0.0);
+            assert_eq!(exact.status, DualStatus::Solved, "seed {seed}");
+            assert!(
+                (exact.bound - c.bound).abs() < tol,
+                "seed {seed}: {} vs {}",
+                exact.bound,
                 c.bound
             );
             checked += 1;

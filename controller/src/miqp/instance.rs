@@ -9,7 +9,8 @@
 //!   "binary": [...],
 //!   "optimum": {"objective": ..., "x": [...], "solver": "..."},              // optional
 //!   "warm_start": [[x0...], [x1...]],                                        // optional
-//!   "objective_floor": c0 }                                                   // optional
+//!   "objective_floor": c0,                                                    // optional
+//!   "difference_boxes": [[i, j, lower, upper], ...] }                         // optional
 //! ```
 //!
 //! `warm_start` holds the candidate incumbents the controller offered the solver at that tick
@@ -20,7 +21,10 @@
 //!
 //! `objective_floor` is what the model knows about its cost: `f(x) ≥ c₀ + Σ_j q_j x_j` over the
 //! binaries `j`, for every `x` ([`super::BranchAndBound::update_objective_floor`]). Other solvers
-//! may ignore it; ours prunes with it, as the controller does.
+//! may ignore it; ours prunes with it, as the controller does. `difference_boxes` are implied
+//! bounds `lower ≤ x_i − x_j ≤ upper` that tighten our node solver's certified bound
+//! ([`super::BranchAndBound::set_difference_boxes`]); [`Instance::apply_hints`] gives a solver
+//! both.
 //!
 //! Loading checks every field and reports the file and the field, e.g.
 //! `instance.json: field `A.rows`[17] = 40 is out of range (m = 30)`. This is set-up code: it
@@ -32,7 +36,7 @@ use std::path::Path;
 use serde_json::{json, Map, Value};
 
 use super::problem::{Axis, Problem, ProblemError, SparseError, SparseMatrix};
-use super::{Report, Status};
+use super::{BranchAndBound, DifferenceBox, Report, Status, UpdateError};
 
 /// The `format` string of instance files.
 pub const FORMAT: &str = "miqp-instance/1";
@@ -62,6 +66,8 @@ pub struct Instance {
     pub warm_start: Vec<Vec<f64>>,
     /// The `objective_floor` field, if present (finite).
     pub objective_floor: Option<f64>,
+    /// The `difference_boxes` field (`[[i, j, lower, upper], ...]`), empty if absent.
+    pub difference_boxes: Vec<DifferenceBox>,
 }
 
 impl Instance {
@@ -75,7 +81,22 @@ impl Instance {
         if let Some(c0) = self.objective_floor {
             v["objective_floor"] = json!(c0);
         }
+        if !self.difference_boxes.is_empty() {
+            let rows: Vec<Value> = self
+                .difference_boxes
+                .iter()
+                .map(|d| json!([d.i, d.j, d.lower, d.upper]))
+                .collect();
+            v["difference_boxes"] = Value::Array(rows);
+        }
         v
+    }
+
+    /// Gives `bnb` what the instance knows beyond the problem (the objective floor and the
+    /// difference boxes), as the controller gives it to its solver.
+    pub fn apply_hints(&self, bnb: &mut BranchAndBound) -> Result<(), UpdateError> {
+        bnb.update_objective_floor(self.objective_floor.unwrap_or(f64::NEG_INFINITY))?;
+        bnb.set_difference_boxes(&self.difference_boxes)
     }
 
     /// Writes the instance file.
@@ -434,6 +455,38 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
         None | Some(Value::Null) => None,
         Some(v) => Some(rd.f64(v, "`objective_floor`".to_string())?),
     };
+    let difference_boxes = match obj.get("difference_boxes") {
+        None | Some(Value::Null) => Vec::new(),
+        Some(v) => {
+            let list = rd.array(v, "difference_boxes")?;
+            let mut out = Vec::with_capacity(list.len());
+            for (k, row) in list.iter().enumerate() {
+                let field = format!("difference_boxes[{k}]");
+                let vals = rd.f64s(row, &field)?;
+                let index =
+                    |v: f64| (v >= 0.0 && v.fract() == 0.0 && v < n as f64).then_some(v as usize);
+                match (
+                    vals.as_slice(),
+                    vals.first().and_then(|&v| index(v)),
+                    vals.get(1).and_then(|&v| index(v)),
+                ) {
+                    ([_, _, lower, upper], Some(i), Some(j)) => out.push(DifferenceBox {
+                        i,
+                        j,
+                        lower: *lower,
+                        upper: *upper,
+                    }),
+                    _ => {
+                        return Err(rd.wrong(
+                            format!("`{field}`"),
+                            "[i, j, lower, upper] with variable indices below n",
+                        ))
+                    }
+                }
+            }
+            out
+        }
+    };
     let problem = Problem {
         n,
         p,
@@ -455,6 +508,7 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
         optimum,
         warm_start,
         objective_floor,
+        difference_boxes,
     })
 }
 
@@ -655,6 +709,12 @@ mod tests {
             optimum: None,
             warm_start: vec![vec![1.0, 0.5, -0.25], vec![0.0, 0.0, 0.0]],
             objective_floor: Some(-0.5),
+            difference_boxes: vec![DifferenceBox {
+                i: 1,
+                j: 2,
+                lower: 0.0,
+                upper: 0.5,
+            }],
         };
         let path = tmp("warm_start.json");
         inst.save(&path).unwrap();
@@ -747,6 +807,14 @@ mod tests {
         let msg = broken(|v| v["optimum"] = json!({"objective": 1.0, "x": [1.0, 0.0]}));
         assert!(
             msg.ends_with("field `optimum.x` has 2 entries, expected 3"),
+            "{msg}"
+        );
+        let msg = broken(|v| v["difference_boxes"] = json!([[0, 3, 0.0, 1.0]]));
+        assert!(
+            msg.ends_with(
+                "field `difference_boxes[0]` must be [i, j, lower, upper] with variable indices \
+                 below n"
+            ),
             "{msg}"
         );
         let msg = broken(|v| v["objective_floor"] = json!("low"));

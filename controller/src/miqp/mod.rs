@@ -221,6 +221,20 @@ impl Status {
     }
 }
 
+/// An implied bound on the difference of two continuous variables, `lower ≤ x_i − x_j ≤ upper`
+/// on the whole feasible set ([`BranchAndBound::set_difference_boxes`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DifferenceBox {
+    /// The first variable.
+    pub i: usize,
+    /// The second variable.
+    pub j: usize,
+    /// Lower bound of `x_i − x_j`.
+    pub lower: f64,
+    /// Upper bound of `x_i − x_j`.
+    pub upper: f64,
+}
+
 /// Summary of one [`BranchAndBound::solve`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Report {
@@ -334,6 +348,8 @@ pub enum UpdateError {
     },
     /// An objective floor was given, but `P` has an entry on a binary.
     FloorWithCurvedBinaries,
+    /// The difference boxes are invalid, or leave the dense solver's bound without curvature.
+    DifferenceBoxes,
     /// A row that was an equality at set-up (`lower == upper`) is given different bounds.
     EqualityBroken {
         /// The row.
@@ -369,6 +385,11 @@ impl fmt::Display for UpdateError {
                     "`{field}`[{index}] was {a} at set-up and cannot become {b}"
                 )
             }
+            UpdateError::DifferenceBoxes => write!(
+                f,
+                "invalid difference boxes (an index out of range or binary, a variable in two \
+                 pairs, bounds not finite or inverted, or a free coordinate without curvature)"
+            ),
             UpdateError::FloorWithCurvedBinaries => write!(
                 f,
                 "an objective floor needs a cost without quadratic terms on the binaries"

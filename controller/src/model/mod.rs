@@ -371,6 +371,25 @@ impl WalkingModel {
         self.update_var_bounds(params);
     }
 
+    /// The support widths `a − b` of every slot and axis lie in `[0, span]`: (17) gives `b ≤ a`,
+    /// (20) `a − b ≤ span·γ`. For the node solver's certified bound
+    /// ([`crate::miqp::BranchAndBound::set_difference_boxes`]).
+    pub fn difference_boxes(&self) -> Vec<crate::miqp::DifferenceBox> {
+        let lay = self.layout;
+        let mut out = Vec::with_capacity(2 * lay.slots);
+        for s in 0..lay.slots {
+            for axis in 0..2 {
+                out.push(crate::miqp::DifferenceBox {
+                    i: lay.a(s, axis),
+                    j: lay.b(s, axis),
+                    lower: 0.0,
+                    upper: self.k.span[axis],
+                });
+            }
+        }
+        out
+    }
+
     /// A constant `c₀` with `f(x) ≥ c₀ + Σ_j q_j x_j` over the binaries `j`, for every `x`: the
     /// cost is a sum of weighted squares (≥ 0) free of binaries plus terms linear in the
     /// binaries, so `c₀` is the constant of those linear terms. `-∞` if the cost is not of that
