@@ -37,10 +37,15 @@
 //! function of `z_B` over the box, so
 //! `f* ≥ f(x_k) − ½ε² d_Fᵀ P_FF⁻¹ d_F − ε Σ_{j∈B} max(g_j(l_j − x_kj), g_j(u_j − x_kj))`
 //! with `g = d_B − P_BF P_FF⁻¹ d_F`. This holds by construction (given an exact proximal step,
-//! which the working-set solve gives up to rounding). On the walking MIQP the free variables are
-//! the jerks (regularised, so `P_FF ≻ 0`) and the boxes of the support bounds `a`, `b` are the
-//! ones their event rows imply (`model`). The iterations stop once that slack is below
-//! a tolerance (at least [`PROX_SLACK`]), or early (see [`DualActiveSet::solve`]) when the exact value cannot change
+//! which the working-set solve gives up to rounding). The same holds in any coordinates `z = Tζ`
+//! (`P → TᵀPT`, `d → Tᵀd`): for a declared *difference box* `l ≤ x_i − x_j ≤ u`
+//! ([`DualActiveSet::set_difference_boxes`]) the pair enters as `(x_i + x_j)/2` (free) and
+//! `x_i − x_j` (boxed), see [`Coord`]. On the walking MIQP the free coordinates are the jerks
+//! (regularised) and the centres `(a + b)/2` of the support box (the balance cost), the boxed ones
+//! the widths `a − b ∈ [0, span]`, the binaries and the swing-foot memories; without the
+//! difference boxes, `a` and `b` use the wider boxes their event rows imply (`model`), which
+//! needs 5.8 instead of 2.0 proximal iterations per node QP on the benchmark. The iterations stop
+//! once that slack is below a tolerance (at least [`PROX_SLACK`]), or early (see [`DualActiveSet::solve`]) when the exact value cannot change
 //! what branch-and-bound does with the node. The branch-and-bound does not take an infeasibility
 //! report of this solver as a proof (ill-conditioned working sets meet certificates that are
 //! rounding) and has clarabel decide; the random-QP test below and `tests/tests/node_solvers.rs`
@@ -56,7 +61,8 @@ use super::DifferenceBox;
 
 /// Proximal weight ε. The certified bound's slack is proportional to ε, so a smaller ε stops the
 /// proximal iterations sooner, but it also conditions the least-distance problem worse. Measured
-/// on the 460 benchmark ticks (warm, certified bound, `bench/README.md`): 1e-4: p50 9.6 ms,
+/// on the 460 benchmark ticks (warm, certified bound before the difference boxes,
+/// `bench/README.md`): 1e-4: p50 9.6 ms,
 /// p99 453 ms, 8 clarabel solves in all; 3e-5: p50 8.4 ms, p99 371 ms, 37 clarabel solves, but
 /// cold ticks up to 2.0 s (false infeasibility reports, each re-solved by clarabel); 1e-5 and
 /// 3e-6: cold ticks up to 2.8 s for the same reason (all 243 reports on one tick were false).
