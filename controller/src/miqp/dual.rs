@@ -37,7 +37,11 @@
 //! function of `z_B` over the box, so
 //! `f* ≥ f(x_k) − ½ε² d_Fᵀ P_FF⁻¹ d_F − ε Σ_{j∈B} max(g_j(l_j − x_kj), g_j(u_j − x_kj))`
 //! with `g = d_B − P_BF P_FF⁻¹ d_F`. This holds by construction (given an exact proximal step,
-//! which the working-set solve gives up to rounding). The same holds in any coordinates `z = Tζ`
+//! which the working-set solve gives up to rounding). A working row whose multiplier has the
+//! wrong sign (within the rounding tolerance the solve accepts) is not a valid certificate row:
+//! `x_k` then minimises `f + eᵀx` with `e = ε d − Σ μ_p a_p` over those rows, and `e` takes the
+//! place of `ε d` above; multipliers beyond [`MAX_MULTIPLIER`] (nearly dependent rows, where the
+//! rounding of `x_k` is not negligible) make the solve fail instead. The same holds in any coordinates `z = Tζ`
 //! (`P → TᵀPT`, `d → Tᵀd`): for a declared *difference box* `l ≤ x_i − x_j ≤ u`
 //! ([`DualActiveSet::set_difference_boxes`]) the pair enters as `(x_i + x_j)/2` (free) and
 //! `x_i − x_j` (boxed), see [`Coord`]. On the walking MIQP the free coordinates are the jerks
@@ -74,6 +78,10 @@ const EXTRAPOLATE_MIN_RHO: f64 = 0.3;
 const EXTRAPOLATE_MAX_RHO: f64 = 0.99;
 /// Proximal iterations per solve at most.
 const MAX_OUTER: u32 = 60;
+/// Largest multiplier of a solved node QP (larger: numerical trouble, clarabel answers).
+/// Measured: multipliers of 1e10–1e11 on nearly dependent working sets let the bound exceed the
+/// node's optimum by 1e-6 relative (2 of 16 000 node QPs of `tests/tests/node_solvers.rs`).
+const MAX_MULTIPLIER: f64 = 1e8;
 /// Row violation accepted as feasible (row units).
 const PRIMAL_TOL: f64 = 1e-9;
 /// A row whose component outside span(M_W) has squared norm below this fraction of `|M_k|²` is
@@ -454,14 +462,31 @@ impl DualActiveSet {
 
     /// The certified slack `f(x) − bound` of the exact proximal minimiser `x = x()` with centre
     /// `x̄` (module docs), in the coordinates `ζ` of [`Certificate`]:
-    /// `½ε²·d_Fᵀ P_FF⁻¹ d_F + ε Σ_B max(g_c(l_c − ζ_c), g_c(u_c − ζ_c))` with `d = Tᵀ(x − x̄)`,
-    /// `g = d_B − P_BF P_FF⁻¹ d_F`. Infinite when a needed bound is missing.
+    /// `½·e_Fᵀ P_FF⁻¹ e_F + Σ_B max(g_c(l_c − ζ_c), g_c(u_c − ζ_c))` with `e = Tᵀ(ε(x − x̄) −
+    /// Σ_wrong μ_p a_p)`, `g = e_B − P_BF P_FF⁻¹ e_F`. Infinite when a needed bound is missing.
     fn bound_slack(&mut self) -> f64 {
+        // e = ε(x − x̄) − Σ μ_p a_p over the working rows whose multiplier has the wrong sign
+        // (within the tolerance `inner` accepts): x minimises f + eᵀx over the node's set
+        // exactly, with the remaining multipliers, so e takes the place of ε d (module docs).
+        for j in 0..self.n {
+            self.tmp[j] = self.eps * (self.x[j] - self.xbar[j]);
+        }
+        for p in 0..self.w.len() {
+            let mu = self.mu[p];
+            if self.side[p] == EQUAL || f64::from(self.side[p]) * mu >= 0.0 {
+                continue;
+            }
+            let r = self.w[p];
+            if r < self.m {
+                for k in self.row_ptr[r]..self.row_ptr[r + 1] {
+                    self.tmp[self.col[k]] -= mu * self.val[k];
+                }
+            } else {
+                self.tmp[r - self.m] -= mu;
+            }
+        }
         let c = &mut self.cert;
         let nf = c.free.len();
-        for j in 0..self.n {
-            self.tmp[j] = self.x[j] - self.xbar[j];
-        }
         for (a, co) in c.free.iter().enumerate() {
             c.d_f[a] = co.dual(&self.tmp);
         }
@@ -506,7 +531,7 @@ impl DualActiveSet {
                 return f64::INFINITY;
             }
         }
-        0.5 * self.eps * self.eps * quad + self.eps * lin
+        0.5 * quad + lin
     }
 
     /// Declares implied bounds on differences of variables, `lower ≤ x_i − x_j ≤ upper` for
@@ -916,11 +941,13 @@ impl DualActiveSet {
                 if self.most_violated().is_none() {
                     // The bound needs a dual-feasible working set: the ratio test ignores
                     // rounding-level coefficients and `correct_x` moves μ, so check the signs.
+                    // Multipliers this large come from nearly dependent working rows, where the
+                    // rounding of x is no longer negligible against the bound: clarabel answers.
                     let big = self.mu.iter().fold(1.0f64, |a, m| a.max(m.abs()));
                     let wrong = (0..self.w.len()).any(|p| {
                         self.side[p] != EQUAL && -f64::from(self.side[p]) * self.mu[p] > 1e-9 * big
                     });
-                    return if wrong {
+                    return if wrong || big > MAX_MULTIPLIER {
                         DualStatus::Failed
                     } else {
                         DualStatus::Solved
@@ -1542,5 +1569,105 @@ mod tests {
             checked += 1;
         }
         assert!(checked > 100, "{checked}");
+    }
+
+    /// The slack against its definition: `−slack` must be at most the minimum of
+    /// `½zᵀPz − ε dᵀz` over the shifted boxes (solved by clarabel), and equal to it when `P` has
+    /// no coupling between the free and the boxed coordinates (the dropped Schur term is then
+    /// zero on a separable, linear boxed part). Random `x`, `x̄`, with a difference pair.
+    #[test]
+    fn slack_matches_its_definition() {
+        let mut checked = [0, 0];
+        for separable in [false, true] {
+            for seed in 0..300u64 {
+                let mut p = random_qp(seed, false);
+                let nf = p.n / 2;
+                // Curvature on x0 + x1 (the pair's centre), the free half 2..nf, and (unless
+                // separable) the rest of the random P.
+                let (mut pi, mut pj, mut pv) = (vec![0, 0, 1], vec![0, 1, 1], vec![1.0, 1.0, 1.0]);
+                for (i, j, v) in p.p.triplets() {
+                    let keep = i > 1 && j > 1 && (!separable || (i < nf && j < nf));
+                    if keep {
+                        pi.push(i);
+                        pj.push(j);
+                        pv.push(v + if i == j && i < nf { 0.5 } else { 0.0 });
+                    }
+                }
+                for j in 2..nf.max(2) {
+                    if !pi.iter().zip(&pj).any(|(&a, &b)| a == j && b == j) {
+                        pi.push(j);
+                        pj.push(j);
+                        pv.push(0.5);
+                    }
+                }
+                p.p = SparseMatrix::upper_triangular_from_triplets(p.n, &pi, &pj, &pv).unwrap();
+                for j in 2..nf {
+                    p.var_lower[j] = f64::NEG_INFINITY;
+                    p.var_upper[j] = f64::INFINITY;
+                }
+                let (lo, hi) = (-0.3, 0.7);
+                let Ok(mut d) = DualActiveSet::new(&p) else {
+                    continue;
+                };
+                let pair = [DifferenceBox {
+                    i: 0,
+                    j: 1,
+                    lower: lo,
+                    upper: hi,
+                }];
+                if d.set_difference_boxes(&pair).is_err() {
+                    continue;
+                }
+                let mut rng = Rng(seed + 17);
+                let n = p.n;
+                for j in 0..n {
+                    d.x[j] = rng.range(-1.0, 1.0);
+                    d.xbar[j] = d.x[j] + rng.range(-30.0, 30.0);
+                }
+                for j in nf.max(2)..n {
+                    d.x[j] = rng.range(p.var_lower[j], p.var_upper[j]);
+                }
+                let w01 = rng.range(lo, hi);
+                d.x[0] = d.x[1] + w01;
+                let slack = d.bound_slack();
+                // min ½zᵀPz − ε dᵀz, z = x' − x over the boxes of x' and lo ≤ x'0 − x'1 ≤ hi.
+                let mut zq = p.clone();
+                zq.q = (0..n).map(|j| -d.eps * (d.x[j] - d.xbar[j])).collect();
+                zq.r = 0.0;
+                zq.a = SparseMatrix::from_triplets(1, n, &[0, 0], &[0, 1], &[1.0, -1.0]).unwrap();
+                zq.lower = vec![lo - w01];
+                zq.upper = vec![hi - w01];
+                for j in 0..n {
+                    // The pair's own boxes are not used by the bound: only its difference box.
+                    let (l, u) = if j < 2 {
+                        (f64::NEG_INFINITY, f64::INFINITY)
+                    } else {
+                        (p.var_lower[j], p.var_upper[j])
+                    };
+                    zq.var_lower[j] = l - d.x[j];
+                    zq.var_upper[j] = u - d.x[j];
+                }
+                let mut qp = QpWorkspace::new(&zq, &vec![false; n]).unwrap();
+                if qp.solve().status != QpStatus::Solved {
+                    continue;
+                }
+                let v = zq.objective(qp.x());
+                let tol = 1e-7 * (1.0 + slack.abs());
+                assert!(
+                    v >= -slack - tol,
+                    "seed {seed}: min {v} < −slack {}",
+                    -slack
+                );
+                if separable {
+                    assert!(
+                        (v + slack).abs() <= 1e-5 * (1.0 + slack.abs()),
+                        "seed {seed}: min {v}, −slack {}",
+                        -slack
+                    );
+                }
+                checked[usize::from(separable)] += 1;
+            }
+        }
+        assert!(checked[0] > 200 && checked[1] > 200, "{checked:?}");
     }
 }

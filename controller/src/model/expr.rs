@@ -156,6 +156,8 @@ pub struct Structure {
     pub r_linear: f64,
     /// Every variable of a linear term (with repeats).
     pub linear_vars: Vec<usize>,
+    /// Whether some square has a negative weight (then the cost is not a sum of squares).
+    pub negative_square: bool,
 }
 
 impl Emitter<'_> {
@@ -208,6 +210,7 @@ impl Emitter<'_> {
     pub fn square(&mut self, w: f64, e: &Expr) {
         match self {
             Emitter::Setup(s) => {
+                s.negative_square |= w < 0.0;
                 // ½xᵀPx = w·(Σ c_t x_t)²: the full P has 2w·Σ c_t c_u over the ordered term pairs
                 // (t, u) landing on (v_t, v_u); keep the pairs with v_t ≤ v_u for the upper triangle.
                 for &(vi, ci) in e.terms.iter() {

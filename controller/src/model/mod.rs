@@ -296,7 +296,8 @@ impl WalkingModel {
         let mut s = std::mem::take(&mut model.structure);
         model.emit(&params, &mut Emitter::Setup(&mut s));
         let binary = |v: usize| layout.binaries().contains(&v);
-        model.floor_valid = s.linear_vars.iter().all(|&v| binary(v))
+        model.floor_valid = !s.negative_square
+            && s.linear_vars.iter().all(|&v| binary(v))
             && s.p.iter().all(|&(i, j, _)| !binary(i) && !binary(j));
         model.structure = s;
         model.lower = model.structure.lower.clone();
@@ -393,7 +394,8 @@ impl WalkingModel {
     /// A constant `c₀` with `f(x) ≥ c₀ + Σ_j q_j x_j` over the binaries `j`, for every `x`: the
     /// cost is a sum of weighted squares (≥ 0) free of binaries plus terms linear in the
     /// binaries, so `c₀` is the constant of those linear terms. `-∞` if the cost is not of that
-    /// shape (checked at set-up). The branch-and-bound prunes nodes with it before any QP
+    /// shape (checked at set-up: no negative weight, no binary in a square, nothing but binaries
+    /// in a linear term). The branch-and-bound prunes nodes with it before any QP
     /// ([`crate::miqp::BranchAndBound::update_objective_floor`]).
     pub fn objective_floor(&self) -> f64 {
         if self.floor_valid {

@@ -1035,6 +1035,15 @@ fn objective_floor_is_below_the_objective_everywhere() {
     }
 }
 
+/// A negative weight (a config that was never validated) leaves the cost without a floor.
+#[test]
+fn no_objective_floor_with_a_negative_weight() {
+    let (robot, mut cfg) = configs();
+    cfg.weights.tracking = -1.0;
+    let model = WalkingModel::new(&robot, &cfg);
+    assert_eq!(model.objective_floor(), f64::NEG_INFINITY);
+}
+
 #[test]
 fn objective_hand_computed_simple_cases() {
     // Weights stated here, not taken from the shipped file (which may be retuned).
