@@ -1271,6 +1271,27 @@ mod tests {
 
     /// A random convex QP with a rank-deficient `P`, redundant and dependent rows, equalities,
     /// one-sided rows and variable bounds; feasible around a planted point unless `infeasible`.
+    /// The entries `(i, j, v)` of `P` (upper triangle) mapped by `f` (`None` drops one).
+    fn p_entries(
+        p: &Problem,
+        f: impl Fn(usize, usize, f64) -> Option<f64>,
+    ) -> Vec<(usize, usize, f64)> {
+        p.p.triplets()
+            .filter_map(|(i, j, v)| f(i, j, v).map(|w| (i, j, w)))
+            .collect()
+    }
+
+    /// Replaces `P` by the upper-triangular `entries`.
+    fn set_p(p: &mut Problem, entries: &[(usize, usize, f64)]) {
+        let pi: Vec<usize> = entries.iter().map(|e| e.0).collect();
+        let pj: Vec<usize> = entries.iter().map(|e| e.1).collect();
+        let pv: Vec<f64> = entries.iter().map(|e| e.2).collect();
+        p.p = SparseMatrix::upper_triangular_from_triplets(p.n, &pi, &pj, &pv).unwrap();
+    }
+
+    /// `(x₀ + x₁)²` as upper-triangular entries of `P` (`½zᵀPz = ½(z₀ + z₁)²`).
+    const SUM_SQUARED_01: [(usize, usize, f64); 3] = [(0, 0, 1.0), (0, 1, 1.0), (1, 1, 1.0)];
+
     fn random_qp(seed: u64, infeasible: bool) -> Problem {
         let mut rng = Rng(seed.wrapping_mul(0x9E3779B97F4A7C15) | 1);
         let n = 4 + (rng.next() * 14.0) as usize;
@@ -1429,15 +1450,8 @@ mod tests {
         p.var_lower[0] = f64::NEG_INFINITY;
         p.var_upper[0] = f64::INFINITY;
         // P with no entry touching variable 0.
-        let (mut pi, mut pj, mut pv) = (vec![], vec![], vec![]);
-        for (i, j, v) in p.p.triplets() {
-            if i != 0 && j != 0 {
-                pi.push(i);
-                pj.push(j);
-                pv.push(v);
-            }
-        }
-        p.p = SparseMatrix::upper_triangular_from_triplets(p.n, &pi, &pj, &pv).unwrap();
+        let entries = p_entries(&p, |i, j, v| (i != 0 && j != 0).then_some(v));
+        set_p(&mut p, &entries);
         assert!(DualActiveSet::new(&p).is_err());
     }
 
@@ -1450,13 +1464,10 @@ mod tests {
             let mut p = random_qp(seed, false);
             // Free the first half of the variables and give them curvature.
             let nf = p.n / 2;
-            let (mut pi, mut pj, mut pv) = (vec![], vec![], vec![]);
-            for (i, j, v) in p.p.triplets() {
-                pi.push(i);
-                pj.push(j);
-                pv.push(v + if i == j && i < nf { 0.5 } else { 0.0 });
-            }
-            p.p = SparseMatrix::upper_triangular_from_triplets(p.n, &pi, &pj, &pv).unwrap();
+            let entries = p_entries(&p, |i, j, v| {
+                Some(v + if i == j && i < nf { 0.5 } else { 0.0 })
+            });
+            set_p(&mut p, &entries);
             for j in 0..nf {
                 p.var_lower[j] = f64::NEG_INFINITY;
                 p.var_upper[j] = f64::INFINITY;
@@ -1498,15 +1509,9 @@ mod tests {
         let mut checked = 0;
         for seed in 0..200u64 {
             let mut p = random_qp(seed, false);
-            let (mut pi, mut pj, mut pv) = (vec![0, 0, 1], vec![0, 1, 1], vec![1.0, 1.0, 1.0]);
-            for (i, j, v) in p.p.triplets() {
-                if i > 1 && j > 1 {
-                    pi.push(i);
-                    pj.push(j);
-                    pv.push(v);
-                }
-            }
-            p.p = SparseMatrix::upper_triangular_from_triplets(p.n, &pi, &pj, &pv).unwrap();
+            let mut entries = SUM_SQUARED_01.to_vec();
+            entries.extend(p_entries(&p, |i, j, v| (i > 1 && j > 1).then_some(v)));
+            set_p(&mut p, &entries);
             // x0 − x1 ∈ [lo, lo + 1] as a row; both variables unboxed.
             let lo = p.var_lower[0] - p.var_upper[1];
             let (mut ai, mut aj, mut av) = (vec![], vec![], vec![]);
@@ -1584,23 +1589,17 @@ mod tests {
                 let nf = p.n / 2;
                 // Curvature on x0 + x1 (the pair's centre), the free half 2..nf, and (unless
                 // separable) the rest of the random P.
-                let (mut pi, mut pj, mut pv) = (vec![0, 0, 1], vec![0, 1, 1], vec![1.0, 1.0, 1.0]);
-                for (i, j, v) in p.p.triplets() {
+                let mut entries = SUM_SQUARED_01.to_vec();
+                entries.extend(p_entries(&p, |i, j, v| {
                     let keep = i > 1 && j > 1 && (!separable || (i < nf && j < nf));
-                    if keep {
-                        pi.push(i);
-                        pj.push(j);
-                        pv.push(v + if i == j && i < nf { 0.5 } else { 0.0 });
-                    }
-                }
+                    keep.then_some(v + if i == j && i < nf { 0.5 } else { 0.0 })
+                }));
                 for j in 2..nf.max(2) {
-                    if !pi.iter().zip(&pj).any(|(&a, &b)| a == j && b == j) {
-                        pi.push(j);
-                        pj.push(j);
-                        pv.push(0.5);
+                    if !entries.iter().any(|&(a, b, _)| a == j && b == j) {
+                        entries.push((j, j, 0.5));
                     }
                 }
-                p.p = SparseMatrix::upper_triangular_from_triplets(p.n, &pi, &pj, &pv).unwrap();
+                set_p(&mut p, &entries);
                 for j in 2..nf {
                     p.var_lower[j] = f64::NEG_INFINITY;
                     p.var_upper[j] = f64::INFINITY;

@@ -463,26 +463,19 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
             for (k, row) in list.iter().enumerate() {
                 let field = format!("difference_boxes[{k}]");
                 let vals = rd.f64s(row, &field)?;
-                let index =
-                    |v: f64| (v >= 0.0 && v.fract() == 0.0 && v < n as f64).then_some(v as usize);
-                match (
-                    vals.as_slice(),
-                    vals.first().and_then(|&v| index(v)),
-                    vals.get(1).and_then(|&v| index(v)),
-                ) {
-                    ([_, _, lower, upper], Some(i), Some(j)) => out.push(DifferenceBox {
-                        i,
-                        j,
-                        lower: *lower,
-                        upper: *upper,
-                    }),
-                    _ => {
-                        return Err(rd.wrong(
-                            format!("`{field}`"),
-                            "[i, j, lower, upper] with variable indices below n",
-                        ))
-                    }
+                let index = |v: f64| v >= 0.0 && v.fract() == 0.0 && v < n as f64;
+                let &[i, j, lower, upper] = vals.as_slice() else {
+                    return Err(rd.wrong(format!("`{field}`"), DIFFERENCE_BOX));
+                };
+                if !(index(i) && index(j)) {
+                    return Err(rd.wrong(format!("`{field}`"), DIFFERENCE_BOX));
                 }
+                out.push(DifferenceBox {
+                    i: i as usize,
+                    j: j as usize,
+                    lower,
+                    upper,
+                });
             }
             out
         }
@@ -511,6 +504,9 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
         difference_boxes,
     })
 }
+
+/// What a `difference_boxes` entry must be.
+const DIFFERENCE_BOX: &str = "[i, j, lower, upper] with variable indices below n";
 
 /// Reads an instance file with its name.
 pub fn read(path: impl AsRef<Path>) -> Result<Instance, InstanceError> {
