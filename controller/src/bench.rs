@@ -132,8 +132,8 @@ pub enum BenchError {
         /// Why.
         error: SetupError,
     },
-    /// The instance's objective floor or difference boxes do not fit its problem.
-    Floor {
+    /// The instance's objective floor, difference boxes or tick shift do not fit its problem.
+    Hints {
         /// The instance file.
         file: PathBuf,
         /// Why.
@@ -179,7 +179,7 @@ impl fmt::Display for BenchError {
             BenchError::Config(e) => write!(f, "{e}"),
             BenchError::Instance(e) => write!(f, "{e}"),
             BenchError::Setup { file, error } => write!(f, "{}: {error}", file.display()),
-            BenchError::Floor { file, error } => {
+            BenchError::Hints { file, error } => {
                 write!(f, "{}: {error}", file.display())
             }
             BenchError::Baseline { file, message } => {
@@ -279,6 +279,12 @@ pub struct SolveRecord {
     /// Nodes closed by the objective floor without a QP (absent in older files).
     #[serde(default)]
     pub floor_prunes: u32,
+    /// Regions of the previous tick's tree the search started from (absent in older files).
+    #[serde(default)]
+    pub reused_leaves: u32,
+    /// Of those, closed by their carried Lagrangian bound without a QP (absent in older files).
+    #[serde(default)]
+    pub reuse_prunes: u32,
     /// Proximal iterations of the dense node solver (absent in older files).
     #[serde(default)]
     pub prox_iterations: u32,
@@ -315,6 +321,8 @@ impl SolveRecord {
             qp_solves: r.qp_solves,
             clarabel_solves: r.clarabel_solves,
             floor_prunes: r.floor_prunes,
+            reused_leaves: r.reused_leaves,
+            reuse_prunes: r.reuse_prunes,
             prox_iterations: r.prox_iterations,
             candidates_accepted: r.candidates_accepted,
             time_ms: r.solve_time.as_secs_f64() * 1e3,
@@ -616,7 +624,7 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
                 let mut bnb =
                     BranchAndBound::new(&inst.problem, solver_settings).map_err(setup_error)?;
                 inst.apply_hints(&mut bnb)
-                    .map_err(|error| BenchError::Floor {
+                    .map_err(|error| BenchError::Hints {
                         file: file.clone(),
                         error,
                     })?;
@@ -632,6 +640,18 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
                 warm_bnb = Some(setup()?);
             }
             let bnb = warm_bnb.as_mut().expect("set up above");
+            // The controller started this tick from its previous tree: so does the replay
+            // (from the previous file's solve, which is the previous tick's).
+            if let Some(shift) = &inst.tick_shift {
+                if reused {
+                    bnb.set_tick_shift(shift.clone())
+                        .map_err(|error| BenchError::Hints {
+                            file: file.clone(),
+                            error,
+                        })?;
+                    bnb.shift_tree();
+                }
+            }
             let candidates: Vec<&[f64]> = inst.warm_start.iter().map(Vec::as_slice).collect();
             let warm = SolveRecord::new(&bnb.solve(&candidates, None));
             ticks.push(TickRecord {
@@ -1005,6 +1025,8 @@ mod tests {
             qp_solves: nodes + 1,
             clarabel_solves: 0,
             floor_prunes: 0,
+            reused_leaves: 0,
+            reuse_prunes: 0,
             prox_iterations: 0,
             candidates_accepted: 0,
             time_ms,

@@ -318,6 +318,15 @@ pub struct SolverConfig {
     /// by clarabel, the reference path).
     #[serde(default)]
     pub node_solver: crate::miqp::NodeSolver,
+    /// Start each tick's search from the previous tick's tree, shifted by one step, instead of
+    /// from the root (needs `warm_start` and binaries on the control grid,
+    /// `binary_period_s == period_s`; otherwise ignored). Default on.
+    #[serde(default = "default_true")]
+    pub reuse_tree: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 impl SolverConfig {

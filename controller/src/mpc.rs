@@ -145,6 +145,10 @@ pub struct Mpc {
     solution_tick: u64,
     failed_in_a_row: u32,
     reset_warm_start_after: u32,
+    /// Start each search from the previous tick's tree (`solver.reuse_tree`, binaries on the
+    /// control grid), and the shift it uses (written into `--dump-miqp` files).
+    reuse_tree: bool,
+    tick_shift: Option<crate::miqp::TickShift>,
     solution: Vec<f64>,
     shifted: Vec<f64>,
     stay: Vec<f64>,
@@ -184,6 +188,15 @@ impl Mpc {
         solver
             .set_difference_boxes(&model.difference_boxes())
             .map_err(MpcError::Update)?;
+        let tick_shift = if cfg.solver.reuse_tree && cfg.solver.warm_start {
+            model.tick_shift()
+        } else {
+            None
+        };
+        let reuse_tree = tick_shift.is_some();
+        if let Some(shift) = tick_shift.clone() {
+            solver.set_tick_shift(shift).map_err(MpcError::Update)?;
+        }
         let n = model.layout().n;
         Ok(Mpc {
             model,
@@ -192,6 +205,8 @@ impl Mpc {
             com_height: robot.com_height_m,
             omega2: robot.gravity_mps2 / robot.com_height_m,
             warm_start: cfg.solver.warm_start,
+            reuse_tree,
+            tick_shift,
             deadline: (cfg.solver.deadline_ms > 0.0)
                 .then(|| Duration::from_secs_f64(cfg.solver.deadline_ms * 1e-3)),
             history: ContactHistory::default(),
@@ -319,11 +334,13 @@ impl Mpc {
         if shifted {
             self.fill_shifted(elapsed / ratio);
         }
+        // The previous tick's tree lines up when the last solution is one tick old.
+        let reused = self.reuse_tree && shifted && elapsed == 1 && self.solver.shift_tree();
         // The candidates: the last solution shifted (when it lines up), then "stay".
         let both: [&[f64]; 2] = [&self.shifted, &self.stay];
         let candidates = if shifted { &both[..] } else { &both[1..] };
         if self.dump_dir.is_some() {
-            self.dump(tick, state.t, candidates)?;
+            self.dump(tick, state.t, candidates, reused)?;
         }
         if self.debug_delay_every > 0 && self.ticks.is_multiple_of(self.debug_delay_every) {
             std::thread::sleep(self.debug_delay);
@@ -377,8 +394,8 @@ impl Mpc {
     }
 
     /// Writes this tick's MIQP with the candidates its solve is given (`--dump-miqp`) as the
-    /// file's `warm_start`.
-    fn dump(&self, tick: u64, t: f64, candidates: &[&[f64]]) -> Result<(), MpcError> {
+    /// file's `warm_start`, and the tick shift when the search starts from the previous tree.
+    fn dump(&self, tick: u64, t: f64, candidates: &[&[f64]], reused: bool) -> Result<(), MpcError> {
         let Some(dir) = &self.dump_dir else {
             return Ok(());
         };
@@ -389,6 +406,7 @@ impl Mpc {
             warm_start: candidates.iter().map(|c| c.to_vec()).collect(),
             objective_floor: Some(self.model.objective_floor()).filter(|c| c.is_finite()),
             difference_boxes: self.model.difference_boxes(),
+            tick_shift: self.tick_shift.clone().filter(|_| reused),
         };
         instance
             .save(dir.join(format!("tick_{tick:05}.json")))

@@ -2,7 +2,9 @@
 //! of a closed-loop walk and of a push recovery (dumped by the controller while it runs them) are
 //! solved with every node by clarabel and with the dense dual active-set solver (the default),
 //! cold and with the tick's warm-start candidates. Both must certify every tick and agree on the
-//! optimum within the gap.
+//! optimum within the gap. The ticks are also replayed in order by one dense solver, as the
+//! controller solves them: each tick's search starts from the previous tick's tree (the files'
+//! `tick_shift`), and must certify the same optimum.
 
 use std::path::{Path, PathBuf};
 
@@ -41,8 +43,11 @@ fn compare(dir: &Path) {
     files.sort();
     assert!(files.len() >= 10, "{} ticks dumped", files.len());
     let mut dense_qps = 0;
+    let mut replay: Option<BranchAndBound> = None;
+    let (mut reused, mut reuse_prunes) = (0, 0);
     for f in &files {
         let inst = instance::read(f).unwrap();
+        let mut reference = f64::NAN;
         let candidates: Vec<&[f64]> = inst.warm_start.iter().map(Vec::as_slice).collect();
         for cands in [&[][..], &candidates[..]] {
             let mut out = Vec::new();
@@ -81,8 +86,43 @@ fn compare(dir: &Path) {
                 out[0],
                 out[1]
             );
+            reference = out[0];
         }
+        // The controller's way: one solver across the ticks, the tree carried over.
+        let bnb = replay.get_or_insert_with(|| {
+            let mut b = BranchAndBound::new(&inst.problem, Settings::default()).unwrap();
+            inst.apply_hints(&mut b).unwrap();
+            b
+        });
+        let p = &inst.problem;
+        bnb.update_q(&p.q).unwrap();
+        bnb.update_r(p.r).unwrap();
+        bnb.update_objective_floor(inst.objective_floor.unwrap_or(f64::NEG_INFINITY))
+            .unwrap();
+        bnb.update_row_bounds(&p.lower, &p.upper).unwrap();
+        bnb.update_var_bounds(&p.var_lower, &p.var_upper).unwrap();
+        if let Some(shift) = &inst.tick_shift {
+            bnb.set_tick_shift(shift.clone()).unwrap();
+            assert!(bnb.shift_tree(), "{}: no tree to carry over", f.display());
+        }
+        let candidates: Vec<&[f64]> = inst.warm_start.iter().map(Vec::as_slice).collect();
+        let r = bnb.solve(&candidates, None);
+        assert_eq!(r.status, Status::Optimal, "{}: replay {r:?}", f.display());
+        let viol = p.max_violation(bnb.solution());
+        assert!(viol < 1e-6, "{}: replay violates by {viol:e}", f.display());
+        let tol = 2.0 * 1e-6f64.max(1e-4 * reference.abs());
+        assert!(
+            (r.objective - reference).abs() <= tol && r.bound <= reference + tol,
+            "{}: replay {} (bound {}) vs clarabel {reference}",
+            f.display(),
+            r.objective,
+            r.bound
+        );
+        reused += r.reused_leaves;
+        reuse_prunes += r.reuse_prunes;
     }
+    assert!(reused > 0, "no tick started from the previous tree");
+    assert!(reuse_prunes > 0, "no carried bound closed a region");
     assert!(
         dense_qps > files.len() as u32,
         "the dense solver answered nodes"

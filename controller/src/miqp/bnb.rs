@@ -10,10 +10,21 @@ use super::dual::{DualActiveSet, DualStatus};
 use super::problem::{binary_bounds, check_binary_bounds, check_bounds, Problem, SparseMatrix};
 use super::propagate::{Propagation, Propagator};
 use super::qp::{QpStatus, QpWorkspace, RowSlots, NO_ROW};
+use super::tree::Regions;
 use super::{
-    Bits, DifferenceBox, NodeSolver, Report, Settings, SetupError, Status, UpdateError,
+    Bits, DifferenceBox, NodeSolver, Report, Settings, SetupError, Status, TickShift, UpdateError,
     MAX_BINARIES, NODE_STACK_CAPACITY,
 };
+
+/// Regions of one search kept for the next tick (`tree.rs`); more make the store incomplete and
+/// the next tick starts from the root.
+const MAX_REGIONS: usize = 8192;
+/// Of those, regions with a hint (working set, multipliers, minimiser).
+const MAX_HINTED_REGIONS: usize = 2048;
+/// Working-set entries of all hints together.
+const MAX_HINT_ENTRIES: usize = MAX_HINTED_REGIONS * 64;
+/// `Node::region` of a node that is not a region of the previous tick.
+const NO_REGION: u32 = u32::MAX;
 
 /// Candidates remembered per solve to skip duplicates.
 const MAX_TRIED_CANDIDATES: usize = 8;
@@ -26,9 +37,37 @@ const GAP_EPS: f64 = 1e-10;
 struct Node {
     fixed: Bits,
     value: Bits,
+    /// The binaries fixed by branching (a subset of `fixed`: the region of the node, `tree.rs`).
+    branched: Bits,
     bound: f64,
     /// Sequence number of the node solve that created this node (its parent).
     parent: u32,
+    /// Index of the previous tick's region this node is, or [`NO_REGION`].
+    region: u32,
+}
+
+/// Where a node's QP starts from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Warm {
+    /// The last root's working set (the root, candidates).
+    Root,
+    /// The copy kept with the node at this stack position (or the parent itself, when the
+    /// dense solver still holds it).
+    Slot(usize),
+    /// The hint of this region of the previous tick.
+    Region(usize),
+}
+
+/// What a closed region keeps as its hint for the next tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum HintFrom {
+    Nothing,
+    /// The copy kept at this stack position (the parent's working set and minimiser).
+    Slot(usize),
+    /// The hint of this region of the previous tick, carried on.
+    Region(usize),
+    /// The node QP just solved (if the dense solver solved it).
+    Solved,
 }
 
 /// How one node's QP relaxation ended, whichever solver answered.
@@ -61,6 +100,9 @@ struct Search {
     closed_bound: f64,
     /// Some leaf failed numerically (or a node could not be stored).
     uncertain: bool,
+    /// The search started from the previous tick's regions; the next one not yet taken.
+    reusing: bool,
+    next_region: usize,
     report: Report,
 }
 
@@ -128,6 +170,16 @@ pub struct BranchAndBound {
     /// Sequence number of the last node solve and of the state the dense solver holds.
     seq: u32,
     dual_seq: u32,
+    /// Tree reuse (`tree.rs`): how one tick maps onto the next, the regions the current (last)
+    /// search records, those the next search starts from, and whether it will.
+    tick_shift: Option<TickShift>,
+    regions: Regions,
+    prev_regions: Regions,
+    reuse_next: bool,
+    /// A hint converted for the dense solver.
+    hint_rows: Vec<usize>,
+    hint_mus: Vec<f64>,
+    hint_x: Vec<f64>,
 }
 
 impl BranchAndBound {
@@ -201,6 +253,13 @@ impl BranchAndBound {
             root_x: vec![0.0; n],
             seq: 0,
             dual_seq: u32::MAX,
+            tick_shift: None,
+            regions: Regions::new(n, MAX_REGIONS, MAX_HINTED_REGIONS, MAX_HINT_ENTRIES),
+            prev_regions: Regions::new(n, MAX_REGIONS, MAX_HINTED_REGIONS, MAX_HINT_ENTRIES),
+            reuse_next: false,
+            hint_rows: Vec::with_capacity(n),
+            hint_mus: Vec::with_capacity(n),
+            hint_x: vec![0.0; n],
         };
         bnb.compute_root_fixings();
         Ok(bnb)
@@ -344,6 +403,128 @@ impl BranchAndBound {
         }
     }
 
+    /// Declares how this problem's variables and rows reappear one tick later ([`TickShift`]),
+    /// which [`Self::shift_tree`] needs. Checked: `var` has length `n` and `row` length `m`,
+    /// every target is in range and used once, a variable keeps its kind (binary or not), and
+    /// binary `k ≥ dropped` (ascending variable order) maps to binary `k − dropped`.
+    pub fn set_tick_shift(&mut self, shift: TickShift) -> Result<(), UpdateError> {
+        let (n, m) = (self.n, self.m());
+        if shift.var.len() != n {
+            return Err(UpdateError::LengthMismatch {
+                field: "tick_shift.var",
+                expected: n,
+                found: shift.var.len(),
+            });
+        }
+        if shift.row.len() != m {
+            return Err(UpdateError::LengthMismatch {
+                field: "tick_shift.row",
+                expected: m,
+                found: shift.row.len(),
+            });
+        }
+        for (map, len, what) in [(&shift.var, n, "var"), (&shift.row, m, "row")] {
+            let mut used = vec![false; len];
+            for &t in map.iter().filter(|&&t| t != TickShift::NONE) {
+                if t >= len {
+                    return Err(UpdateError::TickShift(if what == "var" {
+                        "a variable maps out of range"
+                    } else {
+                        "a row maps out of range"
+                    }));
+                }
+                if std::mem::replace(&mut used[t], true) {
+                    return Err(UpdateError::TickShift(if what == "var" {
+                        "two variables map to the same one"
+                    } else {
+                        "two rows map to the same one"
+                    }));
+                }
+            }
+        }
+        for (j, &t) in shift.var.iter().enumerate() {
+            if t != TickShift::NONE && self.is_binary[j] != self.is_binary[t] {
+                return Err(UpdateError::TickShift(
+                    "a variable changes kind (binary or not)",
+                ));
+            }
+        }
+        let nb = self.binaries.len();
+        if shift.dropped > nb
+            || (shift.dropped..nb)
+                .any(|k| shift.var[self.binaries[k]] != self.binaries[k - shift.dropped])
+        {
+            return Err(UpdateError::TickShift(
+                "the binaries do not move down by `dropped` positions",
+            ));
+        }
+        self.tick_shift = Some(shift);
+        Ok(())
+    }
+
+    /// Makes the next [`Self::solve`] start from the regions of the last one, moved one tick
+    /// forward by the [`TickShift`] (tree reuse, see `tree.rs`): regions that agree with the last
+    /// incumbent on the binaries leaving the preview, each first bounded by the Lagrangian bound
+    /// of its carried multipliers on the new data, then solved as a node from its carried working
+    /// set if that bound does not close it. Returns false (the next solve starts from the root)
+    /// without a tick shift, without an incumbent, or when the last search did not record all
+    /// its regions. Call it after the `update_*` calls of the new tick or before: only the next
+    /// `solve` uses it.
+    pub fn shift_tree(&mut self) -> bool {
+        self.reuse_next = false;
+        let Some(shift) = &self.tick_shift else {
+            return false;
+        };
+        if !self.regions.complete() || self.best_x.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
+        let mut applied = Bits::ZERO;
+        for (k, &j) in self.binaries.iter().enumerate().take(shift.dropped) {
+            applied.set(k, self.best_x[j] >= 0.5);
+        }
+        let m = self.prop.lower.len();
+        self.prev_regions
+            .shift_from(&self.regions, shift, m, self.binaries.len(), &applied);
+        self.reuse_next = true;
+        true
+    }
+
+    /// Records `node` as a closed (or open, at a stop) region of this search, with its hint.
+    fn close(&mut self, node: &Node, from: HintFrom) {
+        let n = self.n;
+        match from {
+            HintFrom::Region(i) => {
+                let b = &mut self.regions;
+                // Same origin: the region's own branching decisions are unchanged.
+                b.push_from(&self.prev_regions, i);
+            }
+            HintFrom::Slot(i) => {
+                let len = self.ws_len[i];
+                self.regions.push(
+                    node.branched,
+                    node.value,
+                    Some((
+                        &self.ws_pool[i * n..i * n + len],
+                        &self.mu_pool[i * n..i * n + len],
+                        &self.x_pool[i * n..(i + 1) * n],
+                    )),
+                );
+            }
+            HintFrom::Solved => match &self.dual {
+                Some(d) if self.x_from_dual => {
+                    let (_, mus) = d.working_state();
+                    self.regions.push(
+                        node.branched,
+                        node.value,
+                        Some((d.working_set(), mus, d.x())),
+                    );
+                }
+                _ => self.regions.push(node.branched, node.value, None),
+            },
+            HintFrom::Nothing => self.regions.push(node.branched, node.value, None),
+        }
+    }
+
     /// The objective floor of a node (see [`Self::update_objective_floor`]).
     fn node_floor(&self, fixed: &Bits, value: &Bits) -> f64 {
         if self.floor == f64::NEG_INFINITY {
@@ -476,7 +657,7 @@ impl BranchAndBound {
     /// active-set solver first, warm-started from the parent's working set (`slot`: the stack
     /// position the node was popped from, `None` for the root and candidates, which start from the
     /// last root), clarabel when the dense solver is off or fails.
-    fn solve_node(&mut self, node: &Node, slot: Option<usize>, s: &mut Search) -> NodeQp {
+    fn solve_node(&mut self, node: &Node, warm: Warm, s: &mut Search) -> NodeQp {
         self.seq = self.seq.wrapping_add(1);
         // The dense solver's early stop compares bounds without the constant `r`.
         let threshold = self.threshold(s.incumbent) - self.r;
@@ -490,10 +671,16 @@ impl BranchAndBound {
         if self.settings.node_solver == NodeSolver::DualActiveSet {
             if let Some(d) = &mut self.dual {
                 let n = self.n;
-                let continues = slot.is_some() && node.parent == self.dual_seq;
-                let x0: &[f64] = match slot {
+                // A region of the previous tick starts from the state the solver holds (the
+                // node solved last, a neighbour in the tree) when it has a valid one.
+                let continues = match warm {
+                    Warm::Slot(_) => node.parent == self.dual_seq,
+                    Warm::Region(_) => self.dual_seq != u32::MAX,
+                    Warm::Root => false,
+                };
+                let x0: &[f64] = match warm {
                     _ if continues => &[],
-                    Some(i) => {
+                    Warm::Slot(i) => {
                         let len = self.ws_len[i];
                         d.load_working_set(
                             &self.ws_pool[i * n..i * n + len],
@@ -502,7 +689,12 @@ impl BranchAndBound {
                         );
                         &self.x_pool[i * n..(i + 1) * n]
                     }
-                    None => {
+                    // `hint_*` hold the region's hint (converted when its bound was taken).
+                    Warm::Region(_) => {
+                        d.load_working_set_by_sign(&self.hint_rows, &self.hint_mus);
+                        &self.hint_x
+                    }
+                    Warm::Root => {
                         d.load_working_set(&self.root_ws, &[], &[]);
                         &self.root_x
                     }
@@ -658,8 +850,10 @@ impl BranchAndBound {
             let mut child = *node;
             child.fixed.set(k, true);
             child.value.set(k, v);
+            child.branched.set(k, true);
             child.bound = bound;
             child.parent = self.seq;
+            child.region = NO_REGION;
             let i = self.stack.len();
             if i < NODE_STACK_CAPACITY {
                 let n = self.n;
@@ -684,6 +878,7 @@ impl BranchAndBound {
             if self.stack.push(child).is_err() {
                 // Cannot happen (see NODE_STACK_CAPACITY); stay correct if it does.
                 search.uncertain = true;
+                self.regions.lose();
                 search.closed_bound = search.closed_bound.min(bound);
             }
         }
@@ -720,10 +915,14 @@ impl BranchAndBound {
         self.best_x.fill(f64::NAN);
         self.stack.clear();
         self.tried.clear();
+        let reusing = std::mem::take(&mut self.reuse_next);
+        self.regions.clear();
         let mut search = Search {
             incumbent: f64::INFINITY,
             closed_bound: f64::INFINITY,
             uncertain: false,
+            reusing,
+            next_region: 0,
             report: Report {
                 status: Status::Error,
                 objective: f64::INFINITY,
@@ -734,6 +933,8 @@ impl BranchAndBound {
                 qp_iterations: 0,
                 propagated_prunes: 0,
                 floor_prunes: 0,
+                reused_leaves: 0,
+                reuse_prunes: 0,
                 prox_iterations: 0,
                 dual_retries: 0,
                 qp_failures: 0,
@@ -746,10 +947,15 @@ impl BranchAndBound {
             },
         };
         let stop = if self.root_conflict {
+            // No region was searched: the next tick must not start from an empty partition.
+            self.regions.lose();
             Stop::None
         } else {
             self.run(candidates, deadline, &mut search)
         };
+        if stop != Stop::None {
+            self.close_open(&search);
+        }
         self.qp.set_deadline(None);
         self.finish(search, stop, start)
     }
@@ -758,8 +964,10 @@ impl BranchAndBound {
         let root = Node {
             fixed: self.root_fixed,
             value: self.root_value,
+            branched: Bits::ZERO,
             bound: f64::NEG_INFINITY,
             parent: u32::MAX,
+            region: NO_REGION,
         };
         for cand in candidates {
             if Self::expired(deadline) {
@@ -789,7 +997,7 @@ impl BranchAndBound {
                 continue;
             }
             self.apply_node(&node.fixed, &node.value);
-            match self.solve_node(&node, None, s) {
+            match self.solve_node(&node, Warm::Root, s) {
                 NodeQp::Solved(_) => {
                     if self.offer_incumbent(s) {
                         s.report.candidates_accepted += 1;
@@ -801,42 +1009,113 @@ impl BranchAndBound {
             }
         }
 
-        let _ = self.stack.push(root);
-        while let Some(node) = self.stack.pop() {
+        if !s.reusing {
+            let _ = self.stack.push(root);
+        }
+        loop {
+            // Depth-first below each region of the previous tick in turn (or below the root).
+            let (mut node, slot) = match self.stack.pop() {
+                Some(node) => (node, self.stack.len()),
+                None if s.reusing && s.next_region < self.prev_regions.len() => {
+                    let i = s.next_region;
+                    s.next_region += 1;
+                    s.report.reused_leaves += 1;
+                    let r = *self.prev_regions.get(i);
+                    let mut node = Node {
+                        branched: r.branched,
+                        region: i as u32,
+                        ..root
+                    };
+                    let mut conflict = false;
+                    for k in 0..self.binaries.len() {
+                        if r.branched.get(k) {
+                            if node.fixed.get(k) && node.value.get(k) != r.value.get(k) {
+                                conflict = true;
+                            }
+                            node.fixed.set(k, true);
+                            node.value.set(k, r.value.get(k));
+                        }
+                    }
+                    if conflict {
+                        // Empty under this tick's variable bounds.
+                        s.report.propagated_prunes += 1;
+                        self.close(&node, HintFrom::Region(i));
+                        continue;
+                    }
+                    (node, NODE_STACK_CAPACITY)
+                }
+                None => break,
+            };
+            // What this node can hand on as a hint without a QP of its own.
+            let inherited = if node.region != NO_REGION {
+                HintFrom::Region(node.region as usize)
+            } else if slot < NODE_STACK_CAPACITY {
+                HintFrom::Slot(slot)
+            } else {
+                HintFrom::Nothing
+            };
             if node.bound >= self.threshold(s.incumbent) {
                 s.closed_bound = s.closed_bound.min(node.bound);
+                self.close(&node, inherited);
                 continue;
             }
             if s.report.nodes >= self.settings.max_nodes {
-                let _ = self.stack.push(node);
+                self.push_back(node, s);
                 return Stop::Nodes;
             }
             if Self::expired(deadline) {
-                let _ = self.stack.push(node);
+                self.push_back(node, s);
                 return Stop::Time;
             }
-            let is_root = s.report.nodes == 0;
+            let is_root = !s.reusing && s.report.nodes == 0;
             s.report.nodes += 1;
-            let mut node = node;
+            let region_node = node;
             if self.settings.propagation
                 && self.prop.run(&mut node.fixed, &mut node.value) == Propagation::Infeasible
             {
                 s.report.propagated_prunes += 1;
+                self.close(&node, inherited);
                 continue;
             }
             let floor = self.node_floor(&node.fixed, &node.value);
             if floor >= self.threshold(s.incumbent) {
                 s.report.floor_prunes += 1;
                 s.closed_bound = s.closed_bound.min(floor);
+                self.close(&node, inherited);
                 continue;
             }
             self.apply_node(&node.fixed, &node.value);
-            let slot = if is_root {
-                None
+            // A region of the previous tick: the Lagrangian bound of its carried multipliers on
+            // this tick's data first (no QP).
+            let mut warm = if is_root || slot >= NODE_STACK_CAPACITY {
+                Warm::Root
             } else {
-                Some(self.stack.len())
+                Warm::Slot(slot)
             };
-            let qp = self.solve_node(&node, slot, s);
+            if let (HintFrom::Region(i), Some(d), NodeSolver::DualActiveSet) =
+                (inherited, &mut self.dual, self.settings.node_solver)
+            {
+                if let Some(h) = self.prev_regions.hint(i) {
+                    self.hint_rows.clear();
+                    self.hint_rows.extend(h.rows.iter().map(|&r| r as usize));
+                    self.hint_mus.clear();
+                    self.hint_mus.extend(h.mus.iter().map(|&m| f64::from(m)));
+                    for (d, &v) in self.hint_x.iter_mut().zip(h.x) {
+                        *d = f64::from(v);
+                    }
+                    let lb =
+                        d.lagrangian_bound(&self.hint_x, &self.hint_rows, &self.hint_mus) + self.r;
+                    if lb >= self.threshold(s.incumbent) {
+                        s.report.reuse_prunes += 1;
+                        s.closed_bound = s.closed_bound.min(lb);
+                        self.close(&region_node, inherited);
+                        continue;
+                    }
+                    node.bound = node.bound.max(lb);
+                    warm = Warm::Region(i);
+                }
+            }
+            let qp = self.solve_node(&node, warm, s);
             if is_root && self.x_from_dual {
                 if let (NodeQp::Solved(_), Some(d)) = (qp, &self.dual) {
                     self.root_ws.clear();
@@ -845,15 +1124,16 @@ impl BranchAndBound {
                 }
             }
             match qp {
-                NodeQp::Infeasible => {}
+                NodeQp::Infeasible => self.close(&node, HintFrom::Nothing),
                 NodeQp::Interrupted => {
-                    let _ = self.stack.push(node);
+                    self.push_back(region_node, s);
                     return Stop::Time;
                 }
                 NodeQp::Solved(qp_bound) => {
                     let bound = node.bound.max(qp_bound + self.r);
                     if bound >= self.threshold(s.incumbent) {
                         s.closed_bound = s.closed_bound.min(bound);
+                        self.close(&node, HintFrom::Solved);
                         continue;
                     }
                     match self.fractional(&node.fixed) {
@@ -871,6 +1151,7 @@ impl BranchAndBound {
                                         let exact = bound.max(qp_bound + self.r);
                                         if exact >= self.threshold(s.incumbent) {
                                             s.closed_bound = s.closed_bound.min(exact);
+                                            self.close(&node, HintFrom::Nothing);
                                             continue;
                                         }
                                         match self.fractional(&node.fixed) {
@@ -880,12 +1161,13 @@ impl BranchAndBound {
                                             None => {
                                                 s.closed_bound = s.closed_bound.min(exact);
                                                 self.offer_incumbent(s);
+                                                self.close(&node, HintFrom::Nothing);
                                             }
                                         }
                                         continue;
                                     }
                                     NodeQp::Interrupted => {
-                                        let _ = self.stack.push(node);
+                                        self.push_back(region_node, s);
                                         return Stop::Time;
                                     }
                                     // The dense solver found a feasible point, so this is
@@ -898,6 +1180,7 @@ impl BranchAndBound {
                             }
                             s.closed_bound = s.closed_bound.min(bound);
                             self.offer_incumbent(s);
+                            self.close(&node, HintFrom::Solved);
                         }
                     }
                 }
@@ -906,6 +1189,7 @@ impl BranchAndBound {
                     if is_root {
                         s.uncertain = true;
                         s.closed_bound = s.closed_bound.min(node.bound);
+                        self.close(&node, HintFrom::Nothing);
                         return Stop::RootFailure;
                     }
                     let first_free = (0..self.binaries.len()).find(|&k| !node.fixed.get(k));
@@ -918,6 +1202,7 @@ impl BranchAndBound {
                         None => {
                             s.uncertain = true;
                             s.closed_bound = s.closed_bound.min(node.bound);
+                            self.close(&node, HintFrom::Nothing);
                         }
                     }
                 }
@@ -926,11 +1211,41 @@ impl BranchAndBound {
         Stop::None
     }
 
+    /// Puts an unexplored node back when the search stops early: a region of the previous tick
+    /// is handed back to the list it came from (it is still open), any other node to the stack.
+    fn push_back(&mut self, node: Node, s: &mut Search) {
+        if node.region != NO_REGION {
+            debug_assert_eq!(node.region as usize + 1, s.next_region);
+            s.next_region -= 1;
+            s.report.reused_leaves -= 1;
+        } else {
+            let _ = self.stack.push(node);
+        }
+    }
+
+    /// After a stop: the open nodes and the regions of the previous tick not taken yet are
+    /// regions of this search too (open ones).
+    fn close_open(&mut self, s: &Search) {
+        for i in 0..self.stack.len() {
+            let node = self.stack[i];
+            self.close(&node, HintFrom::Slot(i));
+        }
+        if s.reusing {
+            for i in s.next_region..self.prev_regions.len() {
+                self.regions.push_from(&self.prev_regions, i);
+            }
+        }
+    }
+
     fn finish(&mut self, mut s: Search, stop: Stop, start: Instant) -> Report {
-        let open = self
+        let mut open = self
             .stack
             .iter()
             .fold(f64::INFINITY, |acc, node| acc.min(node.bound));
+        if s.reusing && s.next_region < self.prev_regions.len() {
+            // Regions of the previous tick not looked at: nothing is known about them.
+            open = f64::NEG_INFINITY;
+        }
         self.stack.clear();
         let has_inc = s.incumbent.is_finite();
         let bound = s.incumbent.min(s.closed_bound).min(open);
@@ -1036,6 +1351,127 @@ mod tests {
             var_lower,
             var_upper,
             binary: (0..nb).collect(),
+        }
+    }
+
+    /// Shift of the 5-binary toy: binary 0 leaves, binaries 1.. move down, `y` stays.
+    fn toy_shift(p: &Problem) -> TickShift {
+        let nb = p.binary.len();
+        let mut var: Vec<usize> = (0..p.n).map(|j| j.wrapping_sub(1)).collect();
+        var[0] = TickShift::NONE;
+        var[nb] = nb;
+        TickShift {
+            var,
+            row: vec![TickShift::NONE; p.m()],
+            dropped: 1,
+        }
+    }
+
+    #[test]
+    fn tick_shifts_are_checked() {
+        let p = toy(&[0.9, 0.2, 0.7, 0.4, 0.6], 3.0);
+        let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
+        // Nothing solved yet: no tree to carry.
+        assert!(!bnb.shift_tree());
+        let good = toy_shift(&p);
+        let mut short = good.clone();
+        short.var.pop();
+        assert!(matches!(
+            bnb.set_tick_shift(short),
+            Err(UpdateError::LengthMismatch {
+                field: "tick_shift.var",
+                ..
+            })
+        ));
+        let mut rows = good.clone();
+        rows.row.push(0);
+        assert!(matches!(
+            bnb.set_tick_shift(rows),
+            Err(UpdateError::LengthMismatch {
+                field: "tick_shift.row",
+                ..
+            })
+        ));
+        let mut twice = good.clone();
+        twice.var[0] = 0;
+        assert!(matches!(
+            bnb.set_tick_shift(twice),
+            Err(UpdateError::TickShift(_))
+        ));
+        let mut kind = good.clone();
+        kind.var.swap(4, 5);
+        assert!(matches!(
+            bnb.set_tick_shift(kind),
+            Err(UpdateError::TickShift(_))
+        ));
+        let mut unmoved = good.clone();
+        unmoved.dropped = 2;
+        assert!(matches!(
+            bnb.set_tick_shift(unmoved),
+            Err(UpdateError::TickShift(_))
+        ));
+        let mut out = good.clone();
+        out.var[1] = 99;
+        assert!(matches!(
+            bnb.set_tick_shift(out),
+            Err(UpdateError::TickShift(_))
+        ));
+        bnb.set_tick_shift(good).unwrap();
+        // A solve that found nothing (infeasible) leaves no tree either.
+        let mut infeasible = toy(&[0.9, 0.2, 0.7, 0.4, 0.6], 3.0);
+        infeasible.lower[0] = 6.0;
+        infeasible.upper[0] = 6.0;
+        let mut b = BranchAndBound::new(&infeasible, Settings::default()).unwrap();
+        b.set_tick_shift(toy_shift(&infeasible)).unwrap();
+        assert_eq!(b.solve(&[], None).status, Status::Infeasible);
+        assert!(!b.shift_tree());
+    }
+
+    /// Starting from the carried regions solves the *new* data exactly, whatever it is: the
+    /// regions partition the binaries (here the data change completely between the ticks).
+    #[test]
+    fn a_carried_tree_solves_the_new_tick_exactly() {
+        let ticks = [
+            [0.9, 0.2, 0.7, 0.4, 0.6],
+            [0.3, 0.8, 0.45, 0.55, 0.1],
+            [0.6, 0.6, 0.2, 0.9, 0.35],
+            [0.1, 0.4, 0.95, 0.05, 0.7],
+        ];
+        for k in [1.5, 2.5, 3.0] {
+            for node_solver in [NodeSolver::DualActiveSet, NodeSolver::Clarabel] {
+                // The first tick stops at a node limit: its open nodes are regions too.
+                for first_limit in [3, 100] {
+                    let settings = Settings::default().node_solver(node_solver);
+                    let mut bnb =
+                        BranchAndBound::new(&toy(&ticks[0], k), settings.max_nodes(first_limit))
+                            .unwrap();
+                    let p0 = toy(&ticks[0], k);
+                    bnb.set_tick_shift(toy_shift(&p0)).unwrap();
+                    let zeros = vec![0.0; p0.n];
+                    let first = bnb.solve(&[&zeros], None);
+                    assert!(first.status.has_solution(), "{first:?}");
+                    bnb.set_settings(settings).unwrap();
+                    let mut reused = 0;
+                    for t in &ticks[1..] {
+                        let p = toy(t, k);
+                        bnb.update_q(&p.q).unwrap();
+                        bnb.update_r(p.r).unwrap();
+                        assert!(bnb.shift_tree());
+                        let r = bnb.solve(&[], None);
+                        reused += r.reused_leaves;
+                        let fresh = BranchAndBound::new(&p, settings).unwrap().solve(&[], None);
+                        assert_eq!(r.status, Status::Optimal, "{node_solver:?} {r:?}");
+                        assert!(
+                            (r.objective - fresh.objective).abs() < 1e-6,
+                            "{node_solver:?} k {k}: {} vs {}",
+                            r.objective,
+                            fresh.objective
+                        );
+                        assert!(r.bound <= fresh.objective + 1e-6);
+                    }
+                    assert!(reused > 0);
+                }
+            }
         }
     }
 

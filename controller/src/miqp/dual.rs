@@ -177,6 +177,9 @@ pub(crate) struct DualActiveSet {
     dx: Vec<f64>,
     xbar: Vec<f64>,
     ax: Vec<f64>,
+    /// Scratch of [`Self::lagrangian_bound`] (point and gradient).
+    lx: Vec<f64>,
+    lg: Vec<f64>,
     max_iter: u32,
 }
 
@@ -332,6 +335,8 @@ impl DualActiveSet {
             dx: vec![0.0; n],
             xbar: vec![0.0; n],
             ax: vec![0.0; total],
+            lx: vec![0.0; n],
+            lg: vec![0.0; n],
             max_iter: (10 * (total + n)) as u32,
         })
     }
@@ -382,6 +387,31 @@ impl DualActiveSet {
             let mu = mus.get(i).copied().unwrap_or(0.0);
             if self.schur(r) > self.dep_tol * self.m_norm2[r] {
                 self.append(r, side, if mu.is_finite() { mu } else { 0.0 });
+            }
+        }
+    }
+
+    /// Like [`Self::load_working_set`], with each row's side named by its multiplier's sign
+    /// (`μ > 0` lower, `μ < 0` upper, an equality either way; `μ = 0` the finite side, lower
+    /// first), as [`Self::lagrangian_bound`] reads them.
+    pub(crate) fn load_working_set_by_sign(&mut self, rows: &[usize], mus: &[f64]) {
+        self.clear_working_set();
+        for (&r, &mu) in rows.iter().zip(mus) {
+            if r >= self.lo.len() || self.in_w[r] || self.w.len() >= self.n || !mu.is_finite() {
+                continue;
+            }
+            let (lo, hi) = (self.lo[r], self.hi[r]);
+            let side = if lo == hi {
+                EQUAL
+            } else if (mu > 0.0 || (mu == 0.0 && lo.is_finite())) && lo.is_finite() {
+                LOWER
+            } else if mu <= 0.0 && hi.is_finite() {
+                UPPER
+            } else {
+                continue;
+            };
+            if self.schur(r) > self.dep_tol * self.m_norm2[r] {
+                self.append(r, side, mu);
             }
         }
     }
@@ -485,53 +515,81 @@ impl DualActiveSet {
                 self.tmp[r - self.m] -= mu;
             }
         }
-        let c = &mut self.cert;
-        let nf = c.free.len();
-        for (a, co) in c.free.iter().enumerate() {
-            c.d_f[a] = co.dual(&self.tmp);
-        }
-        // t = P_FF⁻¹ d_F through the factor; |L⁻¹ d_F|² = d_Fᵀ P_FF⁻¹ d_F.
-        let mut quad = 0.0;
-        for i in 0..nf {
-            let mut s = c.d_f[i];
-            for k in 0..i {
-                s -= c.l_ff[i + k * nf] * c.t_f[k];
-            }
-            c.t_f[i] = s / c.l_ff[i + i * nf];
-            quad += c.t_f[i] * c.t_f[i];
-        }
-        for i in (0..nf).rev() {
-            let mut s = c.t_f[i];
-            for k in i + 1..nf {
-                s -= c.l_ff[k + i * nf] * c.t_f[k];
-            }
-            c.t_f[i] = s / c.l_ff[i + i * nf];
-        }
-        let mut lin = 0.0;
-        for (k, co) in c.boxed.iter().enumerate() {
-            let coupling = dot(&c.p_fb[k * nf..(k + 1) * nf], &c.t_f);
-            let g = co.dual(&self.tmp) - coupling;
-            let value = co.value(&self.x);
-            let (lo, hi) = match *co {
-                Coord::Var(j) => (self.lo[self.m + j], self.hi[self.m + j]),
-                Coord::Diff(_, _, lo, hi) => (lo, hi),
-                Coord::Mid(..) => (f64::NEG_INFINITY, f64::INFINITY),
-            };
-            let term = if g > 0.0 {
-                g * (hi - value)
-            } else if g < 0.0 {
-                g * (lo - value)
+        let m = self.m;
+        self.cert
+            .slack(&self.tmp, &self.x, &self.lo[m..], &self.hi[m..])
+    }
+
+    /// A lower bound on the current node QP's optimum (current `q` and bounds; without `r`)
+    /// from any multipliers: weak duality, `f* ≥ min_{x in the box} f(x) − Σ_p μ_p (a_p·x − c_p)`
+    /// with `c_p` the bound of row `p` on the side its multiplier's sign names (`μ > 0`: lower,
+    /// `μ < 0`: upper; either on an equality; a multiplier whose bound does not exist is left
+    /// out). The minimum is bounded from below as in the certified bound (module docs), around
+    /// `xbar` with its boxed coordinates clipped into the node's box: exact over the free
+    /// coordinates, linear over the boxed ones. Valid for every `rows`, `mus` and `xbar`; tight
+    /// when they are the node's own multipliers and minimiser. `rows` index `A`'s rows and then
+    /// the variable bounds (`m + j`), as the working set does. Does not touch the solver's state.
+    pub(crate) fn lagrangian_bound(&mut self, xbar: &[f64], rows: &[usize], mus: &[f64]) -> f64 {
+        let (n, m) = (self.n, self.m);
+        let x = &mut self.lx;
+        for j in 0..n {
+            let v = if xbar[j].is_finite() { xbar[j] } else { 0.0 };
+            let (lo, hi) = (self.lo[m + j], self.hi[m + j]);
+            x[j] = if lo.is_finite() && hi.is_finite() {
+                v.clamp(lo, hi)
             } else {
-                0.0
+                v
             };
-            // A missing bound in the direction of g: no finite bound (NaN from ∞·0 cannot occur:
-            // g ≠ 0 here).
-            lin += term.max(0.0);
-            if !term.is_finite() {
-                return f64::INFINITY;
+        }
+        // grad = P x + q (P: dense upper triangle, column-major).
+        let grad = &mut self.lg;
+        grad.copy_from_slice(&self.q);
+        let mut quad = 0.0;
+        for j in 0..n {
+            let colp = &self.p[j * n..j * n + j + 1];
+            let mut s = 0.0;
+            for i in 0..j {
+                s += colp[i] * x[i];
+                grad[i] += colp[i] * x[j];
+            }
+            grad[j] += s + colp[j] * x[j];
+            quad += x[j] * (s + 0.5 * colp[j] * x[j]);
+        }
+        let mut lag = quad + dot(&self.q, x);
+        for (&r, &mu) in rows.iter().zip(mus) {
+            if r >= m + n || mu == 0.0 || !mu.is_finite() {
+                continue;
+            }
+            let (lo, hi) = (self.lo[r], self.hi[r]);
+            let c = if lo == hi || (mu > 0.0 && lo.is_finite()) {
+                lo
+            } else if mu < 0.0 && hi.is_finite() {
+                hi
+            } else {
+                continue;
+            };
+            if r < m {
+                let mut v = 0.0;
+                for k in self.row_ptr[r]..self.row_ptr[r + 1] {
+                    v += self.val[k] * x[self.col[k]];
+                    grad[self.col[k]] -= mu * self.val[k];
+                }
+                lag -= mu * (v - c);
+            } else {
+                lag -= mu * (x[r - m] - c);
+                grad[r - m] -= mu;
             }
         }
-        0.5 * quad + lin
+        // min_z L(x + z) ≥ L(x) − slack(e = −∇L(x)).
+        for g in grad.iter_mut() {
+            *g = -*g;
+        }
+        let slack = self.cert.slack(grad, x, &self.lo[m..], &self.hi[m..]);
+        if lag.is_finite() && slack.is_finite() {
+            lag - slack
+        } else {
+            f64::NEG_INFINITY
+        }
     }
 
     /// Declares implied bounds on differences of variables, `lower ≤ x_i − x_j ≤ upper` for
@@ -1216,6 +1274,61 @@ impl Certificate {
     }
 }
 
+impl Certificate {
+    /// An upper bound on `max_z eᵀz − ½zᵀPz` over the `z` with `x + z` in the box (variable
+    /// bounds `var_lo`, `var_hi` and the difference boxes), in the coordinates `ζ`:
+    /// `½·e_Fᵀ P_FF⁻¹ e_F + Σ_B max(g_c(l_c − ζ_c), g_c(u_c − ζ_c), 0)` with `e` in those
+    /// coordinates and `g = e_B − P_BF P_FF⁻¹ e_F`. Infinite when a needed bound is missing.
+    fn slack(&mut self, e: &[f64], x: &[f64], var_lo: &[f64], var_hi: &[f64]) -> f64 {
+        let nf = self.free.len();
+        for (a, co) in self.free.iter().enumerate() {
+            self.d_f[a] = co.dual(e);
+        }
+        // t = P_FF⁻¹ d_F through the factor; |L⁻¹ d_F|² = d_Fᵀ P_FF⁻¹ d_F.
+        let mut quad = 0.0;
+        for i in 0..nf {
+            let mut s = self.d_f[i];
+            for k in 0..i {
+                s -= self.l_ff[i + k * nf] * self.t_f[k];
+            }
+            self.t_f[i] = s / self.l_ff[i + i * nf];
+            quad += self.t_f[i] * self.t_f[i];
+        }
+        for i in (0..nf).rev() {
+            let mut s = self.t_f[i];
+            for k in i + 1..nf {
+                s -= self.l_ff[k + i * nf] * self.t_f[k];
+            }
+            self.t_f[i] = s / self.l_ff[i + i * nf];
+        }
+        let mut lin = 0.0;
+        for (k, co) in self.boxed.iter().enumerate() {
+            let coupling = dot(&self.p_fb[k * nf..(k + 1) * nf], &self.t_f);
+            let g = co.dual(e) - coupling;
+            let value = co.value(x);
+            let (lo, hi) = match *co {
+                Coord::Var(j) => (var_lo[j], var_hi[j]),
+                Coord::Diff(_, _, lo, hi) => (lo, hi),
+                Coord::Mid(..) => (f64::NEG_INFINITY, f64::INFINITY),
+            };
+            let term = if g > 0.0 {
+                g * (hi - value)
+            } else if g < 0.0 {
+                g * (lo - value)
+            } else {
+                0.0
+            };
+            // A missing bound in the direction of g: no finite bound (NaN from ∞·0 cannot occur:
+            // g ≠ 0 here).
+            lin += term.max(0.0);
+            if !term.is_finite() {
+                return f64::INFINITY;
+            }
+        }
+        0.5 * quad + lin
+    }
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let mut s = [0.0f64; 4];
     let chunks = a.len() / 4;
@@ -1499,6 +1612,62 @@ mod tests {
             checked += 1;
         }
         assert!(checked > 100, "{checked}");
+    }
+
+    /// The Lagrangian bound of arbitrary multipliers and points is below the optimum (weak
+    /// duality, whatever they are), and with the solver's own multipliers and minimiser it is
+    /// the optimum: a wrong sign convention or a missing term fails one of the two.
+    #[test]
+    fn lagrangian_bounds_are_valid_and_tight_at_the_solution() {
+        let mut rng = Rng(7);
+        let (mut checked, mut tight) = (0, 0);
+        for seed in 0..200u64 {
+            let mut p = random_qp(seed, false);
+            let nf = p.n / 2;
+            let entries = p_entries(&p, |i, j, v| {
+                Some(v + if i == j && i < nf { 0.5 } else { 0.0 })
+            });
+            set_p(&mut p, &entries);
+            for j in 0..nf {
+                p.var_lower[j] = f64::NEG_INFINITY;
+                p.var_upper[j] = f64::INFINITY;
+            }
+            let mut qp = QpWorkspace::new(&p, &vec![false; p.n]).unwrap();
+            let c = qp.solve();
+            if c.status != QpStatus::Solved {
+                continue;
+            }
+            let tol = 1e-6 * (1.0 + c.bound.abs());
+            let mut d = DualActiveSet::new(&p).unwrap();
+            let exact = d.solve(&vec![0.0; p.n], f64::INFINITY, 0.0);
+            assert_eq!(exact.status, DualStatus::Solved, "seed {seed}");
+            let (rows, x) = (d.working_set().to_vec(), d.x().to_vec());
+            let mus = d.working_state().1.to_vec();
+            let at_solution = d.lagrangian_bound(&x, &rows, &mus);
+            assert!(
+                at_solution <= c.bound + tol,
+                "seed {seed}: {at_solution} > {}",
+                c.bound
+            );
+            if at_solution >= c.bound - 1e-4 * (1.0 + c.bound.abs()) {
+                tight += 1;
+            }
+            // Random rows, multipliers of both signs, a random point: still a lower bound.
+            let total = p.m() + p.n;
+            for _ in 0..20 {
+                let k = 1 + (rng.next() * 6.0) as usize;
+                let rows: Vec<usize> = (0..k)
+                    .map(|_| (rng.next() * total as f64) as usize)
+                    .collect();
+                let mus: Vec<f64> = (0..k).map(|_| rng.range(-5.0, 5.0)).collect();
+                let xbar: Vec<f64> = (0..p.n).map(|_| rng.range(-3.0, 3.0)).collect();
+                let lb = d.lagrangian_bound(&xbar, &rows, &mus);
+                assert!(lb <= c.bound + tol, "seed {seed}: {lb} > {}", c.bound);
+            }
+            checked += 1;
+        }
+        assert!(checked > 100, "{checked}");
+        assert!(tight * 10 >= checked * 9, "tight on {tight} of {checked}");
     }
 
     /// Two free variables with curvature only on their sum and an implied box on their

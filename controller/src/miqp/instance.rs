@@ -10,7 +10,8 @@
 //!   "optimum": {"objective": ..., "x": [...], "solver": "..."},              // optional
 //!   "warm_start": [[x0...], [x1...]],                                        // optional
 //!   "objective_floor": c0,                                                    // optional
-//!   "difference_boxes": [[i, j, lower, upper], ...] }                         // optional
+//!   "difference_boxes": [[i, j, lower, upper], ...],                          // optional
+//!   "tick_shift": {"var": [...], "row": [...], "dropped": k} }                // optional
 //! ```
 //!
 //! `warm_start` holds the candidate incumbents the controller offered the solver at that tick
@@ -24,7 +25,10 @@
 //! may ignore it; ours prunes with it, as the controller does. `difference_boxes` are implied
 //! bounds `lower ≤ x_i − x_j ≤ upper` that tighten our node solver's certified bound
 //! ([`super::BranchAndBound::set_difference_boxes`]); [`Instance::apply_hints`] gives a solver
-//! both.
+//! both. `tick_shift` says that the controller started this tick's search from the previous
+//! tick's tree, moved one tick forward by this map ([`super::TickShift`]: per variable and per
+//! row of the previous tick its index in this one, `null` for none); a warm replay of consecutive
+//! files does the same ([`super::BranchAndBound::shift_tree`]), a cold solve ignores it.
 //!
 //! Loading checks every field and reports the file and the field, e.g.
 //! `instance.json: field `A.rows`[17] = 40 is out of range (m = 30)`. This is set-up code: it
@@ -36,7 +40,7 @@ use std::path::Path;
 use serde_json::{json, Map, Value};
 
 use super::problem::{Axis, Problem, ProblemError, SparseError, SparseMatrix};
-use super::{BranchAndBound, DifferenceBox, Report, Status, UpdateError};
+use super::{BranchAndBound, DifferenceBox, Report, Status, TickShift, UpdateError};
 
 /// The `format` string of instance files.
 pub const FORMAT: &str = "miqp-instance/1";
@@ -68,6 +72,9 @@ pub struct Instance {
     pub objective_floor: Option<f64>,
     /// The `difference_boxes` field (`[[i, j, lower, upper], ...]`), empty if absent.
     pub difference_boxes: Vec<DifferenceBox>,
+    /// The `tick_shift` field, if present: the controller started this tick's search from the
+    /// previous tick's tree moved by this map.
+    pub tick_shift: Option<TickShift>,
 }
 
 impl Instance {
@@ -88,6 +95,24 @@ impl Instance {
                 .map(|d| json!([d.i, d.j, d.lower, d.upper]))
                 .collect();
             v["difference_boxes"] = Value::Array(rows);
+        }
+        if let Some(t) = &self.tick_shift {
+            let list = |m: &[usize]| -> Vec<Value> {
+                m.iter()
+                    .map(|&i| {
+                        if i == TickShift::NONE {
+                            Value::Null
+                        } else {
+                            json!(i)
+                        }
+                    })
+                    .collect()
+            };
+            v["tick_shift"] = json!({
+                "var": list(&t.var),
+                "row": list(&t.row),
+                "dropped": t.dropped,
+            });
         }
         v
     }
@@ -480,6 +505,44 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
             out
         }
     };
+    let m = lower.len();
+    let tick_shift = match obj.get("tick_shift") {
+        None | Some(Value::Null) => None,
+        Some(v) => {
+            let t = v
+                .as_object()
+                .ok_or_else(|| rd.wrong("`tick_shift`".to_string(), "an object"))?;
+            let map = |key: &str, len: usize| -> Result<Vec<usize>, InstanceError> {
+                let field = format!("tick_shift.{key}");
+                let list = rd.array(rd.get(t, key)?, &field)?;
+                if list.len() != len {
+                    return Err(rd.err(InstanceErrorKind::Length {
+                        field: format!("`{field}`"),
+                        expected: len,
+                        found: list.len(),
+                    }));
+                }
+                list.iter()
+                    .enumerate()
+                    .map(|(i, e)| match e {
+                        Value::Null => Ok(TickShift::NONE),
+                        e => match rd.usize(e, format!("`{field}`[{i}]"))? {
+                            k if k < len => Ok(k),
+                            _ => Err(rd.wrong(
+                                format!("`{field}`[{i}]"),
+                                "null or an index below its length",
+                            )),
+                        },
+                    })
+                    .collect()
+            };
+            Some(TickShift {
+                var: map("var", n)?,
+                row: map("row", m)?,
+                dropped: rd.usize(rd.get(t, "dropped")?, "`tick_shift.dropped`".to_string())?,
+            })
+        }
+    };
     let problem = Problem {
         n,
         p,
@@ -502,6 +565,7 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
         warm_start,
         objective_floor,
         difference_boxes,
+        tick_shift,
     })
 }
 
@@ -628,6 +692,8 @@ pub fn result_json(report: &Report, x: &[f64]) -> Value {
         "prox_iterations": report.prox_iterations,
         "propagated_prunes": report.propagated_prunes,
         "floor_prunes": report.floor_prunes,
+        "reused_leaves": report.reused_leaves,
+        "reuse_prunes": report.reuse_prunes,
         "clarabel_solves": report.clarabel_solves,
         "dual_failures": report.dual_failures,
         "dual_retries": report.dual_retries,
@@ -711,6 +777,11 @@ mod tests {
                 lower: 0.0,
                 upper: 0.5,
             }],
+            tick_shift: Some(TickShift {
+                var: vec![TickShift::NONE, 0, 1],
+                row: (0..sample().m()).rev().collect(),
+                dropped: 1,
+            }),
         };
         let path = tmp("warm_start.json");
         inst.save(&path).unwrap();

@@ -31,6 +31,7 @@ pub mod instance;
 mod problem;
 mod propagate;
 mod qp;
+mod tree;
 
 pub use bnb::BranchAndBound;
 pub use problem::{Axis, Problem, ProblemError, SparseError, SparseMatrix};
@@ -235,6 +236,27 @@ pub struct DifferenceBox {
     pub upper: f64,
 }
 
+/// How the variables and rows of one tick's MIQP reappear in the next tick's, one control period
+/// later ([`BranchAndBound::set_tick_shift`]): the map the previous tick's tree is carried over
+/// by ([`BranchAndBound::shift_tree`]). The map only decides how good the carried bounds and warm
+/// starts are, never whether a solve is correct: every carried bound is re-evaluated on the new
+/// data, and the carried regions partition the binaries whatever the map.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TickShift {
+    /// Per variable of the old tick: its index in the new tick, or [`TickShift::NONE`].
+    pub var: Vec<usize>,
+    /// Per constraint row of the old tick: its row in the new tick, or [`TickShift::NONE`].
+    pub row: Vec<usize>,
+    /// Binaries (in ascending variable order) of the old tick that leave the preview: binary
+    /// `k ≥ dropped` of the old tick becomes binary `k − dropped` of the new one.
+    pub dropped: usize,
+}
+
+impl TickShift {
+    /// No counterpart in the new tick.
+    pub const NONE: usize = usize::MAX;
+}
+
 /// Summary of one [`BranchAndBound::solve`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Report {
@@ -275,6 +297,12 @@ pub struct Report {
     /// Nodes pruned by the objective floor alone (no QP solved for them; see
     /// [`BranchAndBound::update_objective_floor`]).
     pub floor_prunes: u32,
+    /// Regions of the previous tick's tree the search started from ([`BranchAndBound::shift_tree`];
+    /// 0 when it started from the root).
+    pub reused_leaves: u32,
+    /// Of those, the ones closed by the Lagrangian bound of their carried multipliers, without a
+    /// QP.
+    pub reuse_prunes: u32,
     /// QP solves that failed numerically (neither solved nor infeasible).
     pub qp_failures: u32,
     /// Candidates that became an incumbent.
@@ -350,6 +378,9 @@ pub enum UpdateError {
     FloorWithCurvedBinaries,
     /// The difference boxes are invalid, or leave the dense solver's bound without curvature.
     DifferenceBoxes,
+    /// A [`TickShift`] of the wrong lengths, with an index out of range or used twice, or whose
+    /// binaries do not move by `dropped` positions.
+    TickShift(&'static str),
     /// A row that was an equality at set-up (`lower == upper`) is given different bounds.
     EqualityBroken {
         /// The row.
@@ -394,6 +425,7 @@ impl fmt::Display for UpdateError {
                 f,
                 "an objective floor needs a cost without quadratic terms on the binaries"
             ),
+            UpdateError::TickShift(what) => write!(f, "invalid tick shift: {what}"),
             UpdateError::EqualityBroken { row, lower, upper } => write!(
                 f,
                 "row {row} was an equality at set-up; new bounds [{lower}, {upper}] differ"

@@ -391,6 +391,101 @@ impl WalkingModel {
         out
     }
 
+    /// How this tick's variables and rows reappear one control period later, for the
+    /// branch-and-bound's tree reuse ([`crate::miqp::BranchAndBound::shift_tree`]); `None`
+    /// unless the binaries live on the control grid (`ratio == 1`: only then does the next tick
+    /// see the same slots, one earlier).
+    ///
+    /// Variables: the jerk of step `j ≥ 2` becomes that of step `j − 1`; the support bounds,
+    /// swing-foot memory and binaries of slot `s ≥ 1` those of slot `s − 1`; the memory of slot
+    /// 0 becomes the memory before the preview; step 1 and slot 0 leave. Rows: a row maps to the
+    /// row of the same family whose coefficients on the shifted variables are the same (the
+    /// condensed CoM makes the CoP rows time-invariant in the jerks), when that row is unique;
+    /// terms on leaving variables become constants of the new row. The map is a hint (see
+    /// [`crate::miqp::TickShift`]): a row without a match simply carries no multiplier over.
+    pub fn tick_shift(&self) -> Option<crate::miqp::TickShift> {
+        use crate::miqp::TickShift;
+        use std::collections::HashMap;
+        let lay = self.layout;
+        if lay.ratio != 1 {
+            return None;
+        }
+        let mut var = vec![TickShift::NONE; lay.n];
+        for j in 2..=lay.steps {
+            for axis in 0..2 {
+                var[lay.u(j, axis)] = lay.u(j - 1, axis);
+            }
+        }
+        for s in 1..lay.slots {
+            for axis in 0..2 {
+                var[lay.a(s, axis)] = lay.a(s - 1, axis);
+                var[lay.b(s, axis)] = lay.b(s - 1, axis);
+            }
+            if lay.memory {
+                var[lay.m(s)] = lay.m(s - 1);
+            }
+            for k in 0..BINS_PER_SLOT {
+                var[lay.bin_base + BINS_PER_SLOT * s + k] =
+                    lay.bin_base + BINS_PER_SLOT * (s - 1) + k;
+            }
+        }
+        if lay.memory && lay.slots > 0 {
+            var[lay.m(0)] = lay.m_init();
+        }
+        let mut has_source = vec![false; lay.n];
+        for &t in var.iter().filter(|&&t| t != TickShift::NONE) {
+            has_source[t] = true;
+        }
+        // Row signatures: family and the quantised coefficients on the variables both ticks
+        // share (old rows in new indices).
+        let rows = self.rows();
+        let mut terms: Vec<Vec<(usize, i64)>> = vec![Vec::new(); rows];
+        let mut old_terms: Vec<Vec<(usize, i64)>> = vec![Vec::new(); rows];
+        let quantise = |c: f64| (c * 1e12).round().clamp(-9e18, 9e18) as i64;
+        for &(r, v, c) in &self.structure.a {
+            if c == 0.0 {
+                continue;
+            }
+            if has_source[v] {
+                terms[r].push((v, quantise(c)));
+            }
+            if var[v] != TickShift::NONE {
+                old_terms[r].push((var[v], quantise(c)));
+            }
+        }
+        let mut by_key: HashMap<(u8, Vec<(usize, i64)>), usize> = HashMap::new();
+        for (r, mut t) in terms.into_iter().enumerate() {
+            t.sort_unstable();
+            if t.is_empty() {
+                continue;
+            }
+            let key = (self.structure.family[r] as u8, t);
+            // Ambiguous signatures map nowhere.
+            by_key
+                .entry(key)
+                .and_modify(|e| *e = TickShift::NONE)
+                .or_insert(r);
+        }
+        let mut row = vec![TickShift::NONE; rows];
+        let mut taken = vec![false; rows];
+        for (r, mut t) in old_terms.into_iter().enumerate() {
+            t.sort_unstable();
+            if t.is_empty() {
+                continue;
+            }
+            if let Some(&to) = by_key.get(&(self.structure.family[r] as u8, t)) {
+                if to != TickShift::NONE && !std::mem::replace(&mut taken[to], true) {
+                    row[r] = to;
+                }
+            }
+        }
+        Some(TickShift {
+            var,
+            row,
+            dropped: BINS_PER_SLOT,
+        })
+    }
+
     /// A constant `c₀` with `f(x) ≥ c₀ + Σ_j q_j x_j` over the binaries `j`, for every `x`: the
     /// cost is a sum of weighted squares (≥ 0) free of binaries plus terms linear in the
     /// binaries, so `c₀` is the constant of those linear terms. `-∞` if the cost is not of that
