@@ -24,6 +24,13 @@
 //! solve's root; clarabel answers a node the dense solver gives up on, confirms every
 //! infeasibility it reports, and re-solves an integral node whose dense solution is not within
 //! the gap of its bound.
+//!
+//! Tree reuse across ticks (`tree.rs`, [`BranchAndBound::shift_tree`]): the regions a search
+//! closes partition the binaries; moved one tick forward by a [`TickShift`] (from the model) they
+//! partition the next tick's binaries, and the next search starts from them instead of the root.
+//! Each region first gets the Lagrangian bound of the multipliers carried with it, evaluated on
+//! the new data (valid for any multipliers), which closes it without a QP when it reaches the
+//! incumbent; otherwise it is solved and branched on as a node.
 
 mod bnb;
 mod dual;

@@ -9,21 +9,24 @@
 //! first slot have left the preview and the others have moved forward by one slot: the regions
 //! that agree on the leaving binaries with the plan that was applied (any fixed values would do),
 //! with the rest of their decisions shifted, again partition the new tick's binaries, so a search
-//! that starts from them instead of the root is complete ([`Regions::shift`]).
+//! that starts from them instead of the root is complete ([`Regions::shift_from`]).
 //!
-//! A region also keeps a *hint*: the working set, multipliers and minimiser of the last QP
-//! solved in it (stored in `f32`: a hint decides how tight a bound is, never whether it is
-//! valid). The new tick first evaluates the Lagrangian bound of the shifted multipliers on the
-//! new data (valid for any multipliers, `dual.rs`), which closes most regions of a steady gait
-//! without a QP, and warm-starts the QP from the hint when it does not.
+//! A region also keeps a *hint*: the working set and multipliers of the last QP solved in it
+//! (multipliers in `f32`: a hint decides how tight a bound is, never whether it is valid). The
+//! new tick first evaluates the Lagrangian bound of the shifted multipliers on the new data
+//! (valid for any multipliers, `dual.rs`), which closes about 40 % of the regions of a steady
+//! gait without a QP. Measured on `walk_forward` (80 ticks): keeping each region's minimiser
+//! too, as the point the bound is taken around, closed no more regions (1165 against 1002 of
+//! 2650 and 2310, 44 % against 43 %) for 1.1 MB more per store; the bound is taken around the
+//! origin clipped into the node's box instead.
 //!
 //! All storage is allocated by [`Regions::new`]; a search that closes more regions than fit
 //! marks its store incomplete, and the next tick starts from the root.
 
 use super::{Bits, TickShift};
 
-/// No minimiser slot.
-const NO_X: u32 = u32::MAX;
+/// `Region::hint` of a region without a hint.
+const NO_HINT: u32 = u32::MAX;
 
 /// One closed region: the branching decisions and where its hint is.
 #[derive(Clone, Copy, Debug)]
@@ -33,43 +36,32 @@ pub(crate) struct Region {
     pub(crate) value: Bits,
     hint: u32,
     len: u32,
-    x: u32,
 }
 
-/// A hint of one region: working rows (`A`'s rows, then `m + j` for variable bounds), their
-/// multipliers, and the minimiser.
+/// A hint of one region: working rows (`A`'s rows, then `m + j` for variable bounds) and their
+/// multipliers.
 pub(crate) struct Hint<'a> {
-    pub(crate) rows: &'a [u32],
+    pub(crate) rows: &'a [u16],
     pub(crate) mus: &'a [f32],
-    pub(crate) x: &'a [f32],
 }
 
 /// The regions of one search (see the [module docs](self)).
 pub(crate) struct Regions {
-    n: usize,
     regions: Vec<Region>,
-    rows: Vec<u32>,
+    rows: Vec<u16>,
     mus: Vec<f32>,
-    xs: Vec<f32>,
-    /// Minimiser slots in use (`xs` holds `x_slots` of them).
-    x_used: usize,
-    x_slots: usize,
     /// Every region of the search was recorded.
     complete: bool,
 }
 
 impl Regions {
-    /// Room for `capacity` regions, `x_slots` of them with a minimiser, and `hint_entries`
-    /// working-set entries in all, for problems of `n` variables.
-    pub(crate) fn new(n: usize, capacity: usize, x_slots: usize, hint_entries: usize) -> Self {
+    /// Room for `capacity` regions and `hint_entries` working-set entries in all (row indices
+    /// up to `u16::MAX`: a hint with a larger one is not kept).
+    pub(crate) fn new(capacity: usize, hint_entries: usize) -> Self {
         Regions {
-            n,
             regions: Vec::with_capacity(capacity),
             rows: Vec::with_capacity(hint_entries),
             mus: Vec::with_capacity(hint_entries),
-            xs: vec![0.0; x_slots * n],
-            x_used: 0,
-            x_slots,
             complete: true,
         }
     }
@@ -79,7 +71,6 @@ impl Regions {
         self.regions.clear();
         self.rows.clear();
         self.mus.clear();
-        self.x_used = 0;
         self.complete = true;
     }
 
@@ -104,79 +95,63 @@ impl Regions {
     /// The hint of region `i`, if it has one.
     pub(crate) fn hint(&self, i: usize) -> Option<Hint<'_>> {
         let r = &self.regions[i];
-        if r.x == NO_X {
+        if r.hint == NO_HINT {
             return None;
         }
         let (a, b) = (r.hint as usize, (r.hint + r.len) as usize);
-        let x = r.x as usize * self.n;
         Some(Hint {
             rows: &self.rows[a..b],
             mus: &self.mus[a..b],
-            x: &self.xs[x..x + self.n],
         })
     }
 
-    /// Records a region with an optional hint (`rows`, `mus`, `x`); a hint that does not fit is
+    /// Whether a new region fits; marks the store incomplete if not.
+    fn room(&mut self) -> bool {
+        let fits = self.regions.len() < self.regions.capacity();
+        self.complete &= fits;
+        fits
+    }
+
+    /// Records a region with an optional hint (`rows`, `mus`); a hint that does not fit is
     /// dropped, a region that does not fit makes the store incomplete.
-    pub(crate) fn push(
-        &mut self,
-        branched: Bits,
-        value: Bits,
-        hint: Option<(&[usize], &[f64], &[f64])>,
-    ) {
-        if self.regions.len() == self.regions.capacity() {
-            self.complete = false;
+    pub(crate) fn push(&mut self, branched: Bits, value: Bits, hint: Option<(&[usize], &[f64])>) {
+        if !self.room() {
             return;
         }
         let mut region = Region {
             branched,
             value,
-            hint: 0,
+            hint: NO_HINT,
             len: 0,
-            x: NO_X,
         };
-        if let Some((rows, mus, x)) = hint {
-            let room = self.rows.capacity() - self.rows.len();
-            if self.x_used < self.x_slots && rows.len() <= room && x.len() == self.n {
+        if let Some((rows, mus)) = hint {
+            let small = rows.iter().all(|&r| r <= usize::from(u16::MAX));
+            if small && rows.len() <= self.rows.capacity() - self.rows.len() {
                 region.hint = self.rows.len() as u32;
                 region.len = rows.len() as u32;
-                self.rows.extend(rows.iter().map(|&r| r as u32));
+                self.rows.extend(rows.iter().map(|&r| r as u16));
                 self.mus.extend(mus.iter().map(|&m| m as f32));
-                region.x = self.x_used as u32;
-                let at = self.x_used * self.n;
-                for (d, &v) in self.xs[at..at + self.n].iter_mut().zip(x) {
-                    *d = v as f32;
-                }
-                self.x_used += 1;
             }
         }
         self.regions.push(region);
     }
 
-    /// Records region `i` of `other` (same `n`), with its hint.
+    /// Records region `i` of `other`, with its hint.
     pub(crate) fn push_from(&mut self, other: &Regions, i: usize) {
-        if self.regions.len() == self.regions.capacity() {
-            self.complete = false;
+        if !self.room() {
             return;
         }
-        let src = other.regions[i];
         let mut region = Region {
-            hint: 0,
+            hint: NO_HINT,
             len: 0,
-            x: NO_X,
-            ..src
+            ..other.regions[i]
         };
         if let Some(h) = other.hint(i) {
-            let room = self.rows.capacity() - self.rows.len();
-            if self.x_used < self.x_slots && h.rows.len() <= room {
+            if h.rows.len() <= self.rows.capacity() - self.rows.len() {
                 region.hint = self.rows.len() as u32;
                 region.len = h.rows.len() as u32;
                 self.rows.extend_from_slice(h.rows);
                 self.mus.extend_from_slice(h.mus);
-                region.x = self.x_used as u32;
-                let at = self.x_used * self.n;
-                self.xs[at..at + self.n].copy_from_slice(h.x);
-                self.x_used += 1;
             }
         }
         self.regions.push(region);
@@ -184,12 +159,11 @@ impl Regions {
 
     /// Replaces this store by the regions of `old` moved one tick forward: a region whose
     /// decisions on the leaving binaries (positions `< shift.dropped`) differ from `applied` is
-    /// left out; the other decisions move down by `shift.dropped` positions; hint rows and
-    /// minimisers follow `shift` (`m` rows of `A`; rows without a counterpart leave the hint,
-    /// variables without one start at 0). Measured on `walk_forward`: holding the end of the
-    /// old preview for one more step instead (the old multipliers and values at the indices
-    /// nothing maps to) closed 373 instead of 1181 of 2800 regions by their bound (values
-    /// alone: no difference).
+    /// left out; the other decisions move down by `shift.dropped` positions; hint rows follow
+    /// `shift` (`m` rows of `A`; rows without a counterpart leave the hint). Measured on
+    /// `walk_forward`: also giving the rows at the end of the new preview (that nothing maps to)
+    /// the multipliers their index had in the old tick closed 373 instead of 1181 of 2800
+    /// regions by their bound.
     pub(crate) fn shift_from(
         &mut self,
         old: &Regions,
@@ -200,24 +174,18 @@ impl Regions {
     ) {
         self.clear();
         self.complete = old.complete;
-        let n = self.n;
         let drop = shift.dropped;
         for (i, r) in old.regions.iter().enumerate() {
             let agrees = (0..drop.min(binaries))
                 .all(|k| !r.branched.get(k) || r.value.get(k) == applied.get(k));
-            if !agrees {
+            if !agrees || !self.room() {
                 continue;
-            }
-            if self.regions.len() == self.regions.capacity() {
-                self.complete = false;
-                return;
             }
             let mut out = Region {
                 branched: Bits::ZERO,
                 value: Bits::ZERO,
-                hint: 0,
+                hint: NO_HINT,
                 len: 0,
-                x: NO_X,
             };
             for k in drop..binaries {
                 if r.branched.get(k) {
@@ -226,11 +194,10 @@ impl Regions {
                 }
             }
             if let Some(h) = old.hint(i) {
-                let room = self.rows.capacity() - self.rows.len();
-                if self.x_used < self.x_slots && h.rows.len() <= room {
+                if h.rows.len() <= self.rows.capacity() - self.rows.len() {
                     out.hint = self.rows.len() as u32;
                     for (&row, &mu) in h.rows.iter().zip(h.mus) {
-                        let row = row as usize;
+                        let row = usize::from(row);
                         let to = if row < m {
                             shift.row[row]
                         } else {
@@ -240,21 +207,11 @@ impl Regions {
                             }
                         };
                         if to != TickShift::NONE {
-                            self.rows.push(to as u32);
+                            self.rows.push(to as u16);
                             self.mus.push(mu);
                         }
                     }
                     out.len = self.rows.len() as u32 - out.hint;
-                    let at = self.x_used * n;
-                    let x = &mut self.xs[at..at + n];
-                    x.fill(0.0);
-                    for (j, &to) in shift.var.iter().enumerate() {
-                        if to != TickShift::NONE {
-                            x[to] = h.x[j];
-                        }
-                    }
-                    out.x = self.x_used as u32;
-                    self.x_used += 1;
                 }
             }
             self.regions.push(out);
@@ -278,20 +235,20 @@ mod tests {
     #[test]
     fn shift_keeps_the_agreeing_regions_and_moves_their_decisions() {
         // 3 variables, all binary; 2 rows. One binary leaves per tick.
-        let mut old = Regions::new(3, 8, 8, 32);
+        let mut old = Regions::new(8, 32);
         let (b0, v0) = bits(&[(0, true), (1, false)]);
         let (b1, v1) = bits(&[(0, false)]);
         let (b2, v2) = bits(&[(2, true)]);
-        old.push(b0, v0, Some((&[1, 2 + 1], &[0.5, -2.0], &[1.0, 0.0, 0.25])));
+        old.push(b0, v0, Some((&[1, 2 + 1], &[0.5, -2.0])));
         old.push(b1, v1, None);
-        old.push(b2, v2, Some((&[0], &[3.0], &[0.0, 1.0, 1.0])));
+        old.push(b2, v2, Some((&[0], &[3.0])));
         let shift = TickShift {
             var: vec![TickShift::NONE, 0, 1],
             row: vec![TickShift::NONE, 0],
             dropped: 1,
         };
         let (_, applied) = bits(&[(0, true)]);
-        let mut r = Regions::new(3, 8, 8, 32);
+        let mut r = Regions::new(8, 32);
         r.shift_from(&old, &shift, 2, 3, &applied);
         // Region 1 fixed binary 0 to the other value: gone.
         assert_eq!(r.len(), 2);
@@ -302,13 +259,10 @@ mod tests {
         // Row 1 → row 0; variable-bound row 2 + 1 → 2 + 0.
         assert_eq!(h.rows, &[0, 2]);
         assert_eq!(h.mus, &[0.5, -2.0]);
-        assert_eq!(h.x, &[0.0, 0.25, 0.0]);
         let (b, v) = bits(&[(1, true)]);
         assert_eq!((r.get(1).branched, r.get(1).value), (b, v));
-        // Row 0 has no counterpart: an empty hint, the minimiser moved.
-        let h = r.hint(1).unwrap();
-        assert!(h.rows.is_empty());
-        assert_eq!(h.x, &[1.0, 1.0, 0.0]);
+        // Row 0 has no counterpart: an empty hint.
+        assert!(r.hint(1).unwrap().rows.is_empty());
         // An incomplete store stays incomplete.
         old.lose();
         r.shift_from(&old, &shift, 2, 3, &applied);
@@ -317,14 +271,16 @@ mod tests {
 
     #[test]
     fn a_full_store_is_incomplete_and_drops_hints_that_do_not_fit() {
-        let mut r = Regions::new(2, 2, 1, 1);
-        r.push(Bits::ZERO, Bits::ZERO, Some((&[0], &[1.0], &[0.0, 0.0])));
-        r.push(Bits::ZERO, Bits::ZERO, Some((&[0], &[1.0], &[0.0, 0.0])));
+        let mut r = Regions::new(3, 1);
+        r.push(Bits::ZERO, Bits::ZERO, Some((&[0], &[1.0])));
+        r.push(Bits::ZERO, Bits::ZERO, Some((&[0], &[1.0])));
+        // A row index beyond u16: no hint.
+        r.push(Bits::ZERO, Bits::ZERO, Some((&[70_000], &[1.0])));
         assert!(r.complete());
-        assert!(r.hint(0).is_some() && r.hint(1).is_none());
+        assert!(r.hint(0).is_some() && r.hint(1).is_none() && r.hint(2).is_none());
         r.push(Bits::ZERO, Bits::ZERO, None);
         assert!(!r.complete());
-        assert_eq!(r.len(), 2);
+        assert_eq!(r.len(), 3);
         r.clear();
         assert!(r.complete() && r.len() == 0);
     }
