@@ -18,7 +18,7 @@ use super::{
 
 /// Regions of one search kept for the next tick (`tree.rs`); more make the store incomplete and
 /// the next tick starts from the root. Walking ticks of the shipped 1.0 s horizon close up to
-/// ~300; the two stores (this search's and the previous one's) take 0.7 MB.
+/// ~300; the two stores (this search's and the previous one's) take 1.1 MB.
 const MAX_REGIONS: usize = 2048;
 /// Working-set entries of all hints of a store together (6 bytes each; a hint has ~100 on the
 /// shipped problem, so ~650 regions keep theirs; the others are solved without one).
@@ -62,7 +62,7 @@ enum Warm {
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum HintFrom {
     Nothing,
-    /// The copy kept at this stack position (the parent's working set and minimiser).
+    /// The copy kept at this stack position (the parent's working set and multipliers).
     Slot(usize),
     /// The hint of this region of the previous tick, carried on.
     Region(usize),
@@ -466,17 +466,22 @@ impl BranchAndBound {
     /// Makes the next [`Self::solve`] start from the regions of the last one, moved one tick
     /// forward by the [`TickShift`] (tree reuse, see `tree.rs`): regions that agree with the last
     /// incumbent on the binaries leaving the preview, each first bounded by the Lagrangian bound
-    /// of its carried multipliers on the new data, then solved as a node from its carried working
-    /// set if that bound does not close it. Returns false (the next solve starts from the root)
-    /// without a tick shift, without an incumbent, or when the last search did not record all
-    /// its regions. Call it after the `update_*` calls of the new tick or before: only the next
+    /// of its carried multipliers on the new data, then, if that bound does not close it, solved
+    /// as a node (continuing from the dense solver's state, the region solved before it; a
+    /// region without decisions is solved as the root). Returns false (the next solve starts
+    /// from the root) without a tick shift, without an incumbent, or when the last search did
+    /// not record all its regions. Call it after the `update_*` calls of the new tick or before: only the next
     /// `solve` uses it.
     pub fn shift_tree(&mut self) -> bool {
         self.reuse_next = false;
         let Some(shift) = &self.tick_shift else {
             return false;
         };
-        if !self.regions.complete() || self.best_x.iter().any(|v| !v.is_finite()) {
+        // (A partition is never empty: an empty store is a search that did not run.)
+        if !self.regions.complete()
+            || self.regions.len() == 0
+            || self.best_x.iter().any(|v| !v.is_finite())
+        {
             return false;
         }
         let mut applied = Bits::ZERO;
@@ -651,9 +656,11 @@ impl BranchAndBound {
     }
 
     /// Solves the relaxation of `node` (its binaries already applied): the dense dual
-    /// active-set solver first, warm-started from the parent's working set (`slot`: the stack
-    /// position the node was popped from, `None` for the root and candidates, which start from the
-    /// last root), clarabel when the dense solver is off or fails.
+    /// active-set solver first, warm-started as `warm` says (the parent's working set kept at the
+    /// stack position the node was popped from, or the parent itself when the solver still holds
+    /// it; the last root for the root and candidates; a carried region continues from the
+    /// solver's state, or its hint when that is not valid), clarabel when the dense solver is off
+    /// or fails.
     fn solve_node(&mut self, node: &Node, warm: Warm, s: &mut Search) -> NodeQp {
         self.seq = self.seq.wrapping_add(1);
         // The dense solver's early stop compares bounds without the constant `r`.
@@ -687,8 +694,8 @@ impl BranchAndBound {
                         &self.x_pool[i * n..(i + 1) * n]
                     }
                     // `hint_*` hold the region's hint (converted when its bound was taken).
-                    // Centred at the origin: on walk_forward 48 instead of 56 nodes per tick
-                    // than from the last root's minimiser.
+                    // Centred at the origin (measured on walk_forward: 48 nodes per tick, 56
+                    // when centred at the last root's minimiser).
                     Warm::Region(_) => {
                         d.load_working_set_by_sign(&self.hint_rows, &self.hint_mus);
                         &self.zero_x
@@ -892,7 +899,10 @@ impl BranchAndBound {
     /// 1. Each candidate (a full `x` of length `n`; others are ignored) has its binaries rounded
     ///    and fixed; after propagation its QP is solved and, if feasible, it becomes the incumbent
     ///    when better. Duplicate candidates are skipped.
-    /// 2. Depth-first branch-and-bound from the root. A node is pruned when its bound ≥ incumbent
+    /// 2. Depth-first branch-and-bound from the root, or, after [`Self::shift_tree`], below each
+    ///    region of the previous tick in turn (each first bounded by its carried multipliers).
+    ///    Every closed node (and every open one at a stop) is recorded as a region for the next
+    ///    tick. A node is pruned when its bound ≥ incumbent
     ///    − max(abs_gap, rel_gap · |incumbent|), when propagation proves it infeasible, or when
     ///    its QP is (almost) primal infeasible. A node whose QP fails numerically is branched on
     ///    its first free binary with the parent's bound; a failed leaf prevents Optimal. A failed
@@ -968,6 +978,11 @@ impl BranchAndBound {
             parent: u32::MAX,
             region: NO_REGION,
         };
+        // The root first: a stop among the candidates leaves it open (and recorded as the one
+        // region of this search), not an empty, "complete" tree.
+        if !s.reusing {
+            let _ = self.stack.push(root);
+        }
         for cand in candidates {
             if Self::expired(deadline) {
                 return Stop::Time;
@@ -1008,9 +1023,6 @@ impl BranchAndBound {
             }
         }
 
-        if !s.reusing {
-            let _ = self.stack.push(root);
-        }
         loop {
             // Depth-first below each region of the previous tick in turn (or below the root).
             let (mut node, slot) = match self.stack.pop() {
@@ -1066,7 +1078,13 @@ impl BranchAndBound {
                 self.push_back(node, s);
                 return Stop::Time;
             }
-            let is_root = !s.reusing && s.report.nodes == 0;
+            // A carried region without decisions is the whole problem: solved as the root (from
+            // the last root's working set, which it then replaces).
+            let is_root = if s.reusing {
+                node.branched == Bits::ZERO
+            } else {
+                s.report.nodes == 0
+            };
             s.report.nodes += 1;
             let region_node = node;
             if self.settings.propagation
@@ -1114,7 +1132,9 @@ impl BranchAndBound {
                         continue;
                     }
                     node.bound = node.bound.max(lb);
-                    warm = Warm::Region(i);
+                    if !is_root {
+                        warm = Warm::Region(i);
+                    }
                 }
             }
             let qp = self.solve_node(&node, warm, s);
@@ -1362,9 +1382,12 @@ mod tests {
         let mut var: Vec<usize> = (0..p.n).map(|j| j.wrapping_sub(1)).collect();
         var[0] = TickShift::NONE;
         var[nb] = nb;
+        // Row 0 (the sum of the binaries) stays; rows 1 and 2 involve the leaving binary.
+        let mut row = vec![TickShift::NONE; p.m()];
+        row[0] = 0;
         TickShift {
             var,
-            row: vec![TickShift::NONE; p.m()],
+            row,
             dropped: 1,
         }
     }
@@ -1384,6 +1407,18 @@ mod tests {
                 field: "tick_shift.var",
                 ..
             })
+        ));
+        let mut row_twice = good.clone();
+        row_twice.row[1] = 0;
+        assert!(matches!(
+            bnb.set_tick_shift(row_twice),
+            Err(UpdateError::TickShift(_))
+        ));
+        let mut row_out = good.clone();
+        row_out.row[1] = 7;
+        assert!(matches!(
+            bnb.set_tick_shift(row_out),
+            Err(UpdateError::TickShift(_))
         ));
         let mut rows = good.clone();
         rows.row.push(0);
@@ -1429,38 +1464,69 @@ mod tests {
         assert!(!b.shift_tree());
     }
 
+    /// Every assignment of the `nb` binaries lies in exactly one region of `r`.
+    fn assert_partition(r: &Regions, nb: usize, what: &str) {
+        for point in 0..1u32 << nb {
+            let inside = (0..r.len())
+                .filter(|&i| {
+                    let g = r.get(i);
+                    (0..nb).all(|k| !g.branched.get(k) || g.value.get(k) == (point >> k & 1 == 1))
+                })
+                .count();
+            assert_eq!(inside, 1, "{what}: point {point:b} in {inside} regions");
+        }
+    }
+
     /// Starting from the carried regions solves the *new* data exactly, whatever it is: the
-    /// regions partition the binaries (here the data change completely between the ticks).
+    /// regions partition the binaries (here the costs, a row bound and a binary's bounds change
+    /// between the ticks), also when the search that recorded them stopped early (a node limit,
+    /// a time limit during the candidates).
     #[test]
     fn a_carried_tree_solves_the_new_tick_exactly() {
-        let ticks = [
-            [0.9, 0.2, 0.7, 0.4, 0.6],
-            [0.3, 0.8, 0.45, 0.55, 0.1],
-            [0.6, 0.6, 0.2, 0.9, 0.35],
-            [0.1, 0.4, 0.95, 0.05, 0.7],
-        ];
+        // A preview sliding along a sequence of targets, as the controller's does.
+        let targets = [0.9, 0.2, 0.7, 0.4, 0.6, 0.3, 0.8, 0.45, 0.55, 0.1];
+        let ticks: Vec<&[f64]> = (0..5).map(|t| &targets[t..t + 5]).collect();
+        let (mut reused, mut prunes) = (0, 0);
         for k in [1.5, 2.5, 3.0] {
             for node_solver in [NodeSolver::DualActiveSet, NodeSolver::Clarabel] {
-                // The first tick stops at a node limit: its open nodes are regions too.
-                for first_limit in [3, 100] {
+                // How the first tick ends: node limits (open nodes are regions too), a time limit
+                // that expires before the first candidate, or a full search.
+                for first in [Some(1), Some(3), None, Some(100)] {
                     let settings = Settings::default().node_solver(node_solver);
-                    let mut bnb =
-                        BranchAndBound::new(&toy(&ticks[0], k), settings.max_nodes(first_limit))
-                            .unwrap();
-                    let p0 = toy(&ticks[0], k);
+                    let p0 = toy(ticks[0], k);
+                    let first_settings = match first {
+                        Some(limit) => settings.max_nodes(limit),
+                        None => settings.time_limit(Some(Duration::ZERO)),
+                    };
+                    let mut bnb = BranchAndBound::new(&p0, first_settings).unwrap();
                     bnb.set_tick_shift(toy_shift(&p0)).unwrap();
                     let zeros = vec![0.0; p0.n];
-                    let first = bnb.solve(&[&zeros], None);
-                    assert!(first.status.has_solution(), "{first:?}");
+                    let r0 = bnb.solve(&[&zeros], None);
+                    assert_partition(&bnb.regions, 5, "first tick");
                     bnb.set_settings(settings).unwrap();
-                    let mut reused = 0;
-                    for t in &ticks[1..] {
-                        let p = toy(t, k);
+                    if !r0.status.has_solution() {
+                        // Nothing to carry over without an incumbent.
+                        assert!(!bnb.shift_tree());
+                        continue;
+                    }
+                    for (tick, t) in ticks[1..].iter().enumerate() {
+                        let mut p = toy(t, k);
+                        // The row bound moves; on one tick binary 3 is fixed to 1 by its
+                        // bounds (which some carried regions contradict).
+                        p.upper[0] = k + 0.5 * (tick % 2) as f64;
+                        if tick == 2 {
+                            p.var_lower[3] = 1.0;
+                        }
                         bnb.update_q(&p.q).unwrap();
                         bnb.update_r(p.r).unwrap();
+                        bnb.update_row_bounds(&p.lower, &p.upper).unwrap();
+                        bnb.update_var_bounds(&p.var_lower, &p.var_upper).unwrap();
                         assert!(bnb.shift_tree());
+                        assert_partition(&bnb.prev_regions, 5, "shifted");
                         let r = bnb.solve(&[], None);
+                        assert_partition(&bnb.regions, 5, "reused tick");
                         reused += r.reused_leaves;
+                        prunes += r.reuse_prunes;
                         let fresh = BranchAndBound::new(&p, settings).unwrap().solve(&[], None);
                         assert_eq!(r.status, Status::Optimal, "{node_solver:?} {r:?}");
                         assert!(
@@ -1471,10 +1537,13 @@ mod tests {
                         );
                         assert!(r.bound <= fresh.objective + 1e-6);
                     }
-                    assert!(reused > 0);
                 }
             }
         }
+        // (The toy's cost is curved in the binaries, which the Lagrangian bound's box step
+        // ignores: its carried bounds close nothing here. `tests/tests/node_solvers.rs` checks
+        // that they do on the walking MIQP, whose binaries are linear.)
+        assert!(reused > 0, "{reused} regions reused, {prunes} closed");
     }
 
     #[test]

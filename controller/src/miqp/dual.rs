@@ -82,6 +82,8 @@ const MAX_OUTER: u32 = 60;
 /// Measured: multipliers of 1e10–1e11 on nearly dependent working sets let the bound exceed the
 /// node's optimum by 1e-6 relative (2 of 16 000 node QPs of `tests/tests/node_solvers.rs`).
 const MAX_MULTIPLIER: f64 = 1e8;
+/// Largest multiplier [`DualActiveSet::lagrangian_bound`] takes into account.
+const MAX_CARRIED_MULTIPLIER: f64 = 1e6;
 /// Row violation accepted as feasible (row units).
 const PRIMAL_TOL: f64 = 1e-9;
 /// A row whose component outside span(M_W) has squared norm below this fraction of `|M_k|²` is
@@ -556,8 +558,12 @@ impl DualActiveSet {
             quad += x[j] * (s + 0.5 * colp[j] * x[j]);
         }
         let mut lag = quad + dot(&self.q, x);
+        // Size of the terms that cancel in `lag`, for the rounding margin below.
+        let mut scale = lag.abs();
         for (&r, &mu) in rows.iter().zip(mus) {
-            if r >= m + n || mu == 0.0 || !mu.is_finite() {
+            // Multipliers this large come from nearly dependent rows: their terms would cancel
+            // to well beyond the gap's precision (leaving one out is always valid).
+            if r >= m + n || mu == 0.0 || !mu.is_finite() || mu.abs() > MAX_CARRIED_MULTIPLIER {
                 continue;
             }
             let (lo, hi) = (self.lo[r], self.hi[r]);
@@ -575,8 +581,10 @@ impl DualActiveSet {
                     grad[self.col[k]] -= mu * self.val[k];
                 }
                 lag -= mu * (v - c);
+                scale += (mu * v).abs() + (mu * c).abs();
             } else {
                 lag -= mu * (x[r - m] - c);
+                scale += (mu * x[r - m]).abs() + (mu * c).abs();
                 grad[r - m] -= mu;
             }
         }
@@ -586,7 +594,8 @@ impl DualActiveSet {
         }
         let slack = self.cert.slack(grad, x, &self.lo[m..], &self.hi[m..]);
         if lag.is_finite() && slack.is_finite() {
-            lag - slack
+            // Rounding: a few ulps of every term summed.
+            lag - slack - 1e-13 * (scale + slack)
         } else {
             f64::NEG_INFINITY
         }

@@ -1,5 +1,6 @@
 //! The closed regions of one branch-and-bound search, kept to start the next tick's search from
-//! (the tree reuse of Marcucci & Tedrake, DESIGN.md §4).
+//! (the tree reuse of Marcucci & Tedrake, 2021, "Warm start of mixed-integer programs for model
+//! predictive control of hybrid systems").
 //!
 //! Every node a search closes (pruned by its bound, by propagation or by the objective floor,
 //! infeasible, integral) and every node still open when it stops is a *region* of the binaries:
@@ -206,7 +207,7 @@ impl Regions {
                                 j => m + j,
                             }
                         };
-                        if to != TickShift::NONE {
+                        if to <= usize::from(u16::MAX) {
                             self.rows.push(to as u16);
                             self.mus.push(mu);
                         }
