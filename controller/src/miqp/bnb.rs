@@ -1399,60 +1399,34 @@ mod tests {
         // Nothing solved yet: no tree to carry.
         assert!(!bnb.shift_tree());
         let good = toy_shift(&p);
-        let mut short = good.clone();
-        short.var.pop();
-        assert!(matches!(
-            bnb.set_tick_shift(short),
-            Err(UpdateError::LengthMismatch {
-                field: "tick_shift.var",
-                ..
-            })
-        ));
-        let mut row_twice = good.clone();
-        row_twice.row[1] = 0;
-        assert!(matches!(
-            bnb.set_tick_shift(row_twice),
-            Err(UpdateError::TickShift(_))
-        ));
-        let mut row_out = good.clone();
-        row_out.row[1] = 7;
-        assert!(matches!(
-            bnb.set_tick_shift(row_out),
-            Err(UpdateError::TickShift(_))
-        ));
-        let mut rows = good.clone();
-        rows.row.push(0);
-        assert!(matches!(
-            bnb.set_tick_shift(rows),
-            Err(UpdateError::LengthMismatch {
-                field: "tick_shift.row",
-                ..
-            })
-        ));
-        let mut twice = good.clone();
-        twice.var[0] = 0;
-        assert!(matches!(
-            bnb.set_tick_shift(twice),
-            Err(UpdateError::TickShift(_))
-        ));
-        let mut kind = good.clone();
-        kind.var.swap(4, 5);
-        assert!(matches!(
-            bnb.set_tick_shift(kind),
-            Err(UpdateError::TickShift(_))
-        ));
-        let mut unmoved = good.clone();
-        unmoved.dropped = 2;
-        assert!(matches!(
-            bnb.set_tick_shift(unmoved),
-            Err(UpdateError::TickShift(_))
-        ));
-        let mut out = good.clone();
-        out.var[1] = 99;
-        assert!(matches!(
-            bnb.set_tick_shift(out),
-            Err(UpdateError::TickShift(_))
-        ));
+        // Each broken map, with the length field it is refused for (None: `TickShift`).
+        type Breaking = fn(&mut TickShift);
+        let broken: [(Breaking, Option<&str>); 8] = [
+            (
+                |t| {
+                    t.var.pop();
+                },
+                Some("tick_shift.var"),
+            ),
+            (|t| t.row.push(0), Some("tick_shift.row")),
+            (|t| t.row[1] = 0, None),
+            (|t| t.row[1] = 7, None),
+            (|t| t.var[0] = 0, None),
+            (|t| t.var.swap(4, 5), None),
+            (|t| t.dropped = 2, None),
+            (|t| t.var[1] = 99, None),
+        ];
+        for (k, (breaking, length_field)) in broken.into_iter().enumerate() {
+            let mut bad = good.clone();
+            breaking(&mut bad);
+            let refused = bnb.set_tick_shift(bad);
+            let ok = match (length_field, &refused) {
+                (Some(f), Err(UpdateError::LengthMismatch { field, .. })) => f == *field,
+                (None, Err(UpdateError::TickShift(_))) => true,
+                _ => false,
+            };
+            assert!(ok, "case {k}: {refused:?}");
+        }
         bnb.set_tick_shift(good).unwrap();
         // A solve that found nothing (infeasible) leaves no tree either.
         let mut infeasible = toy(&[0.9, 0.2, 0.7, 0.4, 0.6], 3.0);

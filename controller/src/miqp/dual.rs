@@ -1375,7 +1375,7 @@ fn backward(l: &[f64], n: usize, rhs: &[f64], out: &mut [f64]) {
 mod tests {
     use super::*;
     use crate::miqp::problem::SparseMatrix;
-    use crate::miqp::qp::{QpStatus, QpWorkspace};
+    use crate::miqp::qp::{QpResult, QpStatus, QpWorkspace};
 
     struct Rng(u64);
     impl Rng {
@@ -1577,28 +1577,33 @@ mod tests {
         assert!(DualActiveSet::new(&p).is_err());
     }
 
+    /// The random QP of `seed` with its first half of the variables unboxed and given curvature
+    /// (next to boxed, possibly flat ones), and clarabel's solution; None if clarabel does not
+    /// solve it.
+    fn half_free_qp(seed: u64) -> Option<(Problem, QpResult)> {
+        let mut p = random_qp(seed, false);
+        let nf = p.n / 2;
+        let entries = p_entries(&p, |i, j, v| {
+            Some(v + if i == j && i < nf { 0.5 } else { 0.0 })
+        });
+        set_p(&mut p, &entries);
+        for j in 0..nf {
+            p.var_lower[j] = f64::NEG_INFINITY;
+            p.var_upper[j] = f64::INFINITY;
+        }
+        let c = QpWorkspace::new(&p, &vec![false; p.n]).unwrap().solve();
+        (c.status == QpStatus::Solved).then_some((p, c))
+    }
+
     /// With unboxed, strongly convex variables next to boxed flat ones, every early (inexact)
     /// proximal bound is below the exact optimum, and the converged one equals it.
     #[test]
     fn early_bounds_are_below_the_optimum() {
         let mut checked = 0;
         for seed in 0..200u64 {
-            let mut p = random_qp(seed, false);
-            // Free the first half of the variables and give them curvature.
-            let nf = p.n / 2;
-            let entries = p_entries(&p, |i, j, v| {
-                Some(v + if i == j && i < nf { 0.5 } else { 0.0 })
-            });
-            set_p(&mut p, &entries);
-            for j in 0..nf {
-                p.var_lower[j] = f64::NEG_INFINITY;
-                p.var_upper[j] = f64::INFINITY;
-            }
-            let mut qp = QpWorkspace::new(&p, &vec![false; p.n]).unwrap();
-            let c = qp.solve();
-            if c.status != QpStatus::Solved {
+            let Some((p, c)) = half_free_qp(seed) else {
                 continue;
-            }
+            };
             let mut d = DualActiveSet::new(&p).unwrap();
             let exact = d.solve(&vec![0.0; p.n], f64::INFINITY, 0.0);
             assert_eq!(exact.status, DualStatus::Solved, "seed {seed}");
@@ -1631,21 +1636,9 @@ mod tests {
         let mut rng = Rng(7);
         let (mut checked, mut tight) = (0, 0);
         for seed in 0..200u64 {
-            let mut p = random_qp(seed, false);
-            let nf = p.n / 2;
-            let entries = p_entries(&p, |i, j, v| {
-                Some(v + if i == j && i < nf { 0.5 } else { 0.0 })
-            });
-            set_p(&mut p, &entries);
-            for j in 0..nf {
-                p.var_lower[j] = f64::NEG_INFINITY;
-                p.var_upper[j] = f64::INFINITY;
-            }
-            let mut qp = QpWorkspace::new(&p, &vec![false; p.n]).unwrap();
-            let c = qp.solve();
-            if c.status != QpStatus::Solved {
+            let Some((p, c)) = half_free_qp(seed) else {
                 continue;
-            }
+            };
             let tol = 1e-6 * (1.0 + c.bound.abs());
             let mut d = DualActiveSet::new(&p).unwrap();
             let exact = d.solve(&vec![0.0; p.n], f64::INFINITY, 0.0);

@@ -241,6 +241,19 @@ impl Reader<'_> {
         }
     }
 
+    /// `found` must equal `expected` (the length of `field`, already quoted).
+    fn length(&self, field: String, expected: usize, found: usize) -> Result<(), InstanceError> {
+        if found == expected {
+            Ok(())
+        } else {
+            Err(self.err(InstanceErrorKind::Length {
+                field,
+                expected,
+                found,
+            }))
+        }
+    }
+
     fn wrong(&self, field: String, expected: &'static str) -> InstanceError {
         self.err(InstanceErrorKind::WrongType { field, expected })
     }
@@ -290,13 +303,7 @@ impl Reader<'_> {
         none: f64,
     ) -> Result<Vec<f64>, InstanceError> {
         let a = self.array(v, field)?;
-        if a.len() != len {
-            return Err(self.err(InstanceErrorKind::Length {
-                field: format!("`{field}`"),
-                expected: len,
-                found: a.len(),
-            }));
-        }
+        self.length(format!("`{field}`"), len, a.len())?;
         a.iter()
             .enumerate()
             .map(|(i, e)| {
@@ -505,7 +512,6 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
             out
         }
     };
-    let m = lower.len();
     let tick_shift = match obj.get("tick_shift") {
         None | Some(Value::Null) => None,
         Some(v) => {
@@ -515,13 +521,7 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
             let map = |key: &str, len: usize| -> Result<Vec<usize>, InstanceError> {
                 let field = format!("tick_shift.{key}");
                 let list = rd.array(rd.get(t, key)?, &field)?;
-                if list.len() != len {
-                    return Err(rd.err(InstanceErrorKind::Length {
-                        field: format!("`{field}`"),
-                        expected: len,
-                        found: list.len(),
-                    }));
-                }
+                rd.length(format!("`{field}`"), len, list.len())?;
                 list.iter()
                     .enumerate()
                     .map(|(i, e)| match e {
