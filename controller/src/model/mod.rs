@@ -813,26 +813,35 @@ impl WalkingModel {
         }
     }
 
-    /// Minimum single and double support durations (4), inside the preview. The ones that reach
-    /// into the history become variable bounds (see `update_var_bounds`).
+    /// Minimum single and double support durations (4), inside the preview, in the aggregated
+    /// form of minimum up/down times in unit commitment: for every slot `s2`, the lift-offs of the
+    /// slots `s` whose single support would still hold at `s2` (`(s2 − s)·ratio < min_ss`) are at
+    /// most one, and then `γ_{s2} = 0`: `Σ_s L_s + γ_{s2} ≤ 1` (likewise `Σ_s D_s ≤ γ_{s2}` for
+    /// the touchdowns and double support). Two lift-offs in such a window would need a double
+    /// support between them inside the first one's single support, so the rows hold for every
+    /// gait, as the pairwise form `L_s + γ_{s2} ≤ 1` does; they imply it (every `L_s ≥ 0` by
+    /// (21)–(22)) and cut off the relaxation's half-steps that it lets through (measured: 0.82×
+    /// the nodes on the benchmark, `bench/README.md`). Windows reaching into the history become
+    /// variable bounds (see `update_var_bounds`).
     fn emit_min_durations(&self, p: &TickParams, em: &mut Emitter<'_>) {
         let lay = self.layout;
-        for s in 0..lay.slots {
-            for s2 in s + 1..lay.slots {
-                let gap = (s2 - s) * lay.ratio;
-                let g2 = self.gamma_at(p, Some(s2));
-                if gap < self.k.min_ss {
-                    // L_s ⇒ γ_{s2} = 0: L_s + γ_{s2} ≤ 1.
-                    em.le(Family::MinDuration, &self.liftoff(p, s).plus(&g2, 1.0), 1.0);
+        for s2 in 0..lay.slots {
+            let g2 = self.gamma_at(p, Some(s2));
+            // The slots before s2 whose phase (single: min_ss, double: min_ds) covers s2.
+            let first = |min: usize| (0..s2).find(|&s| (s2 - s) * lay.ratio < min);
+            if let Some(first) = first(self.k.min_ss) {
+                let mut e = g2.clone();
+                for s in first..=s2 {
+                    e.add_expr(&self.liftoff(p, s), 1.0);
                 }
-                if gap < self.k.min_ds {
-                    // D_s ⇒ γ_{s2} = 1: D_s − γ_{s2} ≤ 0.
-                    em.le(
-                        Family::MinDuration,
-                        &self.touchdown(p, s).plus(&g2, -1.0),
-                        0.0,
-                    );
+                em.le(Family::MinDuration, &e, 1.0);
+            }
+            if let Some(first) = first(self.k.min_ds) {
+                let mut e = Expr::new().plus(&g2, -1.0);
+                for s in first..=s2 {
+                    e.add_expr(&self.touchdown(p, s), 1.0);
                 }
+                em.le(Family::MinDuration, &e, 0.0);
             }
         }
     }

@@ -459,6 +459,124 @@ fn feasible_long_step_with_long_single_support() {
     assert_feasible("long swing, slow", &swing_case(6));
 }
 
+/// Every double/single support pattern of the preview that keeps the minimum durations (single
+/// support ≥ `min_ss` steps, double support ≥ `min_ds`, a phase cut by the end of the preview
+/// excepted), as `true` = double support per slot, starting from double support.
+fn support_patterns(lay: &Layout, min_ss: usize, min_ds: usize) -> Vec<Vec<bool>> {
+    fn grow(
+        p: &mut Vec<bool>,
+        slots: usize,
+        ratio: usize,
+        min: [usize; 2],
+        out: &mut Vec<Vec<bool>>,
+    ) {
+        if p.len() == slots {
+            out.push(p.clone());
+            return;
+        }
+        // The phase now running (the present is double support) and its length so far.
+        let double = p.last().copied().unwrap_or(true);
+        let run = p.iter().rev().take_while(|&&g| g == double).count();
+        let min_run = min[usize::from(double)];
+        // A phase inside the preview may end once it is long enough (the present's own double
+        // support has no history: it may end at once).
+        if run == p.len() && double || run * ratio >= min_run {
+            p.push(!double);
+            grow(p, slots, ratio, min, out);
+            p.pop();
+        }
+        p.push(double);
+        grow(p, slots, ratio, min, out);
+        p.pop();
+    }
+    let mut out = Vec::new();
+    grow(
+        &mut Vec::new(),
+        lay.slots,
+        lay.ratio,
+        [min_ss, min_ds],
+        &mut out,
+    );
+    out
+}
+
+/// The contact sequence of a support pattern: alternating steps forward, the left foot first
+/// (the right one lifted last before the preview), each landing at its own side ahead of the
+/// stance foot: by 0.10 m, or with `long` as far as the swing velocity allows after that single
+/// support (the swing moves `a_x + b_x` by the previous step plus this one) and the step length
+/// (0.23 m), so the swing-velocity rows are met at their limit.
+fn walk(pattern: &[bool], long: bool) -> (Contact, Vec<Contact>) {
+    let (mut left, mut right) = ([-0.02, 0.08], [0.02, -0.08]);
+    let start = Double { left, right };
+    let (mut left_swings, mut prev, mut last_step) = (true, true, 0.04);
+    let mut seq = Vec::with_capacity(pattern.len());
+    for (s, &double) in pattern.iter().enumerate() {
+        if !prev && double {
+            // Touchdown of the swing foot ahead of the stance foot.
+            let ss = pattern[..s].iter().rev().take_while(|&&g| !g).count();
+            let step = if long {
+                (0.8 * 0.1 * ss as f64 * (1.0 - 1e-9) - last_step).min(0.23)
+            } else {
+                0.10
+            };
+            if left_swings {
+                left = [right[0] + step, 0.07];
+            } else {
+                right = [left[0] + step, -0.08];
+            }
+            (left_swings, last_step) = (!left_swings, step);
+        }
+        seq.push(if double {
+            Double { left, right }
+        } else if left_swings {
+            OnRight(right)
+        } else {
+            OnLeft(left)
+        });
+        prev = double;
+    }
+    (start, seq)
+}
+
+/// The rows are valid inequalities for every gait: no walking pattern that keeps the minimum
+/// durations breaks a contact row or a variable bound (the aggregated minimum-duration rows cut
+/// off only fractional points; the long steps meet the swing-velocity rows at their limit), on
+/// the control grid and on a 0.2 s binary grid; on the control grid the solver also finds
+/// CoP-feasible jerks for the gaits of two steps or more.
+#[test]
+fn every_gait_that_keeps_the_minimum_durations_is_feasible() {
+    let (robot, cfg) = configs();
+    let mut coarse = cfg;
+    coarse.horizon.binary_period_s = 0.2;
+    for (cfg, solve) in [(cfg, true), (coarse, false)] {
+        let model = WalkingModel::new(&robot, &cfg);
+        let lay = *model.layout();
+        let (min_ss, min_ds) = (model.k.min_ss, model.k.min_ds);
+        let patterns = support_patterns(&lay, min_ss, min_ds);
+        let steps = |p: &[bool]| p.windows(2).filter(|w| w[0] && !w[1]).count();
+        assert!(
+            patterns.len() > 10 && patterns.iter().any(|p| steps(p) >= 2),
+            "{} patterns at ratio {}",
+            patterns.len(),
+            lay.ratio
+        );
+        for pattern in &patterns {
+            for long in [false, true] {
+                let (start, seq) = walk(pattern, long);
+                let case = build(&lay, start, &seq, 0.0);
+                let mut m = model.clone();
+                m.update(&case.params);
+                let v = contact_violations(&m, &case.x);
+                let name = format!("ratio {}, long {long}: {pattern:?}", lay.ratio);
+                assert!(v.is_empty(), "{name} violates {v:?}");
+                if solve && steps(pattern) >= 2 {
+                    assert_feasible(&name, &case);
+                }
+            }
+        }
+    }
+}
+
 // ----- broken sequences ---------------------------------------------------------------------
 
 #[test]
