@@ -819,10 +819,11 @@ impl WalkingModel {
     /// most one, and then `γ_{s2} = 0`: `Σ_s L_s + γ_{s2} ≤ 1` (likewise `Σ_s D_s ≤ γ_{s2}` for
     /// the touchdowns and double support). Two lift-offs in such a window would need a double
     /// support between them inside the first one's single support, so the rows hold for every
-    /// gait, as the pairwise form `L_s + γ_{s2} ≤ 1` does; they imply it (every `L_s ≥ 0` by
-    /// (21)–(22)) and cut off the relaxation's half-steps that it lets through (measured: 0.82×
-    /// the nodes on the benchmark, `bench/README.md`). Windows reaching into the history become
-    /// variable bounds (see `update_var_bounds`).
+    /// gait. They imply the pairwise form `L_s + γ_{s2} ≤ 1` (every `L_s ≥ 0` by (21)–(22)) and
+    /// cut off the relaxation's half-steps that it lets through (measured on the benchmark: 0.83×
+    /// the nodes, warm p99 312 → 117 ms, `bench/README.md`); the pairwise rows stay for the
+    /// propagation. Windows reaching into the history become variable bounds (see
+    /// `update_var_bounds`).
     fn emit_min_durations(&self, p: &TickParams, em: &mut Emitter<'_>) {
         let lay = self.layout;
         for s2 in 0..lay.slots {
@@ -842,6 +843,26 @@ impl WalkingModel {
                     e.add_expr(&self.touchdown(p, s), 1.0);
                 }
                 em.le(Family::MinDuration, &e, 0.0);
+            }
+        }
+        // The pairwise form too, `L_s + γ_{s2} ≤ 1` and `D_s ≤ γ_{s2}`: implied by the rows above
+        // in the relaxation, but the propagation (activity bounds, row by row) fixes γ_{s2} from
+        // a known lift-off only with it, since in the aggregated row the γ's telescope away
+        // (measured: standing ticks solve 21 node QPs instead of 13 without it).
+        for s in 0..lay.slots {
+            for s2 in s + 1..lay.slots {
+                let gap = (s2 - s) * lay.ratio;
+                let g2 = self.gamma_at(p, Some(s2));
+                if gap < self.k.min_ss {
+                    em.le(Family::MinDuration, &self.liftoff(p, s).plus(&g2, 1.0), 1.0);
+                }
+                if gap < self.k.min_ds {
+                    em.le(
+                        Family::MinDuration,
+                        &self.touchdown(p, s).plus(&g2, -1.0),
+                        0.0,
+                    );
+                }
             }
         }
     }
