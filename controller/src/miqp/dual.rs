@@ -56,7 +56,7 @@
 //! cross-check it with clarabel.
 //!
 //! After [`DualActiveSet::new`] nothing here allocates. Memory: `(m + n)²` floats for the Gram
-//! matrix (4.9 MB for the shipped 1.0 s horizon).
+//! matrix (5.0 MB for the shipped 1.0 s horizon).
 
 use nalgebra::DMatrix;
 
