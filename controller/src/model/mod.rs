@@ -821,7 +821,7 @@ impl WalkingModel {
     /// support between them inside the first one's single support, so the rows hold for every
     /// gait. They imply the pairwise form `L_s + γ_{s2} ≤ 1` (every `L_s ≥ 0` by (21)–(22)) and
     /// cut off the relaxation's half-steps that it lets through (measured on the benchmark: 0.83×
-    /// the nodes, warm p99 312 → 117 ms, `bench/README.md`); the pairwise rows stay for the
+    /// the nodes warm, 0.85× cold; README "Performance"); the pairwise rows stay for the
     /// propagation. Windows reaching into the history become variable bounds (see
     /// `update_var_bounds`).
     fn emit_min_durations(&self, p: &TickParams, em: &mut Emitter<'_>) {

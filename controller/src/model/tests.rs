@@ -503,9 +503,10 @@ fn support_patterns(lay: &Layout, min_ss: usize, min_ds: usize) -> Vec<Vec<bool>
 /// The contact sequence of a support pattern: alternating steps forward, the left foot first
 /// (the right one lifted last before the preview), each landing at its own side ahead of the
 /// stance foot: by 0.10 m, or with `long` as far as the swing velocity allows after that single
-/// support (the swing moves `a_x + b_x` by the previous step plus this one) and the step length
-/// (0.23 m), so the swing-velocity rows are met at their limit.
-fn walk(pattern: &[bool], long: bool) -> (Contact, Vec<Contact>) {
+/// support (`swing_per_slot` metres per slot; the swing moves `a_x + b_x` by the previous step
+/// plus this one) within the step length (0.23 m), so the swing-velocity rows are met at their
+/// limit wherever the step length does not cap the step.
+fn walk(pattern: &[bool], long: bool, swing_per_slot: f64) -> (Contact, Vec<Contact>) {
     let (mut left, mut right) = ([-0.02, 0.08], [0.02, -0.08]);
     let start = Double { left, right };
     let (mut left_swings, mut prev, mut last_step) = (true, true, 0.04);
@@ -515,7 +516,7 @@ fn walk(pattern: &[bool], long: bool) -> (Contact, Vec<Contact>) {
             // Touchdown of the swing foot ahead of the stance foot.
             let ss = pattern[..s].iter().rev().take_while(|&&g| !g).count();
             let step = if long {
-                (0.8 * 0.1 * ss as f64 * (1.0 - 1e-9) - last_step).min(0.23)
+                (swing_per_slot * ss as f64 * (1.0 - 1e-9) - last_step).min(0.23)
             } else {
                 0.10
             };
@@ -541,19 +542,29 @@ fn walk(pattern: &[bool], long: bool) -> (Contact, Vec<Contact>) {
 /// The rows are valid inequalities for every gait: no walking pattern that keeps the minimum
 /// durations breaks a contact row or a variable bound (the aggregated minimum-duration rows cut
 /// off only fractional points; the long steps meet the swing-velocity rows at their limit), on
-/// the control grid and on a 0.2 s binary grid; on the control grid the solver also finds
-/// CoP-feasible jerks for the gaits of two steps or more.
+/// the control grid, on a 0.2 s binary grid, and with a double support of at least 0.2 s (so
+/// that the touchdown rows exist); on the control grid the solver also finds CoP-feasible jerks
+/// for the gaits with two lift-offs or more inside the preview.
 #[test]
 fn every_gait_that_keeps_the_minimum_durations_is_feasible() {
     let (robot, cfg) = configs();
     let mut coarse = cfg;
     coarse.horizon.binary_period_s = 0.2;
-    for (cfg, solve) in [(cfg, true), (coarse, false)] {
-        let model = WalkingModel::new(&robot, &cfg);
+    let mut long_ds = robot.clone();
+    long_ds.limits.min_double_support_s = 0.2;
+    for (robot, cfg, solve) in [
+        (&robot, cfg, true),
+        (&robot, coarse, false),
+        (&long_ds, cfg, true),
+    ] {
+        let model = WalkingModel::new(robot, &cfg);
         let lay = *model.layout();
-        let (min_ss, min_ds) = (model.k.min_ss, model.k.min_ds);
+        let k = model.k;
+        let (min_ss, min_ds) = (k.min_ss, k.min_ds);
         let patterns = support_patterns(&lay, min_ss, min_ds);
+        // Lift-offs inside the preview.
         let steps = |p: &[bool]| p.windows(2).filter(|w| w[0] && !w[1]).count();
+        let swing_per_slot = k.swing_vel * k.period * lay.ratio as f64;
         assert!(
             patterns.len() > 10 && patterns.iter().any(|p| steps(p) >= 2),
             "{} patterns at ratio {}",
@@ -562,12 +573,15 @@ fn every_gait_that_keeps_the_minimum_durations_is_feasible() {
         );
         for pattern in &patterns {
             for long in [false, true] {
-                let (start, seq) = walk(pattern, long);
+                let (start, seq) = walk(pattern, long, swing_per_slot);
                 let case = build(&lay, start, &seq, 0.0);
                 let mut m = model.clone();
                 m.update(&case.params);
                 let v = contact_violations(&m, &case.x);
-                let name = format!("ratio {}, long {long}: {pattern:?}", lay.ratio);
+                let name = format!(
+                    "ratio {}, min_ds {min_ds}, long {long}: {pattern:?}",
+                    lay.ratio
+                );
                 assert!(v.is_empty(), "{name} violates {v:?}");
                 if solve && steps(pattern) >= 2 {
                     assert_feasible(&name, &case);
@@ -575,6 +589,55 @@ fn every_gait_that_keeps_the_minimum_durations_is_feasible() {
             }
         }
     }
+}
+
+/// The aggregated minimum-duration rows cut off a half-step that every pairwise row
+/// `L_s + γ_s2 ≤ 1` allows: from double support, half a lift-off at slot 0 and a full event at
+/// slot 1 with γ = ½ throughout give `L_0 = L_1 = ½`, so `L_0 + L_1 + L_2 + γ_2 = 1.5 > 1`, while
+/// each pair sums to 1. (The alternation rows (21)–(22) hold at that point.)
+#[test]
+fn aggregated_minimum_durations_cut_a_half_step_the_pairwise_rows_allow() {
+    let case = stand();
+    let model = model_for(&case);
+    let lay = *model.layout();
+    assert_eq!((lay.ratio, model.k.min_ss), (1, 3));
+    let mut x = case.x.clone();
+    let events = [0.5, 1.0];
+    for s in 0..lay.slots {
+        let e = events.get(s).copied().unwrap_or(0.0);
+        x[lay.bin(s, Bin::Gamma)] = 0.5;
+        for b in [Bin::AlphaX, Bin::AlphaY] {
+            x[lay.bin(s, b)] = e;
+        }
+        for b in [Bin::BetaX, Bin::BetaY] {
+            x[lay.bin(s, b)] = 0.0;
+        }
+        x[lay.bin(s, Bin::Delta)] = 1.0;
+    }
+    // The indicators and every pairwise row, by hand.
+    let gamma = |s: Option<usize>| s.map_or(1.0, |s| x[lay.bin(s, Bin::Gamma)]);
+    let lift = |s: usize| {
+        let e = x[lay.bin(s, Bin::AlphaX)] + x[lay.bin(s, Bin::BetaX)];
+        (e + gamma(s.checked_sub(1)) - gamma(Some(s))) / 2.0
+    };
+    for s in 0..lay.slots {
+        for s2 in s + 1..(s + model.k.min_ss).min(lay.slots) {
+            assert!(
+                lift(s) + gamma(Some(s2)) <= 1.0 + TOL,
+                "pairwise row ({s}, {s2})"
+            );
+        }
+    }
+    assert_eq!((lift(0), lift(1), lift(2)), (0.5, 0.5, 0.0));
+    let v = contact_violations(&model, &x);
+    let f = families(&v);
+    assert!(f.contains(&Family::MinDuration), "violated: {f:?}");
+    assert!(!f.contains(&Family::Alternation), "violated: {f:?}");
+    let worst = v
+        .iter()
+        .filter(|r| r.1 == Family::MinDuration)
+        .fold(0.0f64, |a, r| a.max(r.2));
+    assert!((worst - 0.5).abs() < 1e-9, "largest violation {worst}");
 }
 
 // ----- broken sequences ---------------------------------------------------------------------
