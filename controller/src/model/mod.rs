@@ -848,7 +848,7 @@ impl WalkingModel {
         // The pairwise form too, `L_s + γ_{s2} ≤ 1` and `D_s ≤ γ_{s2}`: implied by the rows above
         // in the relaxation, but the propagation (activity bounds, row by row) fixes γ_{s2} from
         // a known lift-off only with it, since in the aggregated row the γ's telescope away
-        // (measured: standing ticks solve 21 node QPs instead of 13 without it).
+        // (measured: without it, standing ticks solve 21 node QPs instead of 13).
         for s in 0..lay.slots {
             for s2 in s + 1..lay.slots {
                 let gap = (s2 - s) * lay.ratio;
