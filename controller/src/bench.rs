@@ -288,6 +288,9 @@ pub struct SolveRecord {
     /// Proximal iterations of the dense node solver (absent in older files).
     #[serde(default)]
     pub prox_iterations: u32,
+    /// Active-set iterations of the node QPs (dense solver and clarabel; absent in older files).
+    #[serde(default)]
+    pub qp_iterations: u32,
     /// Candidates that became an incumbent.
     pub candidates_accepted: u32,
     /// Solve time (ms).
@@ -324,6 +327,7 @@ impl SolveRecord {
             reused_leaves: r.reused_leaves,
             reuse_prunes: r.reuse_prunes,
             prox_iterations: r.prox_iterations,
+            qp_iterations: r.qp_iterations,
             candidates_accepted: r.candidates_accepted,
             time_ms: r.solve_time.as_secs_f64() * 1e3,
         }
@@ -402,6 +406,9 @@ pub struct QpStats {
     pub mean: f64,
     /// Largest.
     pub max: u32,
+    /// Active-set iterations per QP solve, over all solves of the row (absent in older files).
+    #[serde(default)]
+    pub iterations_per_qp: f64,
 }
 
 /// One row of the table: a scenario (or [`ALL`]) in one mode.
@@ -730,6 +737,15 @@ fn summarize(
         qp_solves: QpStats {
             mean: solves.iter().map(|s| f64::from(s.qp_solves)).sum::<f64>() / n,
             max: solves.iter().map(|s| s.qp_solves).max().unwrap_or(0),
+            iterations_per_qp: {
+                let qps: f64 = solves.iter().map(|s| f64::from(s.qp_solves)).sum();
+                let its: f64 = solves.iter().map(|s| f64::from(s.qp_iterations)).sum();
+                if qps > 0.0 {
+                    its / qps
+                } else {
+                    0.0
+                }
+            },
         },
         max_gap,
     }
@@ -824,16 +840,16 @@ pub fn table(r: &BenchReport, baseline: Option<&[SummaryRow]>) -> String {
         },
         r.config
     );
-    // Column groups: 4 times of 8 characters, nodes 3 × 6 + 8, QP solves 7 + 6.
+    // Column groups: 4 times of 8 characters, nodes 3 × 6 + 8, QP solves 7 + 6 + 7.
     let _ = writeln!(
         out,
-        "{:w$}  {:4}  {:>5}  {:>7}  {:^38}  {:^32}  {:^15}",
+        "{:w$}  {:4}  {:>5}  {:>7}  {:^38}  {:^32}  {:^24}",
         "", "", "", "", "solve time (ms)", "branch-and-bound nodes", "QP solves"
     );
     let _ = write!(
         out,
         "{:w$}  {:4}  {:>5}  {:>7}  {:>8}  {:>8}  {:>8}  {:>8}  {:>6}  {:>6}  {:>6}  {:>8}  \
-         {:>7}  {:>6}  {:>7}",
+         {:>7}  {:>6}  {:>7}  {:>7}",
         "scenario",
         "mode",
         "ticks",
@@ -848,6 +864,7 @@ pub fn table(r: &BenchReport, baseline: Option<&[SummaryRow]>) -> String {
         "mean",
         "mean",
         "max",
+        "it/QP",
         "max gap",
     );
     if baseline.is_some() {
@@ -861,7 +878,7 @@ pub fn table(r: &BenchReport, baseline: Option<&[SummaryRow]>) -> String {
         let _ = write!(
             out,
             "{:w$}  {:4}  {:>5}  {:>7}  {:>8.2}  {:>8.2}  {:>8.2}  {:>8.2}  {:>6}  {:>6}  {:>6}  \
-             {:>8.1}  {:>7.1}  {:>6}  {:>7}",
+             {:>8.1}  {:>7.1}  {:>6}  {:>7.1}  {:>7}",
             s.scenario,
             s.mode.name(),
             s.ticks,
@@ -876,6 +893,7 @@ pub fn table(r: &BenchReport, baseline: Option<&[SummaryRow]>) -> String {
             s.nodes.mean,
             s.qp_solves.mean,
             s.qp_solves.max,
+            s.qp_solves.iterations_per_qp,
             gap_text(s.max_gap),
         );
         if let Some(base) = baseline {
@@ -1028,6 +1046,7 @@ mod tests {
             reused_leaves: 0,
             reuse_prunes: 0,
             prox_iterations: 0,
+            qp_iterations: 0,
             candidates_accepted: 0,
             time_ms,
         }

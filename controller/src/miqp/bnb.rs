@@ -49,8 +49,13 @@ struct Node {
 /// Where a node's QP starts from.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Warm {
-    /// The last root's working set (the root, candidates).
+    /// The last root's working set (the root).
     Root,
+    /// The last root's working set, with the candidate (copied to `cand_x`) as the proximal
+    /// centre: it is near the node's minimiser (the shifted previous solution), where the
+    /// last root's minimiser is not (measured on push_forward_040N, warm: 73 → 47 active-set
+    /// iterations per QP, p50 3.4 → 1.9 ms).
+    Candidate,
     /// The copy kept with the node at this stack position (or the parent itself, when the
     /// dense solver still holds it).
     Slot(usize),
@@ -167,6 +172,8 @@ pub struct BranchAndBound {
     /// The root's working set and minimiser of the last solve (warm start of the next one).
     root_ws: Vec<usize>,
     root_x: Vec<f64>,
+    /// The candidate being solved (its proximal centre).
+    cand_x: Vec<f64>,
     /// Sequence number of the last node solve and of the state the dense solver holds.
     seq: u32,
     dual_seq: u32,
@@ -252,6 +259,7 @@ impl BranchAndBound {
             x_pool: vec![0.0; NODE_STACK_CAPACITY * n],
             root_ws: Vec::with_capacity(n),
             root_x: vec![0.0; n],
+            cand_x: vec![0.0; n],
             seq: 0,
             dual_seq: u32::MAX,
             tick_shift: None,
@@ -658,7 +666,8 @@ impl BranchAndBound {
     /// Solves the relaxation of `node` (its binaries already applied): the dense dual
     /// active-set solver first, warm-started as `warm` says (the parent's working set kept at the
     /// stack position the node was popped from, or the parent itself when the solver still holds
-    /// it; the last root for the root and candidates; a carried region continues from the
+    /// it; the last root's working set for the root and the candidates, these centred at
+    /// themselves; a carried region continues from the
     /// solver's state, or its hint when that is not valid), clarabel when the dense solver is off
     /// or fails.
     fn solve_node(&mut self, node: &Node, warm: Warm, s: &mut Search) -> NodeQp {
@@ -680,7 +689,7 @@ impl BranchAndBound {
                 let continues = match warm {
                     Warm::Slot(_) => node.parent == self.dual_seq,
                     Warm::Region(_) => self.dual_seq != u32::MAX,
-                    Warm::Root => false,
+                    Warm::Root | Warm::Candidate => false,
                 };
                 let x0: &[f64] = match warm {
                     _ if continues => &[],
@@ -703,6 +712,10 @@ impl BranchAndBound {
                     Warm::Root => {
                         d.load_working_set(&self.root_ws, &[], &[]);
                         &self.root_x
+                    }
+                    Warm::Candidate => {
+                        d.load_working_set(&self.root_ws, &[], &[]);
+                        &self.cand_x
                     }
                 };
                 // Continuing from the parent: the proximal centre is the parent's minimiser,
@@ -1011,7 +1024,8 @@ impl BranchAndBound {
                 continue;
             }
             self.apply_node(&node.fixed, &node.value);
-            match self.solve_node(&node, Warm::Root, s) {
+            self.cand_x.copy_from_slice(cand);
+            match self.solve_node(&node, Warm::Candidate, s) {
                 NodeQp::Solved(_) => {
                     if self.offer_incumbent(s) {
                         s.report.candidates_accepted += 1;

@@ -84,6 +84,8 @@ const MAX_OUTER: u32 = 60;
 const MAX_MULTIPLIER: f64 = 1e8;
 /// Largest multiplier [`DualActiveSet::lagrangian_bound`] takes into account.
 const MAX_CARRIED_MULTIPLIER: f64 = 1e6;
+/// A row `D_i` with at most `n / SPARSE_D_FRACTION` nonzeros is also kept sparse.
+const SPARSE_D_FRACTION: usize = 4;
 /// Row violation accepted as feasible (row units).
 const PRIMAL_TOL: f64 = 1e-9;
 /// A row whose component outside span(M_W) has squared norm below this fraction of `|M_k|²` is
@@ -134,8 +136,8 @@ pub(crate) struct DualActiveSet {
     mt: Vec<f64>,
     /// `M_i · M_j`, row-major `total × total`.
     gram: Vec<f64>,
-    /// `D_i = L⁻ᵀ M_i`, row `i` at `dmat[i·n..(i + 1)·n]`.
-    dmat: Vec<f64>,
+    /// `D_i = L⁻ᵀ M_i` for every row.
+    d_rows: DRows,
     /// `|M_i|²`.
     m_norm2: Vec<f64>,
     /// CSR copy of `A` for the feasibility check, and `1/|a_i|`.
@@ -170,6 +172,8 @@ pub(crate) struct DualActiveSet {
     in_w: Vec<bool>,
     /// Cholesky factor of `M_W M_Wᵀ`, lower, row-major with stride `n`.
     g: Vec<f64>,
+    /// `1 / g[p][p]`.
+    ginv: Vec<f64>,
     /// Scratch.
     tmp: Vec<f64>,
     tmp2: Vec<f64>,
@@ -272,6 +276,7 @@ impl DualActiveSet {
             let (src, dst) = (&mt[i * n..(i + 1) * n], &mut dmat[i * n..(i + 1) * n]);
             backward(&l, n, src, dst);
         }
+        let d_rows = DRows::new(dmat, n);
 
         // The certified bound (module docs) needs P positive definite on the variables without
         // a finite box.
@@ -306,7 +311,7 @@ impl DualActiveSet {
             p,
             mt,
             gram,
-            dmat,
+            d_rows,
             m_norm2,
             row_ptr,
             col,
@@ -330,6 +335,7 @@ impl DualActiveSet {
             bw: Vec::with_capacity(n),
             in_w: vec![false; total],
             g: vec![0.0; n * n],
+            ginv: vec![0.0; n],
             tmp: vec![0.0; n],
             tmp2: vec![0.0; n],
             v: vec![0.0; n],
@@ -732,9 +738,9 @@ impl DualActiveSet {
         }
         // Forward solve with the row-major lower factor.
         for p in 0..nw {
-            let row = &self.g[p * n..p * n + p + 1];
-            let s = self.tmp2[p] - dot(&row[..p], &self.tmp[..p]);
-            self.tmp[p] = s / row[p];
+            let row = &self.g[p * n..p * n + p];
+            let s = self.tmp2[p] - dot(row, &self.tmp[..p]);
+            self.tmp[p] = s * self.ginv[p];
         }
         self.m_norm2[r] - dot(&self.tmp[..nw], &self.tmp[..nw])
     }
@@ -746,6 +752,7 @@ impl DualActiveSet {
         let s2 = self.m_norm2[r] - dot(&self.tmp[..nw], &self.tmp[..nw]);
         self.g[nw * n..nw * n + nw].copy_from_slice(&self.tmp[..nw]);
         self.g[nw * n + nw] = s2.max(f64::MIN_POSITIVE).sqrt();
+        self.ginv[nw] = 1.0 / self.g[nw * n + nw];
         self.w.push(r);
         self.side.push(side);
         self.mu.push(mu);
@@ -778,6 +785,7 @@ impl DualActiveSet {
                     self.g[row * n + c] = -self.g[row * n + c];
                 }
             }
+            self.ginv[c] = 1.0 / self.g[c * n + c];
         }
         self.in_w[self.w[p]] = false;
         self.w.remove(p);
@@ -819,22 +827,22 @@ impl DualActiveSet {
     }
 
     /// Solves `M_W M_Wᵀ y = rhs` (both of length |W|) into `out`.
-    fn gram_solve(g: &[f64], n: usize, nw: usize, rhs: &[f64], out: &mut [f64]) {
+    fn gram_solve(g: &[f64], ginv: &[f64], n: usize, nw: usize, rhs: &[f64], out: &mut [f64]) {
         out[..nw].copy_from_slice(&rhs[..nw]);
-        Self::gram_solve_in_place(g, n, nw, out);
+        Self::gram_solve_in_place(g, ginv, n, nw, out);
     }
 
     /// [`Self::gram_solve`] with the right-hand side in `out`.
-    fn gram_solve_in_place(g: &[f64], n: usize, nw: usize, out: &mut [f64]) {
+    fn gram_solve_in_place(g: &[f64], ginv: &[f64], n: usize, nw: usize, out: &mut [f64]) {
         for p in 0..nw {
-            let row = &g[p * n..p * n + p + 1];
-            let s = out[p] - dot(&row[..p], &out[..p]);
-            out[p] = s / row[p];
+            let row = &g[p * n..p * n + p];
+            let s = out[p] - dot(row, &out[..p]);
+            out[p] = s * ginv[p];
         }
         // Lᵀ y = z, by rows of L (contiguous) rather than by its columns.
         for r in (0..nw).rev() {
-            let row = &g[r * n..r * n + r + 1];
-            let y = out[r] / row[r];
+            let row = &g[r * n..r * n + r];
+            let y = out[r] * ginv[r];
             out[r] = y;
             for (o, l) in out[..r].iter_mut().zip(&row[..r]) {
                 *o -= l * y;
@@ -878,14 +886,12 @@ impl DualActiveSet {
         if worst <= 1e-13 {
             return;
         }
-        Self::gram_solve_in_place(&self.g, n, nw, &mut self.tmp);
+        Self::gram_solve_in_place(&self.g, &self.ginv, n, nw, &mut self.tmp);
         for p in 0..nw {
             let r = self.w[p];
             let c = self.tmp[p];
             self.mu[p] += c;
-            for (x, d) in self.x.iter_mut().zip(&self.dmat[r * n..(r + 1) * n]) {
-                *x += c * d;
-            }
+            self.d_rows.add_scaled(r, c, &mut self.x);
         }
     }
 
@@ -900,9 +906,7 @@ impl DualActiveSet {
             let mu = self.mu[p];
             if mu != 0.0 {
                 let r = self.w[p];
-                for (x, d) in self.x.iter_mut().zip(&self.dmat[r * n..(r + 1) * n]) {
-                    *x += mu * d;
-                }
+                self.d_rows.add_scaled(r, mu, &mut self.x);
             }
         }
     }
@@ -964,7 +968,7 @@ impl DualActiveSet {
                 return s;
             }
             let nw = self.w.len();
-            Self::gram_solve(&self.g, n, nw, &self.bw, &mut self.mu_star);
+            Self::gram_solve(&self.g, &self.ginv, n, nw, &self.bw, &mut self.mu_star);
             if !self.mu_star[..nw].iter().all(|v| v.is_finite()) {
                 return DualStatus::Failed;
             }
@@ -1033,8 +1037,8 @@ impl DualActiveSet {
                 // r = G⁻¹ M_W M_k: M_k's coordinates on the working rows (tmp holds L_G⁻¹ g).
                 self.tmp2[..nw].copy_from_slice(&self.tmp[..nw]);
                 for r in (0..nw).rev() {
-                    let row = &self.g[r * n..r * n + r + 1];
-                    let y = self.tmp2[r] / row[r];
+                    let row = &self.g[r * n..r * n + r];
+                    let y = self.tmp2[r] * self.ginv[r];
                     self.tmp2[r] = y;
                     for (o, l) in self.tmp2[..r].iter_mut().zip(&row[..r]) {
                         *o -= l * y;
@@ -1100,13 +1104,11 @@ impl DualActiveSet {
                 }
                 if independent && t > 0.0 {
                     // Primal step x += tσ (D_k − Σ r_p D_p), D_i = L⁻ᵀ M_i.
-                    self.dx.copy_from_slice(&self.dmat[k * n..(k + 1) * n]);
+                    self.dx.copy_from_slice(self.d_rows.row(k));
                     for p in 0..nw {
                         let c = self.tmp2[p];
                         let r = self.w[p];
-                        for (d, e) in self.dx.iter_mut().zip(&self.dmat[r * n..(r + 1) * n]) {
-                            *d -= c * e;
-                        }
+                        self.d_rows.add_scaled(r, -c, &mut self.dx);
                     }
                     let step = t * sigma;
                     for j in 0..n {
@@ -1135,6 +1137,76 @@ impl DualActiveSet {
                 self.remove(b);
             }
         }
+    }
+}
+
+/// The rows `D_i = (P + εI)⁻¹ a_iᵀ`, dense, and sparse as well where they have few nonzeros.
+/// A row on variables that `P` does not couple to the others (the binaries: the walking cost has
+/// no curvature in them) has `D_i = a_iᵀ/ε` on them and exact zeros elsewhere (the Cholesky
+/// factor has exact zeros there), so the steps that add up `D_i` of the working rows touch only
+/// those entries for such rows (bench/README.md: 13 % less solve time, both solves identical).
+struct DRows {
+    n: usize,
+    /// Row `i` at `dense[i·n..(i + 1)·n]`.
+    dense: Vec<f64>,
+    /// Per row, its nonzeros `idx[a..b]`, `val[a..b]`, or `None` when it is dense.
+    sparse: Vec<Option<(usize, usize)>>,
+    idx: Vec<usize>,
+    val: Vec<f64>,
+}
+
+impl DRows {
+    fn new(dense: Vec<f64>, n: usize) -> Self {
+        let rows = dense.len() / n.max(1);
+        let (mut idx, mut val) = (Vec::new(), Vec::new());
+        let mut sparse = Vec::with_capacity(rows);
+        for row in dense.chunks_exact(n.max(1)) {
+            let nnz = row.iter().filter(|v| **v != 0.0).count();
+            if nnz <= n / SPARSE_D_FRACTION {
+                let a = idx.len();
+                for (j, &v) in row.iter().enumerate().filter(|(_, v)| **v != 0.0) {
+                    idx.push(j);
+                    val.push(v);
+                }
+                sparse.push(Some((a, idx.len())));
+            } else {
+                sparse.push(None);
+            }
+        }
+        DRows {
+            n,
+            dense,
+            sparse,
+            idx,
+            val,
+        }
+    }
+
+    /// Row `r`, dense.
+    fn row(&self, r: usize) -> &[f64] {
+        &self.dense[r * self.n..(r + 1) * self.n]
+    }
+
+    /// `out += c · D_r`.
+    fn add_scaled(&self, r: usize, c: f64, out: &mut [f64]) {
+        match self.sparse[r] {
+            Some((a, b)) => {
+                for (&j, &v) in self.idx[a..b].iter().zip(&self.val[a..b]) {
+                    out[j] += c * v;
+                }
+            }
+            None => {
+                for (o, d) in out.iter_mut().zip(self.row(r)) {
+                    *o += c * d;
+                }
+            }
+        }
+    }
+
+    /// How many rows are kept sparse.
+    #[cfg(test)]
+    fn sparse_rows(&self) -> usize {
+        self.sparse.iter().filter(|s| s.is_some()).count()
     }
 }
 
@@ -1593,6 +1665,69 @@ mod tests {
         }
         let c = QpWorkspace::new(&p, &vec![false; p.n]).unwrap().solve();
         (c.status == QpStatus::Solved).then_some((p, c))
+    }
+
+    /// Variables that `P` does not couple to the others (as the binaries of the walking MIQP)
+    /// make the `D_i` of their bound rows, and of rows on them only, sparse ([`DRows`]); the
+    /// solves that add those rows up sparsely agree with clarabel.
+    #[test]
+    fn agrees_with_clarabel_with_uncoupled_variables() {
+        let mut solved = 0;
+        for seed in 0..300u64 {
+            let mut p = random_qp(seed, seed % 5 == 4);
+            let n = p.n;
+            let nu = (n / 3).max(2);
+            let coupled = n - nu;
+            let entries = p_entries(&p, |i, j, v| (i < coupled && j < coupled).then_some(v));
+            set_p(&mut p, &entries);
+            // Two rows on two uncoupled variables, around the middle of their boxes.
+            let mut t: Vec<(usize, usize, f64)> = p.a.triplets().collect();
+            let m = p.m();
+            for (k, sign) in [(0, 1.0), (1, -1.0)] {
+                let mut mid = 0.0;
+                for (j, c) in [(coupled, 1.0), (coupled + 1, sign)] {
+                    t.push((m + k, j, c));
+                    mid += c * 0.5 * (p.var_lower[j] + p.var_upper[j]);
+                }
+                p.lower.push(mid - 0.2);
+                p.upper.push(mid + 0.2);
+            }
+            let (ai, aj, av): (Vec<_>, Vec<_>, Vec<_>) =
+                t.iter()
+                    .fold((vec![], vec![], vec![]), |mut acc, &(i, j, v)| {
+                        acc.0.push(i);
+                        acc.1.push(j);
+                        acc.2.push(v);
+                        acc
+                    });
+            p.a = SparseMatrix::from_triplets(m + 2, n, &ai, &aj, &av).unwrap();
+            let c = QpWorkspace::new(&p, &vec![false; n]).unwrap().solve();
+            let mut d = DualActiveSet::new(&p).unwrap();
+            // The bound rows of the uncoupled variables, and the two rows on them where two
+            // nonzeros are few enough to be kept sparse.
+            let extra = if 2 <= n / SPARSE_D_FRACTION { 2 } else { 0 };
+            assert!(d.d_rows.sparse_rows() >= nu + extra, "seed {seed}");
+            let r = d.solve(&vec![0.0; n], f64::INFINITY, 0.0);
+            match c.status {
+                QpStatus::Solved => {
+                    assert_eq!(r.status, DualStatus::Solved, "seed {seed}: {r:?} vs {c:?}");
+                    let tol = 1e-6 * (1.0 + c.bound.abs());
+                    assert!(
+                        (r.bound - c.bound).abs() < tol,
+                        "seed {seed}: dual {} clarabel {}",
+                        r.bound,
+                        c.bound
+                    );
+                    assert!(p.max_violation(d.x()) < 1e-7, "seed {seed}");
+                    solved += 1;
+                }
+                QpStatus::Infeasible => {
+                    assert_eq!(r.status, DualStatus::Infeasible, "seed {seed}: {r:?}")
+                }
+                s => panic!("seed {seed}: clarabel {s:?}"),
+            }
+        }
+        assert!(solved > 120, "{solved}");
     }
 
     /// With unboxed, strongly convex variables next to boxed flat ones, every early (inexact)
