@@ -172,7 +172,8 @@ pub(crate) struct DualActiveSet {
     in_w: Vec<bool>,
     /// Cholesky factor of `M_W M_Wᵀ`, lower, row-major with stride `n`.
     g: Vec<f64>,
-    /// `1 / g[p][p]`.
+    /// `1 / g[p][p]`: the triangular solves multiply instead of dividing on their dependency
+    /// chain (walk_forward cold: 14.9 → 14.2 s).
     ginv: Vec<f64>,
     /// Scratch.
     tmp: Vec<f64>,
@@ -1144,7 +1145,8 @@ impl DualActiveSet {
 /// A row on variables that `P` does not couple to the others (the binaries: the walking cost has
 /// no curvature in them) has `D_i = a_iᵀ/ε` on them and exact zeros elsewhere (the Cholesky
 /// factor has exact zeros there), so the steps that add up `D_i` of the working rows touch only
-/// those entries for such rows (bench/README.md: 13 % less solve time, both solves identical).
+/// those entries for such rows (`controller bench` on walk_forward: the same trees, cold solve
+/// time 16.3 → 14.9 s over the 80 ticks).
 struct DRows {
     n: usize,
     /// Row `i` at `dense[i·n..(i + 1)·n]`.
