@@ -188,6 +188,9 @@ impl Mpc {
         solver
             .set_difference_boxes(&model.difference_boxes())
             .map_err(MpcError::Update)?;
+        solver
+            .set_branch_last(&model.branch_last())
+            .map_err(MpcError::Update)?;
         let tick_shift = if cfg.solver.reuse_tree && cfg.solver.warm_start {
             model.tick_shift()
         } else {
@@ -406,6 +409,7 @@ impl Mpc {
             warm_start: candidates.iter().map(|c| c.to_vec()).collect(),
             objective_floor: Some(self.model.objective_floor()).filter(|c| c.is_finite()),
             difference_boxes: self.model.difference_boxes(),
+            branch_last: self.model.branch_last(),
             tick_shift: self.tick_shift.clone().filter(|_| reused),
         };
         instance

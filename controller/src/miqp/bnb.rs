@@ -139,6 +139,8 @@ pub struct BranchAndBound {
     n: usize,
     /// Variable index of each binary, ascending (binary position `k` ↔ variable `binaries[k]`).
     binaries: Vec<usize>,
+    /// Positions (in `binaries`) branched on only once every other binary is integral.
+    branch_last: Bits,
     is_binary: Vec<bool>,
     p: SparseMatrix,
     /// `A` as given (to recognise problems with the same matrices).
@@ -234,6 +236,7 @@ impl BranchAndBound {
             settings,
             n,
             binaries,
+            branch_last: Bits::ZERO,
             is_binary,
             p: problem.p.clone(),
             a: problem.a.clone(),
@@ -410,6 +413,25 @@ impl BranchAndBound {
                 .map_err(|_| UpdateError::DifferenceBoxes),
             None => Ok(()),
         }
+    }
+
+    /// Names binaries (variable indices) to branch on only once every other binary is integral
+    /// in a node's relaxation; among each group, the first fractional one in variable order is
+    /// branched on. The branching order changes how many nodes a proof takes, not the answer.
+    /// On the walking MIQP the foot-configuration binaries δ go last (`WalkingModel::branch_last`:
+    /// push_forward_080N tick 11, cold, 617 → 83 nodes). An index that is not a binary is an
+    /// error and changes nothing. Replaces any earlier list.
+    pub fn set_branch_last(&mut self, vars: &[usize]) -> Result<(), UpdateError> {
+        let mut last = Bits::ZERO;
+        for &j in vars {
+            let k = self
+                .binaries
+                .binary_search(&j)
+                .map_err(|_| UpdateError::NotBinary(j))?;
+            last.set(k, true);
+        }
+        self.branch_last = last;
+        Ok(())
     }
 
     /// Declares how this problem's variables and rows reappear one tick later ([`TickShift`]),
@@ -845,19 +867,23 @@ impl BranchAndBound {
 
     /// The first free binary whose relaxed value is farther than `int_tol` from 0 and 1 (lowest
     /// index first: the model orders binaries by time; a tie-break is not needed because the
-    /// first one wins), with whether the child `= 1` is nearer.
+    /// first one wins), those of `branch_last` after all others, with whether the child `= 1`
+    /// is nearer.
     fn fractional(&self, fixed: &Bits) -> Option<(usize, bool)> {
         let x = self.node_x();
-        for (k, &j) in self.binaries.iter().enumerate() {
-            if fixed.get(k) {
-                continue;
-            }
-            let v = x[j];
-            if !v.is_finite() {
-                return Some((k, false));
-            }
-            if (v - v.round()).abs() > self.settings.int_tol {
-                return Some((k, v >= 0.5));
+        // The binaries of `branch_last` only when every other one is integral.
+        for last in [false, true] {
+            for (k, &j) in self.binaries.iter().enumerate() {
+                if fixed.get(k) || self.branch_last.get(k) != last {
+                    continue;
+                }
+                let v = x[j];
+                if !v.is_finite() {
+                    return Some((k, false));
+                }
+                if (v - v.round()).abs() > self.settings.int_tol {
+                    return Some((k, v >= 0.5));
+                }
             }
         }
         None
@@ -1550,6 +1576,30 @@ mod tests {
             assert!(rep.gap <= 1e-4 && rep.bound <= rep.objective);
             assert!(p.max_violation(bnb.solution()) < 1e-6);
         }
+    }
+
+    /// Binaries named by `set_branch_last` are branched on only once the others are integral:
+    /// the binaries fixed in every closed region (the root's branching binary among them)
+    /// include `x_0` by default and not once it is named; the optimum does not change. A variable that is not a binary is refused.
+    #[test]
+    fn branch_last_binaries_are_branched_on_after_the_others() {
+        let p = toy(&[0.9, 0.8, 0.9, 0.1], 2.0);
+        let root_branches = |last: &[usize]| {
+            let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
+            bnb.set_branch_last(last).unwrap();
+            let rep = bnb.solve(&[], None);
+            assert_eq!(rep.status, Status::Optimal);
+            assert!((rep.objective - 0.87).abs() < 1e-6, "{rep:?}");
+            assert!(bnb.regions.len() > 1, "the root is branched on");
+            (0..4)
+                .filter(|&k| (0..bnb.regions.len()).all(|i| bnb.regions.get(i).branched.get(k)))
+                .collect::<Vec<_>>()
+        };
+        assert!(root_branches(&[]).contains(&0));
+        let later = root_branches(&[0]);
+        assert!(!later.is_empty() && !later.contains(&0), "{later:?}");
+        let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
+        assert_eq!(bnb.set_branch_last(&[4]), Err(UpdateError::NotBinary(4)));
     }
 
     /// `min (y − 2.5)² + 0.3 Σ x_j` s.t. `y ≤ Σ x_j`, 8 binaries: two steps (0.85) beat three

@@ -11,6 +11,7 @@
 //!   "warm_start": [[x0...], [x1...]],                                        // optional
 //!   "objective_floor": c0,                                                    // optional
 //!   "difference_boxes": [[i, j, lower, upper], ...],                          // optional
+//!   "branch_last": [j, ...],                                                  // optional
 //!   "tick_shift": {"var": [...], "row": [...], "dropped": k} }                // optional
 //! ```
 //!
@@ -24,8 +25,9 @@
 //! binaries `j`, for every `x` ([`super::BranchAndBound::update_objective_floor`]). Other solvers
 //! may ignore it; ours prunes with it, as the controller does. `difference_boxes` are implied
 //! bounds `lower ≤ x_i − x_j ≤ upper` that tighten our node solver's certified bound
-//! ([`super::BranchAndBound::set_difference_boxes`]); [`Instance::apply_hints`] gives a solver
-//! both. `tick_shift` says that the controller started this tick's search from the previous
+//! ([`super::BranchAndBound::set_difference_boxes`]). `branch_last` names binaries our solver
+//! branches on only once all others are integral ([`super::BranchAndBound::set_branch_last`]).
+//! [`Instance::apply_hints`] gives a solver all three. `tick_shift` says that the controller started this tick's search from the previous
 //! tick's tree, moved one tick forward by this map ([`super::TickShift`]: per variable and per
 //! row of the previous tick its index in this one, `null` for none); a warm replay of consecutive
 //! files does the same ([`super::BranchAndBound::shift_tree`]), a cold solve ignores it.
@@ -72,6 +74,8 @@ pub struct Instance {
     pub objective_floor: Option<f64>,
     /// The `difference_boxes` field (`[[i, j, lower, upper], ...]`), empty if absent.
     pub difference_boxes: Vec<DifferenceBox>,
+    /// The `branch_last` field (binary variable indices), empty if absent.
+    pub branch_last: Vec<usize>,
     /// The `tick_shift` field, if present: the controller started this tick's search from the
     /// previous tick's tree moved by this map.
     pub tick_shift: Option<TickShift>,
@@ -96,6 +100,9 @@ impl Instance {
                 .collect();
             v["difference_boxes"] = Value::Array(rows);
         }
+        if !self.branch_last.is_empty() {
+            v["branch_last"] = json!(self.branch_last);
+        }
         if let Some(t) = &self.tick_shift {
             let list = |m: &[usize]| -> Vec<Value> {
                 m.iter()
@@ -117,11 +124,13 @@ impl Instance {
         v
     }
 
-    /// Gives `bnb` what the instance knows beyond the problem (the objective floor and the
-    /// difference boxes), as the controller gives it to its solver.
+    /// Gives `bnb` what the instance knows beyond the problem (the objective floor, the
+    /// difference boxes and the binaries branched on last), as the controller gives it to its
+    /// solver.
     pub fn apply_hints(&self, bnb: &mut BranchAndBound) -> Result<(), UpdateError> {
         bnb.update_objective_floor(self.objective_floor.unwrap_or(f64::NEG_INFINITY))?;
-        bnb.set_difference_boxes(&self.difference_boxes)
+        bnb.set_difference_boxes(&self.difference_boxes)?;
+        bnb.set_branch_last(&self.branch_last)
     }
 
     /// Writes the instance file.
@@ -512,6 +521,18 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
             out
         }
     };
+    let branch_last = match obj.get("branch_last") {
+        None | Some(Value::Null) => Vec::new(),
+        Some(v) => {
+            let list = rd.usizes(v, "branch_last")?;
+            for (i, j) in list.iter().enumerate() {
+                if !binary.contains(j) {
+                    return Err(rd.wrong(format!("`branch_last`[{i}]"), "an index in `binary`"));
+                }
+            }
+            list
+        }
+    };
     let tick_shift = match obj.get("tick_shift") {
         None | Some(Value::Null) => None,
         Some(v) => {
@@ -565,6 +586,7 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
         warm_start,
         objective_floor,
         difference_boxes,
+        branch_last,
         tick_shift,
     })
 }
@@ -777,6 +799,7 @@ mod tests {
                 lower: 0.0,
                 upper: 0.5,
             }],
+            branch_last: vec![0],
             tick_shift: Some(TickShift {
                 var: vec![TickShift::NONE, 0, 1],
                 row: (0..sample().m()).rev().collect(),
@@ -884,6 +907,13 @@ mod tests {
             ),
             "{msg}"
         );
+        let msg = broken(|v| v["branch_last"] = json!([1]));
+        assert!(
+            msg.ends_with("field `branch_last`[0] must be an index in `binary`"),
+            "{msg}"
+        );
+        let msg = broken(|v| v["branch_last"] = json!([0, -1]));
+        assert!(msg.contains("field `branch_last`[1]"), "{msg}");
         let msg = broken(|v| v["objective_floor"] = json!("low"));
         assert!(
             msg.ends_with("field `objective_floor` must be a number"),

@@ -388,6 +388,9 @@ pub enum UpdateError {
     /// A [`TickShift`] of the wrong lengths, with an index out of range or used twice, or whose
     /// binaries do not move by `dropped` positions.
     TickShift(&'static str),
+    /// A variable named as branched on last ([`BranchAndBound::set_branch_last`]) is not a
+    /// binary.
+    NotBinary(usize),
     /// A row that was an equality at set-up (`lower == upper`) is given different bounds.
     EqualityBroken {
         /// The row.
@@ -433,6 +436,10 @@ impl fmt::Display for UpdateError {
                 "an objective floor needs a cost without quadratic terms on the binaries"
             ),
             UpdateError::TickShift(what) => write!(f, "invalid tick shift: {what}"),
+            UpdateError::NotBinary(j) => write!(
+                f,
+                "variable {j} is not a binary, so it cannot be branched on last"
+            ),
             UpdateError::EqualityBroken { row, lower, upper } => write!(
                 f,
                 "row {row} was an equality at set-up; new bounds [{lower}, {upper}] differ"

@@ -391,6 +391,20 @@ impl WalkingModel {
         out
     }
 
+    /// The foot-configuration binaries δ of every slot, for the branch-and-bound to branch on
+    /// only once the contact binaries (γ, α, β) are integral
+    /// ([`crate::miqp::BranchAndBound::set_branch_last`]). The relaxation leaves δ fractional
+    /// early in the preview while the timing is still open; branching on it there splits the
+    /// tree into halves of nearly the same bound, whereas with the timing fixed δ is mostly
+    /// integral already. Measured cold on the ticks that set the benchmark's p99 and max
+    /// (bench/README.md): push_forward_080N tick 11 617 → 83 nodes, tick 12 225 → 39,
+    /// walk_forward tick 30 215 → 59; fewer than SCIP's 121, 7 and 43 on two of the three.
+    pub fn branch_last(&self) -> Vec<usize> {
+        (0..self.layout.slots)
+            .map(|s| self.layout.bin(s, Bin::Delta))
+            .collect()
+    }
+
     /// How this tick's variables and rows reappear one control period later, for the
     /// branch-and-bound's tree reuse ([`crate::miqp::BranchAndBound::shift_tree`]); `None`
     /// unless the binaries live on the control grid (`ratio == 1`: only then does the next tick
