@@ -132,7 +132,8 @@ pub enum BenchError {
         /// Why.
         error: SetupError,
     },
-    /// The instance's objective floor, difference boxes or tick shift do not fit its problem.
+    /// The instance's objective floor, difference boxes, `branch_last` or tick shift do not fit
+    /// its problem.
     Hints {
         /// The instance file.
         file: PathBuf,
@@ -288,7 +289,8 @@ pub struct SolveRecord {
     /// Proximal iterations of the dense node solver (absent in older files).
     #[serde(default)]
     pub prox_iterations: u32,
-    /// Active-set iterations of the node QPs (dense solver and clarabel; absent in older files).
+    /// Iterations of the node QPs: the dense solver's active-set iterations plus clarabel's
+    /// interior-point ones (nearly all are the former; absent in older files).
     #[serde(default)]
     pub qp_iterations: u32,
     /// Candidates that became an incumbent.
@@ -406,7 +408,8 @@ pub struct QpStats {
     pub mean: f64,
     /// Largest.
     pub max: u32,
-    /// Active-set iterations per QP solve, over all solves of the row (absent in older files).
+    /// [`SolveRecord::qp_iterations`] per QP solve, over all solves of the row (absent in older
+    /// files).
     #[serde(default)]
     pub iterations_per_qp: f64,
 }
@@ -622,7 +625,8 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         // each tick's data and given the tick's candidates.
         let mut warm_bnb: Option<BranchAndBound> = None;
         for (file, inst) in &sc.files {
-            // A solver for the instance, with its floor and difference boxes (as the controller's).
+            // A solver for the instance, with its floor, difference boxes and `branch_last` (as
+            // the controller's).
             let setup = || {
                 let setup_error = |error| BenchError::Setup {
                     file: file.clone(),

@@ -53,8 +53,9 @@ enum Warm {
     Root,
     /// The last root's working set, with the candidate (copied to `cand_x`) as the proximal
     /// centre: it is near the node's minimiser (the shifted previous solution), where the
-    /// last root's minimiser is not (measured on push_forward_040N, warm: 73 → 47 active-set
-    /// iterations per QP, p50 3.4 → 1.9 ms).
+    /// last root's minimiser is not (measured with `controller bench` on push_forward_040N
+    /// before the sparse `D_i` rows: warm 73 → 47 active-set iterations per QP, p50 3.4 →
+    /// 1.9 ms).
     Candidate,
     /// The copy kept with the node at this stack position (or the parent itself, when the
     /// dense solver still holds it).
@@ -427,7 +428,7 @@ impl BranchAndBound {
             let k = self
                 .binaries
                 .binary_search(&j)
-                .map_err(|_| UpdateError::NotBinary(j))?;
+                .map_err(|_| UpdateError::BranchLastNotBinary(j))?;
             last.set(k, true);
         }
         self.branch_last = last;
@@ -944,7 +945,7 @@ impl BranchAndBound {
     ///    tick. A node is pruned when its bound ≥ incumbent
     ///    − max(abs_gap, rel_gap · |incumbent|), when propagation proves it infeasible, or when
     ///    its QP is (almost) primal infeasible. A node whose QP fails numerically is branched on
-    ///    its first free binary with the parent's bound; a failed leaf prevents Optimal. A failed
+    ///    its first free binary (`branch_last` ones after the others) with the parent's bound; a failed leaf prevents Optimal. A failed
     ///    root QP ends the search (Error, or Feasible with a candidate incumbent).
     /// 3. The deadline (the earlier of `deadline` and `Settings::time_limit`) is checked between
     ///    nodes and inside clarabel's iterations; on expiry the incumbent is returned (Feasible)
@@ -1254,7 +1255,10 @@ impl BranchAndBound {
                         self.close(&node, HintFrom::Nothing);
                         return Stop::RootFailure;
                     }
-                    let first_free = (0..self.binaries.len()).find(|&k| !node.fixed.get(k));
+                    // The first free binary, those of `branch_last` after all others.
+                    let first_free = (0..self.binaries.len())
+                        .find(|&k| !node.fixed.get(k) && !self.branch_last.get(k))
+                        .or_else(|| (0..self.binaries.len()).find(|&k| !node.fixed.get(k)));
                     match first_free {
                         Some(k) => {
                             let x = self.node_x()[self.binaries[k]];
@@ -1599,7 +1603,10 @@ mod tests {
         let later = root_branches(&[0]);
         assert!(!later.is_empty() && !later.contains(&0), "{later:?}");
         let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
-        assert_eq!(bnb.set_branch_last(&[4]), Err(UpdateError::NotBinary(4)));
+        assert_eq!(
+            bnb.set_branch_last(&[4]),
+            Err(UpdateError::BranchLastNotBinary(4))
+        );
     }
 
     /// `min (y − 2.5)² + 0.3 Σ x_j` s.t. `y ≤ Σ x_j`, 8 binaries: two steps (0.85) beat three

@@ -56,7 +56,8 @@
 //! cross-check it with clarabel.
 //!
 //! After [`DualActiveSet::new`] nothing here allocates. Memory: `(m + n)²` floats for the Gram
-//! matrix (5.0 MB for the shipped 1.0 s horizon).
+//! matrix (5.0 MB for the shipped 1.0 s horizon), and `(m + n)·n` each for the `M_i` and the
+//! `D_i` (0.8 MB each; the sparse copy of the few-nonzero `D_i` rows is a few kB).
 
 use nalgebra::DMatrix;
 
@@ -443,7 +444,8 @@ impl DualActiveSet {
     /// bound already reaches `threshold` (the node will be pruned), or when the iterate is
     /// feasible with an objective below `threshold` and a binary farther than `int_tol` from 0
     /// and 1 (the node cannot be pruned, whatever the exact optimum: it will be branched on).
-    /// Integral iterates are converged, since they may close their subtree.
+    /// Integral iterates are converged, since they may close their subtree. An `x0` with a
+    /// non-finite entry is replaced by the origin (any centre gives a valid bound).
     pub(crate) fn solve(&mut self, x0: &[f64], threshold: f64, int_tol: f64) -> DualResult {
         let mut res = DualResult {
             status: DualStatus::Failed,
@@ -1143,7 +1145,7 @@ impl DualActiveSet {
 
 /// The rows `D_i = (P + εI)⁻¹ a_iᵀ`, dense, and sparse as well where they have few nonzeros.
 /// A row on variables that `P` does not couple to the others (the binaries: the walking cost has
-/// no curvature in them) has `D_i = a_iᵀ/ε` on them and exact zeros elsewhere (the Cholesky
+/// no curvature in them, so `D_i = a_iᵀ/ε` on them) has exact zeros elsewhere (the Cholesky
 /// factor has exact zeros there), so the steps that add up `D_i` of the working rows touch only
 /// those entries for such rows (`controller bench` on walk_forward: the same trees, cold solve
 /// time 16.3 → 14.9 s over the 80 ticks).

@@ -27,10 +27,11 @@
 //! bounds `lower ≤ x_i − x_j ≤ upper` that tighten our node solver's certified bound
 //! ([`super::BranchAndBound::set_difference_boxes`]). `branch_last` names binaries our solver
 //! branches on only once all others are integral ([`super::BranchAndBound::set_branch_last`]).
-//! [`Instance::apply_hints`] gives a solver all three. `tick_shift` says that the controller started this tick's search from the previous
-//! tick's tree, moved one tick forward by this map ([`super::TickShift`]: per variable and per
-//! row of the previous tick its index in this one, `null` for none); a warm replay of consecutive
-//! files does the same ([`super::BranchAndBound::shift_tree`]), a cold solve ignores it.
+//! [`Instance::apply_hints`] gives a solver all three. `tick_shift` says that the controller
+//! started this tick's search from the previous tick's tree, moved one tick forward by this map
+//! ([`super::TickShift`]: per variable and per row of the previous tick its index in this one,
+//! `null` for none); a warm replay of consecutive files does the same
+//! ([`super::BranchAndBound::shift_tree`]), a cold solve ignores it.
 //!
 //! Loading checks every field and reports the file and the field, e.g.
 //! `instance.json: field `A.rows`[17] = 40 is out of range (m = 30)`. This is set-up code: it
@@ -527,7 +528,9 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
             let list = rd.usizes(v, "branch_last")?;
             for (i, j) in list.iter().enumerate() {
                 if !binary.contains(j) {
-                    return Err(rd.wrong(format!("`branch_last`[{i}]"), "an index in `binary`"));
+                    return Err(
+                        rd.wrong(format!("`branch_last`[{i}] = {j}"), "an index in `binary`")
+                    );
                 }
             }
             list
@@ -909,7 +912,7 @@ mod tests {
         );
         let msg = broken(|v| v["branch_last"] = json!([1]));
         assert!(
-            msg.ends_with("field `branch_last`[0] must be an index in `binary`"),
+            msg.ends_with("field `branch_last`[0] = 1 must be an index in `binary`"),
             "{msg}"
         );
         let msg = broken(|v| v["branch_last"] = json!([0, -1]));

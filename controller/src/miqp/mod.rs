@@ -390,7 +390,7 @@ pub enum UpdateError {
     TickShift(&'static str),
     /// A variable named as branched on last ([`BranchAndBound::set_branch_last`]) is not a
     /// binary.
-    NotBinary(usize),
+    BranchLastNotBinary(usize),
     /// A row that was an equality at set-up (`lower == upper`) is given different bounds.
     EqualityBroken {
         /// The row.
@@ -436,7 +436,7 @@ impl fmt::Display for UpdateError {
                 "an objective floor needs a cost without quadratic terms on the binaries"
             ),
             UpdateError::TickShift(what) => write!(f, "invalid tick shift: {what}"),
-            UpdateError::NotBinary(j) => write!(
+            UpdateError::BranchLastNotBinary(j) => write!(
                 f,
                 "variable {j} is not a binary, so it cannot be branched on last"
             ),

@@ -398,7 +398,7 @@ impl WalkingModel {
     /// tree into halves of nearly the same bound, whereas with the timing fixed δ is mostly
     /// integral already. Measured cold on the ticks that set the benchmark's p99 and max
     /// (bench/README.md): push_forward_080N tick 11 617 → 83 nodes, tick 12 225 → 39,
-    /// walk_forward tick 30 215 → 59; fewer than SCIP's 121, 7 and 43 on two of the three.
+    /// walk_forward tick 30 215 → 59 (SCIP: 121, 7 and 43).
     pub fn branch_last(&self) -> Vec<usize> {
         (0..self.layout.slots)
             .map(|s| self.layout.bin(s, Bin::Delta))
