@@ -17,8 +17,9 @@
 //!
 //! Algorithm (see [`BranchAndBound::solve`]): candidate incumbents first (e.g. the previous tick's
 //! plan shifted by one step), then depth-first branch-and-bound with pure-binary bound
-//! propagation before every node's QP, branching on the lowest-index fractional binary and
-//! exploring first the child nearer the relaxed value. Node QPs ([`NodeSolver`]): the dense dual
+//! propagation before every node's QP, branching on the lowest-index fractional binary (those
+//! named by [`BranchAndBound::set_branch_last`] after all others) and exploring first the child
+//! nearer the relaxed value. Node QPs ([`NodeSolver`]): the dense dual
 //! active-set solver continues from its parent's working set and multipliers (the nearer child
 //! right after its parent, the other from a copy kept with the node), the root from the previous
 //! solve's root; clarabel answers a node the dense solver gives up on, confirms every
