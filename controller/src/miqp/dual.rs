@@ -1604,37 +1604,51 @@ mod tests {
         }
     }
 
+    /// Solves `p` with the dense solver from an empty working set and checks it against
+    /// clarabel's answer `c`: the same status, the same bound and a feasible `x` when solved.
+    /// Returns whether it was solved. `d` is left holding the solve.
+    fn assert_agrees_with_clarabel(
+        seed: u64,
+        p: &Problem,
+        c: &QpResult,
+        d: &mut DualActiveSet,
+    ) -> bool {
+        let r = d.solve(&vec![0.0; p.n], f64::INFINITY, 0.0);
+        match c.status {
+            QpStatus::Solved => {
+                assert_eq!(r.status, DualStatus::Solved, "seed {seed}: {r:?} vs {c:?}");
+                let tol = 1e-6 * (1.0 + c.bound.abs());
+                assert!(
+                    (r.bound - c.bound).abs() < tol,
+                    "seed {seed}: dual {} clarabel {}",
+                    r.bound,
+                    c.bound
+                );
+                assert!(
+                    p.max_violation(d.x()) < 1e-7,
+                    "seed {seed}: viol {:e} {r:?}",
+                    p.max_violation(d.x())
+                );
+                true
+            }
+            QpStatus::Infeasible => {
+                assert_eq!(r.status, DualStatus::Infeasible, "seed {seed}: {r:?}");
+                false
+            }
+            s => panic!("seed {seed}: clarabel {s:?}"),
+        }
+    }
+
     #[test]
     fn agrees_with_clarabel_on_random_degenerate_qps() {
         let mut solved = 0;
         for seed in 0..400u64 {
             let infeasible = seed % 5 == 4;
             let p = random_qp(seed, infeasible);
-            let mut qp = QpWorkspace::new(&p, &vec![false; p.n]).unwrap();
-            let c = qp.solve();
+            let c = QpWorkspace::new(&p, &vec![false; p.n]).unwrap().solve();
             let mut d = DualActiveSet::new(&p).unwrap();
-            let r = d.solve(&vec![0.0; p.n], f64::INFINITY, 0.0);
-            match c.status {
-                QpStatus::Solved => {
-                    assert_eq!(r.status, DualStatus::Solved, "seed {seed}: {r:?} vs {c:?}");
-                    let tol = 1e-6 * (1.0 + c.bound.abs());
-                    assert!(
-                        (r.bound - c.bound).abs() < tol,
-                        "seed {seed}: dual {} clarabel {}",
-                        r.bound,
-                        c.bound
-                    );
-                    assert!(
-                        p.max_violation(d.x()) < 1e-7,
-                        "seed {seed}: viol {:e} {r:?}",
-                        p.max_violation(d.x())
-                    );
-                    solved += 1;
-                }
-                QpStatus::Infeasible => {
-                    assert_eq!(r.status, DualStatus::Infeasible, "seed {seed}: {r:?}")
-                }
-                s => panic!("seed {seed}: clarabel {s:?}"),
+            if assert_agrees_with_clarabel(seed, &p, &c, &mut d) {
+                solved += 1;
             }
         }
         assert!(solved > 250, "{solved}");
@@ -1696,14 +1710,9 @@ mod tests {
                 p.lower.push(mid - 0.2);
                 p.upper.push(mid + 0.2);
             }
-            let (ai, aj, av): (Vec<_>, Vec<_>, Vec<_>) =
-                t.iter()
-                    .fold((vec![], vec![], vec![]), |mut acc, &(i, j, v)| {
-                        acc.0.push(i);
-                        acc.1.push(j);
-                        acc.2.push(v);
-                        acc
-                    });
+            let ai: Vec<usize> = t.iter().map(|e| e.0).collect();
+            let aj: Vec<usize> = t.iter().map(|e| e.1).collect();
+            let av: Vec<f64> = t.iter().map(|e| e.2).collect();
             p.a = SparseMatrix::from_triplets(m + 2, n, &ai, &aj, &av).unwrap();
             let c = QpWorkspace::new(&p, &vec![false; n]).unwrap().solve();
             let mut d = DualActiveSet::new(&p).unwrap();
@@ -1711,24 +1720,8 @@ mod tests {
             // nonzeros are few enough to be kept sparse.
             let extra = if 2 <= n / SPARSE_D_FRACTION { 2 } else { 0 };
             assert!(d.d_rows.sparse_rows() >= nu + extra, "seed {seed}");
-            let r = d.solve(&vec![0.0; n], f64::INFINITY, 0.0);
-            match c.status {
-                QpStatus::Solved => {
-                    assert_eq!(r.status, DualStatus::Solved, "seed {seed}: {r:?} vs {c:?}");
-                    let tol = 1e-6 * (1.0 + c.bound.abs());
-                    assert!(
-                        (r.bound - c.bound).abs() < tol,
-                        "seed {seed}: dual {} clarabel {}",
-                        r.bound,
-                        c.bound
-                    );
-                    assert!(p.max_violation(d.x()) < 1e-7, "seed {seed}");
-                    solved += 1;
-                }
-                QpStatus::Infeasible => {
-                    assert_eq!(r.status, DualStatus::Infeasible, "seed {seed}: {r:?}")
-                }
-                s => panic!("seed {seed}: clarabel {s:?}"),
+            if assert_agrees_with_clarabel(seed, &p, &c, &mut d) {
+                solved += 1;
             }
         }
         assert!(solved > 120, "{solved}");
