@@ -286,6 +286,22 @@ pub struct SolveRecord {
     /// Of those, closed by their carried Lagrangian bound without a QP (absent in older files).
     #[serde(default)]
     pub reuse_prunes: u32,
+    /// Dense node solves that gave up, so that clarabel answered the node (absent in older
+    /// files).
+    #[serde(default)]
+    pub dual_failures: u32,
+    /// Dense node solves repeated from an empty working set after the warm-started one gave up
+    /// or reported infeasibility (absent in older files).
+    #[serde(default)]
+    pub dual_retries: u32,
+    /// Nodes the dense solver reported infeasible, re-solved by clarabel (absent in older
+    /// files).
+    #[serde(default)]
+    pub dual_infeasible: u32,
+    /// Integral nodes clarabel solved again because the dense solve stopped short of the
+    /// optimum (absent in older files).
+    #[serde(default)]
+    pub inexact_leaves: u32,
     /// Proximal iterations of the dense node solver (absent in older files).
     #[serde(default)]
     pub prox_iterations: u32,
@@ -328,6 +344,10 @@ impl SolveRecord {
             floor_prunes: r.floor_prunes,
             reused_leaves: r.reused_leaves,
             reuse_prunes: r.reuse_prunes,
+            dual_failures: r.dual_failures,
+            dual_retries: r.dual_retries,
+            dual_infeasible: r.dual_infeasible,
+            inexact_leaves: r.inexact_leaves,
             prox_iterations: r.prox_iterations,
             qp_iterations: r.qp_iterations,
             candidates_accepted: r.candidates_accepted,
@@ -1049,6 +1069,10 @@ mod tests {
             floor_prunes: 0,
             reused_leaves: 0,
             reuse_prunes: 0,
+            dual_failures: 0,
+            dual_retries: 0,
+            dual_infeasible: 0,
+            inexact_leaves: 0,
             prox_iterations: 0,
             qp_iterations: 0,
             candidates_accepted: 0,

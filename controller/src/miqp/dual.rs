@@ -775,7 +775,9 @@ impl DualActiveSet {
         for c in p..nw.saturating_sub(1) {
             let a = self.g[c * n + c];
             let b = self.g[c * n + c + 1];
-            let h = a.hypot(b);
+            // Factor entries are at most |M_i| ≤ |a_i|/√ε, far from overflow: no `hypot`
+            // (a libm call, 1 % of the solve time).
+            let h = (a * a + b * b).sqrt();
             let (cs, sn) = if h > 0.0 { (a / h, b / h) } else { (1.0, 0.0) };
             for row in c..nw - 1 {
                 let x = self.g[row * n + c];
@@ -856,9 +858,10 @@ impl DualActiveSet {
     /// Value `a_r · x` of row `r` at `x`.
     fn row_value(&self, r: usize) -> f64 {
         if r < self.m {
+            let (a, b) = (self.row_ptr[r], self.row_ptr[r + 1]);
             let mut s = 0.0;
-            for k in self.row_ptr[r]..self.row_ptr[r + 1] {
-                s += self.val[k] * self.x[self.col[k]];
+            for (&v, &c) in self.val[a..b].iter().zip(&self.col[a..b]) {
+                s += v * self.x[c];
             }
             s
         } else {
@@ -1414,17 +1417,23 @@ impl Certificate {
     }
 }
 
+/// `a · b` over `a`'s length, in eight partial sums: independent add chains the compiler keeps
+/// in vector registers, and slices it can see are long enough (no bounds check in the loop).
+/// The triangular solves are made of these (walk_forward and push_forward_080N: 12.0 → 11.3 µs
+/// per active-set iteration warm, 13.3 → 12.2 cold, with the zipped `row_value`).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut s = [0.0f64; 4];
-    let chunks = a.len() / 4;
-    for c in 0..chunks {
-        for k in 0..4 {
-            s[k] += a[4 * c + k] * b[4 * c + k];
+    let b = &b[..a.len()];
+    let (ac, ar) = a.split_at(a.len() - a.len() % 8);
+    let (bc, br) = b.split_at(ac.len());
+    let mut s = [0.0f64; 8];
+    for (x, y) in ac.chunks_exact(8).zip(bc.chunks_exact(8)) {
+        for k in 0..8 {
+            s[k] += x[k] * y[k];
         }
     }
-    let mut t = s[0] + s[1] + s[2] + s[3];
-    for i in 4 * chunks..a.len() {
-        t += a[i] * b[i];
+    let mut t = ((s[0] + s[4]) + (s[1] + s[5])) + ((s[2] + s[6]) + (s[3] + s[7]));
+    for (x, y) in ar.iter().zip(br) {
+        t += x * y;
     }
     t
 }
