@@ -44,7 +44,13 @@ struct Node {
     parent: u32,
     /// Index of the previous tick's region this node is, or [`NO_REGION`].
     region: u32,
+    /// The binary branched on to make this node, when its parent's propagation was complete
+    /// (`propagate.rs`: the node is then propagated from that binary only), else [`NO_SEED`].
+    seed: u16,
 }
+
+/// `Node::seed` of a node that needs a full propagation.
+const NO_SEED: u16 = u16::MAX;
 
 /// Where a node's QP starts from.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -900,6 +906,13 @@ impl BranchAndBound {
             child.bound = bound;
             child.parent = self.seq;
             child.region = NO_REGION;
+            // The node was propagated just before its QP (nothing propagates in between).
+            child.seed =
+                if self.settings.propagation && self.prop.complete() && k < NO_SEED as usize {
+                    k as u16
+                } else {
+                    NO_SEED
+                };
             let i = self.stack.len();
             if i < NODE_STACK_CAPACITY {
                 let n = self.n;
@@ -1017,6 +1030,7 @@ impl BranchAndBound {
             bound: f64::NEG_INFINITY,
             parent: u32::MAX,
             region: NO_REGION,
+            seed: NO_SEED,
         };
         // The root first: a stop among the candidates leaves it open (and recorded as the one
         // region of this search), not an empty, "complete" tree.
@@ -1076,6 +1090,7 @@ impl BranchAndBound {
                     let mut node = Node {
                         branched: r.branched,
                         region: i as u32,
+                        seed: NO_SEED,
                         ..root
                     };
                     let mut conflict = false;
@@ -1129,7 +1144,12 @@ impl BranchAndBound {
             s.report.nodes += 1;
             let region_node = node;
             if self.settings.propagation
-                && self.prop.run(&mut node.fixed, &mut node.value) == Propagation::Infeasible
+                && match node.seed {
+                    NO_SEED => self.prop.run(&mut node.fixed, &mut node.value),
+                    k => self
+                        .prop
+                        .run_after(usize::from(k), &mut node.fixed, &mut node.value),
+                } == Propagation::Infeasible
             {
                 s.report.propagated_prunes += 1;
                 self.close(&node, inherited);

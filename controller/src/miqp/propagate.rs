@@ -11,6 +11,13 @@
 //! Passes over all rows repeat until nothing changes or the pass limit is reached. The tolerance is
 //! `tol = 1e-9 · (1 + |bound|)`. Works on a row-wise (CSR) copy of `A` built at set-up; nothing
 //! here allocates after [`Propagator::new`].
+//!
+//! A branch-and-bound child differs from its parent, already propagated to a fixed point, by one
+//! binary: [`Propagator::run_after`] visits only the rows of that binary, and then those of every
+//! binary it fixes in turn, which reaches the same fixed point as the passes over all rows (the
+//! fixing rules only ever add fixings) at a fraction of the cost.
+
+use std::collections::VecDeque;
 
 use super::problem::SparseMatrix;
 use super::Bits;
@@ -44,6 +51,17 @@ pub(crate) struct Propagator {
     pub(crate) var_lower: Vec<f64>,
     pub(crate) var_upper: Vec<f64>,
     max_passes: u32,
+    /// The rows of each binary position: `bin_rows[bin_row_ptr[k]..bin_row_ptr[k + 1]]`.
+    bin_row_ptr: Vec<usize>,
+    bin_rows: Vec<u32>,
+    /// Work list of [`Self::run_after`] (rows, and which are on it) and the binaries one row
+    /// fixed.
+    queue: VecDeque<u32>,
+    queued: Vec<bool>,
+    fixed_now: Vec<u32>,
+    /// The last [`Self::run`] or [`Self::run_after`] reached a fixed point (no pass limit hit,
+    /// no infeasible row).
+    complete: bool,
 }
 
 fn tol(bound: f64) -> f64 {
@@ -82,6 +100,27 @@ impl Propagator {
         for (k, &j) in binaries.iter().enumerate() {
             bin_pos[j] = k as u32;
         }
+        let nb = binaries.len();
+        let mut bin_row_ptr = vec![0usize; nb + 1];
+        for &j in &col_idx {
+            if bin_pos[j] != CONTINUOUS {
+                bin_row_ptr[bin_pos[j] as usize + 1] += 1;
+            }
+        }
+        for k in 0..nb {
+            bin_row_ptr[k + 1] += bin_row_ptr[k];
+        }
+        let mut bin_rows = vec![0u32; bin_row_ptr[nb]];
+        let mut at = bin_row_ptr.clone();
+        for i in 0..m {
+            for &j in &col_idx[row_ptr[i]..row_ptr[i + 1]] {
+                if bin_pos[j] != CONTINUOUS {
+                    let k = bin_pos[j] as usize;
+                    bin_rows[at[k]] = i as u32;
+                    at[k] += 1;
+                }
+            }
+        }
         Propagator {
             row_ptr,
             col_idx,
@@ -92,6 +131,12 @@ impl Propagator {
             var_lower: var_lower.to_vec(),
             var_upper: var_upper.to_vec(),
             max_passes: max_passes.max(1),
+            bin_row_ptr,
+            bin_rows,
+            queue: VecDeque::with_capacity(m),
+            queued: vec![false; m],
+            fixed_now: Vec::with_capacity(nb),
+            complete: false,
         }
     }
 
@@ -102,26 +147,102 @@ impl Propagator {
 
     /// Propagates over all rows, fixing binaries in (`fixed`, `value`) in place. Binary `k` is
     /// fixed when bit `k` of `fixed` is set, to the value of bit `k` of `value`.
-    pub(crate) fn run(&self, fixed: &mut Bits, value: &mut Bits) -> Propagation {
+    pub(crate) fn run(&mut self, fixed: &mut Bits, value: &mut Bits) -> Propagation {
         let mut total = 0u32;
+        let mut fixed_now = std::mem::take(&mut self.fixed_now);
+        self.complete = false;
+        let mut result = None;
         for _ in 0..self.max_passes {
             let mut changed = 0u32;
             for i in 0..self.lower.len() {
-                match self.row(i, fixed, value) {
-                    None => return Propagation::Infeasible,
+                fixed_now.clear();
+                match self.row(i, fixed, value, &mut fixed_now) {
+                    None => {
+                        result = Some(Propagation::Infeasible);
+                        break;
+                    }
                     Some(c) => changed += c,
                 }
             }
+            if result.is_some() {
+                break;
+            }
             total += changed;
             if changed == 0 {
+                self.complete = true;
                 break;
             }
         }
-        Propagation::Feasible { fixed: total }
+        self.fixed_now = fixed_now;
+        result.unwrap_or(Propagation::Feasible { fixed: total })
     }
 
-    /// Processes row `i`; `None` if it proves infeasibility, else the number of fixings.
-    fn row(&self, i: usize, fixed: &mut Bits, value: &mut Bits) -> Option<u32> {
+    /// [`Self::run`] for a node whose parent's run was complete ([`Self::complete`]) and which
+    /// differs from it by binary position `seed`, now fixed: only the rows of `seed` are
+    /// visited, and then the rows of every binary fixed on the way, until none is left. Reaches
+    /// the fixed point [`Self::run`] would (no pass limit applies).
+    pub(crate) fn run_after(
+        &mut self,
+        seed: usize,
+        fixed: &mut Bits,
+        value: &mut Bits,
+    ) -> Propagation {
+        let mut queue = std::mem::take(&mut self.queue);
+        let mut fixed_now = std::mem::take(&mut self.fixed_now);
+        self.complete = false;
+        self.enqueue(seed, &mut queue);
+        let mut total = 0u32;
+        let mut result = None;
+        while let Some(i) = queue.pop_front() {
+            let i = i as usize;
+            self.queued[i] = false;
+            fixed_now.clear();
+            match self.row(i, fixed, value, &mut fixed_now) {
+                None => {
+                    result = Some(Propagation::Infeasible);
+                    break;
+                }
+                Some(c) => total += c,
+            }
+            for &k in &fixed_now {
+                self.enqueue(k as usize, &mut queue);
+            }
+        }
+        for i in queue.drain(..) {
+            self.queued[i as usize] = false;
+        }
+        self.complete = result.is_none();
+        self.queue = queue;
+        self.fixed_now = fixed_now;
+        result.unwrap_or(Propagation::Feasible { fixed: total })
+    }
+
+    /// Whether the last [`Self::run`] or [`Self::run_after`] reached a fixed point: then a child
+    /// of that node may be propagated with [`Self::run_after`].
+    pub(crate) fn complete(&self) -> bool {
+        self.complete
+    }
+
+    /// Puts the rows of binary position `k` that are not on `queue` at its end. The queue never
+    /// outgrows its capacity `m` (no allocation): a row is on it at most once.
+    fn enqueue(&mut self, k: usize, queue: &mut VecDeque<u32>) {
+        for &i in &self.bin_rows[self.bin_row_ptr[k]..self.bin_row_ptr[k + 1]] {
+            if !self.queued[i as usize] {
+                self.queued[i as usize] = true;
+                queue.push_back(i);
+            }
+        }
+    }
+
+    /// Processes row `i`; `None` if it proves infeasibility, else the number of fixings, whose
+    /// binary positions are appended to `fixed_now`.
+    fn row(
+        &self,
+        i: usize,
+        fixed: &mut Bits,
+        value: &mut Bits,
+        fixed_now: &mut Vec<u32>,
+    ) -> Option<u32> {
         let (lo, up) = (self.lower[i], self.upper[i]);
         if lo == f64::NEG_INFINITY && up == f64::INFINITY {
             return Some(0);
@@ -206,6 +327,7 @@ impl Propagator {
             };
             fixed.set(p, true);
             value.set(p, v);
+            fixed_now.push(p as u32);
             fixings += 1;
         }
         Some(fixings)
@@ -218,6 +340,7 @@ mod tests {
 
     /// A row for the tests: its `(variable, coefficient)` entries, lower and upper bound.
     type Row<'a> = (&'a [(usize, f64)], f64, f64);
+    type OwnedRow = (Vec<(usize, f64)>, f64, f64);
 
     fn prop(rows: &[Row], n: usize, binaries: &[usize]) -> Propagator {
         let mut ri = Vec::new();
@@ -247,7 +370,7 @@ mod tests {
     #[test]
     fn x_plus_y_equals_one_fixes_the_other() {
         // x0 + x1 = 1 with x0 fixed to 1 → x1 = 0.
-        let p = prop(&[(&[(0, 1.0), (1, 1.0)], 1.0, 1.0)], 2, &[0, 1]);
+        let mut p = prop(&[(&[(0, 1.0), (1, 1.0)], 1.0, 1.0)], 2, &[0, 1]);
         let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
         f.set(0, true);
         v.set(0, true);
@@ -266,7 +389,7 @@ mod tests {
     fn cardinality_and_chains_reach_a_fixed_point() {
         // x0 + x1 + x2 ≥ 3 fixes all three to 1; then x2 − x3 ≤ 0 fixes x3 = 1 (second pass via
         // row order: the implication row comes first so a second pass is needed).
-        let p = prop(
+        let mut p = prop(
             &[
                 (&[(2, 1.0), (3, -1.0)], -INF, 0.0),
                 (&[(0, 1.0), (1, 1.0), (2, 1.0)], 3.0, INF),
@@ -280,7 +403,7 @@ mod tests {
             assert!(f.get(k) && v.get(k), "binary {k}");
         }
         // Σ ≤ 1 with x0 = 1 fixes the others to 0.
-        let p = prop(
+        let mut p = prop(
             &[(&[(0, 1.0), (1, 1.0), (2, 1.0)], -INF, 1.0)],
             3,
             &[0, 1, 2],
@@ -316,9 +439,107 @@ mod tests {
     }
 
     #[test]
+    fn propagating_from_the_branched_binary_reaches_the_full_fixed_point() {
+        // Random rows over 12 binaries and 3 bounded continuous variables (cardinality,
+        // implication and big-M shapes); parents propagated in full, then one more binary fixed.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move |k: u64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed % k
+        };
+        let (nb, n) = (12usize, 15usize);
+        let binaries: Vec<usize> = (0..nb).collect();
+        let (mut cascades, mut infeasible, mut checked) = (0, 0, 0);
+        for _ in 0..2000 {
+            let mut rows: Vec<OwnedRow> = Vec::new();
+            for _ in 0..8 {
+                let nb64 = nb as u64;
+                let (x, y, z) = (
+                    next(nb64) as usize,
+                    next(nb64) as usize,
+                    next(nb64) as usize,
+                );
+                let row = match next(5) {
+                    // At most one of three.
+                    0 => (vec![(x, 1.0), (y, 1.0), (z, 1.0)], -INF, 1.0),
+                    // x implies y.
+                    1 => (vec![(x, 1.0), (y, -1.0)], -INF, 0.0),
+                    // At least one of three.
+                    2 => (vec![(x, 1.0), (y, 1.0), (z, 1.0)], 1.0, INF),
+                    // Exactly one of three.
+                    3 => (vec![(x, 1.0), (y, 1.0), (z, 1.0)], 1.0, 1.0),
+                    // Big-M, c − x + 2y ≤ 0 with c in [0.25, 0.5]: forces x = 1 and y = 0.
+                    _ => (
+                        vec![(nb + next(3) as usize, 1.0), (x, -1.0), (y, 2.0)],
+                        -INF,
+                        0.0,
+                    ),
+                };
+                if row
+                    .0
+                    .iter()
+                    .enumerate()
+                    .all(|(i, e)| row.0[..i].iter().all(|f| f.0 != e.0))
+                {
+                    rows.push(row);
+                }
+            }
+            let refs: Vec<Row> = rows
+                .iter()
+                .map(|(e, l, u)| (e.as_slice(), *l, *u))
+                .collect();
+            let mut p = prop(&refs, n, &binaries);
+            for j in nb..n {
+                p.var_lower[j] = 0.25;
+                p.var_upper[j] = 0.5;
+            }
+            let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
+            for _ in 0..next(3) {
+                let k = next(nb as u64) as usize;
+                f.set(k, true);
+                v.set(k, next(2) == 1);
+            }
+            if p.run(&mut f, &mut v) == Propagation::Infeasible || !p.complete() {
+                continue;
+            }
+            let Some(k) = (0..nb).find(|&k| !f.get(k)) else {
+                continue;
+            };
+            for val in [false, true] {
+                let (mut f1, mut v1) = (f, v);
+                f1.set(k, true);
+                v1.set(k, val);
+                let (mut f2, mut v2) = (f1, v1);
+                let full = p.run(&mut f1, &mut v1);
+                let incremental = p.run_after(k, &mut f2, &mut v2);
+                checked += 1;
+                match full {
+                    Propagation::Infeasible => {
+                        infeasible += 1;
+                        assert_eq!(incremental, Propagation::Infeasible);
+                    }
+                    Propagation::Feasible { fixed } => {
+                        assert_eq!(incremental, Propagation::Feasible { fixed });
+                        assert_eq!((f1, v1), (f2, v2));
+                        assert!(p.complete());
+                        cascades += usize::from(fixed > 0);
+                    }
+                }
+            }
+        }
+        // The instances exercise both outcomes and fixings beyond the branched binary.
+        assert!(
+            checked > 1000 && cascades > 300 && infeasible >= 10,
+            "{checked} {cascades} {infeasible}"
+        );
+    }
+
+    #[test]
     fn conflicting_sides_of_one_row_are_infeasible() {
         // 0.5 ≤ x0 ≤ 0.5 (a binary cannot be 0.5).
-        let p = prop(&[(&[(0, 1.0)], 0.5, 0.5)], 1, &[0]);
+        let mut p = prop(&[(&[(0, 1.0)], 0.5, 0.5)], 1, &[0]);
         let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
         assert_eq!(p.run(&mut f, &mut v), Propagation::Infeasible);
     }
