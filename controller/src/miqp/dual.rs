@@ -11,9 +11,10 @@
 //!   `P + εI = L Lᵀ` is factored once (nalgebra).
 //! - With `u = Lᵀx + v`, `v = L⁻¹(q − εx̄)`, a proximal problem is the least-distance problem
 //!   `min ½|u|²` s.t. `lower_i + M_i·v ≤ M_i·u ≤ upper_i + M_i·v`, `M_i = L⁻¹ a_i`, for every
-//!   row `a_i` of `A` and every variable-bound row `e_j`. Stored once: the `M_i`, their Gram
-//!   matrix `M_i·M_j` and `D_i = L⁻ᵀ M_i = (P + εI)⁻¹ a_iᵀ`, so an iteration does no dot
-//!   product or triangular solve of length `n` beyond one `x` update.
+//!   row `a_i` of `A` and every variable-bound row `e_j`. Stored once: the Gram matrix `M_i·M_j`
+//!   and `D_i = L⁻ᵀ M_i = (P + εI)⁻¹ a_iᵀ`, so an iteration does no dot product or triangular
+//!   solve of length `n` beyond one `x` update. The `M_i` themselves are needed only at set-up:
+//!   a target `M_i·v` is `a_i·y` with `y = L⁻ᵀ v`, once per proximal iteration.
 //! - Each proximal problem is solved by a dual active-set method (Goldfarb–Idnani, in the
 //!   least-distance form of DAQP): a working set `W` of linearly independent active rows whose
 //!   multipliers have the right signs, and the Cholesky factor of `M_W M_Wᵀ`, updated on every
@@ -56,8 +57,8 @@
 //! cross-check it with clarabel.
 //!
 //! After [`DualActiveSet::new`] nothing here allocates. Memory: `(m + n)²` floats for the Gram
-//! matrix (5.0 MB for the shipped 1.0 s horizon), and `(m + n)·n` each for the `M_i` and the
-//! `D_i` (0.8 MB each; the sparse copy of the few-nonzero `D_i` rows is a few kB).
+//! matrix (5.0 MB for the shipped 1.0 s horizon), and `(m + n)·n` for the `D_i` (0.8 MB; the
+//! sparse copy of the few-nonzero `D_i` rows is a few kB).
 
 use nalgebra::DMatrix;
 
@@ -133,8 +134,6 @@ pub(crate) struct DualActiveSet {
     lt: Vec<f64>,
     /// Upper triangle of `P`, dense column-major, for objective values.
     p: Vec<f64>,
-    /// `M_i` for every row, column `i` at `mt[i·n..(i + 1)·n]`.
-    mt: Vec<f64>,
     /// `M_i · M_j`, row-major `total × total`.
     gram: Vec<f64>,
     /// `D_i = L⁻ᵀ M_i` for every row.
@@ -180,6 +179,8 @@ pub(crate) struct DualActiveSet {
     tmp: Vec<f64>,
     tmp2: Vec<f64>,
     v: Vec<f64>,
+    /// `L⁻ᵀ v`.
+    y: Vec<f64>,
     x: Vec<f64>,
     /// Primal step direction.
     dx: Vec<f64>,
@@ -311,7 +312,6 @@ impl DualActiveSet {
             l,
             lt,
             p,
-            mt,
             gram,
             d_rows,
             m_norm2,
@@ -341,6 +341,7 @@ impl DualActiveSet {
             tmp: vec![0.0; n],
             tmp2: vec![0.0; n],
             v: vec![0.0; n],
+            y: vec![0.0; n],
             x: vec![0.0; n],
             dx: vec![0.0; n],
             xbar: vec![0.0; n],
@@ -468,6 +469,8 @@ impl DualActiveSet {
                 self.tmp[j] = self.q[j] - self.eps * self.xbar[j];
             }
             forward(&self.lt, n, &self.tmp, &mut self.v);
+            // y = L⁻ᵀ v = (P + εI)⁻¹ (q − ε x̄), so that M_r·v = a_r·y (sparse) in the targets.
+            backward(&self.l, n, &self.v, &mut self.y);
             for p in 0..self.w.len() {
                 self.bw[p] = self.target(self.w[p], self.side[p]);
             }
@@ -723,11 +726,7 @@ impl DualActiveSet {
         } else {
             self.lo[r]
         };
-        bound + dot(self.col_m(r), &self.v)
-    }
-
-    fn col_m(&self, r: usize) -> &[f64] {
-        &self.mt[r * self.n..(r + 1) * self.n]
+        bound + self.row_at(r, &self.y)
     }
 
     /// Squared norm of the part of `M_r` outside span(M_W); leaves `L_G⁻¹ M_W M_r` in `tmp`.
@@ -857,15 +856,20 @@ impl DualActiveSet {
 
     /// Value `a_r · x` of row `r` at `x`.
     fn row_value(&self, r: usize) -> f64 {
+        self.row_at(r, &self.x)
+    }
+
+    /// Value `a_r · z` of row `r` (rows `m..` are the variable bounds) at `z`.
+    fn row_at(&self, r: usize, z: &[f64]) -> f64 {
         if r < self.m {
             let (a, b) = (self.row_ptr[r], self.row_ptr[r + 1]);
             let mut s = 0.0;
             for (&v, &c) in self.val[a..b].iter().zip(&self.col[a..b]) {
-                s += v * self.x[c];
+                s += v * z[c];
             }
             s
         } else {
-            self.x[r - self.m]
+            z[r - self.m]
         }
     }
 
@@ -904,9 +908,8 @@ impl DualActiveSet {
     /// `u = M_Wᵀ μ` and `x = L⁻ᵀ (u − v)`.
     fn primal(&mut self) {
         let n = self.n;
-        backward(&self.l, n, &self.v, &mut self.x);
         for j in 0..n {
-            self.x[j] = -self.x[j];
+            self.x[j] = -self.y[j];
         }
         for p in 0..self.w.len() {
             let mu = self.mu[p];
