@@ -528,8 +528,10 @@ impl BranchAndBound {
         let m = self.prop.lower.len();
         self.prev_regions
             .shift_from(&self.regions, shift, m, self.binaries.len(), &applied);
-        self.reuse_next = true;
-        true
+        // Both stores have the same capacity, so the shifted one is complete; a search from an
+        // incomplete one would miss part of the binaries' space.
+        self.reuse_next = self.prev_regions.complete();
+        self.reuse_next
     }
 
     /// Records `node` as a closed (or open, at a stop) region of this search, with its hint.
