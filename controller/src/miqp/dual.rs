@@ -25,6 +25,13 @@
 //!   ticks, so tiny violations would be lost in their rounding), limited by the first multiplier
 //!   that reaches zero (that row leaves). A dependent row is exchanged for the first row whose
 //!   multiplier reaches zero; if none does, the node is reported infeasible.
+//! - A fixed variable that `P` couples to no other (the binaries of the walking MIQP, once
+//!   branching or propagation fixes them) is eliminated instead of being a working row: its
+//!   `M_i`, `D_i` entries are `a_ij/√ε`, `a_ij/ε`, so the Gram matrix of the others loses
+//!   `a_ij a_kj/ε`, the targets lose its part and `x_j` is held at its value
+//!   ([`DualActiveSet::refresh_elimination`]). A quarter of the working rows were such bounds;
+//!   without them the triangular solves are half as long (460 benchmark dumps: warm total 4.9 →
+//!   3.8 s, active-set iterations −11 %, 10.5 → 9.1 µs each).
 //! - In the directions where `P` is flat, `x` is `|u| · 1e-16 / √ε` away from the working rows;
 //!   before a QP is declared solved those rows are made to hold exactly in `x`
 //!   (`x += (P + εI)⁻¹ A_Wᵀ G⁻¹ r` with `r` their residual).
@@ -190,7 +197,30 @@ pub(crate) struct DualActiveSet {
     lx: Vec<f64>,
     lg: Vec<f64>,
     max_iter: u32,
+    /// Fixed-variable elimination (see [`Self::refresh_elimination`]): the variables `P` does
+    /// not couple to any other (and in no difference box), which may be eliminated when fixed.
+    can_eliminate: Vec<bool>,
+    /// Per row (`A`'s, then the variable bounds): its entries on those variables, CSR.
+    u_ptr: Vec<usize>,
+    u_col: Vec<usize>,
+    u_val: Vec<f64>,
+    /// Per variable: the rows with an entry on it (its bound row included), CSC.
+    uc_ptr: Vec<usize>,
+    uc_row: Vec<usize>,
+    uc_val: Vec<f64>,
+    /// The eliminated variables (fixed by their bounds), as flags and as a list.
+    elim: Vec<bool>,
+    elim_list: Vec<usize>,
+    /// Position of each row in the working set, or [`NOT_IN_W`].
+    pos: Vec<u32>,
+    /// Scratch of [`Self::rebuild_working_set`].
+    rb_w: Vec<usize>,
+    rb_side: Vec<i8>,
+    rb_mu: Vec<f64>,
 }
+
+/// `DualActiveSet::pos` of a row outside the working set.
+const NOT_IN_W: u32 = u32::MAX;
 
 /// What the set-up found wrong (the caller keeps clarabel only).
 #[derive(Clone, Debug, PartialEq)]
@@ -306,6 +336,50 @@ impl DualActiveSet {
             lo[m + b] = lo[m + b].max(0.0);
             hi[m + b] = hi[m + b].min(1.0);
         }
+        // Variables P does not couple: their column of P is zero, so that L has √ε e_j there and
+        // M_i, D_i are a_ij/√ε, a_ij/ε on them (fixed-variable elimination).
+        let mut can_eliminate = vec![true; n];
+        for j in 0..n {
+            for i in 0..n {
+                let v = if i <= j { p[i + j * n] } else { p[j + i * n] };
+                if v != 0.0 {
+                    can_eliminate[j] = false;
+                    can_eliminate[i] = false;
+                }
+            }
+        }
+        let (mut u_ptr, mut u_col, mut u_val) = (vec![0usize; total + 1], Vec::new(), Vec::new());
+        for r in 0..total {
+            if r < m {
+                for k in row_ptr[r]..row_ptr[r + 1] {
+                    if can_eliminate[col[k]] {
+                        u_col.push(col[k]);
+                        u_val.push(val[k]);
+                    }
+                }
+            } else if can_eliminate[r - m] {
+                u_col.push(r - m);
+                u_val.push(1.0);
+            }
+            u_ptr[r + 1] = u_col.len();
+        }
+        let mut uc_ptr = vec![0usize; n + 1];
+        for &j in &u_col {
+            uc_ptr[j + 1] += 1;
+        }
+        for j in 0..n {
+            uc_ptr[j + 1] += uc_ptr[j];
+        }
+        let (mut uc_row, mut uc_val) = (vec![0usize; u_col.len()], vec![0.0; u_col.len()]);
+        let mut at = uc_ptr.clone();
+        for r in 0..total {
+            for k in u_ptr[r]..u_ptr[r + 1] {
+                let j = u_col[k];
+                uc_row[at[j]] = r;
+                uc_val[at[j]] = u_val[k];
+                at[j] += 1;
+            }
+        }
         Ok(DualActiveSet {
             n,
             m,
@@ -349,6 +423,19 @@ impl DualActiveSet {
             lx: vec![0.0; n],
             lg: vec![0.0; n],
             max_iter: (10 * (total + n)) as u32,
+            can_eliminate,
+            u_ptr,
+            u_col,
+            u_val,
+            uc_ptr,
+            uc_row,
+            uc_val,
+            elim: vec![false; n],
+            elim_list: Vec::with_capacity(n),
+            pos: vec![NOT_IN_W; total],
+            rb_w: Vec::with_capacity(n),
+            rb_side: Vec::with_capacity(n),
+            rb_mu: Vec::with_capacity(n),
         })
     }
 
@@ -390,13 +477,14 @@ impl DualActiveSet {
     /// `solve` fixes the sides against the current bounds.
     pub(crate) fn load_working_set(&mut self, rows: &[usize], sides: &[i8], mus: &[f64]) {
         self.clear_working_set();
+        self.refresh_elimination();
         for (i, &r) in rows.iter().enumerate() {
-            if r >= self.lo.len() || self.in_w[r] || self.w.len() >= self.n {
+            if r >= self.lo.len() || self.in_w[r] || self.w.len() >= self.n || self.eliminated(r) {
                 continue;
             }
             let side = sides.get(i).copied().unwrap_or(LOWER);
             let mu = mus.get(i).copied().unwrap_or(0.0);
-            if self.schur(r) > self.dep_tol * self.m_norm2[r] {
+            if self.schur(r) > self.dep_tol * self.mnorm2(r) {
                 self.append(r, side, if mu.is_finite() { mu } else { 0.0 });
             }
         }
@@ -407,8 +495,14 @@ impl DualActiveSet {
     /// first), as [`Self::lagrangian_bound`] reads them.
     pub(crate) fn load_working_set_by_sign(&mut self, rows: &[usize], mus: &[f64]) {
         self.clear_working_set();
+        self.refresh_elimination();
         for (&r, &mu) in rows.iter().zip(mus) {
-            if r >= self.lo.len() || self.in_w[r] || self.w.len() >= self.n || !mu.is_finite() {
+            if r >= self.lo.len()
+                || self.in_w[r]
+                || self.w.len() >= self.n
+                || !mu.is_finite()
+                || self.eliminated(r)
+            {
                 continue;
             }
             let (lo, hi) = (self.lo[r], self.hi[r]);
@@ -421,7 +515,7 @@ impl DualActiveSet {
             } else {
                 continue;
             };
-            if self.schur(r) > self.dep_tol * self.m_norm2[r] {
+            if self.schur(r) > self.dep_tol * self.mnorm2(r) {
                 self.append(r, side, mu);
             }
         }
@@ -431,6 +525,7 @@ impl DualActiveSet {
     pub(crate) fn clear_working_set(&mut self) {
         for &r in &self.w {
             self.in_w[r] = false;
+            self.pos[r] = NOT_IN_W;
         }
         self.w.clear();
         self.side.clear();
@@ -459,6 +554,7 @@ impl DualActiveSet {
         } else {
             self.xbar.fill(0.0);
         }
+        self.refresh_elimination();
         self.fix_sides();
         let n = self.n;
         let mut plain_last = false;
@@ -633,6 +729,13 @@ impl DualActiveSet {
             pairs,
         )?;
         self.cert = cert;
+        for b in pairs {
+            for j in [b.i, b.j] {
+                if j < self.n {
+                    self.can_eliminate[j] = false;
+                }
+            }
+        }
         Ok(())
     }
 
@@ -726,7 +829,109 @@ impl DualActiveSet {
         } else {
             self.lo[r]
         };
-        bound + self.row_at(r, &self.y)
+        // Eliminated variables: their part of the row is the constant a_rj·c_j (moved to the
+        // bound), and their part of M_r·v (a_rj·y_j) is not in the reduced problem.
+        let mut t = bound + self.row_at(r, &self.y);
+        for k in self.u_ptr[r]..self.u_ptr[r + 1] {
+            let j = self.u_col[k];
+            if self.elim[j] {
+                t -= self.u_val[k] * (self.lo[self.m + j] + self.y[j]);
+            }
+        }
+        t
+    }
+
+    /// The fixed part `Σ a_rj c_j` of row `r` on the eliminated variables.
+    fn fixed_part(&self, r: usize) -> f64 {
+        let mut s = 0.0;
+        for k in self.u_ptr[r]..self.u_ptr[r + 1] {
+            let j = self.u_col[k];
+            if self.elim[j] {
+                s += self.u_val[k] * self.lo[self.m + j];
+            }
+        }
+        s
+    }
+
+    /// `|M_r|²` without the eliminated variables.
+    fn mnorm2(&self, r: usize) -> f64 {
+        let mut s = self.m_norm2[r];
+        for k in self.u_ptr[r]..self.u_ptr[r + 1] {
+            if self.elim[self.u_col[k]] {
+                s -= self.u_val[k] * self.u_val[k] / self.eps;
+            }
+        }
+        s.max(0.0)
+    }
+
+    /// Whether `r` is the bound row of an eliminated variable.
+    fn eliminated(&self, r: usize) -> bool {
+        r >= self.m && self.elim[r - self.m]
+    }
+
+    /// Fixed-variable elimination (module docs). A variable that `P` couples to no other has
+    /// `M_i = a_ij/√ε`, `D_i = a_ij/ε` on it, so when its bounds fix it at `c_j` it can leave
+    /// the least-distance problem: its row of the working set goes, the Gram matrix loses
+    /// `a_ij a_kj/ε` ([`Self::schur`]), the targets lose its part ([`Self::target`]) and `x_j`
+    /// is held at `c_j`. The walking MIQP's binaries are such variables: at an average node a
+    /// quarter of the working rows were their bounds. Recomputes the set from the current
+    /// bounds; when it changed, the working set is factorised again without those rows.
+    fn refresh_elimination(&mut self) {
+        let m = self.m;
+        let mut changed = false;
+        for j in 0..self.n {
+            let fixed = self.can_eliminate[j] && self.lo[m + j] == self.hi[m + j];
+            if fixed != self.elim[j] {
+                changed = true;
+                self.elim[j] = fixed;
+            }
+        }
+        if !changed {
+            return;
+        }
+        self.elim_list.clear();
+        for j in 0..self.n {
+            if self.elim[j] {
+                self.elim_list.push(j);
+            }
+        }
+        if !self.w.is_empty() {
+            self.rebuild_working_set();
+        }
+    }
+
+    /// Factorises the working set again (the eliminated variables changed), leaving out the
+    /// eliminated bound rows and the rows that became dependent.
+    fn rebuild_working_set(&mut self) {
+        let mut rb_w = std::mem::take(&mut self.rb_w);
+        let mut rb_side = std::mem::take(&mut self.rb_side);
+        let mut rb_mu = std::mem::take(&mut self.rb_mu);
+        rb_w.clear();
+        rb_side.clear();
+        rb_mu.clear();
+        rb_w.extend_from_slice(&self.w);
+        rb_side.extend_from_slice(&self.side);
+        rb_mu.extend_from_slice(&self.mu);
+        self.clear_working_set();
+        for i in 0..rb_w.len() {
+            let r = rb_w[i];
+            if self.eliminated(r) {
+                continue;
+            }
+            if self.schur(r) > self.dep_tol * self.mnorm2(r) {
+                self.append(r, rb_side[i], rb_mu[i]);
+            }
+        }
+        self.rb_w = rb_w;
+        self.rb_side = rb_side;
+        self.rb_mu = rb_mu;
+    }
+
+    /// Holds the eliminated variables at their values.
+    fn pin_eliminated(&mut self) {
+        for &j in &self.elim_list {
+            self.x[j] = self.lo[self.m + j];
+        }
     }
 
     /// Squared norm of the part of `M_r` outside span(M_W); leaves `L_G⁻¹ M_W M_r` in `tmp`.
@@ -738,23 +943,38 @@ impl DualActiveSet {
         for p in 0..nw {
             self.tmp2[p] = grow[self.w[p]];
         }
+        // The reduced Gram matrix: without a_rj a_wj/ε of the eliminated variables.
+        for k in self.u_ptr[r]..self.u_ptr[r + 1] {
+            let j = self.u_col[k];
+            if !self.elim[j] {
+                continue;
+            }
+            let a = self.u_val[k] / self.eps;
+            for c in self.uc_ptr[j]..self.uc_ptr[j + 1] {
+                let p = self.pos[self.uc_row[c]];
+                if p != NOT_IN_W {
+                    self.tmp2[p as usize] -= a * self.uc_val[c];
+                }
+            }
+        }
         // Forward solve with the row-major lower factor.
         for p in 0..nw {
             let row = &self.g[p * n..p * n + p];
             let s = self.tmp2[p] - dot(row, &self.tmp[..p]);
             self.tmp[p] = s * self.ginv[p];
         }
-        self.m_norm2[r] - dot(&self.tmp[..nw], &self.tmp[..nw])
+        self.mnorm2(r) - dot(&self.tmp[..nw], &self.tmp[..nw])
     }
 
     /// Appends row `r` (its `schur` was just computed and is `s2 > 0`).
     fn append(&mut self, r: usize, side: i8, mu: f64) {
         let n = self.n;
         let nw = self.w.len();
-        let s2 = self.m_norm2[r] - dot(&self.tmp[..nw], &self.tmp[..nw]);
+        let s2 = self.mnorm2(r) - dot(&self.tmp[..nw], &self.tmp[..nw]);
         self.g[nw * n..nw * n + nw].copy_from_slice(&self.tmp[..nw]);
         self.g[nw * n + nw] = s2.max(f64::MIN_POSITIVE).sqrt();
         self.ginv[nw] = 1.0 / self.g[nw * n + nw];
+        self.pos[r] = nw as u32;
         self.w.push(r);
         self.side.push(side);
         self.mu.push(mu);
@@ -792,6 +1012,10 @@ impl DualActiveSet {
             self.ginv[c] = 1.0 / self.g[c * n + c];
         }
         self.in_w[self.w[p]] = false;
+        self.pos[self.w[p]] = NOT_IN_W;
+        for &r in &self.w[p + 1..] {
+            self.pos[r] -= 1;
+        }
         self.w.remove(p);
         self.side.remove(p);
         self.mu.remove(p);
@@ -903,6 +1127,7 @@ impl DualActiveSet {
             self.mu[p] += c;
             self.d_rows.add_scaled(r, c, &mut self.x);
         }
+        self.pin_eliminated();
     }
 
     /// `u = M_Wᵀ μ` and `x = L⁻ᵀ (u − v)`.
@@ -918,6 +1143,7 @@ impl DualActiveSet {
                 self.d_rows.add_scaled(r, mu, &mut self.x);
             }
         }
+        self.pin_eliminated();
     }
 
     /// The most violated row outside the working set: (row, side, direction σ = ±1 towards the
@@ -1053,7 +1279,7 @@ impl DualActiveSet {
                         *o -= l * y;
                     }
                 }
-                let independent = nw < n && s2 > self.dep_tol * self.m_norm2[k];
+                let independent = nw < n && s2 > self.dep_tol * self.mnorm2(k);
                 let t_full = if independent {
                     viol / s2
                 } else {
@@ -1092,8 +1318,9 @@ impl DualActiveSet {
                         } else {
                             self.lo[r]
                         };
-                        implied += self.tmp2[p] * b;
+                        implied += self.tmp2[p] * (b - self.fixed_part(r));
                     }
+                    implied += self.fixed_part(k);
                     let bound_k = if sigma > 0.0 { self.lo[k] } else { self.hi[k] };
                     let margin = sigma * (bound_k - implied);
                     if margin > 10.0 * PRIMAL_TOL * (1.0 + pmax) {
@@ -1123,6 +1350,7 @@ impl DualActiveSet {
                     for j in 0..n {
                         self.x[j] += step * self.dx[j];
                     }
+                    self.pin_eliminated();
                     viol -= t * s2;
                 }
                 for p in 0..nw {
@@ -1704,28 +1932,8 @@ mod tests {
     fn agrees_with_clarabel_with_uncoupled_variables() {
         let mut solved = 0;
         for seed in 0..300u64 {
-            let mut p = random_qp(seed, seed % 5 == 4);
+            let (p, nu) = uncoupled_qp(seed);
             let n = p.n;
-            let nu = (n / 3).max(2);
-            let coupled = n - nu;
-            let entries = p_entries(&p, |i, j, v| (i < coupled && j < coupled).then_some(v));
-            set_p(&mut p, &entries);
-            // Two rows on two uncoupled variables, around the middle of their boxes.
-            let mut t: Vec<(usize, usize, f64)> = p.a.triplets().collect();
-            let m = p.m();
-            for (k, sign) in [(0, 1.0), (1, -1.0)] {
-                let mut mid = 0.0;
-                for (j, c) in [(coupled, 1.0), (coupled + 1, sign)] {
-                    t.push((m + k, j, c));
-                    mid += c * 0.5 * (p.var_lower[j] + p.var_upper[j]);
-                }
-                p.lower.push(mid - 0.2);
-                p.upper.push(mid + 0.2);
-            }
-            let ai: Vec<usize> = t.iter().map(|e| e.0).collect();
-            let aj: Vec<usize> = t.iter().map(|e| e.1).collect();
-            let av: Vec<f64> = t.iter().map(|e| e.2).collect();
-            p.a = SparseMatrix::from_triplets(m + 2, n, &ai, &aj, &av).unwrap();
             let c = QpWorkspace::new(&p, &vec![false; n]).unwrap().solve();
             let mut d = DualActiveSet::new(&p).unwrap();
             // The bound rows of the uncoupled variables, and the two rows on them where two
@@ -1737,6 +1945,80 @@ mod tests {
             }
         }
         assert!(solved > 120, "{solved}");
+    }
+
+    /// A random QP whose last `nu` variables `P` does not couple (returned with `nu`), with
+    /// two extra rows on two of them around the middle of their boxes.
+    fn uncoupled_qp(seed: u64) -> (Problem, usize) {
+        let mut p = random_qp(seed, seed % 5 == 4);
+        let n = p.n;
+        let nu = (n / 3).max(2);
+        let coupled = n - nu;
+        let entries = p_entries(&p, |i, j, v| (i < coupled && j < coupled).then_some(v));
+        set_p(&mut p, &entries);
+        let mut t: Vec<(usize, usize, f64)> = p.a.triplets().collect();
+        let m = p.m();
+        for (k, sign) in [(0, 1.0), (1, -1.0)] {
+            let mut mid = 0.0;
+            for (j, c) in [(coupled, 1.0), (coupled + 1, sign)] {
+                t.push((m + k, j, c));
+                mid += c * 0.5 * (p.var_lower[j] + p.var_upper[j]);
+            }
+            p.lower.push(mid - 0.2);
+            p.upper.push(mid + 0.2);
+        }
+        let ai: Vec<usize> = t.iter().map(|e| e.0).collect();
+        let aj: Vec<usize> = t.iter().map(|e| e.1).collect();
+        let av: Vec<f64> = t.iter().map(|e| e.2).collect();
+        p.a = SparseMatrix::from_triplets(m + 2, n, &ai, &aj, &av).unwrap();
+        (p, nu)
+    }
+
+    #[test]
+    fn fixed_uncoupled_variables_are_eliminated_and_agree_with_clarabel() {
+        // Fix some uncoupled variables (as branching fixes binaries) after a first solve, so
+        // that the working set carried over is factorised again without them, then free them
+        // again; every solve is compared with clarabel on the same bounds.
+        let (mut solved, mut eliminated) = (0, 0);
+        for seed in 0..200u64 {
+            let (mut p, nu) = uncoupled_qp(seed);
+            let n = p.n;
+            let mut d = DualActiveSet::new(&p).unwrap();
+            let c = QpWorkspace::new(&p, &vec![false; n]).unwrap().solve();
+            if !assert_agrees_with_clarabel(seed, &p, &c, &mut d) {
+                continue;
+            }
+            let optimum = d.x().to_vec();
+            let original = (p.var_lower.clone(), p.var_upper.clone());
+            for round in 0..3u64 {
+                for k in 0..nu {
+                    let j = n - nu + k;
+                    let (lo, hi) = (original.0[j], original.1[j]);
+                    // Round 0 fixes two thirds of them at the optimum (the same optimum), round
+                    // 1 a third inside their box (often infeasible), round 2 frees them all.
+                    let (l, u) = match (round, (k as u64 + seed) % 3) {
+                        (0, 0 | 1) => (optimum[j], optimum[j]),
+                        (1, 2) => {
+                            let v = lo + 0.3 * (hi - lo);
+                            (v, v)
+                        }
+                        _ => (lo, hi),
+                    };
+                    p.var_lower[j] = l;
+                    p.var_upper[j] = u;
+                    d.set_var_bounds(j, l, u);
+                }
+                let c = QpWorkspace::new(&p, &vec![false; n]).unwrap().solve();
+                eliminated += d.elim_list.len();
+                if assert_agrees_with_clarabel(seed, &p, &c, &mut d) {
+                    solved += 1;
+                    for &j in &d.elim_list {
+                        assert_eq!(d.x()[j], p.var_lower[j], "seed {seed}: x_{j} held");
+                    }
+                }
+            }
+        }
+        assert!(solved > 200 && eliminated > 250, "{solved} {eliminated}");
     }
 
     /// With unboxed, strongly convex variables next to boxed flat ones, every early (inexact)
