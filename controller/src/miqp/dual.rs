@@ -213,6 +213,18 @@ pub(crate) struct DualActiveSet {
     elim_list: Vec<usize>,
     /// Position of each row in the working set, or [`NOT_IN_W`].
     pos: Vec<u32>,
+    /// The rows of `A` on the variables that are not eliminated (CSR), and each row's constant
+    /// part on the eliminated ones, `Σ a_rj c_j`: the violation scan reads only these.
+    free_ptr: Vec<usize>,
+    free_col: Vec<usize>,
+    free_val: Vec<f64>,
+    row_const: Vec<f64>,
+    /// Rows without a free entry that hold (within [`PRIMAL_TOL`]): the scan skips them.
+    constant_ok: Vec<bool>,
+    /// The values the eliminated variables are held at, and whether the row bounds changed
+    /// since `row_const` and `constant_ok` were computed.
+    elim_val: Vec<f64>,
+    rows_stale: bool,
     /// Scratch of [`Self::rebuild_working_set`].
     rb_w: Vec<usize>,
     rb_side: Vec<i8>,
@@ -380,6 +392,7 @@ impl DualActiveSet {
                 at[j] += 1;
             }
         }
+        let (free_ptr, free_col, free_val) = (row_ptr.clone(), col.clone(), val.clone());
         Ok(DualActiveSet {
             n,
             m,
@@ -433,6 +446,13 @@ impl DualActiveSet {
             elim: vec![false; n],
             elim_list: Vec::with_capacity(n),
             pos: vec![NOT_IN_W; total],
+            free_ptr,
+            free_col,
+            free_val,
+            row_const: vec![0.0; m],
+            constant_ok: vec![false; m],
+            elim_val: vec![0.0; n],
+            rows_stale: false,
             rb_w: Vec::with_capacity(n),
             rb_side: Vec::with_capacity(n),
             rb_mu: Vec::with_capacity(n),
@@ -448,6 +468,7 @@ impl DualActiveSet {
     pub(crate) fn set_row_bounds(&mut self, lower: &[f64], upper: &[f64]) {
         self.lo[..self.m].copy_from_slice(lower);
         self.hi[..self.m].copy_from_slice(upper);
+        self.rows_stale = true;
     }
 
     /// Sets the bounds of variable `j`.
@@ -831,26 +852,17 @@ impl DualActiveSet {
         };
         // Eliminated variables: their part of the row is the constant a_rj·c_j (moved to the
         // bound), and their part of M_r·v (a_rj·y_j) is not in the reduced problem.
-        let mut t = bound + self.row_at(r, &self.y);
-        for k in self.u_ptr[r]..self.u_ptr[r + 1] {
-            let j = self.u_col[k];
-            if self.elim[j] {
-                t -= self.u_val[k] * (self.lo[self.m + j] + self.y[j]);
-            }
-        }
-        t
+        bound - self.fixed_part(r) + self.free_row_at(r, &self.y)
     }
 
     /// The fixed part `Σ a_rj c_j` of row `r` on the eliminated variables.
     fn fixed_part(&self, r: usize) -> f64 {
-        let mut s = 0.0;
-        for k in self.u_ptr[r]..self.u_ptr[r + 1] {
-            let j = self.u_col[k];
-            if self.elim[j] {
-                s += self.u_val[k] * self.lo[self.m + j];
-            }
+        if r < self.m {
+            self.row_const[r]
+        } else {
+            // Bound rows of eliminated variables are never used.
+            0.0
         }
-        s
     }
 
     /// `|M_r|²` without the eliminated variables.
@@ -879,24 +891,57 @@ impl DualActiveSet {
     fn refresh_elimination(&mut self) {
         let m = self.m;
         let mut changed = false;
+        let mut stale = std::mem::take(&mut self.rows_stale);
         for j in 0..self.n {
             let fixed = self.can_eliminate[j] && self.lo[m + j] == self.hi[m + j];
             if fixed != self.elim[j] {
                 changed = true;
                 self.elim[j] = fixed;
             }
-        }
-        if !changed {
-            return;
-        }
-        self.elim_list.clear();
-        for j in 0..self.n {
-            if self.elim[j] {
-                self.elim_list.push(j);
+            if fixed && self.elim_val[j] != self.lo[m + j] {
+                stale = true;
+                self.elim_val[j] = self.lo[m + j];
             }
         }
-        if !self.w.is_empty() {
+        if changed {
+            self.elim_list.clear();
+            for j in 0..self.n {
+                if self.elim[j] {
+                    self.elim_list.push(j);
+                }
+            }
+        }
+        if changed || stale {
+            self.split_rows();
+        }
+        if changed && !self.w.is_empty() {
             self.rebuild_working_set();
+        }
+    }
+
+    /// Splits the rows of `A` into their entries on the free variables and their constant part
+    /// on the eliminated ones (O(nnz)).
+    fn split_rows(&mut self) {
+        let m = self.m;
+        // The rows on the free variables, and their constant parts.
+        self.free_col.clear();
+        self.free_val.clear();
+        for r in 0..m {
+            let mut c = 0.0;
+            for k in self.row_ptr[r]..self.row_ptr[r + 1] {
+                let j = self.col[k];
+                if self.elim[j] {
+                    c += self.val[k] * self.lo[m + j];
+                } else {
+                    self.free_col.push(j);
+                    self.free_val.push(self.val[k]);
+                }
+            }
+            self.row_const[r] = c;
+            self.free_ptr[r + 1] = self.free_col.len();
+            self.constant_ok[r] = self.free_ptr[r] == self.free_ptr[r + 1]
+                && c >= self.lo[r] - PRIMAL_TOL
+                && c <= self.hi[r] + PRIMAL_TOL;
         }
     }
 
@@ -1078,17 +1123,23 @@ impl DualActiveSet {
         }
     }
 
-    /// Value `a_r · x` of row `r` at `x`.
+    /// Value `a_r · x` of row `r` at `x` (its constant part on the eliminated variables, which
+    /// `x` holds at their values, plus the rest).
     fn row_value(&self, r: usize) -> f64 {
-        self.row_at(r, &self.x)
+        if r < self.m {
+            self.row_const[r] + self.free_row_at(r, &self.x)
+        } else {
+            self.x[r - self.m]
+        }
     }
 
-    /// Value `a_r · z` of row `r` (rows `m..` are the variable bounds) at `z`.
-    fn row_at(&self, r: usize, z: &[f64]) -> f64 {
+    /// `Σ a_rj z_j` over the variables that are not eliminated (rows `m..` are the variable
+    /// bounds).
+    fn free_row_at(&self, r: usize, z: &[f64]) -> f64 {
         if r < self.m {
-            let (a, b) = (self.row_ptr[r], self.row_ptr[r + 1]);
+            let (a, b) = (self.free_ptr[r], self.free_ptr[r + 1]);
             let mut s = 0.0;
-            for (&v, &c) in self.val[a..b].iter().zip(&self.col[a..b]) {
+            for (&v, &c) in self.free_val[a..b].iter().zip(&self.free_col[a..b]) {
                 s += v * z[c];
             }
             s
@@ -1153,7 +1204,7 @@ impl DualActiveSet {
         let mut best: Option<(usize, i8, f64)> = None;
         let mut best_score = 0.0;
         for i in 0..m + self.n {
-            if self.in_w[i] {
+            if self.in_w[i] || (i < m && self.constant_ok[i]) {
                 continue;
             }
             let (lo, hi) = (self.lo[i], self.hi[i]);
