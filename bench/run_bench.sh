@@ -31,9 +31,10 @@
 #
 # Relative paths are taken from the directory the script is started in. Exit code non-zero if
 # the build, a run or the bench fails (the bench fails when cold and warm solves disagree).
-# Time: with the dense node solver and tree reuse ~0.05 s per walking tick warm (the run and the
-# warm solve) and ~0.3 s cold, ~0.005 s per standing tick; the full run takes about 1.5 min on
-# 2 cores (bench/README.md), --quick about 40 s. With node_solver = "clarabel": 14 min and 8 min.
+# Time: with the dense node solver and tree reuse ~0.04 s per walking tick warm (the run and the
+# warm solve) and ~0.04 s cold, ~0.005 s per standing tick; the full run takes about 25 s on
+# 2 cores (bench/README.md), --quick about half that. With node_solver = "clarabel": 14 min and
+# 8 min.
 set -euo pipefail
 
 usage() {
