@@ -100,6 +100,9 @@ const PRIMAL_TOL: f64 = 1e-9;
 /// A row whose component outside span(M_W) has squared norm below this fraction of `|M_k|²` is
 /// linearly dependent on the working set.
 const DEP_TOL: f64 = 1e-10;
+/// Smallest Schur complement, relative to the full `|M_k|²`, of a row joining the working set
+/// (see [`DualActiveSet::dependence_threshold`]).
+const REDUCED_ROUNDING: f64 = 1e-13;
 
 /// How a node QP ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -200,6 +203,8 @@ pub(crate) struct DualActiveSet {
     /// Fixed-variable elimination (see [`Self::refresh_elimination`]): the variables `P` does
     /// not couple to any other (and in no difference box), which may be eliminated when fixed.
     can_eliminate: Vec<bool>,
+    /// The variables `P` couples to no other (`can_eliminate` without the difference boxes).
+    uncoupled: Vec<bool>,
     /// Per row (`A`'s, then the variable bounds): its entries on those variables, CSR.
     u_ptr: Vec<usize>,
     u_col: Vec<usize>,
@@ -436,6 +441,7 @@ impl DualActiveSet {
             lx: vec![0.0; n],
             lg: vec![0.0; n],
             max_iter: (10 * (total + n)) as u32,
+            uncoupled: can_eliminate.clone(),
             can_eliminate,
             u_ptr,
             u_col,
@@ -505,7 +511,7 @@ impl DualActiveSet {
             }
             let side = sides.get(i).copied().unwrap_or(LOWER);
             let mu = mus.get(i).copied().unwrap_or(0.0);
-            if self.schur(r) > self.dep_tol * self.mnorm2(r) {
+            if self.schur(r) > self.dependence_threshold(r) {
                 self.append(r, side, if mu.is_finite() { mu } else { 0.0 });
             }
         }
@@ -536,7 +542,7 @@ impl DualActiveSet {
             } else {
                 continue;
             };
-            if self.schur(r) > self.dep_tol * self.mnorm2(r) {
+            if self.schur(r) > self.dependence_threshold(r) {
                 self.append(r, side, mu);
             }
         }
@@ -750,6 +756,7 @@ impl DualActiveSet {
             pairs,
         )?;
         self.cert = cert;
+        self.can_eliminate.copy_from_slice(&self.uncoupled);
         for b in pairs {
             for j in [b.i, b.j] {
                 if j < self.n {
@@ -867,6 +874,16 @@ impl DualActiveSet {
 
     /// `|M_r|²` without the eliminated variables.
     fn mnorm2(&self, r: usize) -> f64 {
+        // A row on eliminated variables only is constant: exactly no norm (the subtraction
+        // below would leave rounding, and such a row must never join the working set).
+        let constant = if r < self.m {
+            self.free_ptr[r] == self.free_ptr[r + 1]
+        } else {
+            self.elim[r - self.m]
+        };
+        if constant {
+            return 0.0;
+        }
         let mut s = self.m_norm2[r];
         for k in self.u_ptr[r]..self.u_ptr[r + 1] {
             if self.elim[self.u_col[k]] {
@@ -874,6 +891,13 @@ impl DualActiveSet {
             }
         }
         s.max(0.0)
+    }
+
+    /// The Schur complement a row needs to join the working set: [`DEP_TOL`] of its norm
+    /// without the eliminated variables, and at least a rounding margin of its full norm (the
+    /// reduced Gram entries are differences of the full ones, exact only to their rounding).
+    fn dependence_threshold(&self, r: usize) -> f64 {
+        (self.dep_tol * self.mnorm2(r)).max(REDUCED_ROUNDING * self.m_norm2[r])
     }
 
     /// Whether `r` is the bound row of an eliminated variable.
@@ -963,7 +987,7 @@ impl DualActiveSet {
             if self.eliminated(r) {
                 continue;
             }
-            if self.schur(r) > self.dep_tol * self.mnorm2(r) {
+            if self.schur(r) > self.dependence_threshold(r) {
                 self.append(r, rb_side[i], rb_mu[i]);
             }
         }
@@ -1312,6 +1336,11 @@ impl DualActiveSet {
                 }
                 continue;
             };
+            // A violated row on eliminated variables only is constant: no working set can move
+            // it, the node is infeasible (an exact certificate: the fixed values violate it).
+            if self.mnorm2(k) == 0.0 {
+                return DualStatus::Infeasible;
+            }
             let mut mu_k = 0.0;
             loop {
                 *iterations += 1;
@@ -1330,7 +1359,7 @@ impl DualActiveSet {
                         *o -= l * y;
                     }
                 }
-                let independent = nw < n && s2 > self.dep_tol * self.mnorm2(k);
+                let independent = nw < n && s2 > self.dependence_threshold(k);
                 let t_full = if independent {
                     viol / s2
                 } else {
@@ -2023,6 +2052,52 @@ mod tests {
         let av: Vec<f64> = t.iter().map(|e| e.2).collect();
         p.a = SparseMatrix::from_triplets(m + 2, n, &ai, &aj, &av).unwrap();
         (p, nu)
+    }
+
+    #[test]
+    fn a_violated_row_on_eliminated_variables_only_is_infeasible() {
+        // 1.2·x_a + 0.7·x_b ≤ c on two uncoupled variables, both fixed, violated by 5e-9 (more
+        // than the feasibility tolerance): no working set can absorb a constant row, so the node
+        // is infeasible; it must not be reported solved with the row in the working set, nor
+        // fail on a rounding-level pivot.
+        let mut checked = 0;
+        for seed in 0..40u64 {
+            let (mut p, nu) = uncoupled_qp(seed);
+            let n = p.n;
+            let (a, b) = (n - nu, n - nu + 1);
+            let (va, vb) = (
+                0.5 * (p.var_lower[a] + p.var_upper[a]),
+                0.5 * (p.var_lower[b] + p.var_upper[b]),
+            );
+            let mut t: Vec<(usize, usize, f64)> = p.a.triplets().collect();
+            let m = p.m();
+            t.push((m, a, 1.2));
+            t.push((m, b, 0.7));
+            p.lower.push(f64::NEG_INFINITY);
+            p.upper.push(1.2 * va + 0.7 * vb - 5e-9);
+            let ai: Vec<usize> = t.iter().map(|e| e.0).collect();
+            let aj: Vec<usize> = t.iter().map(|e| e.1).collect();
+            let av: Vec<f64> = t.iter().map(|e| e.2).collect();
+            p.a = SparseMatrix::from_triplets(m + 1, n, &ai, &aj, &av).unwrap();
+            let mut d = DualActiveSet::new(&p).unwrap();
+            // Solved first with the row slack (its bound relaxed), then with both fixed.
+            let mut lower = p.lower.clone();
+            let mut upper = p.upper.clone();
+            upper[m] = f64::INFINITY;
+            d.set_row_bounds(&lower, &upper);
+            if d.solve(&vec![0.0; n], f64::INFINITY, 0.0).status != DualStatus::Solved {
+                continue;
+            }
+            upper[m] = p.upper[m];
+            lower[m] = p.lower[m];
+            d.set_row_bounds(&lower, &upper);
+            d.set_var_bounds(a, va, va);
+            d.set_var_bounds(b, vb, vb);
+            let r = d.solve(&vec![0.0; n], f64::INFINITY, 0.0);
+            assert_eq!(r.status, DualStatus::Infeasible, "seed {seed}: {r:?}");
+            checked += 1;
+        }
+        assert!(checked > 10, "{checked}");
     }
 
     #[test]
