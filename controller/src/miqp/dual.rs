@@ -179,7 +179,6 @@ pub(crate) struct DualActiveSet {
     mu: Vec<f64>,
     mu_star: Vec<f64>,
     bw: Vec<f64>,
-    in_w: Vec<bool>,
     /// Cholesky factor of `M_W M_Wᵀ`, lower, row-major with stride `n`.
     g: Vec<f64>,
     /// `1 / g[p][p]`: the triangular solves multiply instead of dividing on their dependency
@@ -216,7 +215,7 @@ pub(crate) struct DualActiveSet {
     /// The eliminated variables (fixed by their bounds), as flags and as a list.
     elim: Vec<bool>,
     elim_list: Vec<usize>,
-    /// Position of each row in the working set, or [`NOT_IN_W`].
+    /// Position of each row in the working set, or [`NOT_IN_W`] (the membership test too).
     pos: Vec<u32>,
     /// The rows of `A` on the variables that are not eliminated (CSR), and each row's constant
     /// part on the eliminated ones, `Σ a_rj c_j`: the violation scan reads only these.
@@ -427,7 +426,6 @@ impl DualActiveSet {
             mu: Vec::with_capacity(n),
             mu_star: vec![0.0; n],
             bw: Vec::with_capacity(n),
-            in_w: vec![false; total],
             g: vec![0.0; n * n],
             ginv: vec![0.0; n],
             tmp: vec![0.0; n],
@@ -506,7 +504,11 @@ impl DualActiveSet {
         self.clear_working_set();
         self.refresh_elimination();
         for (i, &r) in rows.iter().enumerate() {
-            if r >= self.lo.len() || self.in_w[r] || self.w.len() >= self.n || self.eliminated(r) {
+            if r >= self.lo.len()
+                || self.in_working_set(r)
+                || self.w.len() >= self.n
+                || self.eliminated(r)
+            {
                 continue;
             }
             let side = sides.get(i).copied().unwrap_or(LOWER);
@@ -525,7 +527,7 @@ impl DualActiveSet {
         self.refresh_elimination();
         for (&r, &mu) in rows.iter().zip(mus) {
             if r >= self.lo.len()
-                || self.in_w[r]
+                || self.in_working_set(r)
                 || self.w.len() >= self.n
                 || !mu.is_finite()
                 || self.eliminated(r)
@@ -551,7 +553,6 @@ impl DualActiveSet {
     /// Empties the working set.
     pub(crate) fn clear_working_set(&mut self) {
         for &r in &self.w {
-            self.in_w[r] = false;
             self.pos[r] = NOT_IN_W;
         }
         self.w.clear();
@@ -900,6 +901,11 @@ impl DualActiveSet {
         (self.dep_tol * self.mnorm2(r)).max(REDUCED_ROUNDING * self.m_norm2[r])
     }
 
+    /// Whether row `r` is in the working set.
+    fn in_working_set(&self, r: usize) -> bool {
+        self.pos[r] != NOT_IN_W
+    }
+
     /// Whether `r` is the bound row of an eliminated variable.
     fn eliminated(&self, r: usize) -> bool {
         r >= self.m && self.elim[r - self.m]
@@ -1049,7 +1055,6 @@ impl DualActiveSet {
         self.mu.push(mu);
         let b = self.target(r, side);
         self.bw.push(b);
-        self.in_w[r] = true;
     }
 
     /// Removes position `p` from the working set (Givens re-triangularisation, O(|W|²)).
@@ -1080,7 +1085,6 @@ impl DualActiveSet {
             }
             self.ginv[c] = 1.0 / self.g[c * n + c];
         }
-        self.in_w[self.w[p]] = false;
         self.pos[self.w[p]] = NOT_IN_W;
         for &r in &self.w[p + 1..] {
             self.pos[r] -= 1;
@@ -1228,7 +1232,7 @@ impl DualActiveSet {
         let mut best: Option<(usize, i8, f64)> = None;
         let mut best_score = 0.0;
         for i in 0..m + self.n {
-            if self.in_w[i] || (i < m && self.constant_ok[i]) {
+            if self.in_working_set(i) || (i < m && self.constant_ok[i]) {
                 continue;
             }
             let (lo, hi) = (self.lo[i], self.hi[i]);
