@@ -298,6 +298,10 @@ pub struct SolveRecord {
     /// files).
     #[serde(default)]
     pub dual_infeasible: u32,
+    /// Dense node solves cut short once their bound proved the node pruned (absent in older
+    /// files).
+    #[serde(default)]
+    pub dual_cuts: u32,
     /// Integral nodes clarabel solved again because the dense solve stopped short of the
     /// optimum (absent in older files).
     #[serde(default)]
@@ -347,6 +351,7 @@ impl SolveRecord {
             dual_failures: r.dual_failures,
             dual_retries: r.dual_retries,
             dual_infeasible: r.dual_infeasible,
+            dual_cuts: r.dual_cuts,
             inexact_leaves: r.inexact_leaves,
             prox_iterations: r.prox_iterations,
             qp_iterations: r.qp_iterations,
@@ -1072,6 +1077,7 @@ mod tests {
             dual_failures: 0,
             dual_retries: 0,
             dual_infeasible: 0,
+            dual_cuts: 0,
             inexact_leaves: 0,
             prox_iterations: 0,
             qp_iterations: 0,

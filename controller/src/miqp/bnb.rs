@@ -87,6 +87,10 @@ enum HintFrom {
 enum NodeQp {
     /// Solved; the lower bound (without `r`). The minimiser is in `node_x()`.
     Solved(f64),
+    /// The dense solver stopped inside a proximal iteration once a valid bound (without `r`)
+    /// reached the pruning threshold: the node is pruned, and there is no minimiser (the
+    /// iterate is not feasible).
+    Cut(f64),
     Infeasible,
     Interrupted,
     Failed,
@@ -777,6 +781,10 @@ impl BranchAndBound {
                 match r.status {
                     DualStatus::Solved => {
                         self.x_from_dual = true;
+                        if r.cut {
+                            s.report.dual_cuts += 1;
+                            return NodeQp::Cut(r.bound);
+                        }
                         return NodeQp::Solved(r.bound);
                     }
                     // Not trusted as a proof: on ill-conditioned working sets the exchange
@@ -1001,6 +1009,7 @@ impl BranchAndBound {
                 reuse_prunes: 0,
                 prox_iterations: 0,
                 dual_retries: 0,
+                dual_cuts: 0,
                 qp_failures: 0,
                 clarabel_solves: 0,
                 dual_failures: 0,
@@ -1076,7 +1085,8 @@ impl BranchAndBound {
                 }
                 NodeQp::Interrupted => return Stop::Time,
                 NodeQp::Failed => s.report.qp_failures += 1,
-                NodeQp::Infeasible => {}
+                // It cannot beat the incumbent.
+                NodeQp::Infeasible | NodeQp::Cut(_) => {}
             }
         }
 
@@ -1210,6 +1220,13 @@ impl BranchAndBound {
             }
             match qp {
                 NodeQp::Infeasible => self.close(&node, HintFrom::Nothing),
+                // The working set and multipliers that gave the bound are the hint (measured:
+                // the region's carried hint instead gives more QPs on the next ticks).
+                NodeQp::Cut(qp_bound) => {
+                    let bound = node.bound.max(qp_bound + self.r);
+                    s.closed_bound = s.closed_bound.min(bound);
+                    self.close(&node, HintFrom::Solved);
+                }
                 NodeQp::Interrupted => {
                     self.push_back(region_node, s);
                     return Stop::Time;
@@ -1256,8 +1273,9 @@ impl BranchAndBound {
                                         return Stop::Time;
                                     }
                                     // The dense solver found a feasible point, so this is
-                                    // numerical trouble: keep the valid bound, lose the proof.
-                                    NodeQp::Infeasible | NodeQp::Failed => {
+                                    // numerical trouble: keep the valid bound, lose the proof
+                                    // (clarabel never cuts a solve short).
+                                    NodeQp::Infeasible | NodeQp::Failed | NodeQp::Cut(_) => {
                                         s.report.qp_failures += 1;
                                         s.uncertain = true;
                                     }

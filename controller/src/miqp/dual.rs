@@ -127,6 +127,9 @@ pub(crate) struct DualResult {
     pub(crate) iterations: u32,
     /// Proximal iterations.
     pub(crate) outer: u32,
+    /// Whether the solve was cut short inside a proximal iteration: the Lagrangian bound of an
+    /// intermediate working set already reached the threshold ([`DualActiveSet::solve`]).
+    pub(crate) cut: bool,
 }
 
 /// Side of an active row.
@@ -233,6 +236,15 @@ pub(crate) struct DualActiveSet {
     rb_w: Vec<usize>,
     rb_side: Vec<i8>,
     rb_mu: Vec<f64>,
+    /// The cut inside a proximal iteration ([`Self::solve`]): the threshold, the bound that
+    /// reached it, the dual objective of the least-distance problem (kept up to date by the
+    /// steps), the constant that turns it into the proximal objective, and the gap between the
+    /// proximal objective and the bound at the last check.
+    cut: f64,
+    cut_bound: Option<f64>,
+    dual_value: f64,
+    prox_offset: f64,
+    last_gap: f64,
 }
 
 /// `DualActiveSet::pos` of a row outside the working set.
@@ -460,6 +472,11 @@ impl DualActiveSet {
             rb_w: Vec::with_capacity(n),
             rb_side: Vec::with_capacity(n),
             rb_mu: Vec::with_capacity(n),
+            cut: f64::INFINITY,
+            cut_bound: None,
+            dual_value: 0.0,
+            prox_offset: 0.0,
+            last_gap: 0.0,
         })
     }
 
@@ -570,12 +587,25 @@ impl DualActiveSet {
     /// and 1 (the node cannot be pruned, whatever the exact optimum: it will be branched on).
     /// Integral iterates are converged, since they may close their subtree. An `x0` with a
     /// non-finite entry is replaced by the origin (any centre gives a valid bound).
+    ///
+    /// The solve is also *cut* inside a proximal iteration (`cut` in the result), when the
+    /// Lagrangian bound of an intermediate working set already reaches `threshold`. After each
+    /// row that joins the working set, the iterate `x` minimises the proximal objective with
+    /// the working rows as equalities, so its proximal objective is the dual objective of the
+    /// least-distance problem, which the steps keep up to date at O(1) cost; the bound
+    /// ([`Self::lagrangian_bound`] of the working set at `x`, O(n²)) is computed only when that
+    /// objective minus `ε/2·|x − x̄|²` and minus the gap of the last check reaches the threshold.
+    /// Measured on walk_forward and push_forward_080N (`valgrind --tool=callgrind`, the
+    /// branch-and-bound solves of `controller bench`, cold and warm): 81.1 → 73.8 G
+    /// instructions, active-set iterations on the 460 benchmark ticks 411 k → 346 k warm,
+    /// 691 k → 615 k cold.
     pub(crate) fn solve(&mut self, x0: &[f64], threshold: f64, int_tol: f64) -> DualResult {
         let mut res = DualResult {
             status: DualStatus::Failed,
             bound: f64::NEG_INFINITY,
             iterations: 0,
             outer: 0,
+            cut: false,
         };
         if x0.iter().all(|v| v.is_finite()) {
             self.xbar.copy_from_slice(x0);
@@ -584,6 +614,8 @@ impl DualActiveSet {
         }
         self.refresh_elimination();
         self.fix_sides();
+        self.cut = threshold;
+        self.cut_bound = None;
         let n = self.n;
         let mut plain_last = false;
         loop {
@@ -598,7 +630,14 @@ impl DualActiveSet {
             for p in 0..self.w.len() {
                 self.bw[p] = self.target(self.w[p], self.side[p]);
             }
+            self.prox_offset = self.prox_offset();
             match self.inner(&mut res.iterations) {
+                DualStatus::Solved if self.cut_bound.is_some() => {
+                    res.status = DualStatus::Solved;
+                    res.cut = true;
+                    res.bound = self.cut_bound.unwrap_or(f64::NEG_INFINITY);
+                    return res;
+                }
                 DualStatus::Solved => {}
                 s => {
                     res.status = s;
@@ -798,6 +837,55 @@ impl DualActiveSet {
             self.xbar.copy_from_slice(&self.x);
             *plain_last = true;
         }
+    }
+
+    /// The proximal objective `½xᵀPx + qᵀx + ε/2·|x − x̄|²` of an `x` whose least-distance
+    /// point is `u` is `½|u|² + c` with this `c` (current `v` and `x̄`): on the free variables
+    /// `½|u|² = ½xᵀ(P + εI)x + (q − εx̄)ᵀx + ½|v|²`, and an eliminated variable (uncoupled, at
+    /// `c_j`) adds `q_j c_j + ε/2·(c_j − x̄_j)²`.
+    fn prox_offset(&self) -> f64 {
+        let mut c = 0.0;
+        for j in 0..self.n {
+            if self.elim[j] {
+                let cj = self.lo[self.m + j];
+                c += self.q[j] * cj + 0.5 * self.eps * (cj - self.xbar[j]).powi(2);
+            } else {
+                c += 0.5 * (self.eps * self.xbar[j] * self.xbar[j] - self.v[j] * self.v[j]);
+            }
+        }
+        c
+    }
+
+    /// The cut test of [`Self::solve`] at an iterate whose working rows hold: the Lagrangian
+    /// bound of the working set at `x`, if it reaches the threshold (`None` otherwise, and
+    /// whenever the cheap necessary condition fails: the bound is at most the objective `f(x)`,
+    /// which is the proximal objective minus `ε/2·|x − x̄|²`).
+    fn cut_test(&mut self) -> Option<f64> {
+        if !self.cut.is_finite() {
+            return None;
+        }
+        let mut d2 = 0.0;
+        for (x, xbar) in self.x.iter().zip(&self.xbar) {
+            d2 += (x - xbar) * (x - xbar);
+        }
+        let f = self.dual_value + self.prox_offset - 0.5 * self.eps * d2;
+        // The dual objective is a running sum of terms ~1e12 on our ticks: a relative margin.
+        let margin = 1e-9 * (self.dual_value.abs() + self.prox_offset.abs());
+        if f - self.last_gap < self.cut - margin {
+            return None;
+        }
+        // `lagrangian_bound` reads the point and the rows from its arguments; the working set
+        // is lent to it (moving the vectors allocates nothing).
+        let (x, w, mu) = (
+            std::mem::take(&mut self.x),
+            std::mem::take(&mut self.w),
+            std::mem::take(&mut self.mu),
+        );
+        let lb = self.lagrangian_bound(&x, &w, &mu);
+        (self.x, self.w, self.mu) = (x, w, mu);
+        // Until the proximal objective has risen by as much again, the next test would fail too.
+        self.last_gap = (f - lb).max(0.0);
+        (lb >= self.cut).then_some(lb)
     }
 
     /// `½xᵀPx + qᵀx` at `x()`.
@@ -1314,11 +1402,23 @@ impl DualActiveSet {
                 }
             }
         }
+        // With the working rows at their bounds, the dual objective of the least-distance
+        // problem is ½|u|² = ½ μ·b.
+        let nw = self.w.len();
+        self.dual_value = 0.5 * dot(&self.mu[..nw], &self.bw[..nw]);
+        self.last_gap = 0.0;
         self.primal();
         self.correct_x();
 
         let mut drift_fixes = 0;
+        let mut joined = false;
         loop {
+            if std::mem::take(&mut joined) {
+                if let Some(lb) = self.cut_test() {
+                    self.cut_bound = Some(lb);
+                    return DualStatus::Solved;
+                }
+            }
             let Some((k, side, sigma, mut viol)) = self.most_violated() else {
                 // The steps are exact up to rounding relative to their size; clean the working
                 // rows once and check again.
@@ -1435,7 +1535,11 @@ impl DualActiveSet {
                         self.x[j] += step * self.dx[j];
                     }
                     self.pin_eliminated();
+                    // The dual objective rises by ∫ (violation) dt along the step.
+                    self.dual_value += t * viol - 0.5 * t * t * s2;
                     viol -= t * s2;
+                } else {
+                    self.dual_value += t * viol;
                 }
                 for p in 0..nw {
                     self.mu[p] -= t * sigma * self.tmp2[p];
@@ -1451,6 +1555,7 @@ impl DualActiveSet {
                     };
                     // `tmp` still holds this iteration's L_G⁻¹ M_W M_k, as `append` needs.
                     self.append(k, side, mu_k);
+                    joined = true;
                     break;
                 }
                 let b = block.expect("a partial step has a blocking row");
@@ -2149,6 +2254,62 @@ mod tests {
             }
         }
         assert!(solved > 200 && eliminated > 250, "{solved} {eliminated}");
+    }
+
+    /// The cut inside a proximal iteration: a solve cut short reports a bound that reaches the
+    /// threshold and is below the optimum (so a threshold above the optimum never cuts), and
+    /// the dual objective kept up to date by the steps is the proximal objective of the
+    /// iterate, with some uncoupled variables eliminated (a wrong constant, or a step's
+    /// increment left out, fails the comparison or leaves the gate shut: no cuts).
+    #[test]
+    fn cuts_are_valid_bounds_that_reach_the_threshold() {
+        let (mut cuts, mut checked) = (0, 0);
+        for seed in 0..200u64 {
+            let (mut p, nu) = uncoupled_qp(seed);
+            let n = p.n;
+            for k in (0..nu).step_by(3) {
+                let j = n - nu + k;
+                let v = p.var_lower[j] + 0.4 * (p.var_upper[j] - p.var_lower[j]);
+                (p.var_lower[j], p.var_upper[j]) = (v, v);
+            }
+            let c = QpWorkspace::new(&p, &vec![false; n]).unwrap().solve();
+            if c.status != QpStatus::Solved {
+                continue;
+            }
+            let opt = c.bound;
+            let tol = 1e-6 * (1.0 + opt.abs());
+            let far: Vec<f64> = (0..n).map(|j| 2.0 * (j as f64 % 3.0 - 1.0)).collect();
+            for delta in [-1e-3, 1e-3, 1e-2, 1e-1] {
+                let threshold = opt - delta * (1.0 + opt.abs());
+                let mut d = DualActiveSet::new(&p).unwrap();
+                let r = d.solve(&far, threshold, 0.0);
+                assert_eq!(r.status, DualStatus::Solved, "seed {seed} δ {delta}");
+                assert!(r.bound <= opt + tol, "seed {seed}: {} > {opt}", r.bound);
+                if r.cut {
+                    assert!(delta > 0.0, "seed {seed}: cut above the optimum");
+                    assert!(
+                        r.bound >= threshold,
+                        "seed {seed}: {} < {threshold}",
+                        r.bound
+                    );
+                    cuts += 1;
+                } else {
+                    let d2: f64 = (0..n).map(|j| (d.x[j] - d.xbar[j]).powi(2)).sum();
+                    let prox = d.objective() + 0.5 * d.eps * d2;
+                    let tracked = d.dual_value + d.prox_offset;
+                    let scale = 1e-8 * (1.0 + d.dual_value.abs() + d.prox_offset.abs());
+                    assert!(
+                        (prox - tracked).abs() <= scale,
+                        "seed {seed}: proximal objective {prox}, tracked {tracked}"
+                    );
+                }
+                checked += 1;
+            }
+        }
+        assert!(
+            checked > 120 && cuts > 30,
+            "{cuts} cuts in {checked} solves"
+        );
     }
 
     /// With unboxed, strongly convex variables next to boxed flat ones, every early (inexact)

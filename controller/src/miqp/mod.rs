@@ -292,6 +292,9 @@ pub struct Report {
     pub dual_retries: u32,
     /// Nodes the dense solver found infeasible; clarabel re-solves them (its answer counts).
     pub dual_infeasible: u32,
+    /// Node QPs the dense solver cut short inside a proximal iteration, their bound already
+    /// proving that the node is pruned.
+    pub dual_cuts: u32,
     /// Integral nodes whose dense solve stopped short of the optimum by more than the gap, so
     /// that clarabel solved them again.
     pub inexact_leaves: u32,
