@@ -197,7 +197,6 @@ pub(crate) struct DualActiveSet {
     /// Primal step direction.
     dx: Vec<f64>,
     xbar: Vec<f64>,
-    ax: Vec<f64>,
     /// Scratch of [`Self::lagrangian_bound`] (point and gradient).
     lx: Vec<f64>,
     lg: Vec<f64>,
@@ -447,7 +446,6 @@ impl DualActiveSet {
             x: vec![0.0; n],
             dx: vec![0.0; n],
             xbar: vec![0.0; n],
-            ax: vec![0.0; total],
             lx: vec![0.0; n],
             lg: vec![0.0; n],
             max_iter: (10 * (total + n)) as u32,
@@ -1314,43 +1312,66 @@ impl DualActiveSet {
     }
 
     /// The most violated row outside the working set: (row, side, direction σ = ±1 towards the
-    /// violated bound, violation), or None.
-    fn most_violated(&mut self) -> Option<(usize, i8, f64, f64)> {
-        let m = self.m;
-        let mut best: Option<(usize, i8, f64)> = None;
+    /// violated bound, violation), or None. The rows of `A` are read on their free entries
+    /// only (plus their constant part), the bound rows straight from `x`; the rows without a
+    /// free entry that hold are skipped.
+    fn most_violated(&self) -> Option<(usize, i8, f64, f64)> {
+        let (m, n) = (self.m, self.n);
+        let x = &self.x[..n];
+        let (lo, hi) = (&self.lo[..m + n], &self.hi[..m + n]);
+        let (pos, inv_anorm) = (&self.pos[..m + n], &self.inv_anorm[..m + n]);
+        // (row, violation, σ) of the best score so far.
+        let mut best = (usize::MAX, 0.0, 0.0);
         let mut best_score = 0.0;
-        for i in 0..m + self.n {
-            if self.in_working_set(i) || (i < m && self.constant_ok[i]) {
-                continue;
-            }
-            let (lo, hi) = (self.lo[i], self.hi[i]);
-            if lo == f64::NEG_INFINITY && hi == f64::INFINITY {
-                continue;
-            }
-            let ax = self.row_value(i);
-            self.ax[i] = ax;
-            let (viol, side) = if ax < lo - PRIMAL_TOL {
-                (lo - ax, if lo == hi { EQUAL } else { LOWER })
-            } else if ax > hi + PRIMAL_TOL {
-                (ax - hi, if lo == hi { EQUAL } else { UPPER })
+        let mut consider = |i: usize, ax: f64| {
+            let (viol, sigma) = if ax < lo[i] - PRIMAL_TOL {
+                (lo[i] - ax, 1.0)
+            } else if ax > hi[i] + PRIMAL_TOL {
+                (ax - hi[i], -1.0)
             } else {
-                continue;
+                return;
             };
             // A violated empty row proves infeasibility (the exchange finds no blocking row).
-            let score = if self.inv_anorm[i] > 0.0 {
-                viol * self.inv_anorm[i]
+            let score = if inv_anorm[i] > 0.0 {
+                viol * inv_anorm[i]
             } else {
                 f64::INFINITY
             };
             if score > best_score {
                 best_score = score;
-                best = Some((i, side, viol));
+                best = (i, viol, sigma);
+            }
+        };
+        let (ptr, cols, vals) = (&self.free_ptr[..m + 1], &self.free_col, &self.free_val);
+        let (row_const, constant_ok) = (&self.row_const[..m], &self.constant_ok[..m]);
+        for i in 0..m {
+            if pos[i] != NOT_IN_W || constant_ok[i] {
+                continue;
+            }
+            let (a, b) = (ptr[i], ptr[i + 1]);
+            let mut ax = 0.0;
+            for (&v, &c) in vals[a..b].iter().zip(&cols[a..b]) {
+                ax += v * x[c];
+            }
+            consider(i, row_const[i] + ax);
+        }
+        for (j, &xj) in x.iter().enumerate() {
+            if pos[m + j] == NOT_IN_W {
+                consider(m + j, xj);
             }
         }
-        best.map(|(i, side, viol)| {
-            let sigma = if self.ax[i] < self.lo[i] { 1.0 } else { -1.0 };
-            (i, side, sigma, viol)
-        })
+        let (i, viol, sigma) = best;
+        if i == usize::MAX {
+            return None;
+        }
+        let side = if self.lo[i] == self.hi[i] {
+            EQUAL
+        } else if sigma > 0.0 {
+            LOWER
+        } else {
+            UPPER
+        };
+        Some((i, side, sigma, viol))
     }
 
     /// Dual active-set iterations on the current least-distance problem.
