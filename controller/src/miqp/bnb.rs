@@ -702,9 +702,8 @@ impl BranchAndBound {
     /// active-set solver first, warm-started as `warm` says (the parent's working set kept at the
     /// stack position the node was popped from, or the parent itself when the solver still holds
     /// it; the last root's working set for the root and the candidates, these centred at
-    /// themselves; a carried region continues from the
-    /// solver's state, or its hint when that is not valid), clarabel when the dense solver is off
-    /// or fails.
+    /// themselves; a carried region starts from its hint, or without one continues from the
+    /// solver's state when that is valid), clarabel when the dense solver is off or fails.
     fn solve_node(&mut self, node: &Node, warm: Warm, s: &mut Search) -> NodeQp {
         self.seq = self.seq.wrapping_add(1);
         // The dense solver's early stop compares bounds without the constant `r`.
@@ -719,11 +718,17 @@ impl BranchAndBound {
         if self.settings.node_solver == NodeSolver::DualActiveSet {
             if let Some(d) = &mut self.dual {
                 let n = self.n;
-                // A region of the previous tick starts from the state the solver holds (the
-                // node solved last, a neighbour in the tree) when it has a valid one.
+                // A region of the previous tick starts from its own hint, the working set and
+                // multipliers it closed with. Without one it continues from the state the
+                // solver holds (the node solved last, a neighbour in the tree) when that is
+                // valid. Measured on the 460 benchmark ticks, warm, once the solves were cut
+                // short at the threshold: continuing from the neighbour whenever possible,
+                // 346 k active-set iterations (65 per region QP on walk_forward), 17.6 nodes
+                // and 12.5 QPs per tick; from the hint, 263 k (44), 17.4 and 12.1. (Before
+                // that cut the hint gave fewer iterations per region QP but larger trees.)
                 let continues = match warm {
                     Warm::Slot(_) => node.parent == self.dual_seq,
-                    Warm::Region(_) => self.dual_seq != u32::MAX,
+                    Warm::Region(_) => self.hint_rows.is_empty() && self.dual_seq != u32::MAX,
                     Warm::Root | Warm::Candidate => false,
                 };
                 let x0: &[f64] = match warm {
