@@ -1,4 +1,5 @@
-//! The branch-and-bound driver: set-up, data updates, candidates, depth-first search.
+//! The branch-and-bound driver: set-up, data updates, candidates, depth-first search with
+//! best-bound backtracking.
 //!
 //! Everything is allocated in [`BranchAndBound::new`]; `update_*` and `solve` only write into the
 //! buffers made there (the node stack is a boxed `heapless::Vec` of capacity
@@ -1096,7 +1097,11 @@ impl BranchAndBound {
         }
 
         loop {
-            // Depth-first below each region of the previous tick in turn (or below the root).
+            // Depth-first below each region of the previous tick in turn (or below the root);
+            // once a dive ends, from the open node with the lowest bound.
+            if s.incumbent.is_finite() {
+                self.best_bound_to_top();
+            }
             let (mut node, slot) = match self.stack.pop() {
                 Some(node) => (node, self.stack.len()),
                 None if s.reusing && s.next_region < self.prev_regions.len() => {
@@ -1320,6 +1325,50 @@ impl BranchAndBound {
             }
         }
         Stop::None
+    }
+
+    /// Best-bound backtracking: when the node on top of the stack is not a child of the node
+    /// solved last (a dive has ended), the open node with the lowest bound (the most recent of
+    /// equal ones) is moved to the top, with the copy kept at its stack position, so that the
+    /// search dives next from there instead of from the deepest open sibling. Depth-first
+    /// search finds the incumbents from which the proof prunes late when the first dive ends
+    /// far from the optimum (walk_forward tick 0, cold: incumbents 0.257, 0.209, 0.202, 0.173,
+    /// the optimum 0.167 at node 122 of 148, from the second child of a depth-1 node).
+    /// Measured on the 460 benchmark ticks: cold 39.6 → 36.7 nodes and 615 k → 586 k
+    /// active-set iterations per tick, warm 17.4 → 16.8 nodes and 12.1 → 11.6 QPs; the
+    /// largest trees: walk_forward tick 0 148 → 70 nodes, push_recovery tick 11 125 → 74 (cold).
+    ///
+    /// Each dive keeps at most one open node per depth plus the two children just made, so a
+    /// jump is taken only while another full dive fits in the stack ([`NODE_STACK_CAPACITY`]);
+    /// otherwise the search goes on depth-first.
+    fn best_bound_to_top(&mut self) {
+        let len = self.stack.len();
+        if len < 2
+            || self.stack[len - 1].parent == self.seq
+            || len + self.binaries.len() + 2 > NODE_STACK_CAPACITY
+        {
+            return;
+        }
+        let top = len - 1;
+        let mut best = top;
+        for i in (0..top).rev() {
+            if self.stack[i].bound < self.stack[best].bound {
+                best = i;
+            }
+        }
+        if best == top {
+            return;
+        }
+        let node = self.stack.remove(best);
+        // Cannot fail: an element was just removed.
+        let _ = self.stack.push(node);
+        let n = self.n;
+        let range = best * n..(top + 1) * n;
+        self.x_pool[range.clone()].rotate_left(n);
+        self.ws_pool[range.clone()].rotate_left(n);
+        self.side_pool[range.clone()].rotate_left(n);
+        self.mu_pool[range].rotate_left(n);
+        self.ws_len[best..=top].rotate_left(1);
     }
 
     /// Puts an unexplored node back when the search stops early: a region of the previous tick
@@ -1607,6 +1656,69 @@ mod tests {
         // ignores: its carried bounds close nothing here. `tests/tests/node_solvers.rs` checks
         // that they do on the walking MIQP, whose binaries are linear.)
         assert!(reused > 0, "{reused} regions reused, {prunes} closed");
+    }
+
+    #[test]
+    fn best_bound_backtracking_moves_the_lowest_open_node_and_its_copy() {
+        let p = toy(&[0.9, 0.8, 0.9, 0.1], 2.0);
+        let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
+        let n = bnb.n;
+        let fill = |bnb: &mut BranchAndBound, bounds: &[f64]| {
+            bnb.stack.clear();
+            for (i, &b) in bounds.iter().enumerate() {
+                let node = Node {
+                    fixed: Bits::ZERO,
+                    value: Bits::ZERO,
+                    branched: Bits::ZERO,
+                    bound: b,
+                    parent: 100 + i as u32,
+                    region: NO_REGION,
+                    seed: NO_SEED,
+                };
+                bnb.stack.push(node).unwrap();
+                bnb.x_pool[i * n..(i + 1) * n].fill(i as f64);
+                bnb.ws_pool[i * n] = i;
+                bnb.side_pool[i * n] = i as i8;
+                bnb.mu_pool[i * n] = -(i as f64);
+                bnb.ws_len[i] = i + 1;
+            }
+        };
+        let parents =
+            |bnb: &BranchAndBound| bnb.stack.iter().map(|nd| nd.parent).collect::<Vec<_>>();
+        // A dive has ended (the top is not a child of the last solve): the lowest bound (the
+        // later of the two 1.0) goes to the top with its copy; the others keep their order.
+        fill(&mut bnb, &[2.0, 1.0, 3.0, 1.0, 5.0, 4.0]);
+        bnb.seq = 7;
+        bnb.best_bound_to_top();
+        assert_eq!(parents(&bnb), [100, 101, 102, 104, 105, 103]);
+        for (pos, from) in [(3, 4), (4, 5), (5, 3)] {
+            assert!(bnb.x_pool[pos * n..(pos + 1) * n]
+                .iter()
+                .all(|&v| v == from as f64));
+            assert_eq!(bnb.ws_pool[pos * n], from);
+            assert_eq!(bnb.side_pool[pos * n], from as i8);
+            assert_eq!(bnb.mu_pool[pos * n], -(from as f64));
+            assert_eq!(bnb.ws_len[pos], from + 1);
+        }
+        // Diving: the top is a child of the node solved last.
+        fill(&mut bnb, &[2.0, 1.0, 3.0]);
+        bnb.seq = 102;
+        bnb.best_bound_to_top();
+        assert_eq!(parents(&bnb), [100, 101, 102]);
+        // No room for another dive: depth-first.
+        let nb = bnb.binaries.len();
+        let full: Vec<f64> = (0..NODE_STACK_CAPACITY - nb - 1)
+            .map(|i| 10.0 - i as f64 * 1e-3)
+            .collect();
+        fill(&mut bnb, &full);
+        bnb.stack[0].bound = 0.0;
+        bnb.seq = 7;
+        bnb.best_bound_to_top();
+        assert_eq!(bnb.stack[0].bound, 0.0);
+        fill(&mut bnb, &full[1..]);
+        bnb.stack[0].bound = 0.0;
+        bnb.best_bound_to_top();
+        assert_eq!(bnb.stack.last().unwrap().bound, 0.0);
     }
 
     #[test]

@@ -19,7 +19,8 @@
 //! plan shifted by one step), then depth-first branch-and-bound with pure-binary bound
 //! propagation before every node's QP, branching on the lowest-index fractional binary (those
 //! named by [`BranchAndBound::set_branch_last`] after all others) and exploring first the child
-//! nearer the relaxed value. Node QPs ([`NodeSolver`]): the dense dual
+//! nearer the relaxed value; once a dive ends (and an incumbent exists) the next one starts from
+//! the open node with the lowest bound. Node QPs ([`NodeSolver`]): the dense dual
 //! active-set solver continues from its parent's working set and multipliers (the nearer child
 //! right after its parent, the other from a copy kept with the node), the root from the previous
 //! solve's root; clarabel answers a node the dense solver gives up on, confirms every
@@ -67,7 +68,9 @@ pub fn shutdown_requested() -> bool {
 pub const MAX_BINARIES: usize = 256;
 
 /// Capacity of the depth-first node stack. Depth-first search keeps at most one unexplored
-/// sibling per level plus the two children just created, so `MAX_BINARIES + 2` always suffices.
+/// sibling per level plus the two children just created, so `MAX_BINARIES + 2` always suffices;
+/// best-bound backtracking starts a new dive only while another full one (the number of
+/// binaries + 2 nodes) fits.
 pub const NODE_STACK_CAPACITY: usize = MAX_BINARIES + 2;
 
 /// A fixed-size set of binary positions (bit `k` = binary number `k` in sorted order).
