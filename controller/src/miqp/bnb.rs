@@ -177,6 +177,9 @@ pub struct BranchAndBound {
     dual: Option<DualActiveSet>,
     /// Whether the last node QP's minimiser is the dense solver's (else clarabel's).
     x_from_dual: bool,
+    /// The binaries fixed at the node the dense solver solved last, and their values.
+    dual_fixed: Bits,
+    dual_value: Bits,
     /// Per stack position: the working set and minimiser of the parent of the node stored there.
     ws_pool: Vec<usize>,
     side_pool: Vec<i8>,
@@ -267,6 +270,8 @@ impl BranchAndBound {
             work_x: vec![0.0; n],
             dual,
             x_from_dual: false,
+            dual_fixed: Bits::ZERO,
+            dual_value: Bits::ZERO,
             ws_pool: vec![0; NODE_STACK_CAPACITY * n],
             side_pool: vec![0; NODE_STACK_CAPACITY * n],
             mu_pool: vec![0.0; NODE_STACK_CAPACITY * n],
@@ -720,16 +725,28 @@ impl BranchAndBound {
             if let Some(d) = &mut self.dual {
                 let n = self.n;
                 // A region of the previous tick starts from its own hint, the working set and
-                // multipliers it closed with. Without one it continues from the state the
-                // solver holds (the node solved last, a neighbour in the tree) when that is
-                // valid. Measured on the 460 benchmark ticks, warm, once the solves were cut
-                // short at the threshold: continuing from the neighbour whenever possible,
-                // 346 k active-set iterations (65 per region QP on walk_forward), 17.6 nodes
-                // and 12.5 QPs per tick; from the hint, 263 k (44), 17.4 and 12.1. (Before
-                // that cut the hint gave fewer iterations per region QP but larger trees.)
+                // multipliers it closed with. It continues from the state the solver holds
+                // instead (when valid) if it has no hint, or if the node solved last lies in
+                // the region (its binaries agree with the region's decisions: typically the
+                // candidate, the shifted previous solution, solved just before). Measured on
+                // the 460 benchmark ticks, warm, once the solves were cut short at the
+                // threshold: continuing from the neighbour whenever possible, 346 k
+                // active-set iterations (65 per region QP on walk_forward), 17.6 nodes and 12.5
+                // QPs per tick; from the hint, 263 k (44), 17.4 and 12.1 (before that cut the
+                // hint gave fewer iterations per region QP but larger trees); continuing also
+                // when the last node lies in the region, 250 k (push_forward_020N: 49 → 33 per
+                // QP).
                 let continues = match warm {
                     Warm::Slot(_) => node.parent == self.dual_seq,
-                    Warm::Region(_) => self.hint_rows.is_empty() && self.dual_seq != u32::MAX,
+                    Warm::Region(_) => {
+                        self.dual_seq != u32::MAX
+                            && (self.hint_rows.is_empty()
+                                || node.branched.agrees(
+                                    &node.value,
+                                    &self.dual_fixed,
+                                    &self.dual_value,
+                                ))
+                    }
                     Warm::Root | Warm::Candidate => false,
                 };
                 let x0: &[f64] = match warm {
@@ -784,6 +801,8 @@ impl BranchAndBound {
                     s.report.prox_iterations += r.outer;
                 }
                 self.dual_seq = self.seq;
+                self.dual_fixed = node.fixed;
+                self.dual_value = node.value;
                 match r.status {
                     DualStatus::Solved => {
                         self.x_from_dual = true;

@@ -85,6 +85,12 @@ impl Bits {
         self.0[k >> 6] >> (k & 63) & 1 == 1
     }
 
+    /// Whether every binary in `self` is fixed in `fixed`, with the same value in `value` as
+    /// in `own`.
+    pub(crate) fn agrees(&self, own: &Bits, fixed: &Bits, value: &Bits) -> bool {
+        (0..4).all(|i| self.0[i] & !fixed.0[i] == 0 && self.0[i] & (own.0[i] ^ value.0[i]) == 0)
+    }
+
     #[inline]
     pub(crate) fn set(&mut self, k: usize, v: bool) {
         let mask = 1u64 << (k & 63);
@@ -460,5 +466,31 @@ impl std::error::Error for UpdateError {}
 impl From<ProblemError> for UpdateError {
     fn from(e: ProblemError) -> Self {
         UpdateError::Invalid(e)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Bits;
+
+    fn bits(set: &[usize]) -> Bits {
+        let mut b = Bits::ZERO;
+        for &k in set {
+            b.set(k, true);
+        }
+        b
+    }
+
+    #[test]
+    fn agrees_needs_every_binary_fixed_to_the_same_value() {
+        // Region: binaries 3 and 200 decided, 3 = 1 and 200 = 0.
+        let (region, own) = (bits(&[3, 200]), bits(&[3]));
+        assert!(region.agrees(&own, &bits(&[3, 7, 200]), &bits(&[3, 7])));
+        // 200 not fixed at the other node.
+        assert!(!region.agrees(&own, &bits(&[3, 7]), &bits(&[3, 7])));
+        // 200 fixed to 1 there.
+        assert!(!region.agrees(&own, &bits(&[3, 200]), &bits(&[3, 200])));
+        // Nothing decided: any node agrees.
+        assert!(Bits::ZERO.agrees(&Bits::ZERO, &Bits::ZERO, &Bits::ZERO));
     }
 }
