@@ -219,12 +219,17 @@ pub(crate) struct DualActiveSet {
     elim_list: Vec<usize>,
     /// Position of each row in the working set, or [`NOT_IN_W`] (the membership test too).
     pos: Vec<u32>,
-    /// The rows of `A` on the variables that are not eliminated (CSR), and each row's constant
-    /// part on the eliminated ones, `Σ a_rj c_j`: the violation scan reads only these.
-    free_ptr: Vec<usize>,
+    /// The entries of each row of `A` on the variables that are not eliminated, at
+    /// `row_ptr[r]..free_end[r]` (in the row's own slot of the CSR layout), and each row's
+    /// constant part on the eliminated ones, `Σ a_rj c_j`: the violation scan reads only these.
+    free_end: Vec<usize>,
     free_col: Vec<usize>,
     free_val: Vec<f64>,
     row_const: Vec<f64>,
+    /// Rows whose split is out of date (an eliminated variable of theirs changed), as flags and
+    /// as a list.
+    row_dirty: Vec<bool>,
+    dirty_rows: Vec<usize>,
     /// Rows without a free entry that hold (within [`PRIMAL_TOL`]): the scan skips them.
     constant_ok: Vec<bool>,
     /// The values the eliminated variables are held at, and whether the row bounds changed
@@ -407,7 +412,7 @@ impl DualActiveSet {
                 at[j] += 1;
             }
         }
-        let (free_ptr, free_col, free_val) = (row_ptr.clone(), col.clone(), val.clone());
+        let (free_end, free_col, free_val) = (row_ptr[1..].to_vec(), col.clone(), val.clone());
         Ok(DualActiveSet {
             n,
             m,
@@ -460,9 +465,11 @@ impl DualActiveSet {
             elim: vec![false; n],
             elim_list: Vec::with_capacity(n),
             pos: vec![NOT_IN_W; total],
-            free_ptr,
+            free_end,
             free_col,
             free_val,
+            row_dirty: vec![false; m],
+            dirty_rows: Vec::with_capacity(m),
             row_const: vec![0.0; m],
             constant_ok: vec![false; m],
             elim_val: vec![0.0; n],
@@ -964,7 +971,7 @@ impl DualActiveSet {
         // A row on eliminated variables only is constant: exactly no norm (the subtraction
         // below would leave rounding, and such a row must never join the working set).
         let constant = if r < self.m {
-            self.free_ptr[r] == self.free_ptr[r + 1]
+            self.free_end[r] == self.row_ptr[r]
         } else {
             self.elim[r - self.m]
         };
@@ -1003,20 +1010,30 @@ impl DualActiveSet {
     /// `a_ij a_kj/ε` ([`Self::schur`]), the targets lose its part ([`Self::target`]) and `x_j`
     /// is held at `c_j`. The walking MIQP's binaries are such variables: at an average node a
     /// quarter of the working rows were their bounds. Recomputes the set from the current
-    /// bounds; when it changed, the working set is factorised again without those rows.
+    /// bounds; when it changed, the working set is factorised again without those rows. Only the
+    /// rows with an entry on a variable whose elimination or value changed are split again
+    /// (walk_forward, callgrind: `refresh_elimination` without the refactorisation 1.8 → 0.7 G
+    /// instructions against splitting every row, `BranchAndBound::solve` 44.2 → 41.9 G).
     fn refresh_elimination(&mut self) {
         let m = self.m;
         let mut changed = false;
-        let mut stale = std::mem::take(&mut self.rows_stale);
         for j in 0..self.n {
             let fixed = self.can_eliminate[j] && self.lo[m + j] == self.hi[m + j];
-            if fixed != self.elim[j] {
-                changed = true;
-                self.elim[j] = fixed;
+            let moved = fixed && self.elim_val[j] != self.lo[m + j];
+            if fixed == self.elim[j] && !moved {
+                continue;
             }
-            if fixed && self.elim_val[j] != self.lo[m + j] {
-                stale = true;
+            changed |= fixed != self.elim[j];
+            self.elim[j] = fixed;
+            if fixed {
                 self.elim_val[j] = self.lo[m + j];
+            }
+            for c in self.uc_ptr[j]..self.uc_ptr[j + 1] {
+                let r = self.uc_row[c];
+                if r < m && !self.row_dirty[r] {
+                    self.row_dirty[r] = true;
+                    self.dirty_rows.push(r);
+                }
             }
         }
         if changed {
@@ -1027,38 +1044,51 @@ impl DualActiveSet {
                 }
             }
         }
-        if changed || stale {
-            self.split_rows();
+        let mut dirty = std::mem::take(&mut self.dirty_rows);
+        for &r in &dirty {
+            self.row_dirty[r] = false;
+            self.split_row(r);
+        }
+        dirty.clear();
+        self.dirty_rows = dirty;
+        if std::mem::take(&mut self.rows_stale) {
+            for r in 0..m {
+                self.constant_ok[r] = self.constant_holds(r);
+            }
         }
         if changed && !self.w.is_empty() {
             self.rebuild_working_set();
         }
     }
 
-    /// Splits the rows of `A` into their entries on the free variables and their constant part
-    /// on the eliminated ones (O(nnz)).
-    fn split_rows(&mut self) {
+    /// Splits row `r` of `A` into its entries on the free variables and its constant part on
+    /// the eliminated ones.
+    fn split_row(&mut self, r: usize) {
         let m = self.m;
-        // The rows on the free variables, and their constant parts.
-        self.free_col.clear();
-        self.free_val.clear();
-        for r in 0..m {
-            let mut c = 0.0;
-            for k in self.row_ptr[r]..self.row_ptr[r + 1] {
-                let j = self.col[k];
-                if self.elim[j] {
-                    c += self.val[k] * self.lo[m + j];
-                } else {
-                    self.free_col.push(j);
-                    self.free_val.push(self.val[k]);
-                }
+        let (a, b) = (self.row_ptr[r], self.row_ptr[r + 1]);
+        let mut end = a;
+        let mut c = 0.0;
+        for k in a..b {
+            let j = self.col[k];
+            if self.elim[j] {
+                c += self.val[k] * self.lo[m + j];
+            } else {
+                self.free_col[end] = j;
+                self.free_val[end] = self.val[k];
+                end += 1;
             }
-            self.row_const[r] = c;
-            self.free_ptr[r + 1] = self.free_col.len();
-            self.constant_ok[r] = self.free_ptr[r] == self.free_ptr[r + 1]
-                && c >= self.lo[r] - PRIMAL_TOL
-                && c <= self.hi[r] + PRIMAL_TOL;
         }
+        self.row_const[r] = c;
+        self.free_end[r] = end;
+        self.constant_ok[r] = self.constant_holds(r);
+    }
+
+    /// Whether row `r` has no free entry and its constant part is within its bounds.
+    fn constant_holds(&self, r: usize) -> bool {
+        let c = self.row_const[r];
+        self.free_end[r] == self.row_ptr[r]
+            && c >= self.lo[r] - PRIMAL_TOL
+            && c <= self.hi[r] + PRIMAL_TOL
     }
 
     /// Factorises the working set again (the eliminated variables changed), leaving out the
@@ -1251,7 +1281,7 @@ impl DualActiveSet {
     /// bounds).
     fn free_row_at(&self, r: usize, z: &[f64]) -> f64 {
         if r < self.m {
-            let (a, b) = (self.free_ptr[r], self.free_ptr[r + 1]);
+            let (a, b) = (self.row_ptr[r], self.free_end[r]);
             let mut s = 0.0;
             for (&v, &c) in self.free_val[a..b].iter().zip(&self.free_col[a..b]) {
                 s += v * z[c];
@@ -1342,13 +1372,14 @@ impl DualActiveSet {
                 best = (i, viol, sigma);
             }
         };
-        let (ptr, cols, vals) = (&self.free_ptr[..m + 1], &self.free_col, &self.free_val);
+        let (ptr, end) = (&self.row_ptr[..m], &self.free_end[..m]);
+        let (cols, vals) = (&self.free_col, &self.free_val);
         let (row_const, constant_ok) = (&self.row_const[..m], &self.constant_ok[..m]);
         for i in 0..m {
             if pos[i] != NOT_IN_W || constant_ok[i] {
                 continue;
             }
-            let (a, b) = (ptr[i], ptr[i + 1]);
+            let (a, b) = (ptr[i], end[i]);
             let mut ax = 0.0;
             for (&v, &c) in vals[a..b].iter().zip(&cols[a..b]) {
                 ax += v * x[c];
@@ -2246,15 +2277,21 @@ mod tests {
             }
             let optimum = d.x().to_vec();
             let original = (p.var_lower.clone(), p.var_upper.clone());
-            for round in 0..3u64 {
+            for round in 0..4u64 {
                 for k in 0..nu {
                     let j = n - nu + k;
                     let (lo, hi) = (original.0[j], original.1[j]);
                     // Round 0 fixes two thirds of them at the optimum (the same optimum), round
-                    // 1 a third inside their box (often infeasible), round 2 frees them all.
+                    // 1 moves them, still fixed, inside their box (the split rows must follow
+                    // the values), round 2 fixes the other third inside their box (often
+                    // infeasible), round 3 frees them all.
                     let (l, u) = match (round, (k as u64 + seed) % 3) {
                         (0, 0 | 1) => (optimum[j], optimum[j]),
-                        (1, 2) => {
+                        (1, 0 | 1) => {
+                            let v = lo + 0.6 * (hi - lo);
+                            (v, v)
+                        }
+                        (2, 2) => {
                             let v = lo + 0.3 * (hi - lo);
                             (v, v)
                         }
