@@ -342,7 +342,8 @@ impl BranchAndBound {
         self.root_value = Bits::ZERO;
         self.root_conflict = false;
         for (k, &j) in self.binaries.iter().enumerate() {
-            let (lo, hi) = binary_bounds(self.prop.var_lower[j], self.prop.var_upper[j]);
+            let (lo, hi) = self.prop.var_bounds(j);
+            let (lo, hi) = binary_bounds(lo, hi);
             if lo > hi {
                 self.root_conflict = true;
             } else if lo == hi {
@@ -667,8 +668,7 @@ impl BranchAndBound {
                 finiteness("var_lower", j, s.lower != NO_ROW, lower[j])?;
             }
         }
-        self.prop.var_lower.copy_from_slice(lower);
-        self.prop.var_upper.copy_from_slice(upper);
+        self.prop.set_var_bounds(lower, upper);
         self.qp.set_continuous_bounds(lower, upper, &self.is_binary);
         if let Some(d) = &mut self.dual {
             for j in (0..self.n).filter(|&j| !self.is_binary[j]) {

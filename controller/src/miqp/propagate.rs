@@ -47,9 +47,19 @@ pub(crate) struct Propagator {
     /// Row bounds (kept in sync with the solver's updates).
     pub(crate) lower: Vec<f64>,
     pub(crate) upper: Vec<f64>,
-    /// Variable bounds; only the continuous variables' entries are read.
-    pub(crate) var_lower: Vec<f64>,
-    pub(crate) var_upper: Vec<f64>,
+    /// Variable bounds; only the continuous variables' entries are read. Changed through
+    /// [`Self::set_var_bounds`], which keeps `cont_min`/`cont_max` in step.
+    var_lower: Vec<f64>,
+    var_upper: Vec<f64>,
+    /// Per row, the smallest and largest activity of its continuous part over the variable
+    /// bounds (±∞ when a needed bound is missing), and its binary entries (position in the
+    /// binary list, coefficient), CSR: a row visit reads only those (walk_forward, callgrind:
+    /// `Propagator::row` 4.0 → 1.8 G instructions against reading every entry of the row).
+    cont_min: Vec<f64>,
+    cont_max: Vec<f64>,
+    bin_ptr: Vec<usize>,
+    bin_k: Vec<u32>,
+    bin_a: Vec<f64>,
     max_passes: u32,
     /// The rows of each binary position: `bin_rows[bin_row_ptr[k]..bin_row_ptr[k + 1]]`.
     bin_row_ptr: Vec<usize>,
@@ -121,7 +131,18 @@ impl Propagator {
                 }
             }
         }
-        Propagator {
+        let (mut bin_ptr, mut bin_k, mut bin_a) = (vec![0usize; m + 1], Vec::new(), Vec::new());
+        for i in 0..m {
+            for k in row_ptr[i]..row_ptr[i + 1] {
+                let pos = bin_pos[col_idx[k]];
+                if pos != CONTINUOUS && vals[k] != 0.0 {
+                    bin_k.push(pos);
+                    bin_a.push(vals[k]);
+                }
+            }
+            bin_ptr[i + 1] = bin_k.len();
+        }
+        let mut p = Propagator {
             row_ptr,
             col_idx,
             vals,
@@ -130,6 +151,11 @@ impl Propagator {
             upper: upper.to_vec(),
             var_lower: var_lower.to_vec(),
             var_upper: var_upper.to_vec(),
+            cont_min: vec![0.0; m],
+            cont_max: vec![0.0; m],
+            bin_ptr,
+            bin_k,
+            bin_a,
             max_passes: max_passes.max(1),
             bin_row_ptr,
             bin_rows,
@@ -137,6 +163,47 @@ impl Propagator {
             queued: vec![false; m],
             fixed_now: Vec::with_capacity(nb),
             complete: false,
+        };
+        p.continuous_activities();
+        p
+    }
+
+    /// Replaces the variable bounds (only the continuous variables' are read).
+    pub(crate) fn set_var_bounds(&mut self, lower: &[f64], upper: &[f64]) {
+        self.var_lower.copy_from_slice(lower);
+        self.var_upper.copy_from_slice(upper);
+        self.continuous_activities();
+    }
+
+    /// The bounds of variable `j`.
+    pub(crate) fn var_bounds(&self, j: usize) -> (f64, f64) {
+        (self.var_lower[j], self.var_upper[j])
+    }
+
+    /// Recomputes `cont_min` and `cont_max` from the variable bounds (O(nnz)).
+    fn continuous_activities(&mut self) {
+        for i in 0..self.lower.len() {
+            let (mut lo, mut hi) = (0.0f64, 0.0f64);
+            for k in self.row_ptr[i]..self.row_ptr[i + 1] {
+                let (a, j) = (self.vals[k], self.col_idx[k]);
+                if a == 0.0 || self.bin_pos[j] != CONTINUOUS {
+                    continue;
+                }
+                let (l, u) = (self.var_lower[j], self.var_upper[j]);
+                let (for_min, for_max) = if a > 0.0 { (l, u) } else { (u, l) };
+                lo = if for_min.is_finite() {
+                    lo + a * for_min
+                } else {
+                    f64::NEG_INFINITY
+                };
+                hi = if for_max.is_finite() {
+                    hi + a * for_max
+                } else {
+                    f64::INFINITY
+                };
+            }
+            self.cont_min[i] = lo;
+            self.cont_max[i] = hi;
         }
     }
 
@@ -247,44 +314,25 @@ impl Propagator {
         if lo == f64::NEG_INFINITY && up == f64::INFINITY {
             return Some(0);
         }
-        let range = self.row_ptr[i]..self.row_ptr[i + 1];
-        let (mut min_act, mut max_act) = (0.0f64, 0.0f64);
-        let (mut min_inf, mut max_inf) = (false, false);
+        let range = self.bin_ptr[i]..self.bin_ptr[i + 1];
+        let (ks, avals) = (&self.bin_k[range.clone()], &self.bin_a[range]);
+        // The continuous part (±∞ without a needed bound), then the binaries.
+        let (mut min_act, mut max_act) = (self.cont_min[i], self.cont_max[i]);
+        let (min_inf, max_inf) = (min_act == f64::NEG_INFINITY, max_act == f64::INFINITY);
         let mut free_bins = 0u32;
-        for k in range.clone() {
-            let a = self.vals[k];
-            if a == 0.0 {
-                continue;
-            }
-            let j = self.col_idx[k];
-            let pos = self.bin_pos[j];
-            if pos != CONTINUOUS {
-                let p = pos as usize;
-                if fixed.get(p) {
-                    if value.get(p) {
-                        min_act += a;
-                        max_act += a;
-                    }
-                } else {
-                    free_bins += 1;
-                    if a > 0.0 {
-                        max_act += a;
-                    } else {
-                        min_act += a;
-                    }
+        for (&p, &a) in ks.iter().zip(avals) {
+            let p = p as usize;
+            if fixed.get(p) {
+                if value.get(p) {
+                    min_act += a;
+                    max_act += a;
                 }
             } else {
-                let (l, u) = (self.var_lower[j], self.var_upper[j]);
-                let (for_min, for_max) = if a > 0.0 { (l, u) } else { (u, l) };
-                if for_min.is_finite() {
-                    min_act += a * for_min;
+                free_bins += 1;
+                if a > 0.0 {
+                    max_act += a;
                 } else {
-                    min_inf = true;
-                }
-                if for_max.is_finite() {
-                    max_act += a * for_max;
-                } else {
-                    max_inf = true;
+                    min_act += a;
                 }
             }
         }
@@ -300,16 +348,11 @@ impl Propagator {
             return Some(0);
         }
         let mut fixings = 0u32;
-        for k in range {
-            let a = self.vals[k];
-            if a == 0.0 {
+        for (&p, &a) in ks.iter().zip(avals) {
+            let p = p as usize;
+            if fixed.get(p) {
                 continue;
             }
-            let pos = self.bin_pos[self.col_idx[k]];
-            if pos == CONTINUOUS || fixed.get(pos as usize) {
-                continue;
-            }
-            let p = pos as usize;
             // The value giving the smallest / largest contribution of this binary.
             let (v_min, v_max) = if a > 0.0 {
                 (false, true)
@@ -337,6 +380,12 @@ impl Propagator {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn set_lower(p: &mut Propagator, j: usize, v: f64) {
+        let (mut vl, vu) = (p.var_lower.clone(), p.var_upper.clone());
+        vl[j] = v;
+        p.set_var_bounds(&vl, &vu);
+    }
 
     /// A row for the tests: its `(variable, coefficient)` entries, lower and upper bound.
     type Row<'a> = (&'a [(usize, f64)], f64, f64);
@@ -423,16 +472,16 @@ mod tests {
         assert_eq!(p.run(&mut f, &mut v), Propagation::Feasible { fixed: 0 });
         assert!(!f.get(0));
         // With y ≥ 0 the binary must be 0.
-        p.var_lower[1] = 0.0;
+        set_lower(&mut p, 1, 0.0);
         assert_eq!(p.run(&mut f, &mut v), Propagation::Feasible { fixed: 1 });
         assert!(f.get(0) && !v.get(0));
         // With y ≥ 1 the row is infeasible whatever the binary.
         let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
-        p.var_lower[1] = 1.0;
+        set_lower(&mut p, 1, 1.0);
         assert_eq!(p.run(&mut f, &mut v), Propagation::Infeasible);
         // Big-M: y − 10 x0 ≤ 0 with y ≥ 0.5 forces x0 = 1.
         let mut p = prop(&[(&[(1, 1.0), (0, -10.0)], -INF, 0.0)], 2, &[0]);
-        p.var_lower[1] = 0.5;
+        set_lower(&mut p, 1, 0.5);
         let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
         assert_eq!(p.run(&mut f, &mut v), Propagation::Feasible { fixed: 1 });
         assert!(f.get(0) && v.get(0));
@@ -491,10 +540,12 @@ mod tests {
                 .map(|(e, l, u)| (e.as_slice(), *l, *u))
                 .collect();
             let mut p = prop(&refs, n, &binaries);
+            let (mut vl, mut vu) = (p.var_lower.clone(), p.var_upper.clone());
             for j in nb..n {
-                p.var_lower[j] = 0.25;
-                p.var_upper[j] = 0.5;
+                vl[j] = 0.25;
+                vu[j] = 0.5;
             }
+            p.set_var_bounds(&vl, &vu);
             let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
             for _ in 0..next(3) {
                 let k = next(nb as u64) as usize;
