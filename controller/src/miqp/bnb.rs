@@ -175,11 +175,12 @@ pub struct BranchAndBound {
     work_x: Vec<f64>,
     /// The dense node solver (None: `P` is not positive semidefinite, clarabel only).
     dual: Option<DualActiveSet>,
-    /// Whether the last node QP's minimiser is the dense solver's (else clarabel's).
+    /// Whether the last node QP's point is the dense solver's (else clarabel's): its minimiser,
+    /// or an infeasible intermediate iterate when that solve was cut short.
     x_from_dual: bool,
     /// The binaries fixed at the node the dense solver solved last, and their values.
-    dual_fixed: Bits,
-    dual_value: Bits,
+    last_fixed: Bits,
+    last_value: Bits,
     /// Per stack position: the working set and minimiser of the parent of the node stored there.
     ws_pool: Vec<usize>,
     side_pool: Vec<i8>,
@@ -270,8 +271,8 @@ impl BranchAndBound {
             work_x: vec![0.0; n],
             dual,
             x_from_dual: false,
-            dual_fixed: Bits::ZERO,
-            dual_value: Bits::ZERO,
+            last_fixed: Bits::ZERO,
+            last_value: Bits::ZERO,
             ws_pool: vec![0; NODE_STACK_CAPACITY * n],
             side_pool: vec![0; NODE_STACK_CAPACITY * n],
             mu_pool: vec![0.0; NODE_STACK_CAPACITY * n],
@@ -515,8 +516,8 @@ impl BranchAndBound {
     /// forward by the [`TickShift`] (tree reuse, see `tree.rs`): regions that agree with the last
     /// incumbent on the binaries leaving the preview, each first bounded by the Lagrangian bound
     /// of its carried multipliers on the new data, then, if that bound does not close it, solved
-    /// as a node (continuing from the dense solver's state, the region solved before it; a
-    /// region without decisions is solved as the root). Returns false (the next solve starts
+    /// as a node (from its carried working set, see `solve_node`; a region without decisions is
+    /// solved as the root). Returns false (the next solve starts
     /// from the root) without a tick shift, without an incumbent, or when the last search did
     /// not record all its regions. Call it after the `update_*` calls of the new tick or before: only the next
     /// `solve` uses it.
@@ -708,8 +709,10 @@ impl BranchAndBound {
     /// active-set solver first, warm-started as `warm` says (the parent's working set kept at the
     /// stack position the node was popped from, or the parent itself when the solver still holds
     /// it; the last root's working set for the root and the candidates, these centred at
-    /// themselves; a carried region starts from its hint, or without one continues from the
-    /// solver's state when that is valid), clarabel when the dense solver is off or fails.
+    /// themselves; a carried region starts from its hint, and continues from the solver's state
+    /// instead, when that is valid, without a hint or when the node solved last lies in the
+    /// region), clarabel when the dense solver is off or fails, or when a cut bound falls short
+    /// of the threshold by rounding.
     fn solve_node(&mut self, node: &Node, warm: Warm, s: &mut Search) -> NodeQp {
         self.seq = self.seq.wrapping_add(1);
         // The dense solver's early stop compares bounds without the constant `r`.
@@ -743,8 +746,8 @@ impl BranchAndBound {
                             && (self.hint_rows.is_empty()
                                 || node.branched.agrees(
                                     &node.value,
-                                    &self.dual_fixed,
-                                    &self.dual_value,
+                                    &self.last_fixed,
+                                    &self.last_value,
                                 ))
                     }
                     Warm::Root | Warm::Candidate => false,
@@ -801,16 +804,21 @@ impl BranchAndBound {
                     s.report.prox_iterations += r.outer;
                 }
                 self.dual_seq = self.seq;
-                self.dual_fixed = node.fixed;
-                self.dual_value = node.value;
+                self.last_fixed = node.fixed;
+                self.last_value = node.value;
                 match r.status {
                     DualStatus::Solved => {
                         self.x_from_dual = true;
-                        if r.cut {
+                        // The cut compared its bound without `r`: added back, it can fall short of
+                        // the threshold by rounding, and then clarabel decides the node.
+                        if r.cut && r.bound + self.r >= self.threshold(s.incumbent) {
                             s.report.dual_cuts += 1;
                             return NodeQp::Cut(r.bound);
                         }
-                        return NodeQp::Solved(r.bound);
+                        if !r.cut {
+                            return NodeQp::Solved(r.bound);
+                        }
+                        self.dual_seq = u32::MAX;
                     }
                     // Not trusted as a proof: on ill-conditioned working sets the exchange
                     // test meets "certificates" that are rounding (measured: all of them on
@@ -988,7 +996,9 @@ impl BranchAndBound {
     ///    and fixed; after propagation its QP is solved and, if feasible, it becomes the incumbent
     ///    when better. Duplicate candidates are skipped.
     /// 2. Depth-first branch-and-bound from the root, or, after [`Self::shift_tree`], below each
-    ///    region of the previous tick in turn (each first bounded by its carried multipliers).
+    ///    region of the previous tick in turn (each first bounded by its carried multipliers);
+    ///    once a dive ends and an incumbent exists, the next dive starts from the open node with
+    ///    the lowest bound (`best_bound_to_top`).
     ///    Every closed node (and every open one at a stop) is recorded as a region for the next
     ///    tick. A node is pruned when its bound ≥ incumbent
     ///    − max(abs_gap, rel_gap · |incumbent|), when propagation proves it infeasible, or when
@@ -1014,6 +1024,9 @@ impl BranchAndBound {
         self.tried.clear();
         let reusing = std::mem::take(&mut self.reuse_next);
         self.regions.clear();
+        // The last tick's binaries are numbered differently: no node of it lies in a region.
+        self.last_fixed = Bits::ZERO;
+        self.last_value = Bits::ZERO;
         let mut search = Search {
             incumbent: f64::INFINITY,
             closed_bound: f64::INFINITY,

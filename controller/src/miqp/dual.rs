@@ -107,7 +107,8 @@ const REDUCED_ROUNDING: f64 = 1e-13;
 /// How a node QP ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum DualStatus {
-    /// Solved: `x()` is feasible within [`PRIMAL_TOL`] and the bound is valid.
+    /// Solved: the bound is valid, and `x()` is feasible within [`PRIMAL_TOL`] unless the solve
+    /// was cut short ([`DualResult::cut`]: then `x()` is an intermediate, infeasible iterate).
     Solved,
     /// Primal infeasible (a violated row no multiplier can absorb).
     Infeasible,
@@ -233,7 +234,7 @@ pub(crate) struct DualActiveSet {
     /// Rows without a free entry that hold (within [`PRIMAL_TOL`]): the scan skips them.
     constant_ok: Vec<bool>,
     /// The values the eliminated variables are held at, and whether the row bounds changed
-    /// since `row_const` and `constant_ok` were computed.
+    /// since `constant_ok` was computed.
     elim_val: Vec<f64>,
     rows_stale: bool,
     /// Scratch of [`Self::rebuild_working_set`].
@@ -862,9 +863,11 @@ impl DualActiveSet {
     }
 
     /// The cut test of [`Self::solve`] at an iterate whose working rows hold: the Lagrangian
-    /// bound of the working set at `x`, if it reaches the threshold (`None` otherwise, and
-    /// whenever the cheap necessary condition fails: the bound is at most the objective `f(x)`,
-    /// which is the proximal objective minus `ε/2·|x − x̄|²`).
+    /// bound of the working set at `x`, if it reaches the threshold (`None` otherwise). It is
+    /// computed only when a cheap estimate passes: `f(x)`, the proximal objective minus
+    /// `ε/2·|x − x̄|²`, less the gap between the two at the last test (the bound is at most
+    /// `f(x)` when `x` is in the variable box; an estimate, so it may skip a cut that would
+    /// succeed, which costs iterations, never validity).
     fn cut_test(&mut self) -> Option<f64> {
         if !self.cut.is_finite() {
             return None;
