@@ -302,6 +302,9 @@ pub struct SolveRecord {
     /// files).
     #[serde(default)]
     pub dual_cuts: u32,
+    /// Binaries fixed at nodes because neither value matters (absent in older files).
+    #[serde(default)]
+    pub indifferent_fixings: u32,
     /// Integral nodes clarabel solved again because the dense solve stopped short of the
     /// optimum (absent in older files).
     #[serde(default)]
@@ -352,6 +355,7 @@ impl SolveRecord {
             dual_retries: r.dual_retries,
             dual_infeasible: r.dual_infeasible,
             dual_cuts: r.dual_cuts,
+            indifferent_fixings: r.indifferent_fixings,
             inexact_leaves: r.inexact_leaves,
             prox_iterations: r.prox_iterations,
             qp_iterations: r.qp_iterations,
@@ -1078,6 +1082,7 @@ mod tests {
             dual_retries: 0,
             dual_infeasible: 0,
             dual_cuts: 0,
+            indifferent_fixings: 0,
             inexact_leaves: 0,
             prox_iterations: 0,
             qp_iterations: 0,

@@ -153,6 +153,11 @@ pub struct BranchAndBound {
     binaries: Vec<usize>,
     /// Positions (in `binaries`) branched on only once every other binary is integral.
     branch_last: Bits,
+    /// Positions of the binaries without cost in `q` or `P` (this tick's `q`): the node fixes
+    /// those whose rows hold either way ([`Propagator::fix_indifferent`]).
+    indifferent: Bits,
+    /// Variables with an entry in `P`.
+    curved: Vec<bool>,
     is_binary: Vec<bool>,
     p: SparseMatrix,
     /// `A` as given (to recognise problems with the same matrices).
@@ -206,6 +211,12 @@ pub struct BranchAndBound {
     hint_rows: Vec<usize>,
     hint_mus: Vec<f64>,
     zero_x: Vec<f64>,
+    /// The variables without a finite box at set-up (the jerks of the walking MIQP), whose
+    /// values each region keeps as its centre (`tree.rs`); where centre value `c` goes one tick
+    /// later; and the proximal centre of a region's QP built from it.
+    centre_vars: Vec<usize>,
+    centre_shift: Vec<usize>,
+    region_x: Vec<f64>,
 }
 
 impl BranchAndBound {
@@ -232,6 +243,13 @@ impl BranchAndBound {
             .p
             .triplets()
             .all(|(i, j, _)| !is_binary[i] && !is_binary[j]);
+        let mut curved = vec![false; n];
+        for (i, j, v) in problem.p.triplets() {
+            if v != 0.0 {
+                curved[i] = true;
+                curved[j] = true;
+            }
+        }
         let dual = DualActiveSet::new(problem).ok();
         if dual.is_none() && settings.node_solver == NodeSolver::DualActiveSet {
             tracing::warn!(
@@ -248,11 +266,17 @@ impl BranchAndBound {
             &problem.var_upper,
             settings.propagation_passes,
         );
+        let centre_vars: Vec<usize> = (0..n)
+            .filter(|&j| !(problem.var_lower[j].is_finite() && problem.var_upper[j].is_finite()))
+            .collect();
+        let nc = centre_vars.len();
         let mut bnb = BranchAndBound {
             settings,
             n,
             binaries,
             branch_last: Bits::ZERO,
+            indifferent: Bits::ZERO,
+            curved,
             is_binary,
             p: problem.p.clone(),
             a: problem.a.clone(),
@@ -284,14 +308,18 @@ impl BranchAndBound {
             seq: 0,
             dual_seq: u32::MAX,
             tick_shift: None,
-            regions: Regions::new(MAX_REGIONS, MAX_HINT_ENTRIES),
-            prev_regions: Regions::new(MAX_REGIONS, MAX_HINT_ENTRIES),
+            regions: Regions::new(MAX_REGIONS, MAX_HINT_ENTRIES, nc),
+            prev_regions: Regions::new(MAX_REGIONS, MAX_HINT_ENTRIES, nc),
             reuse_next: false,
             hint_rows: Vec::with_capacity(n),
             hint_mus: Vec::with_capacity(n),
             zero_x: vec![0.0; n],
+            centre_vars,
+            centre_shift: vec![TickShift::NONE; nc],
+            region_x: vec![0.0; n],
         };
         bnb.compute_root_fixings();
+        bnb.compute_indifferent();
         Ok(bnb)
     }
 
@@ -354,6 +382,15 @@ impl BranchAndBound {
         }
     }
 
+    fn compute_indifferent(&mut self) {
+        self.indifferent = Bits::ZERO;
+        for (k, &j) in self.binaries.iter().enumerate() {
+            if self.q[j] == 0.0 && !self.curved[j] {
+                self.indifferent.set(k, true);
+            }
+        }
+    }
+
     /// Replaces `q` (same length, finite entries).
     pub fn update_q(&mut self, q: &[f64]) -> Result<(), UpdateError> {
         if q.len() != self.n {
@@ -372,6 +409,7 @@ impl BranchAndBound {
             .into());
         }
         self.q.copy_from_slice(q);
+        self.compute_indifferent();
         self.qp.set_q(q);
         if let Some(d) = &mut self.dual {
             d.set_q(q);
@@ -508,6 +546,17 @@ impl BranchAndBound {
                 "the binaries do not move down by `dropped` positions",
             ));
         }
+        // Centre value c (variable centre_vars[c]) moves to the position of its variable's
+        // image among the centre variables.
+        for (c, &j) in self.centre_vars.iter().enumerate() {
+            self.centre_shift[c] = match shift.var[j] {
+                TickShift::NONE => TickShift::NONE,
+                t => self
+                    .centre_vars
+                    .binary_search(&t)
+                    .unwrap_or(TickShift::NONE),
+            };
+        }
         self.tick_shift = Some(shift);
         Ok(())
     }
@@ -538,8 +587,14 @@ impl BranchAndBound {
             applied.set(k, self.best_x[j] >= 0.5);
         }
         let m = self.prop.lower.len();
-        self.prev_regions
-            .shift_from(&self.regions, shift, m, self.binaries.len(), &applied);
+        self.prev_regions.shift_from(
+            &self.regions,
+            shift,
+            m,
+            self.binaries.len(),
+            &applied,
+            &self.centre_shift,
+        );
         // Both stores have the same capacity, so the shifted one is complete; a search from an
         // incomplete one would miss part of the binaries' space.
         self.reuse_next = self.prev_regions.complete();
@@ -564,17 +619,22 @@ impl BranchAndBound {
                         &self.ws_pool[i * n..i * n + len],
                         &self.mu_pool[i * n..i * n + len],
                     )),
+                    Some((&self.centre_vars, &self.x_pool[i * n..(i + 1) * n])),
                 );
             }
             HintFrom::Solved => match &self.dual {
                 Some(d) if self.x_from_dual => {
                     let (_, mus) = d.working_state();
-                    self.regions
-                        .push(node.branched, node.value, Some((d.working_set(), mus)));
+                    self.regions.push(
+                        node.branched,
+                        node.value,
+                        Some((d.working_set(), mus)),
+                        Some((&self.centre_vars, d.x())),
+                    );
                 }
-                _ => self.regions.push(node.branched, node.value, None),
+                _ => self.regions.push(node.branched, node.value, None, None),
             },
-            HintFrom::Nothing => self.regions.push(node.branched, node.value, None),
+            HintFrom::Nothing => self.regions.push(node.branched, node.value, None, None),
         }
     }
 
@@ -764,11 +824,26 @@ impl BranchAndBound {
                         &self.x_pool[i * n..(i + 1) * n]
                     }
                     // `hint_*` hold the region's hint (converted when its bound was taken).
-                    // Centred at the origin (measured on walk_forward: 48 nodes per tick, 56
-                    // when centred at the last root's minimiser).
-                    Warm::Region(_) => {
+                    // Centred at the region's carried centre on the variables without a box,
+                    // at the origin elsewhere. Measured on the 460 benchmark ticks, warm:
+                    // 250 k active-set iterations centred at the origin, 240 k at the region's
+                    // whole carried point (but 19.4 instead of 16.8 nodes: iterates centred
+                    // near the minimiser stop fractional more often), 260 k at the
+                    // incumbent's values on the variables without a box, 210 k at the
+                    // region's own (and 16.5 nodes). Before the cut, measured on walk_forward:
+                    // 48 nodes per tick at the origin, 56 at the last root's minimiser.
+                    Warm::Region(i) => {
                         d.load_working_set_by_sign(&self.hint_rows, &self.hint_mus);
-                        &self.zero_x
+                        match self.prev_regions.centre(i) {
+                            Some(c) => {
+                                self.region_x.fill(0.0);
+                                for (&j, &v) in self.centre_vars.iter().zip(c) {
+                                    self.region_x[j] = f64::from(v);
+                                }
+                                &self.region_x
+                            }
+                            None => &self.zero_x,
+                        }
                     }
                     Warm::Root => {
                         d.load_working_set(&self.root_ws, &[], &[]);
@@ -1048,6 +1123,7 @@ impl BranchAndBound {
                 prox_iterations: 0,
                 dual_retries: 0,
                 dual_cuts: 0,
+                indifferent_fixings: 0,
                 qp_failures: 0,
                 clarabel_solves: 0,
                 dual_failures: 0,
@@ -1208,6 +1284,11 @@ impl BranchAndBound {
                 s.report.propagated_prunes += 1;
                 self.close(&node, inherited);
                 continue;
+            }
+            if self.settings.propagation {
+                s.report.indifferent_fixings +=
+                    self.prop
+                        .fix_indifferent(&self.indifferent, &mut node.fixed, &mut node.value);
             }
             let floor = self.node_floor(&node.fixed, &node.value);
             if floor >= self.threshold(s.incumbent) {
@@ -1768,6 +1849,42 @@ mod tests {
             assert!((rep.objective - 0.87).abs() < 1e-6, "{rep:?}");
             assert!(rep.gap <= 1e-4 && rep.bound <= rep.objective);
             assert!(p.max_violation(bnb.solution()) < 1e-6);
+        }
+    }
+
+    /// `min (x − 0.7)² + 0.1 g` s.t. `x ≤ g`, `d + g ≤ 1.5`: the optimum is g = 1, x = 0.7
+    /// (0.1). Where g = 0 the binary d, which costs nothing, may take either value, and is fixed
+    /// there; not once `q` gives it a cost (`update_q`). The optimum is the same either way and
+    /// without propagation.
+    #[test]
+    fn binaries_without_cost_are_fixed_where_either_value_does() {
+        let a =
+            SparseMatrix::from_triplets(2, 3, &[0, 0, 1, 1], &[0, 1, 2, 1], &[1.0, -1.0, 1.0, 1.0])
+                .unwrap();
+        let p = Problem {
+            n: 3,
+            p: SparseMatrix::upper_triangular_from_triplets(3, &[0], &[0], &[2.0]).unwrap(),
+            q: vec![-1.4, 0.1, 0.0],
+            r: 0.49,
+            a,
+            lower: vec![-INF, -INF],
+            upper: vec![0.0, 1.5],
+            var_lower: vec![-INF, 0.0, 0.0],
+            var_upper: vec![INF, 1.0, 1.0],
+            binary: vec![1, 2],
+        };
+        for propagation in [true, false] {
+            let mut bnb =
+                BranchAndBound::new(&p, Settings::default().propagation(propagation)).unwrap();
+            let rep = bnb.solve(&[], None);
+            assert_eq!(rep.status, Status::Optimal, "{rep:?}");
+            assert!((rep.objective - 0.1).abs() < 1e-6, "{rep:?}");
+            assert_eq!(&bnb.solution()[1..], &[1.0, 0.0]);
+            assert_eq!(rep.indifferent_fixings > 0, propagation, "{rep:?}");
+            bnb.update_q(&[-1.4, 0.1, 0.05]).unwrap();
+            let rep = bnb.solve(&[], None);
+            assert!((rep.objective - 0.1).abs() < 1e-6, "{rep:?}");
+            assert_eq!(rep.indifferent_fixings, 0, "{rep:?}");
         }
     }
 

@@ -724,6 +724,7 @@ pub fn result_json(report: &Report, x: &[f64]) -> Value {
         "dual_retries": report.dual_retries,
         "dual_infeasible": report.dual_infeasible,
         "dual_cuts": report.dual_cuts,
+        "indifferent_fixings": report.indifferent_fixings,
         "inexact_leaves": report.inexact_leaves,
         "qp_failures": report.qp_failures,
     })

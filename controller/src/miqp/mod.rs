@@ -304,6 +304,9 @@ pub struct Report {
     /// Node QPs the dense solver cut short inside a proximal iteration, their bound already
     /// proving that the node is pruned.
     pub dual_cuts: u32,
+    /// Binaries fixed at nodes because neither value matters: no cost, and their rows hold
+    /// either way.
+    pub indifferent_fixings: u32,
     /// Integral nodes whose dense solve stopped short of the optimum by more than the gap, so
     /// that clarabel solved them again.
     pub inexact_leaves: u32,

@@ -290,6 +290,63 @@ impl Propagator {
         self.complete
     }
 
+    /// Fixes to 0 every free binary position of `indifferent` whose rows all hold over the
+    /// current box whatever its value (activity bounds, as in [`Self::run`]), and returns how
+    /// many it fixed. For a binary without cost or curvature (the caller's `indifferent`) this
+    /// loses nothing: any point of the node with it at 1 is still feasible with it at 0, at the
+    /// same objective. So both children of a branching on it would hold the same problem
+    /// (measured on the walking MIQP, where the foot configuration δ of a slot without an event
+    /// is such a binary: sibling subtrees with equal bounds node for node). A fixing makes no
+    /// row imply anything new (its rows hold over the whole box), so a propagated fixed point
+    /// stays one.
+    pub(crate) fn fix_indifferent(
+        &self,
+        indifferent: &Bits,
+        fixed: &mut Bits,
+        value: &mut Bits,
+    ) -> u32 {
+        let mut count = 0;
+        for k in 0..self.bin_row_ptr.len() - 1 {
+            if !indifferent.get(k) || fixed.get(k) {
+                continue;
+            }
+            let rows = &self.bin_rows[self.bin_row_ptr[k]..self.bin_row_ptr[k + 1]];
+            if rows
+                .iter()
+                .all(|&i| self.row_holds(i as usize, fixed, value))
+            {
+                fixed.set(k, true);
+                value.set(k, false);
+                count += 1;
+            }
+        }
+        count
+    }
+
+    /// Whether row `i` holds at every point of the current box (its free binaries in {0, 1}).
+    fn row_holds(&self, i: usize, fixed: &Bits, value: &Bits) -> bool {
+        let (lo, up) = (self.lower[i], self.upper[i]);
+        let range = self.bin_ptr[i]..self.bin_ptr[i + 1];
+        let (mut min_act, mut max_act) = (self.cont_min[i], self.cont_max[i]);
+        for (&p, &a) in self.bin_k[range.clone()].iter().zip(&self.bin_a[range]) {
+            let p = p as usize;
+            if fixed.get(p) {
+                if value.get(p) {
+                    min_act += a;
+                    max_act += a;
+                }
+            } else if a > 0.0 {
+                max_act += a;
+            } else {
+                min_act += a;
+            }
+        }
+        // An infinite activity (a missing variable bound) fails the comparison with a finite
+        // row bound, as it should.
+        (lo == f64::NEG_INFINITY || min_act >= lo - tol(lo))
+            && (up == f64::INFINITY || max_act <= up + tol(up))
+    }
+
     /// Puts the rows of binary position `k` that are not on `queue` at its end. The queue never
     /// outgrows its capacity `m` (no allocation): a row is on it at most once.
     fn enqueue(&mut self, k: usize, queue: &mut VecDeque<u32>) {
@@ -432,6 +489,48 @@ mod tests {
             v.set(k, true);
         }
         assert_eq!(p.run(&mut f, &mut v), Propagation::Infeasible);
+    }
+
+    #[test]
+    fn binaries_whose_rows_hold_either_way_are_fixed_to_zero() {
+        // Binaries g (0), d1 (1), d2 (2); continuous z ∈ [0, 1] (3), y free (4).
+        // |d2 − d1| ≤ 1 − g (δ held through double support), z + d2 ≤ 2, y + d1 ≤ 5.
+        let rows: [Row; 4] = [
+            (&[(2, 1.0), (1, -1.0), (0, 1.0)], -INF, 1.0),
+            (&[(1, 1.0), (2, -1.0), (0, 1.0)], -INF, 1.0),
+            (&[(3, 1.0), (2, 1.0)], -INF, 2.0),
+            (&[(4, 1.0), (1, 1.0)], -INF, 5.0),
+        ];
+        let mut p = prop(&rows, 5, &[0, 1, 2]);
+        let (mut vl, mut vu) = (p.var_lower.clone(), p.var_upper.clone());
+        (vl[3], vu[3]) = (0.0, 1.0);
+        p.set_var_bounds(&vl, &vu);
+        let mut indifferent = Bits::ZERO;
+        indifferent.set(1, true);
+        indifferent.set(2, true);
+        // g free: g = 1 would tie d2 to d1, so neither is indifferent.
+        let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
+        assert_eq!(p.fix_indifferent(&indifferent, &mut f, &mut v), 0);
+        assert_eq!(f, Bits::ZERO);
+        // g = 0: d2's rows hold either way (z + d2 ≤ 2 over z ∈ [0, 1]); d1's row with the
+        // unbounded y does not.
+        f.set(0, true);
+        assert_eq!(p.fix_indifferent(&indifferent, &mut f, &mut v), 1);
+        assert!(f.get(2) && !v.get(2) && !f.get(1));
+        // A tighter row on d2 (z + d2 ≤ 1.5) binds at z = 1, d2 = 1: not fixed.
+        let mut tight = rows;
+        tight[2].2 = 1.5;
+        let mut p = prop(&tight, 5, &[0, 1, 2]);
+        p.set_var_bounds(&vl, &vu);
+        let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
+        f.set(0, true);
+        assert_eq!(p.fix_indifferent(&indifferent, &mut f, &mut v), 0);
+        // Only the positions given are considered.
+        let mut p = prop(&rows, 5, &[0, 1, 2]);
+        p.set_var_bounds(&vl, &vu);
+        let (mut f, mut v) = (Bits::ZERO, Bits::ZERO);
+        f.set(0, true);
+        assert_eq!(p.fix_indifferent(&Bits::ZERO, &mut f, &mut v), 0);
     }
 
     #[test]

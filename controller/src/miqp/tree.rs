@@ -21,6 +21,11 @@
 //! 2650 and 2310, 44 % against 43 %) for 1.1 MB more per store; the bound is taken around the
 //! origin clipped into the node's box instead.
 //!
+//! What a region does keep of its last point is its *centre*: the values of the variables
+//! without a finite box (the walking MIQP's jerks), in `f32`, moved one tick forward like the
+//! hint. The region's QP takes them (and zero elsewhere) as its first proximal centre
+//! (`bnb.rs`, [`Regions::centre`]).
+//!
 //! All storage is allocated by [`Regions::new`]; a search that closes more regions than fit
 //! marks its store incomplete, and the next tick starts from the root.
 
@@ -51,18 +56,24 @@ pub(crate) struct Regions {
     regions: Vec<Region>,
     rows: Vec<u16>,
     mus: Vec<f32>,
+    /// The centre of region `i` at `centres[i·centre_len..(i + 1)·centre_len]` (NaN: none).
+    centres: Vec<f32>,
+    centre_len: usize,
     /// Every region of the search was recorded.
     complete: bool,
 }
 
 impl Regions {
-    /// Room for `capacity` regions and `hint_entries` working-set entries in all (row indices
-    /// up to `u16::MAX`: a hint with a larger one is not kept).
-    pub(crate) fn new(capacity: usize, hint_entries: usize) -> Self {
+    /// Room for `capacity` regions, `hint_entries` working-set entries in all (row indices
+    /// up to `u16::MAX`: a hint with a larger one is not kept) and a centre of `centre_len`
+    /// values per region.
+    pub(crate) fn new(capacity: usize, hint_entries: usize, centre_len: usize) -> Self {
         Regions {
             regions: Vec::with_capacity(capacity),
             rows: Vec::with_capacity(hint_entries),
             mus: Vec::with_capacity(hint_entries),
+            centres: Vec::with_capacity(capacity * centre_len),
+            centre_len,
             complete: true,
         }
     }
@@ -72,6 +83,7 @@ impl Regions {
         self.regions.clear();
         self.rows.clear();
         self.mus.clear();
+        self.centres.clear();
         self.complete = true;
     }
 
@@ -106,6 +118,25 @@ impl Regions {
         })
     }
 
+    /// The centre of region `i` (the values of the centre variables), if it has one.
+    pub(crate) fn centre(&self, i: usize) -> Option<&[f32]> {
+        let c = &self.centres[i * self.centre_len..(i + 1) * self.centre_len];
+        (!c.iter().any(|v| v.is_nan())).then_some(c)
+    }
+
+    /// Appends a centre: `x[vars[c]]` for each centre variable `c`, or NaN without `x`.
+    fn push_centre(&mut self, centre: Option<(&[usize], &[f64])>) {
+        match centre {
+            Some((vars, x)) => {
+                debug_assert_eq!(vars.len(), self.centre_len);
+                self.centres.extend(vars.iter().map(|&j| x[j] as f32));
+            }
+            None => self
+                .centres
+                .extend(std::iter::repeat_n(f32::NAN, self.centre_len)),
+        }
+    }
+
     /// Whether a new region fits; marks the store incomplete if not.
     fn room(&mut self) -> bool {
         let fits = self.regions.len() < self.regions.capacity();
@@ -113,12 +144,20 @@ impl Regions {
         fits
     }
 
-    /// Records a region with an optional hint (`rows`, `mus`); a hint that does not fit is
+    /// Records a region with an optional hint (`rows`, `mus`) and centre (the centre
+    /// variables, and the point to take their values from); a hint that does not fit is
     /// dropped, a region that does not fit makes the store incomplete.
-    pub(crate) fn push(&mut self, branched: Bits, value: Bits, hint: Option<(&[usize], &[f64])>) {
+    pub(crate) fn push(
+        &mut self,
+        branched: Bits,
+        value: Bits,
+        hint: Option<(&[usize], &[f64])>,
+        centre: Option<(&[usize], &[f64])>,
+    ) {
         if !self.room() {
             return;
         }
+        self.push_centre(centre);
         let mut region = Region {
             branched,
             value,
@@ -137,11 +176,14 @@ impl Regions {
         self.regions.push(region);
     }
 
-    /// Records region `i` of `other`, with its hint.
+    /// Records region `i` of `other`, with its hint and centre.
     pub(crate) fn push_from(&mut self, other: &Regions, i: usize) {
         if !self.room() {
             return;
         }
+        let l = self.centre_len;
+        self.centres
+            .extend_from_slice(&other.centres[i * l..(i + 1) * l]);
         let mut region = Region {
             hint: NO_HINT,
             len: 0,
@@ -161,7 +203,9 @@ impl Regions {
     /// Replaces this store by the regions of `old` moved one tick forward: a region whose
     /// decisions on the leaving binaries (positions `< shift.dropped`) differ from `applied` is
     /// left out; the other decisions move down by `shift.dropped` positions; hint rows follow
-    /// `shift` (`m` rows of `A`; rows without a counterpart leave the hint). Measured on
+    /// `shift` (`m` rows of `A`; rows without a counterpart leave the hint); centre value `c`
+    /// becomes value `centre_shift[c]` (`TickShift::NONE`: it leaves), a value without a
+    /// predecessor is 0. Measured on
     /// `walk_forward`: also giving the rows at the end of the new preview (that nothing maps to)
     /// the multipliers their index had in the old tick closed 373 instead of 1181 of 2800
     /// regions by their bound.
@@ -172,6 +216,7 @@ impl Regions {
         m: usize,
         binaries: usize,
         applied: &Bits,
+        centre_shift: &[usize],
     ) {
         self.clear();
         self.complete = old.complete;
@@ -216,6 +261,19 @@ impl Regions {
                 }
             }
             self.regions.push(out);
+            let l = self.centre_len;
+            let at = self.centres.len();
+            let old_centre = &old.centres[i * l..(i + 1) * l];
+            if old_centre.iter().any(|v| v.is_nan()) {
+                self.centres.extend(std::iter::repeat_n(f32::NAN, l));
+            } else {
+                self.centres.extend(std::iter::repeat_n(0.0, l));
+                for (&v, &to) in old_centre.iter().zip(centre_shift) {
+                    if to != TickShift::NONE {
+                        self.centres[at + to] = v;
+                    }
+                }
+            }
         }
     }
 }
@@ -236,21 +294,32 @@ mod tests {
     #[test]
     fn shift_keeps_the_agreeing_regions_and_moves_their_decisions() {
         // 3 variables, all binary; 2 rows. One binary leaves per tick.
-        let mut old = Regions::new(8, 32);
+        // Centres of two values, taken from variables 2 and 0 of a point.
+        let mut old = Regions::new(8, 32, 2);
         let (b0, v0) = bits(&[(0, true), (1, false)]);
         let (b1, v1) = bits(&[(0, false)]);
         let (b2, v2) = bits(&[(2, true)]);
-        old.push(b0, v0, Some((&[1, 2 + 1], &[0.5, -2.0])));
-        old.push(b1, v1, None);
-        old.push(b2, v2, Some((&[0], &[3.0])));
+        let vars = [2, 0];
+        old.push(
+            b0,
+            v0,
+            Some((&[1, 2 + 1], &[0.5, -2.0])),
+            Some((&vars, &[7.0, 8.0, 9.0])),
+        );
+        old.push(b1, v1, None, Some((&vars, &[1.0, 1.0, 1.0])));
+        old.push(b2, v2, Some((&[0], &[3.0])), None);
+        assert_eq!(old.centre(0), Some(&[9.0f32, 7.0][..]));
+        assert_eq!(old.centre(2), None);
         let shift = TickShift {
             var: vec![TickShift::NONE, 0, 1],
             row: vec![TickShift::NONE, 0],
             dropped: 1,
         };
         let (_, applied) = bits(&[(0, true)]);
-        let mut r = Regions::new(8, 32);
-        r.shift_from(&old, &shift, 2, 3, &applied);
+        let mut r = Regions::new(8, 32, 2);
+        // Centre value 0 moves to position 1, value 1 leaves (position 0 has no predecessor).
+        let centre_shift = [1, TickShift::NONE];
+        r.shift_from(&old, &shift, 2, 3, &applied, &centre_shift);
         // Region 1 fixed binary 0 to the other value: gone.
         assert_eq!(r.len(), 2);
         assert!(r.complete());
@@ -260,28 +329,37 @@ mod tests {
         // Row 1 → row 0; variable-bound row 2 + 1 → 2 + 0.
         assert_eq!(h.rows, &[0, 2]);
         assert_eq!(h.mus, &[0.5, -2.0]);
+        assert_eq!(r.centre(0), Some(&[0.0f32, 9.0][..]));
+        assert_eq!(r.centre(1), None);
         let (b, v) = bits(&[(1, true)]);
         assert_eq!((r.get(1).branched, r.get(1).value), (b, v));
         // Row 0 has no counterpart: an empty hint.
         assert!(r.hint(1).unwrap().rows.is_empty());
         // An incomplete store stays incomplete.
         old.lose();
-        r.shift_from(&old, &shift, 2, 3, &applied);
+        r.shift_from(&old, &shift, 2, 3, &applied, &centre_shift);
         assert!(!r.complete());
     }
 
     #[test]
     fn a_full_store_is_incomplete_and_drops_hints_that_do_not_fit() {
-        let mut r = Regions::new(3, 1);
-        r.push(Bits::ZERO, Bits::ZERO, Some((&[0], &[1.0])));
-        r.push(Bits::ZERO, Bits::ZERO, Some((&[0], &[1.0])));
+        let mut r = Regions::new(3, 1, 1);
+        let centre = Some((&[0][..], &[5.0][..]));
+        r.push(Bits::ZERO, Bits::ZERO, Some((&[0], &[1.0])), centre);
+        r.push(Bits::ZERO, Bits::ZERO, Some((&[0], &[1.0])), centre);
         // A row index beyond u16: no hint.
-        r.push(Bits::ZERO, Bits::ZERO, Some((&[70_000], &[1.0])));
+        r.push(Bits::ZERO, Bits::ZERO, Some((&[70_000], &[1.0])), None);
         assert!(r.complete());
         assert!(r.hint(0).is_some() && r.hint(1).is_none() && r.hint(2).is_none());
-        r.push(Bits::ZERO, Bits::ZERO, None);
+        // The centre stays with its region when the hint does not fit.
+        assert_eq!(r.centre(1), Some(&[5.0f32][..]));
+        r.push(Bits::ZERO, Bits::ZERO, None, centre);
         assert!(!r.complete());
         assert_eq!(r.len(), 3);
+        // A copy keeps the centre.
+        let mut c = Regions::new(3, 4, 1);
+        c.push_from(&r, 1);
+        assert_eq!(c.centre(0), Some(&[5.0f32][..]));
         r.clear();
         assert!(r.complete() && r.len() == 0);
     }
