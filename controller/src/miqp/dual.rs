@@ -97,6 +97,10 @@ const MAX_CARRIED_MULTIPLIER: f64 = 1e6;
 const SPARSE_D_FRACTION: usize = 4;
 /// Row violation accepted as feasible (row units).
 const PRIMAL_TOL: f64 = 1e-9;
+/// Runners-up a violation scan keeps ([`DualActiveSet::next_violated`]), and the part of the
+/// scan's largest scaled violation a runner-up still needs when it is taken.
+const PRICING_CANDIDATES: usize = 4;
+const PRICING_FLOOR: f64 = 0.25;
 /// A row whose component outside span(M_W) has squared norm below this fraction of `|M_k|²` is
 /// linearly dependent on the working set.
 const DEP_TOL: f64 = 1e-10;
@@ -159,6 +163,9 @@ pub(crate) struct DualActiveSet {
     col: Vec<usize>,
     val: Vec<f64>,
     inv_anorm: Vec<f64>,
+    /// The runners-up of the last violation scan, and the scaled violation they need.
+    runners_up: Vec<usize>,
+    runner_up_floor: f64,
     q: Vec<f64>,
     lo: Vec<f64>,
     hi: Vec<f64>,
@@ -427,6 +434,8 @@ impl DualActiveSet {
             col,
             val,
             inv_anorm,
+            runners_up: Vec::with_capacity(PRICING_CANDIDATES),
+            runner_up_floor: f64::INFINITY,
             q: problem.q.clone(),
             lo,
             hi,
@@ -1344,11 +1353,86 @@ impl DualActiveSet {
         self.pin_eliminated();
     }
 
+    /// The violated row to add next: a runner-up of the last scan that is still violated by at
+    /// least [`PRICING_FLOOR`] of that scan's largest scaled violation (the most violated of
+    /// them), else the result of a new scan ([`Self::most_violated`]), which keeps its
+    /// [`PRICING_CANDIDATES`] runners-up. Any violated row is a valid next row for the dual
+    /// method; re-evaluating a few rows costs a fraction of a scan over all of them. Measured on
+    /// the 460 benchmark ticks and with `valgrind --tool=callgrind` (`BranchAndBound::solve`,
+    /// `controller bench` over walk_forward and push_forward_080N):
+    ///
+    /// | runners-up, floor | iterations warm / cold | instructions walk / push | clarabel solves warm / cold |
+    /// |---|---|---|---|
+    /// | none | 207 k / 579 k | 37.2 / 6.34 G | 0 / 6 |
+    /// | 2, 0 | 208 k / 572 k | 36.8 / 5.95 G | 0 / 5 |
+    /// | 4, 0 | 218 k / 584 k | 34.7 / 6.04 G | 2 / 4 |
+    /// | 4, 0.25 | 208 k / 579 k | 33.4 / 5.55 G | 1 / 6 |
+    ///
+    /// (The first three rows kept the runners-up across proximal iterations. Without the floor,
+    /// rows barely violated join the working set and some solves fail on nearly dependent rows,
+    /// leaving the node to clarabel.)
+    fn next_violated(&mut self) -> Option<(usize, i8, f64, f64)> {
+        let mut best: Option<(usize, usize, f64, f64)> = None;
+        let mut best_score = self.runner_up_floor;
+        for (c, &i) in self.runners_up.iter().enumerate() {
+            if self.pos[i] != NOT_IN_W {
+                continue;
+            }
+            let ax = self.row_value(i);
+            let (viol, sigma) = if ax < self.lo[i] - PRIMAL_TOL {
+                (self.lo[i] - ax, 1.0)
+            } else if ax > self.hi[i] + PRIMAL_TOL {
+                (ax - self.hi[i], -1.0)
+            } else {
+                continue;
+            };
+            let score = if self.inv_anorm[i] > 0.0 {
+                viol * self.inv_anorm[i]
+            } else {
+                f64::INFINITY
+            };
+            if score >= best_score {
+                best_score = score;
+                best = Some((c, i, viol, sigma));
+            }
+        }
+        let Some((c, i, viol, sigma)) = best else {
+            return self.most_violated();
+        };
+        self.runners_up.swap_remove(c);
+        Some((i, self.side_towards(i, sigma), sigma, viol))
+    }
+
+    /// The side of row `i` a move in direction `sigma` makes active.
+    fn side_towards(&self, i: usize, sigma: f64) -> i8 {
+        if self.lo[i] == self.hi[i] {
+            EQUAL
+        } else if sigma > 0.0 {
+            LOWER
+        } else {
+            UPPER
+        }
+    }
+
     /// The most violated row outside the working set: (row, side, direction σ = ±1 towards the
-    /// violated bound, violation), or None. The rows of `A` are read on their free entries
-    /// only (plus their constant part), the bound rows straight from `x`; the rows without a
-    /// free entry that hold are skipped.
-    fn most_violated(&self) -> Option<(usize, i8, f64, f64)> {
+    /// violated bound, violation), or None; the next [`PRICING_CANDIDATES`] rows by scaled
+    /// violation become the runners-up. The rows of `A` are read on their free entries only
+    /// (plus their constant part), the bound rows straight from `x`; the rows without a free
+    /// entry that hold are skipped.
+    fn most_violated(&mut self) -> Option<(usize, i8, f64, f64)> {
+        // (scaled violation, row), best first; the first entry is the most violated row.
+        let mut top = [(0.0f64, usize::MAX); PRICING_CANDIDATES + 1];
+        let found = self.scan(&mut top);
+        self.runners_up.clear();
+        self.runners_up
+            .extend(top[1..].iter().filter(|t| t.1 != usize::MAX).map(|t| t.1));
+        self.runner_up_floor = PRICING_FLOOR * top[0].0;
+        found
+    }
+
+    /// The scan of [`Self::most_violated`], keeping the rows of the largest scaled violations in
+    /// `top` (sorted, best first).
+    fn scan(&self, top: &mut [(f64, usize)]) -> Option<(usize, i8, f64, f64)> {
         let (m, n) = (self.m, self.n);
         let x = &self.x[..n];
         let (lo, hi) = (&self.lo[..m + n], &self.hi[..m + n]);
@@ -1374,6 +1458,15 @@ impl DualActiveSet {
                 best_score = score;
                 best = (i, viol, sigma);
             }
+            let last = top.len() - 1;
+            if score > top[last].0 {
+                top[last] = (score, i);
+                let mut q = last;
+                while q > 0 && top[q - 1].0 < top[q].0 {
+                    top.swap(q - 1, q);
+                    q -= 1;
+                }
+            }
         };
         let (ptr, end) = (&self.row_ptr[..m], &self.free_end[..m]);
         let (cols, vals) = (&self.free_col, &self.free_val);
@@ -1398,14 +1491,7 @@ impl DualActiveSet {
         if i == usize::MAX {
             return None;
         }
-        let side = if self.lo[i] == self.hi[i] {
-            EQUAL
-        } else if sigma > 0.0 {
-            LOWER
-        } else {
-            UPPER
-        };
-        Some((i, side, sigma, viol))
+        Some((i, self.side_towards(i, sigma), sigma, viol))
     }
 
     /// Dual active-set iterations on the current least-distance problem.
@@ -1467,6 +1553,8 @@ impl DualActiveSet {
 
         let mut drift_fixes = 0;
         let mut joined = false;
+        // Runners-up of a scan at another iterate or on other data are not kept.
+        self.runners_up.clear();
         loop {
             if std::mem::take(&mut joined) {
                 if let Some(lb) = self.cut_test() {
@@ -1474,7 +1562,7 @@ impl DualActiveSet {
                     return DualStatus::Solved;
                 }
             }
-            let Some((k, side, sigma, mut viol)) = self.most_violated() else {
+            let Some((k, side, sigma, mut viol)) = self.next_violated() else {
                 // The steps are exact up to rounding relative to their size; clean the working
                 // rows once and check again.
                 self.correct_x();
