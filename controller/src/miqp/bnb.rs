@@ -19,7 +19,8 @@ use super::{
 
 /// Regions of one search kept for the next tick (`tree.rs`); more make the store incomplete and
 /// the next tick starts from the root. Walking ticks of the shipped 1.0 s horizon close up to
-/// ~300; the two stores (this search's and the previous one's) take 1.1 MB.
+/// ~300; the two stores (this search's and the previous one's) take 1.4 MB (1.1 MB of hints
+/// and region records, 0.3 MB of centres for the shipped problem's 20 jerks).
 const MAX_REGIONS: usize = 2048;
 /// Working-set entries of all hints of a store together (6 bytes each; a hint has ~100 on the
 /// shipped problem, so ~650 regions keep theirs; the others are solved without one).
@@ -154,9 +155,10 @@ pub struct BranchAndBound {
     /// Positions (in `binaries`) branched on only once every other binary is integral.
     branch_last: Bits,
     /// Positions of the binaries without cost in `q` or `P` (this tick's `q`): the node fixes
-    /// those whose rows hold either way ([`Propagator::fix_indifferent`]).
+    /// those whose rows hold either way ([`Propagator::fix_indifferent`]; with
+    /// [`Settings::propagation`] only).
     indifferent: Bits,
-    /// Variables with an entry in `P`.
+    /// Variables with a nonzero entry in `P`.
     curved: Vec<bool>,
     is_binary: Vec<bool>,
     p: SparseMatrix,
@@ -565,8 +567,9 @@ impl BranchAndBound {
     /// forward by the [`TickShift`] (tree reuse, see `tree.rs`): regions that agree with the last
     /// incumbent on the binaries leaving the preview, each first bounded by the Lagrangian bound
     /// of its carried multipliers on the new data, then, if that bound does not close it, solved
-    /// as a node (from its carried working set, see `solve_node`; a region without decisions is
-    /// solved as the root). Returns false (the next solve starts
+    /// as a node (from its carried working set, centred at its carried values of the variables
+    /// without a box, see `solve_node`; a region without decisions is solved as the root).
+    /// Returns false (the next solve starts
     /// from the root) without a tick shift, without an incumbent, or when the last search did
     /// not record all its regions. Call it after the `update_*` calls of the new tick or before: only the next
     /// `solve` uses it.
@@ -601,7 +604,8 @@ impl BranchAndBound {
         self.reuse_next
     }
 
-    /// Records `node` as a closed (or open, at a stop) region of this search, with its hint.
+    /// Records `node` as a closed (or open, at a stop) region of this search, with its hint and
+    /// centre.
     fn close(&mut self, node: &Node, from: HintFrom) {
         let n = self.n;
         match from {
@@ -1077,7 +1081,9 @@ impl BranchAndBound {
     ///    Every closed node (and every open one at a stop) is recorded as a region for the next
     ///    tick. A node is pruned when its bound ≥ incumbent
     ///    − max(abs_gap, rel_gap · |incumbent|), when propagation proves it infeasible, or when
-    ///    its QP is (almost) primal infeasible. A node whose QP fails numerically is branched on
+    ///    its QP is (almost) primal infeasible. After its propagation, a node fixes to 0 the
+    ///    binaries without cost whose rows hold for either value (`propagate.rs`).
+    ///    A node whose QP fails numerically is branched on
     ///    its first free binary (`branch_last` ones after the others) with the parent's bound; a failed leaf prevents Optimal. A failed
     ///    root QP ends the search (Error, or Feasible with a candidate incumbent).
     /// 3. The deadline (the earlier of `deadline` and `Settings::time_limit`) is checked between

@@ -20,7 +20,8 @@
 //!   multipliers have the right signs, and the Cholesky factor of `M_W M_Wᵀ`, updated on every
 //!   addition and removal in O(|W|²). Phase 1 refits the multipliers to new data on `W` (new `q`,
 //!   new bounds, a new proximal centre), dropping rows whose multiplier would change sign. Phase 2
-//!   moves the most violated row to its bound along the direction that keeps `W` fixed, taken on
+//!   moves a violated row (the most violated, or a runner-up of the last scan that still is:
+//!   [`DualActiveSet::next_violated`]) to its bound along the direction that keeps `W` fixed, taken on
 //!   `x` directly from the violation measured in `x` (the least-distance targets are ~1e6 on our
 //!   ticks, so tiny violations would be lost in their rounding), limited by the first multiplier
 //!   that reaches zero (that row leaves). A dependent row is exchanged for the first row whose
@@ -1498,7 +1499,7 @@ impl DualActiveSet {
     ///
     /// Phase 1 fits the multipliers to the current data on the working set (removing rows whose
     /// multiplier would change sign), then `x` is computed once. Phase 2 is Goldfarb–Idnani:
-    /// the most violated row `k` is moved towards its bound along the direction that keeps the
+    /// a violated row `k` ([`Self::next_violated`]) is moved towards its bound along the direction that keeps the
     /// working rows fixed, the step limited by the first multiplier reaching zero (that row
     /// leaves) or by the violation (then `k` joins). Steps are taken on `x` directly, from the
     /// violation measured in `x`, so tiny violations are resolved exactly instead of being lost

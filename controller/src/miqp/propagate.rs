@@ -8,7 +8,9 @@
 //! - a free binary whose other value would push the min activity above `upper + tol` (or the max
 //!   activity below `lower − tol`) is fixed to the value that does not.
 //!
-//! Passes over all rows repeat until nothing changes or the pass limit is reached. The tolerance is
+//! Passes over all rows repeat until nothing changes or the pass limit is reached. Separately,
+//! [`Propagator::fix_indifferent`] fixes the binaries without cost whose rows hold for either
+//! value. The tolerance is
 //! `tol = 1e-9 · (1 + |bound|)`. Works on a row-wise (CSR) copy of `A` built at set-up; nothing
 //! here allocates after [`Propagator::new`].
 //!
@@ -341,10 +343,10 @@ impl Propagator {
                 min_act += a;
             }
         }
-        // An infinite activity (a missing variable bound) fails the comparison with a finite
-        // row bound, as it should.
-        (lo == f64::NEG_INFINITY || min_act >= lo - tol(lo))
-            && (up == f64::INFINITY || max_act <= up + tol(up))
+        // Without tolerance: the binary at 0 is then exactly as feasible as at 1 (rounding can
+        // only miss a fixing). An infinite activity (a missing variable bound) fails the
+        // comparison with a finite row bound, as it should.
+        (lo == f64::NEG_INFINITY || min_act >= lo) && (up == f64::INFINITY || max_act <= up)
     }
 
     /// Puts the rows of binary position `k` that are not on `queue` at its end. The queue never

@@ -182,6 +182,7 @@ impl Regions {
             return;
         }
         let l = self.centre_len;
+        debug_assert_eq!(l, other.centre_len);
         self.centres
             .extend_from_slice(&other.centres[i * l..(i + 1) * l]);
         let mut region = Region {
@@ -219,6 +220,8 @@ impl Regions {
         centre_shift: &[usize],
     ) {
         self.clear();
+        debug_assert_eq!(self.centre_len, old.centre_len);
+        debug_assert_eq!(centre_shift.len(), self.centre_len);
         self.complete = old.complete;
         let drop = shift.dropped;
         for (i, r) in old.regions.iter().enumerate() {
