@@ -1894,6 +1894,104 @@ mod tests {
         }
     }
 
+    /// Random small MIQPs in which cost-free binaries `d` appear only in random logic rows with
+    /// the costed binaries `g` (which also switch continuous bounds): the optimum is the same
+    /// with and without propagation (which the indifferent fixing is part of), and the fixing
+    /// does happen on some of them.
+    #[test]
+    fn indifferent_fixing_keeps_the_optimum_of_random_problems() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (nc, ng, nd) = (3, 3, 4);
+        let n = nc + ng + nd;
+        let mut fixings = 0;
+        for _ in 0..60 {
+            let (mut ri, mut ci, mut vi, mut lower, mut upper) =
+                (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            let mut row = |entries: &[(usize, f64)], lo: f64, hi: f64| {
+                let i = lower.len();
+                for &(j, v) in entries {
+                    ri.push(i);
+                    ci.push(j);
+                    vi.push(v);
+                }
+                lower.push(lo);
+                upper.push(hi);
+            };
+            // x_i ≤ 1 + 2 g_k: a costed binary opens a continuous bound.
+            for i in 0..nc {
+                let k = nc + (next() * ng as f64) as usize;
+                row(&[(i, 1.0), (k, -2.0)], -INF, 1.0);
+            }
+            // Logic rows over two or three binaries with ±1 coefficients.
+            for _ in 0..6 {
+                let mut entries: Vec<(usize, f64)> = Vec::new();
+                for _ in 0..2 + (next() * 2.0) as usize {
+                    let j = nc + (next() * (ng + nd) as f64) as usize;
+                    if entries.iter().all(|e| e.0 != j) {
+                        entries.push((j, if next() < 0.5 { 1.0 } else { -1.0 }));
+                    }
+                }
+                let neg = entries.iter().filter(|e| e.1 < 0.0).count() as f64;
+                row(&entries, -INF, 1.0 - neg + (next() * 2.0).floor());
+            }
+            let mut q = vec![0.0; n];
+            for (i, qi) in q.iter_mut().enumerate().take(nc) {
+                *qi = -2.0 * (1.0 + 2.0 * next()) * if i % 2 == 0 { 1.0 } else { -1.0 };
+            }
+            for qg in &mut q[nc..nc + ng] {
+                *qg = 0.2 + 0.6 * next();
+            }
+            let mut var_lower = vec![-INF; n];
+            let mut var_upper = vec![INF; n];
+            for j in nc..n {
+                (var_lower[j], var_upper[j]) = (0.0, 1.0);
+            }
+            let p = Problem {
+                n,
+                p: SparseMatrix::upper_triangular_from_triplets(
+                    n,
+                    &[0, 1, 2],
+                    &[0, 1, 2],
+                    &[2.0; 3],
+                )
+                .unwrap(),
+                q,
+                r: 0.0,
+                a: SparseMatrix::from_triplets(lower.len(), n, &ri, &ci, &vi).unwrap(),
+                lower,
+                upper,
+                var_lower,
+                var_upper,
+                binary: (nc..n).collect(),
+            };
+            let solve = |propagation: bool| {
+                let mut bnb =
+                    BranchAndBound::new(&p, Settings::default().propagation(propagation)).unwrap();
+                let rep = bnb.solve(&[], None);
+                (rep, bnb.solution().to_vec())
+            };
+            let (with, x) = solve(true);
+            let (without, _) = solve(false);
+            assert_eq!(with.status, without.status, "{with:?} {without:?}");
+            if with.status == Status::Optimal {
+                let tol = 1e-6 + 1e-4 * without.objective.abs();
+                assert!(
+                    (with.objective - without.objective).abs() <= 2.0 * tol,
+                    "{with:?} {without:?}"
+                );
+                assert!(p.max_violation(&x) < 1e-6);
+            }
+            fixings += with.indifferent_fixings;
+        }
+        assert!(fixings > 0, "no instance fixed an indifferent binary");
+    }
+
     /// Binaries named by `set_branch_last` are branched on only once the others are integral:
     /// the binaries fixed in every closed region (the root's branching binary among them)
     /// include `x_0` by default and not once it is named; the optimum does not change. A variable that is not a binary is refused.
