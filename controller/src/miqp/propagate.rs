@@ -325,11 +325,13 @@ impl Propagator {
         count
     }
 
-    /// Whether row `i` holds at every point of the current box (its free binaries in {0, 1}).
-    fn row_holds(&self, i: usize, fixed: &Bits, value: &Bits) -> bool {
-        let (lo, up) = (self.lower[i], self.upper[i]);
+    /// The smallest and largest activity of row `i` over the current box (the continuous part
+    /// from the cache, ±∞ without a needed bound; free binaries in {0, 1}), and how many of its
+    /// binaries are free.
+    fn activity(&self, i: usize, fixed: &Bits, value: &Bits) -> (f64, f64, u32) {
         let range = self.bin_ptr[i]..self.bin_ptr[i + 1];
         let (mut min_act, mut max_act) = (self.cont_min[i], self.cont_max[i]);
+        let mut free_bins = 0u32;
         for (&p, &a) in self.bin_k[range.clone()].iter().zip(&self.bin_a[range]) {
             let p = p as usize;
             if fixed.get(p) {
@@ -337,12 +339,22 @@ impl Propagator {
                     min_act += a;
                     max_act += a;
                 }
-            } else if a > 0.0 {
-                max_act += a;
             } else {
-                min_act += a;
+                free_bins += 1;
+                if a > 0.0 {
+                    max_act += a;
+                } else {
+                    min_act += a;
+                }
             }
         }
+        (min_act, max_act, free_bins)
+    }
+
+    /// Whether row `i` holds at every point of the current box (its free binaries in {0, 1}).
+    fn row_holds(&self, i: usize, fixed: &Bits, value: &Bits) -> bool {
+        let (lo, up) = (self.lower[i], self.upper[i]);
+        let (min_act, max_act, _) = self.activity(i, fixed, value);
         // Without tolerance: the binary at 0 is then exactly as feasible as at 1 (rounding can
         // only miss a fixing). An infinite activity (a missing variable bound) fails the
         // comparison with a finite row bound, as it should.
@@ -375,26 +387,9 @@ impl Propagator {
         }
         let range = self.bin_ptr[i]..self.bin_ptr[i + 1];
         let (ks, avals) = (&self.bin_k[range.clone()], &self.bin_a[range]);
-        // The continuous part (±∞ without a needed bound), then the binaries.
-        let (mut min_act, mut max_act) = (self.cont_min[i], self.cont_max[i]);
+        let (min_act, max_act, free_bins) = self.activity(i, fixed, value);
+        // Finite binary terms never turn an infinite continuous part finite.
         let (min_inf, max_inf) = (min_act == f64::NEG_INFINITY, max_act == f64::INFINITY);
-        let mut free_bins = 0u32;
-        for (&p, &a) in ks.iter().zip(avals) {
-            let p = p as usize;
-            if fixed.get(p) {
-                if value.get(p) {
-                    min_act += a;
-                    max_act += a;
-                }
-            } else {
-                free_bins += 1;
-                if a > 0.0 {
-                    max_act += a;
-                } else {
-                    min_act += a;
-                }
-            }
-        }
         let up_active = up.is_finite() && !min_inf;
         let lo_active = lo.is_finite() && !max_inf;
         if up_active && min_act > up + tol(up) {
