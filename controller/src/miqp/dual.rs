@@ -7,12 +7,13 @@
 //!
 //! - `P` may be singular (the walking cost has no curvature in the support-box widths, the
 //!   swing-foot memories and the binaries), so a QP is solved by *proximal-point* iterations: each
-//!   solves `min ½xᵀPx + qᵀx + ε/2 |x − x̄|²` (strictly convex) with `x̄` the previous iterate.
-//!   `P + εI = L Lᵀ` is factored once (nalgebra).
-//! - With `u = Lᵀx + v`, `v = L⁻¹(q − εx̄)`, a proximal problem is the least-distance problem
+//!   solves `min ½xᵀPx + qᵀx + ½(x − x̄)ᵀE(x − x̄)` (strictly convex) with `x̄` the previous
+//!   iterate and `E = diag(ε_j)` the proximal weights (small on the jerks, [`EPS_BOXED`]).
+//!   `P + E = L Lᵀ` is factored once (nalgebra).
+//! - With `u = Lᵀx + v`, `v = L⁻¹(q − Ex̄)`, a proximal problem is the least-distance problem
 //!   `min ½|u|²` s.t. `lower_i + M_i·v ≤ M_i·u ≤ upper_i + M_i·v`, `M_i = L⁻¹ a_i`, for every
 //!   row `a_i` of `A` and every variable-bound row `e_j`. Stored once: the Gram matrix `M_i·M_j`
-//!   and `D_i = L⁻ᵀ M_i = (P + εI)⁻¹ a_iᵀ`, so an iteration does no dot product or triangular
+//!   and `D_i = L⁻ᵀ M_i = (P + E)⁻¹ a_iᵀ`, so an iteration does no dot product or triangular
 //!   solve of length `n` beyond one `x` update. The `M_i` themselves are needed only at set-up:
 //!   a target `M_i·v` is `a_i·y` with `y = L⁻ᵀ v`, once per proximal iteration.
 //! - Each proximal problem is solved by a dual active-set method (Goldfarb–Idnani, in the
@@ -28,28 +29,28 @@
 //!   multiplier reaches zero; if none does, the node is reported infeasible.
 //! - A fixed variable that `P` couples to no other (the binaries of the walking MIQP, once
 //!   branching or propagation fixes them) is eliminated instead of being a working row: its
-//!   `M_i`, `D_i` entries are `a_ij/√ε`, `a_ij/ε`, so the Gram matrix of the others loses
-//!   `a_ij a_kj/ε`, the targets lose its part and `x_j` is held at its value
+//!   `M_i`, `D_i` entries are `a_ij/√ε_j`, `a_ij/ε_j`, so the Gram matrix of the others loses
+//!   `a_ij a_kj/ε_j`, the targets lose its part and `x_j` is held at its value
 //!   ([`DualActiveSet::refresh_elimination`]). A quarter of the working rows were such bounds;
 //!   without them the triangular solves are half as long (460 benchmark dumps: warm total 4.9 →
 //!   3.8 s, active-set iterations −11 %, 10.5 → 9.1 µs each).
-//! - In the directions where `P` is flat, `x` is `|u| · 1e-16 / √ε` away from the working rows;
+//! - In the directions where `P` is flat, `x` is `|u| · 1e-16 / √ε_j` away from the working rows;
 //!   before a QP is declared solved those rows are made to hold exactly in `x`
-//!   (`x += (P + εI)⁻¹ A_Wᵀ G⁻¹ r` with `r` their residual).
+//!   (`x += (P + E)⁻¹ A_Wᵀ G⁻¹ r` with `r` their residual).
 //!
 //! **Bound.** An exact proximal minimiser `x_k` (centre `x̄`, `d = x_k − x̄`) minimises
-//! `f(x) + ε dᵀx` over the node's feasible set `X`, so for every `x ∈ X`, with `z = x − x_k`,
-//! `f(x) ≥ f(x_k) + ½zᵀPz − ε dᵀz`. Split the variables into the *boxed* ones `B` (binaries and
+//! `f(x) + (Ed)ᵀx` over the node's feasible set `X`, so for every `x ∈ X`, with `z = x − x_k`,
+//! `f(x) ≥ f(x_k) + ½zᵀPz − (Ed)ᵀz`. Split the variables into the *boxed* ones `B` (binaries and
 //! every variable with two finite bounds) and the *free* ones `F`, on which `P` must be positive
 //! definite ([`DualActiveSet::new`] refuses the problem otherwise). Minimising over `z_F` exactly
 //! and dropping the Schur complement term `½z_Bᵀ(P_BB − P_BF P_FF⁻¹ P_FB)z_B ≥ 0` leaves a linear
 //! function of `z_B` over the box, so
-//! `f* ≥ f(x_k) − ½ε² d_Fᵀ P_FF⁻¹ d_F − ε Σ_{j∈B} max(g_j(l_j − x_kj), g_j(u_j − x_kj))`
-//! with `g = d_B − P_BF P_FF⁻¹ d_F`. This holds by construction (given an exact proximal step,
+//! `f* ≥ f(x_k) − ½(Ed)_Fᵀ P_FF⁻¹ (Ed)_F − Σ_{j∈B} max(g_j(l_j − x_kj), g_j(u_j − x_kj))`
+//! with `g = (Ed)_B − P_BF P_FF⁻¹ (Ed)_F`. This holds by construction (given an exact proximal step,
 //! which the working-set solve gives up to rounding). A working row whose multiplier has the
 //! wrong sign (within the rounding tolerance the solve accepts) is not a valid certificate row:
-//! `x_k` then minimises `f + eᵀx` with `e = ε d − Σ μ_p a_p` over those rows, and `e` takes the
-//! place of `ε d` above; multipliers beyond [`MAX_MULTIPLIER`] (nearly dependent rows, where the
+//! `x_k` then minimises `f + eᵀx` with `e = Ed − Σ μ_p a_p` over those rows, and `e` takes the
+//! place of `Ed` above; multipliers beyond [`MAX_MULTIPLIER`] (nearly dependent rows, where the
 //! rounding of `x_k` is not negligible) make the solve fail instead. The same holds in any coordinates `z = Tζ`
 //! (`P → TᵀPT`, `d → Tᵀd`): for a declared *difference box* `l ≤ x_i − x_j ≤ u`
 //! ([`DualActiveSet::set_difference_boxes`]) the pair enters as `(x_i + x_j)/2` (free) and
@@ -73,14 +74,39 @@ use nalgebra::DMatrix;
 use super::problem::Problem;
 use super::DifferenceBox;
 
-/// Proximal weight ε. The certified bound's slack is proportional to ε, so a smaller ε stops the
-/// proximal iterations sooner, but it also conditions the least-distance problem worse. Measured
-/// on the 460 benchmark ticks (warm, certified bound before the difference boxes,
-/// `bench/README.md`): 1e-4: p50 9.6 ms,
-/// p99 453 ms, 8 clarabel solves in all; 3e-5: p50 8.4 ms, p99 371 ms, 37 clarabel solves, but
-/// cold ticks up to 2.0 s (false infeasibility reports, each re-solved by clarabel); 1e-5 and
-/// 3e-6: cold ticks up to 2.8 s for the same reason (all 243 reports on one tick were false).
-const EPS: f64 = 1e-4;
+/// Proximal weights `ε_j`: the proximal term is `½(x − x̄)ᵀE(x − x̄)`, `E = diag(ε_j)`, with
+/// [`EPS_BOXED`] on the variables with a finite box (binaries, support-box corners, swing-foot
+/// memories) and [`EPS_FREE`] on the others (the jerks). Any positive weights give a strictly
+/// convex proximal problem (`P` is positive semidefinite) and a valid bound; they decide how
+/// fast the slack shrinks and how well the least-distance problem is conditioned.
+///
+/// The slack's free part is `½ e_Fᵀ P_FF⁻¹ e_F` with `e_F = ε_F d_F`, and the jerks' curvature
+/// (their regulariser, through the condensed CoM) is ~1e-5 along the faces of our ticks: with one
+/// weight 1e-4 for all, successive proximal steps shrank only by `ε/(ε + λ)` ≈ 0.85, a region
+/// QP far above the threshold ran whole proximal iterations before its bound could cut it, and a
+/// smaller single weight conditioned the boxed coordinates worse (false infeasibility reports,
+/// clarabel fallbacks). Measured on the 460 benchmark ticks (`controller bench`, warm / cold
+/// active-set iterations, clarabel solves):
+///
+/// | `EPS_BOXED` | `EPS_FREE` | iterations | clarabel |
+/// |---|---|---|---|
+/// | 1e-4 | 1e-4 (one weight) | 208 k / 579 k | 1 / 6 |
+/// | 1e-4 | 1e-5 | 155 k / 486 k | 0 / 14 |
+/// | 1e-4 | 1e-6 | 157 k / 498 k | 0 / 4 |
+/// | 1e-4 | 0 | 160 k / 508 k | 1 / 15 |
+/// | 5e-5 | 1e-6 | 157 k / 499 k | 0 / 8 |
+/// | 2e-4 | 1e-6 | 159 k / 482 k | 0 / 1 |
+/// | **4e-4** | **1e-6** | **153 k / 484 k** | **0 / 0** |
+/// | 1e-3 | 1e-6 | 161 k / 509 k | 0 / 3 |
+/// | 4e-4 | 1e-7 | 157 k / 489 k | 0 / 0 |
+/// | 4e-4 | 1e-5 | 152 k / 474 k | 0 / 6 |
+///
+/// Proximal iterations per warm tick went from 26.8 to 13.6. Earlier, with one weight (before
+/// the difference boxes, `bench/README.md`): 1e-4: p50 9.6 ms, p99 453 ms, 8 clarabel solves in
+/// all; 3e-5 and below: cold ticks up to 2.8 s (false infeasibility reports).
+const EPS_BOXED: f64 = 4e-4;
+/// Proximal weight of the variables without a finite box (see [`EPS_BOXED`]).
+const EPS_FREE: f64 = 1e-6;
 /// Smallest bound slack (module docs) the proximal iterations are asked to reach.
 const PROX_SLACK: f64 = 1e-10;
 /// Ratios `ρ` of successive proximal steps between which the centre is extrapolated.
@@ -148,7 +174,7 @@ pub(crate) struct DualActiveSet {
     n: usize,
     /// Rows of `A`; rows `m..m + n` are the variable bounds.
     m: usize,
-    /// `L` of `P + εI = L Lᵀ`, column-major (`l[i + j·n]`), and its transpose.
+    /// `L` of `P + E = L Lᵀ`, column-major (`l[i + j·n]`), and its transpose.
     l: Vec<f64>,
     lt: Vec<f64>,
     /// Upper triangle of `P`, dense column-major, for objective values.
@@ -170,8 +196,8 @@ pub(crate) struct DualActiveSet {
     q: Vec<f64>,
     lo: Vec<f64>,
     hi: Vec<f64>,
-    /// Proximal weight.
-    eps: f64,
+    /// Proximal weight of each variable ([`EPS_BOXED`], [`EPS_FREE`]): the diagonal of `E`.
+    eps: Vec<f64>,
     /// Deadline of the current branch-and-bound solve.
     deadline: Option<std::time::Instant>,
     dep_tol: f64,
@@ -268,7 +294,7 @@ const NOT_IN_W: u32 = u32::MAX;
 pub(crate) struct NotConvex;
 
 impl DualActiveSet {
-    /// Factors `P + εI` and computes every `M_i`. Fails if `P + εI` is not positive definite
+    /// Factors `P + E` and computes every `M_i`. Fails if `P + E` is not positive definite
     /// (`P` not positive semidefinite), or if `P` is not positive definite on the variables
     /// without a finite box (no certified bound: see the module docs).
     pub(crate) fn new(problem: &Problem) -> Result<Self, NotConvex> {
@@ -284,9 +310,17 @@ impl DualActiveSet {
             }
             p[i + j * n] += v;
         }
-        let eps = EPS;
+        let eps: Vec<f64> = (0..n)
+            .map(|j| {
+                if problem.var_lower[j].is_finite() && problem.var_upper[j].is_finite() {
+                    EPS_BOXED
+                } else {
+                    EPS_FREE
+                }
+            })
+            .collect();
         for i in 0..n {
-            h[(i, i)] += eps;
+            h[(i, i)] += eps[i];
         }
         let chol = nalgebra::Cholesky::new(h).ok_or(NotConvex)?;
         let lmat = chol.l();
@@ -335,8 +369,8 @@ impl DualActiveSet {
             m_norm2[i] = out.iter().map(|v| v * v).sum();
         }
 
-        // Gram matrix of all rows (M_i · M_j = a_i (P + εI)⁻¹ a_jᵀ) and D_i = L⁻ᵀ M_i =
-        // (P + εI)⁻¹ a_iᵀ: an iteration then needs no dot product or triangular solve of length n.
+        // Gram matrix of all rows (M_i · M_j = a_i (P + E)⁻¹ a_jᵀ) and D_i = L⁻ᵀ M_i =
+        // (P + E)⁻¹ a_iᵀ: an iteration then needs no dot product or triangular solve of length n.
         let mut gram = vec![0.0; total * total];
         for i in 0..total {
             for j in i..total {
@@ -377,8 +411,8 @@ impl DualActiveSet {
             lo[m + b] = lo[m + b].max(0.0);
             hi[m + b] = hi[m + b].min(1.0);
         }
-        // Variables P does not couple: their column of P is zero, so that L has √ε e_j there and
-        // M_i, D_i are a_ij/√ε, a_ij/ε on them (fixed-variable elimination).
+        // Variables P does not couple: their column of P is zero, so that L has √ε_j e_j there and
+        // M_i, D_i are a_ij/√ε_j, a_ij/ε_j on them (fixed-variable elimination).
         let mut can_eliminate = vec![true; n];
         for j in 0..n {
             for i in 0..n {
@@ -610,7 +644,7 @@ impl DualActiveSet {
     /// the working rows as equalities, so its proximal objective is the dual objective of the
     /// least-distance problem, which the steps keep up to date at O(1) cost; the bound
     /// ([`Self::lagrangian_bound`] of the working set at `x`, O(n²)) is computed only when that
-    /// objective minus `ε/2·|x − x̄|²` and minus the gap of the last check reaches the threshold.
+    /// objective minus `½(x − x̄)ᵀE(x − x̄)` and minus the gap of the last check reaches the threshold.
     /// Measured on walk_forward and push_forward_080N (`valgrind --tool=callgrind`, the
     /// branch-and-bound solves of `controller bench`, cold and warm): 81.1 → 73.8 G
     /// instructions, active-set iterations on the 460 benchmark ticks 411 k → 346 k warm,
@@ -636,12 +670,12 @@ impl DualActiveSet {
         let mut plain_last = false;
         loop {
             res.outer += 1;
-            // v = L⁻¹ (q − ε x̄).
+            // v = L⁻¹ (q − E x̄).
             for j in 0..n {
-                self.tmp[j] = self.q[j] - self.eps * self.xbar[j];
+                self.tmp[j] = self.q[j] - self.eps[j] * self.xbar[j];
             }
             forward(&self.lt, n, &self.tmp, &mut self.v);
-            // y = L⁻ᵀ v = (P + εI)⁻¹ (q − ε x̄), so that M_r·v = a_r·y (sparse) in the targets.
+            // y = L⁻ᵀ v = (P + E)⁻¹ (q − E x̄), so that M_r·v = a_r·y (sparse) in the targets.
             backward(&self.l, n, &self.v, &mut self.y);
             for p in 0..self.w.len() {
                 self.bw[p] = self.target(self.w[p], self.side[p]);
@@ -685,14 +719,14 @@ impl DualActiveSet {
 
     /// The certified slack `f(x) − bound` of the exact proximal minimiser `x = x()` with centre
     /// `x̄` (module docs), in the coordinates `ζ` of [`Certificate`]:
-    /// `½·e_Fᵀ P_FF⁻¹ e_F + Σ_B max(g_c(l_c − ζ_c), g_c(u_c − ζ_c))` with `e = Tᵀ(ε(x − x̄) −
+    /// `½·e_Fᵀ P_FF⁻¹ e_F + Σ_B max(g_c(l_c − ζ_c), g_c(u_c − ζ_c))` with `e = Tᵀ(E(x − x̄) −
     /// Σ_wrong μ_p a_p)`, `g = e_B − P_BF P_FF⁻¹ e_F`. Infinite when a needed bound is missing.
     fn bound_slack(&mut self) -> f64 {
-        // e = ε(x − x̄) − Σ μ_p a_p over the working rows whose multiplier has the wrong sign
+        // e = E(x − x̄) − Σ μ_p a_p over the working rows whose multiplier has the wrong sign
         // (within the tolerance `inner` accepts): x minimises f + eᵀx over the node's set
-        // exactly, with the remaining multipliers, so e takes the place of ε d (module docs).
+        // exactly, with the remaining multipliers, so e takes the place of Ed (module docs).
         for j in 0..self.n {
-            self.tmp[j] = self.eps * (self.x[j] - self.xbar[j]);
+            self.tmp[j] = self.eps[j] * (self.x[j] - self.xbar[j]);
         }
         for p in 0..self.w.len() {
             let mu = self.mu[p];
@@ -824,8 +858,9 @@ impl DualActiveSet {
     }
 
     /// The next proximal centre. With the working set settled, the proximal iterates converge
-    /// linearly, `d_{k+1} ≈ ρ d_k` with `ρ = ε/(ε + λ)` for the smallest curvature `λ` along the
-    /// face (≈ 0.85 on walking ticks: the jerk regulariser is tiny), so after a plain step the
+    /// linearly, `d_{k+1} ≈ ρ d_k`, `ρ = ε/(ε + λ)` for the direction of smallest curvature `λ`
+    /// along the face relative to its weight `ε` (≈ 0.85 on walking ticks with one weight 1e-4
+    /// for all variables: the jerk regulariser is tiny; see [`EPS_BOXED`]), so after a plain step the
     /// centre is extrapolated to the limit of that geometric sequence, `x + ρ/(1 − ρ)·d`
     /// (Aitken). Any centre gives a valid bound, so this only changes how fast the slack
     /// shrinks.
@@ -855,18 +890,18 @@ impl DualActiveSet {
         }
     }
 
-    /// The proximal objective `½xᵀPx + qᵀx + ε/2·|x − x̄|²` of an `x` whose least-distance
+    /// The proximal objective `½xᵀPx + qᵀx + ½(x − x̄)ᵀE(x − x̄)` of an `x` whose least-distance
     /// point is `u` is `½|u|² + c` with this `c` (current `v` and `x̄`): on the free variables
-    /// `½|u|² = ½xᵀ(P + εI)x + (q − εx̄)ᵀx + ½|v|²`, and an eliminated variable (uncoupled, at
-    /// `c_j`) adds `q_j c_j + ε/2·(c_j − x̄_j)²`.
+    /// `½|u|² = ½xᵀ(P + E)x + (q − Ex̄)ᵀx + ½|v|²`, and an eliminated variable (uncoupled, at
+    /// `c_j`) adds `q_j c_j + ε_j/2·(c_j − x̄_j)²`.
     fn prox_offset(&self) -> f64 {
         let mut c = 0.0;
         for j in 0..self.n {
             if self.elim[j] {
                 let cj = self.lo[self.m + j];
-                c += self.q[j] * cj + 0.5 * self.eps * (cj - self.xbar[j]).powi(2);
+                c += self.q[j] * cj + 0.5 * self.eps[j] * (cj - self.xbar[j]).powi(2);
             } else {
-                c += 0.5 * (self.eps * self.xbar[j] * self.xbar[j] - self.v[j] * self.v[j]);
+                c += 0.5 * (self.eps[j] * self.xbar[j] * self.xbar[j] - self.v[j] * self.v[j]);
             }
         }
         c
@@ -875,7 +910,7 @@ impl DualActiveSet {
     /// The cut test of [`Self::solve`] at an iterate whose working rows hold: the Lagrangian
     /// bound of the working set at `x`, if it reaches the threshold (`None` otherwise). It is
     /// computed only when a cheap estimate passes: `f(x)`, the proximal objective minus
-    /// `ε/2·|x − x̄|²`, less the gap between the two at the last test (the bound is at most
+    /// `½(x − x̄)ᵀE(x − x̄)`, less the gap between the two at the last test (the bound is at most
     /// `f(x)` when `x` is in the variable box; an estimate, so it may skip a cut that would
     /// succeed, which costs iterations, never validity).
     fn cut_test(&mut self) -> Option<f64> {
@@ -883,10 +918,10 @@ impl DualActiveSet {
             return None;
         }
         let mut d2 = 0.0;
-        for (x, xbar) in self.x.iter().zip(&self.xbar) {
-            d2 += (x - xbar) * (x - xbar);
+        for ((x, xbar), e) in self.x.iter().zip(&self.xbar).zip(&self.eps) {
+            d2 += e * (x - xbar) * (x - xbar);
         }
-        let f = self.dual_value + self.prox_offset - 0.5 * self.eps * d2;
+        let f = self.dual_value + self.prox_offset - 0.5 * d2;
         // The dual objective is a running sum of terms ~1e12 on our ticks: a relative margin.
         let margin = 1e-9 * (self.dual_value.abs() + self.prox_offset.abs());
         if f - self.last_gap < self.cut - margin {
@@ -994,7 +1029,7 @@ impl DualActiveSet {
         let mut s = self.m_norm2[r];
         for k in self.u_ptr[r]..self.u_ptr[r + 1] {
             if self.elim[self.u_col[k]] {
-                s -= self.u_val[k] * self.u_val[k] / self.eps;
+                s -= self.u_val[k] * self.u_val[k] / self.eps[self.u_col[k]];
             }
         }
         s.max(0.0)
@@ -1018,9 +1053,9 @@ impl DualActiveSet {
     }
 
     /// Fixed-variable elimination (module docs). A variable that `P` couples to no other has
-    /// `M_i = a_ij/√ε`, `D_i = a_ij/ε` on it, so when its bounds fix it at `c_j` it can leave
+    /// `M_i = a_ij/√ε_j`, `D_i = a_ij/ε_j` on it, so when its bounds fix it at `c_j` it can leave
     /// the least-distance problem: its row of the working set goes, the Gram matrix loses
-    /// `a_ij a_kj/ε` ([`Self::schur`]), the targets lose its part ([`Self::target`]) and `x_j`
+    /// `a_ij a_kj/ε_j` ([`Self::schur`]), the targets lose its part ([`Self::target`]) and `x_j`
     /// is held at `c_j`. The walking MIQP's binaries are such variables: at an average node a
     /// quarter of the working rows were their bounds. Recomputes the set from the current
     /// bounds; when it changed, the working set is factorised again without those rows. Only the
@@ -1147,13 +1182,13 @@ impl DualActiveSet {
         for p in 0..nw {
             self.tmp2[p] = grow[self.w[p]];
         }
-        // The reduced Gram matrix: without a_rj a_wj/ε of the eliminated variables.
+        // The reduced Gram matrix: without a_rj a_wj/ε_j of the eliminated variables.
         for k in self.u_ptr[r]..self.u_ptr[r + 1] {
             let j = self.u_col[k];
             if !self.elim[j] {
                 continue;
             }
-            let a = self.u_val[k] / self.eps;
+            let a = self.u_val[k] / self.eps[j];
             for c in self.uc_ptr[j]..self.uc_ptr[j + 1] {
                 let p = self.pos[self.uc_row[c]];
                 if p != NOT_IN_W {
@@ -1197,7 +1232,7 @@ impl DualActiveSet {
         for c in p..nw.saturating_sub(1) {
             let a = self.g[c * n + c];
             let b = self.g[c * n + c + 1];
-            // Factor entries are at most |M_i| ≤ |a_i|/√ε, far from overflow: no `hypot`
+            // Factor entries are at most |M_i| ≤ |a_i|/√ε_j, far from overflow: no `hypot`
             // (a libm call, 1 % of the solve time).
             let h = (a * a + b * b).sqrt();
             let (cs, sn) = if h > 0.0 { (a / h, b / h) } else { (1.0, 0.0) };
@@ -1307,7 +1342,7 @@ impl DualActiveSet {
 
     /// Makes the working rows hold exactly in `x`: `x += L⁻ᵀ M_Wᵀ G⁻¹ r` with `r` their residual
     /// in `x`, and `μ += G⁻¹ r`. In the directions where `P` is flat, `x` comes out of
-    /// `L⁻ᵀ (u − v)` with an error of about `|u| · 1e-16 / √ε` (1e-8 on our ticks, as large as the
+    /// `L⁻ᵀ (u − v)` with an error of about `|u| · 1e-16 / √ε_j` (1e-8 on our ticks, as large as the
     /// feasibility tolerance); the correction is computed from the small residual directly, so its
     /// own error is relative to it.
     fn correct_x(&mut self) {
@@ -1710,9 +1745,9 @@ impl DualActiveSet {
     }
 }
 
-/// The rows `D_i = (P + εI)⁻¹ a_iᵀ`, dense, and sparse as well where they have few nonzeros.
+/// The rows `D_i = (P + E)⁻¹ a_iᵀ`, dense, and sparse as well where they have few nonzeros.
 /// A row on variables that `P` does not couple to the others (the binaries: the walking cost has
-/// no curvature in them, so `D_i = a_iᵀ/ε` on them) has exact zeros elsewhere (the Cholesky
+/// no curvature in them, so `D_i = a_iᵀ/ε_j` on them) has exact zeros elsewhere (the Cholesky
 /// factor has exact zeros there), so the steps that add up `D_i` of the working rows touch only
 /// those entries for such rows (`controller bench` on walk_forward: the same trees, cold solve
 /// time 16.3 → 14.9 s over the 80 ticks).
@@ -2444,8 +2479,10 @@ mod tests {
                     );
                     cuts += 1;
                 } else {
-                    let d2: f64 = (0..n).map(|j| (d.x[j] - d.xbar[j]).powi(2)).sum();
-                    let prox = d.objective() + 0.5 * d.eps * d2;
+                    let d2: f64 = (0..n)
+                        .map(|j| d.eps[j] * (d.x[j] - d.xbar[j]).powi(2))
+                        .sum();
+                    let prox = d.objective() + 0.5 * d2;
                     let tracked = d.dual_value + d.prox_offset;
                     let scale = 1e-8 * (1.0 + d.dual_value.abs() + d.prox_offset.abs());
                     assert!(
@@ -2615,7 +2652,7 @@ mod tests {
     }
 
     /// The slack against its definition: `−slack` must be at most the minimum of
-    /// `½zᵀPz − ε dᵀz` over the shifted boxes (solved by clarabel), and equal to it when `P` has
+    /// `½zᵀPz − (Ed)ᵀz` over the shifted boxes (solved by clarabel), and equal to it when `P` has
     /// no coupling between the free and the boxed coordinates (the dropped Schur term is then
     /// zero on a separable, linear boxed part). Random `x`, `x̄`, with a difference pair.
     #[test]
@@ -2667,9 +2704,9 @@ mod tests {
                 let w01 = rng.range(lo, hi);
                 d.x[0] = d.x[1] + w01;
                 let slack = d.bound_slack();
-                // min ½zᵀPz − ε dᵀz, z = x' − x over the boxes of x' and lo ≤ x'0 − x'1 ≤ hi.
+                // min ½zᵀPz − (Ed)ᵀz, z = x' − x over the boxes of x' and lo ≤ x'0 − x'1 ≤ hi.
                 let mut zq = p.clone();
-                zq.q = (0..n).map(|j| -d.eps * (d.x[j] - d.xbar[j])).collect();
+                zq.q = (0..n).map(|j| -d.eps[j] * (d.x[j] - d.xbar[j])).collect();
                 zq.r = 0.0;
                 zq.a = SparseMatrix::from_triplets(1, n, &[0, 0], &[0, 1], &[1.0, -1.0]).unwrap();
                 zq.lower = vec![lo - w01];
