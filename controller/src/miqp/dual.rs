@@ -96,17 +96,21 @@ use super::DifferenceBox;
 /// | 1e-4 | 0 | 160 k / 508 k | 1 / 15 |
 /// | 5e-5 | 1e-6 | 157 k / 499 k | 0 / 8 |
 /// | 2e-4 | 1e-6 | 159 k / 482 k | 0 / 1 |
-/// | **4e-4** | **1e-6** | **153 k / 484 k** | **0 / 0** |
+/// | 4e-4 | 1e-6 | 153 k / 484 k | 0 / 0 |
 /// | 1e-3 | 1e-6 | 161 k / 509 k | 0 / 3 |
 /// | 4e-4 | 1e-7 | 157 k / 489 k | 0 / 0 |
-/// | 4e-4 | 1e-5 | 152 k / 474 k | 0 / 6 |
+/// | **4e-4** | **1e-5** | **152 k / 474 k** | **0 / 6** |
 ///
-/// Proximal iterations per warm tick went from 26.8 to 13.6. Earlier, with one weight (before
-/// the difference boxes, `bench/README.md`): 1e-4: p50 9.6 ms, p99 453 ms, 8 clarabel solves in
-/// all; 3e-5 and below: cold ticks up to 2.8 s (false infeasibility reports).
+/// Proximal iterations per warm tick went from 26.8 to about 14. 1e-5 rather than 1e-6 on the
+/// jerks for the longer horizons: the 2.0 s horizon with 0.2 s slots (`bench/scaling.sh`), walk
+/// in closed loop, has 80/80 ticks certified and a 0.55 s maximum at 1e-5 (one weight 1e-4:
+/// 80/80, 0.71 s), but 79/80 and 1.24 s at 1e-6 (a leaf where clarabel failed too). Earlier,
+/// with one weight (before the difference boxes, `bench/README.md`): 1e-4: p50 9.6 ms, p99
+/// 453 ms, 8 clarabel solves in all; 3e-5 and below: cold ticks up to 2.8 s (false
+/// infeasibility reports).
 const EPS_BOXED: f64 = 4e-4;
 /// Proximal weight of the variables without a finite box (see [`EPS_BOXED`]).
-const EPS_FREE: f64 = 1e-6;
+const EPS_FREE: f64 = 1e-5;
 /// Smallest bound slack (module docs) the proximal iterations are asked to reach.
 const PROX_SLACK: f64 = 1e-10;
 /// Ratios `ρ` of successive proximal steps between which the centre is extrapolated.
@@ -185,11 +189,13 @@ pub(crate) struct DualActiveSet {
     d_rows: DRows,
     /// `|M_i|²`.
     m_norm2: Vec<f64>,
-    /// CSR copy of `A` for the feasibility check, and `1/|a_i|`.
+    /// CSR copy of `A` for the feasibility check.
     row_ptr: Vec<usize>,
     col: Vec<usize>,
     val: Vec<f64>,
-    inv_anorm: Vec<f64>,
+    /// `1/|M_i|`: a row's violation in `x` times this is the distance to it in the metric of the
+    /// least-distance problem, the score of the violation scans (0: an empty row).
+    inv_mnorm: Vec<f64>,
     /// The runners-up of the last violation scan, and the scaled violation they need.
     runners_up: Vec<usize>,
     runner_up_floor: f64,
@@ -345,12 +351,6 @@ impl DualActiveSet {
             val[fill[i]] = v;
             fill[i] += 1;
         }
-        let mut inv_anorm = vec![1.0; total];
-        for i in 0..m {
-            let s: f64 = val[row_ptr[i]..row_ptr[i + 1]].iter().map(|v| v * v).sum();
-            inv_anorm[i] = if s > 0.0 { 1.0 / s.sqrt() } else { 0.0 };
-        }
-
         // M_i = L⁻¹ a_i by forward substitution.
         let mut mt = vec![0.0; total * n];
         let mut m_norm2 = vec![0.0; total];
@@ -368,6 +368,14 @@ impl DualActiveSet {
             forward(&lt, n, &rhs, out);
             m_norm2[i] = out.iter().map(|v| v * v).sum();
         }
+        // Scores by the least-distance metric rather than by `|a_i|` (Euclidean in `x`): the
+        // jerks' rows are far longer there, and the order picks fewer rows that leave again.
+        // Measured on the 460 benchmark ticks: active-set iterations warm 152 k → 148 k, cold
+        // 474 k → 460 k, the same trees.
+        let inv_mnorm: Vec<f64> = m_norm2
+            .iter()
+            .map(|&s| if s > 0.0 { 1.0 / s.sqrt() } else { 0.0 })
+            .collect();
 
         // Gram matrix of all rows (M_i · M_j = a_i (P + E)⁻¹ a_jᵀ) and D_i = L⁻ᵀ M_i =
         // (P + E)⁻¹ a_iᵀ: an iteration then needs no dot product or triangular solve of length n.
@@ -468,7 +476,7 @@ impl DualActiveSet {
             row_ptr,
             col,
             val,
-            inv_anorm,
+            inv_mnorm,
             runners_up: Vec::with_capacity(PRICING_CANDIDATES),
             runner_up_floor: f64::INFINITY,
             q: problem.q.clone(),
@@ -1422,8 +1430,8 @@ impl DualActiveSet {
             } else {
                 continue;
             };
-            let score = if self.inv_anorm[i] > 0.0 {
-                viol * self.inv_anorm[i]
+            let score = if self.inv_mnorm[i] > 0.0 {
+                viol * self.inv_mnorm[i]
             } else {
                 f64::INFINITY
             };
@@ -1472,7 +1480,7 @@ impl DualActiveSet {
         let (m, n) = (self.m, self.n);
         let x = &self.x[..n];
         let (lo, hi) = (&self.lo[..m + n], &self.hi[..m + n]);
-        let (pos, inv_anorm) = (&self.pos[..m + n], &self.inv_anorm[..m + n]);
+        let (pos, inv_mnorm) = (&self.pos[..m + n], &self.inv_mnorm[..m + n]);
         // (row, violation, σ) of the best score so far.
         let mut best = (usize::MAX, 0.0, 0.0);
         let mut best_score = 0.0;
@@ -1485,8 +1493,8 @@ impl DualActiveSet {
                 return;
             };
             // A violated empty row proves infeasibility (the exchange finds no blocking row).
-            let score = if inv_anorm[i] > 0.0 {
-                viol * inv_anorm[i]
+            let score = if inv_mnorm[i] > 0.0 {
+                viol * inv_mnorm[i]
             } else {
                 f64::INFINITY
             };
