@@ -277,6 +277,12 @@ pub(crate) struct DualActiveSet {
     /// since `constant_ok` was computed.
     elim_val: Vec<f64>,
     rows_stale: bool,
+    /// Changes of the eliminated set followed by rank-1 changes (tests).
+    #[cfg(test)]
+    factor_updates: u32,
+    /// The variables that joined or left the eliminated set in the current
+    /// [`Self::refresh_elimination`].
+    elim_changes: Vec<usize>,
     /// Scratch of [`Self::rebuild_working_set`].
     rb_w: Vec<usize>,
     rb_side: Vec<i8>,
@@ -291,6 +297,14 @@ pub(crate) struct DualActiveSet {
     prox_offset: f64,
     last_gap: f64,
 }
+
+/// A change of the eliminated set is followed by rank-1 changes of the working set's factor
+/// ([`DualActiveSet::update_factor`]) while the changed variables are at most `1/FACTOR_UPDATE_RATIO`
+/// of the working rows, else the factor is rebuilt.
+const FACTOR_UPDATE_RATIO: usize = 4;
+/// A downdated pivot below `−DOWNDATE_ROUNDING` times its old square is not rounding: the
+/// factor is rebuilt instead.
+const DOWNDATE_ROUNDING: f64 = 1e-10;
 
 /// `DualActiveSet::pos` of a row outside the working set.
 const NOT_IN_W: u32 = u32::MAX;
@@ -527,6 +541,9 @@ impl DualActiveSet {
             constant_ok: vec![false; m],
             elim_val: vec![0.0; n],
             rows_stale: false,
+            elim_changes: Vec::with_capacity(n),
+            #[cfg(test)]
+            factor_updates: 0,
             rb_w: Vec::with_capacity(n),
             rb_side: Vec::with_capacity(n),
             rb_mu: Vec::with_capacity(n),
@@ -1066,7 +1083,10 @@ impl DualActiveSet {
     /// `a_ij a_kj/ε_j` ([`Self::schur`]), the targets lose its part ([`Self::target`]) and `x_j`
     /// is held at `c_j`. The walking MIQP's binaries are such variables: at an average node a
     /// quarter of the working rows were their bounds. Recomputes the set from the current
-    /// bounds; when it changed, the working set is factorised again without those rows. Only the
+    /// bounds; when it changed, the working set's factor follows it by rank-1 changes
+    /// ([`Self::update_factor`]; walk_forward, callgrind: `refresh_elimination` 2.4 → 1.3 G
+    /// instructions, `BranchAndBound::solve` 23.2 → 21.9 G, the same trees), or is
+    /// factorised again without those rows ([`Self::rebuild_working_set`]). Only the
     /// rows with an entry on a variable whose elimination or value changed are split again
     /// (walk_forward, callgrind: `refresh_elimination` without the refactorisation 1.8 → 0.7 G
     /// instructions against splitting every row, `BranchAndBound::solve` 44.2 → 41.9 G).
@@ -1079,7 +1099,10 @@ impl DualActiveSet {
             if fixed == self.elim[j] && !moved {
                 continue;
             }
-            changed |= fixed != self.elim[j];
+            if fixed != self.elim[j] {
+                changed = true;
+                self.elim_changes.push(j);
+            }
             self.elim[j] = fixed;
             if fixed {
                 self.elim_val[j] = self.lo[m + j];
@@ -1112,9 +1135,120 @@ impl DualActiveSet {
                 self.constant_ok[r] = self.constant_holds(r);
             }
         }
+        let mut changes = std::mem::take(&mut self.elim_changes);
         if changed && !self.w.is_empty() {
-            self.rebuild_working_set();
+            if self.update_factor(&changes) {
+                #[cfg(test)]
+                {
+                    self.factor_updates += 1;
+                }
+            } else {
+                self.rebuild_working_set();
+            }
         }
+        changes.clear();
+        self.elim_changes = changes;
+    }
+
+    /// Follows a change of the eliminated set in the working set's factor by rank-1 changes
+    /// instead of a refactorisation: a variable `j` that left the set adds `c cᵀ/ε_j` to the
+    /// reduced Gram matrix of the working rows (`c_p = a_{w_p j}`), one that joined drops its
+    /// bound row (if working) and subtracts `c cᵀ/ε_j`. Each costs O(|W|²) from the first
+    /// working row on `j`, against O(|W|³) for [`Self::rebuild_working_set`]. Returns false
+    /// (the factor is then to be rebuilt) when there are too many changes for that to pay, or
+    /// when a downdate leaves a pivot at or below its row's [`Self::dependence_threshold`]
+    /// (the refactorisation drops such rows).
+    fn update_factor(&mut self, changes: &[usize]) -> bool {
+        if changes.len() * FACTOR_UPDATE_RATIO > self.w.len() {
+            return false;
+        }
+        let m = self.m;
+        // Rows left on eliminated variables only are constant: they leave, as the
+        // refactorisation drops them (no Schur complement).
+        let mut p = 0;
+        while p < self.w.len() {
+            let r = self.w[p];
+            if r < m && self.free_end[r] == self.row_ptr[r] {
+                self.remove(p);
+            } else {
+                p += 1;
+            }
+        }
+        // Updates first (they keep the factor positive definite), then the downdates.
+        for pass in [false, true] {
+            for &j in changes {
+                if self.elim[j] != pass {
+                    continue;
+                }
+                if pass {
+                    let p = self.pos[m + j];
+                    if p != NOT_IN_W {
+                        self.remove(p as usize);
+                    }
+                }
+                let scale = 1.0 / self.eps[j].sqrt();
+                let nw = self.w.len();
+                self.tmp[..nw].fill(0.0);
+                let mut first = nw;
+                for c in self.uc_ptr[j]..self.uc_ptr[j + 1] {
+                    let p = self.pos[self.uc_row[c]];
+                    if p != NOT_IN_W {
+                        let p = p as usize;
+                        self.tmp[p] = self.uc_val[c] * scale;
+                        first = first.min(p);
+                    }
+                }
+                if !self.rank_one(first, if pass { -1.0 } else { 1.0 }) {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// `G_W ± v vᵀ` in the factor of the working set, `v` in `tmp` (zero before `first`;
+    /// overwritten). A working row whose pivot falls to its [`Self::dependence_threshold`]
+    /// (dependent on the rows before it once the change is made: the two sides of a big-M pair
+    /// whose binary became fixed) leaves the working set, as the refactorisation would drop it;
+    /// the update goes on in the factor without it (deleting the row and restoring the
+    /// triangle by rotations of the later columns, [`Self::remove`], leaves the rest of the
+    /// update the same). False when a pivot is negative beyond rounding (the factor is then to
+    /// be rebuilt).
+    fn rank_one(&mut self, first: usize, sign: f64) -> bool {
+        let n = self.n;
+        let mut k = first;
+        while k < self.w.len() {
+            let nw = self.w.len();
+            let vk = self.tmp[k];
+            if vk == 0.0 {
+                k += 1;
+                continue;
+            }
+            let lkk = self.g[k * n + k];
+            let r2 = lkk * lkk + sign * vk * vk;
+            if r2.is_nan() {
+                return false;
+            }
+            if r2 <= self.dependence_threshold(self.w[k]) {
+                if r2 < -DOWNDATE_ROUNDING * lkk * lkk {
+                    return false;
+                }
+                self.remove(k);
+                self.tmp.copy_within(k + 1..nw, k);
+                continue;
+            }
+            let r = r2.sqrt();
+            let (c, s) = (r / lkk, vk / lkk);
+            self.g[k * n + k] = r;
+            self.ginv[k] = 1.0 / r;
+            for i in k + 1..nw {
+                let l = (self.g[i * n + k] + sign * s * self.tmp[i]) / c;
+                self.g[i * n + k] = l;
+                self.tmp[i] = c * self.tmp[i] - s * l;
+            }
+            k += 1;
+        }
+        true
     }
 
     /// Splits row `r` of `A` into its entries on the free variables and its constant part on
@@ -2321,6 +2455,80 @@ mod tests {
             }
         }
         assert!(solved > 120, "{solved}");
+    }
+
+    #[test]
+    fn eliminated_set_changes_update_the_factor_exactly() {
+        // Solve, then fix and free a few uncoupled variables with the working set kept: the
+        // factor must stay that of the reduced Gram matrix of the working rows (without
+        // `a_ij a_kj/ε_j` of the eliminated variables), with no constant or eliminated row left
+        // in it, whether the rank-1 changes or a refactorisation made it; and the next solve must
+        // agree with clarabel on the changed bounds.
+        let (mut updated, mut solved) = (0, 0);
+        for seed in 0..200u64 {
+            let (mut p, nu) = uncoupled_qp(seed);
+            let (n, m) = (p.n, p.m());
+            let mut d = DualActiveSet::new(&p).unwrap();
+            let first = d.solve(&vec![0.0; n], f64::INFINITY, 0.0);
+            if first.status != DualStatus::Solved {
+                continue;
+            }
+            let (lo0, hi0) = (p.var_lower.clone(), p.var_upper.clone());
+            let mut rng = Rng(seed + 101);
+            for round in 0..4 {
+                // One or two uncoupled variables change: fixed inside their box, or freed.
+                for _ in 0..1 + round % 2 {
+                    let j = n - nu + (rng.range(0.0, nu as f64) as usize).min(nu - 1);
+                    if p.var_lower[j] == p.var_upper[j] {
+                        (p.var_lower[j], p.var_upper[j]) = (lo0[j], hi0[j]);
+                    } else {
+                        let v = rng.range(lo0[j], hi0[j]);
+                        (p.var_lower[j], p.var_upper[j]) = (v, v);
+                    }
+                    d.set_var_bounds(j, p.var_lower[j], p.var_upper[j]);
+                }
+                let before = d.factor_updates;
+                d.refresh_elimination();
+                updated += d.factor_updates - before;
+                let nw = d.w.len();
+                let total = m + n;
+                for a in 0..nw {
+                    let ra = d.w[a];
+                    assert!(!d.eliminated(ra), "seed {seed}: eliminated row {ra} in W");
+                    assert!(d.mnorm2(ra) > 0.0, "seed {seed}: constant row {ra} in W");
+                    for b in 0..=a {
+                        let rb = d.w[b];
+                        let mut want = d.gram[ra * total + rb];
+                        for j in 0..n {
+                            if d.elim[j] {
+                                let coef = |r: usize| {
+                                    if r >= m {
+                                        f64::from(u8::from(r - m == j))
+                                    } else {
+                                        (d.row_ptr[r]..d.row_ptr[r + 1])
+                                            .find(|&k| d.col[k] == j)
+                                            .map_or(0.0, |k| d.val[k])
+                                    }
+                                };
+                                want -= coef(ra) * coef(rb) / d.eps[j];
+                            }
+                        }
+                        let got: f64 = (0..=b).map(|c| d.g[a * n + c] * d.g[b * n + c]).sum();
+                        let scale = (d.m_norm2[ra] * d.m_norm2[rb]).sqrt();
+                        assert!(
+                            (got - want).abs() <= 1e-9 * scale,
+                            "seed {seed} round {round}: G[{ra}][{rb}] {got} against {want}"
+                        );
+                    }
+                }
+                let c = QpWorkspace::new(&p, &vec![false; n]).unwrap().solve();
+                if assert_agrees_with_clarabel(seed, &p, &c, &mut d) {
+                    solved += 1;
+                }
+            }
+        }
+        assert!(updated > 150, "the rank-1 path ran {updated} times");
+        assert!(solved > 100, "{solved}");
     }
 
     /// A random QP whose last `nu` variables `P` does not couple (returned with `nu`), with
