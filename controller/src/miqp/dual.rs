@@ -385,7 +385,7 @@ impl DualActiveSet {
         // Scores by the least-distance metric rather than by `|a_i|` (Euclidean in `x`): the
         // jerks' rows are far longer there, and the order picks fewer rows that leave again.
         // Measured on the 460 benchmark ticks: active-set iterations warm 152 k → 148 k, cold
-        // 474 k → 460 k, the same trees.
+        // 474 k → 460 k, nodes 7 427 → 7 400 warm and 13 430 → 13 416 cold in all.
         let inv_mnorm: Vec<f64> = m_norm2
             .iter()
             .map(|&s| if s > 0.0 { 1.0 / s.sqrt() } else { 0.0 })
@@ -1085,7 +1085,8 @@ impl DualActiveSet {
     /// quarter of the working rows were their bounds. Recomputes the set from the current
     /// bounds; when it changed, the working set's factor follows it by rank-1 changes
     /// ([`Self::update_factor`]; walk_forward, callgrind: `refresh_elimination` 2.4 → 1.3 G
-    /// instructions, `BranchAndBound::solve` 23.2 → 21.9 G, the same trees), or is
+    /// instructions, `BranchAndBound::solve` 23.2 → 21.9 G; on the 460 benchmark ticks the same
+    /// warm nodes, 7 more cold of 13 416, iterations +0.3 %: rounding), or is
     /// factorised again without those rows ([`Self::rebuild_working_set`]). Only the
     /// rows with an entry on a variable whose elimination or value changed are split again
     /// (walk_forward, callgrind: `refresh_elimination` without the refactorisation 1.8 → 0.7 G
