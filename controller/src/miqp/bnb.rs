@@ -2241,12 +2241,14 @@ mod tests {
         assert!(rep.objective.abs() < 1e-7, "{rep:?}");
         // What the solve certifies is the objective (here the squared distance to the minimiser
         // (1, −2)), not the point: the dense solver stops its proximal iterations once the bound
-        // is within its slack, 1e-5 from the minimiser with the jerk-sized weight on these free
-        // variables (`dual.rs`, `EPS_FREE`).
+        // is within its slack, 1.1e-5 from the minimiser after one proximal step with the
+        // jerk-sized weight 1e-5 on these free variables (`dual.rs`, `EPS_FREE`: the step stops
+        // `ε/(2 + ε)` of the way short).
         let x = bnb.solution();
         let dist2 = (x[0] - 1.0).powi(2) + (x[1] + 2.0).powi(2);
         assert!((dist2 - rep.objective).abs() < 1e-12, "{x:?} {rep:?}");
-        assert!(dist2.sqrt() < 1e-4, "{x:?}");
+        assert!(dist2.sqrt() < 2e-5, "{x:?}");
+        assert!(rep.bound <= rep.objective, "{rep:?}");
         // Too many binaries is a set-up error.
         let n = MAX_BINARIES + 1;
         let big = Problem {

@@ -52,7 +52,7 @@
 //! `x_k` then minimises `f + eᵀx` with `e = Ed − Σ μ_p a_p` over those rows, and `e` takes the
 //! place of `Ed` above; multipliers beyond [`MAX_MULTIPLIER`] (nearly dependent rows, where the
 //! rounding of `x_k` is not negligible) make the solve fail instead. The same holds in any coordinates `z = Tζ`
-//! (`P → TᵀPT`, `d → Tᵀd`): for a declared *difference box* `l ≤ x_i − x_j ≤ u`
+//! (`P → TᵀPT`, `Ed → TᵀEd`): for a declared *difference box* `l ≤ x_i − x_j ≤ u`
 //! ([`DualActiveSet::set_difference_boxes`]) the pair enters as `(x_i + x_j)/2` (free) and
 //! `x_i − x_j` (boxed), see [`Coord`]. On the walking MIQP the free coordinates are the jerks
 //! (regularised) and the centres `(a + b)/2` of the support box (the balance cost), the boxed ones
@@ -193,8 +193,11 @@ pub(crate) struct DualActiveSet {
     row_ptr: Vec<usize>,
     col: Vec<usize>,
     val: Vec<f64>,
-    /// `1/|M_i|`: a row's violation in `x` times this is the distance to it in the metric of the
-    /// least-distance problem, the score of the violation scans (0: an empty row).
+    /// `1/|M_i|` (the full row, before any elimination): a row's violation in `x` times this is
+    /// the distance to it in the metric of the least-distance problem without eliminated
+    /// variables, the score of the violation scans (0: an empty row). A row on eliminated
+    /// binaries is scored lower than its reduced norm would give (measured: scoring by the
+    /// reduced norm saves 2 % more iterations, for a per-row cost in every scan).
     inv_mnorm: Vec<f64>,
     /// The runners-up of the last violation scan, and the scaled violation they need.
     runners_up: Vec<usize>,
@@ -223,7 +226,8 @@ pub(crate) struct DualActiveSet {
     mu: Vec<f64>,
     mu_star: Vec<f64>,
     bw: Vec<f64>,
-    /// Cholesky factor of `M_W M_Wᵀ`, lower, row-major with stride `n`.
+    /// Cholesky factor of the reduced `M_W M_Wᵀ` (without the eliminated variables' part,
+    /// [`Self::schur`]), lower, row-major with stride `n`.
     g: Vec<f64>,
     /// `1 / g[p][p]`: the triangular solves multiply instead of dividing on their dependency
     /// chain (walk_forward cold: 14.9 → 14.2 s).
@@ -277,6 +281,8 @@ pub(crate) struct DualActiveSet {
     /// since `constant_ok` was computed.
     elim_val: Vec<f64>,
     rows_stale: bool,
+    /// Variables whose elimination changed since the factor was last built from the Gram matrix.
+    factor_changes: usize,
     /// Changes of the eliminated set followed by rank-1 changes (tests).
     #[cfg(test)]
     factor_updates: u32,
@@ -302,6 +308,9 @@ pub(crate) struct DualActiveSet {
 /// ([`DualActiveSet::update_factor`]) while the changed variables are at most `1/FACTOR_UPDATE_RATIO`
 /// of the working rows, else the factor is rebuilt.
 const FACTOR_UPDATE_RATIO: usize = 4;
+/// Changed variables followed by rank-1 changes before the factor is built again from the Gram
+/// matrix.
+const MAX_FACTOR_UPDATES: usize = 32;
 /// A downdated pivot below `−DOWNDATE_ROUNDING` times its old square is not rounding: the
 /// factor is rebuilt instead.
 const DOWNDATE_ROUNDING: f64 = 1e-10;
@@ -330,9 +339,13 @@ impl DualActiveSet {
             }
             p[i + j * n] += v;
         }
+        // Boxed as in the certificate: a binary (whatever bounds it was given, it lies in
+        // [0, 1]) or two finite bounds.
         let eps: Vec<f64> = (0..n)
             .map(|j| {
-                if problem.var_lower[j].is_finite() && problem.var_upper[j].is_finite() {
+                let boxed = problem.binary.contains(&j)
+                    || (problem.var_lower[j].is_finite() && problem.var_upper[j].is_finite());
+                if boxed {
                     EPS_BOXED
                 } else {
                     EPS_FREE
@@ -542,6 +555,7 @@ impl DualActiveSet {
             elim_val: vec![0.0; n],
             rows_stale: false,
             elim_changes: Vec::with_capacity(n),
+            factor_changes: 0,
             #[cfg(test)]
             factor_updates: 0,
             rb_w: Vec::with_capacity(n),
@@ -647,6 +661,7 @@ impl DualActiveSet {
         for &r in &self.w {
             self.pos[r] = NOT_IN_W;
         }
+        self.factor_changes = 0;
         self.w.clear();
         self.side.clear();
         self.mu.clear();
@@ -1155,12 +1170,17 @@ impl DualActiveSet {
     /// instead of a refactorisation: a variable `j` that left the set adds `c cᵀ/ε_j` to the
     /// reduced Gram matrix of the working rows (`c_p = a_{w_p j}`), one that joined drops its
     /// bound row (if working) and subtracts `c cᵀ/ε_j`. Each costs O(|W|²) from the first
-    /// working row on `j`, against O(|W|³) for [`Self::rebuild_working_set`]. Returns false
-    /// (the factor is then to be rebuilt) when there are too many changes for that to pay, or
-    /// when a downdate leaves a pivot at or below its row's [`Self::dependence_threshold`]
-    /// (the refactorisation drops such rows).
+    /// working row on `j`, against O(|W|³) for [`Self::rebuild_working_set`]. Rows that become
+    /// constant or dependent leave the working set ([`Self::rank_one`]), as the refactorisation
+    /// drops them. Returns false (the factor is then to be rebuilt) when there are too many
+    /// changes for that to pay, when [`MAX_FACTOR_UPDATES`] variables have changed since the
+    /// factor was last built (rounding accumulates over a dive), or when a pivot comes out
+    /// negative beyond rounding.
     fn update_factor(&mut self, changes: &[usize]) -> bool {
-        if changes.len() * FACTOR_UPDATE_RATIO > self.w.len() {
+        self.factor_changes += changes.len();
+        if changes.len() * FACTOR_UPDATE_RATIO > self.w.len()
+            || self.factor_changes > MAX_FACTOR_UPDATES
+        {
             return false;
         }
         let m = self.m;
@@ -1375,7 +1395,7 @@ impl DualActiveSet {
         for c in p..nw.saturating_sub(1) {
             let a = self.g[c * n + c];
             let b = self.g[c * n + c + 1];
-            // Factor entries are at most |M_i| ≤ |a_i|/√ε_j, far from overflow: no `hypot`
+            // Factor entries are at most |M_i| ≤ |a_i|/√min_j ε_j, far from overflow: no `hypot`
             // (a libm call, 1 % of the solve time).
             let h = (a * a + b * b).sqrt();
             let (cs, sn) = if h > 0.0 { (a / h, b / h) } else { (1.0, 0.0) };
@@ -2456,6 +2476,27 @@ mod tests {
             }
         }
         assert!(solved > 120, "{solved}");
+    }
+
+    #[test]
+    fn binaries_and_boxed_variables_get_the_boxed_weight() {
+        // A binary lies in [0, 1] whatever bounds the problem gives it: boxed, as in the
+        // certificate. Only the variables without a box (and not binary) get the small weight.
+        let mut p = random_qp(3, false);
+        let n = p.n;
+        p.var_lower[0] = f64::NEG_INFINITY;
+        p.var_upper[0] = f64::INFINITY;
+        p.binary = vec![0];
+        p.var_lower[1] = f64::NEG_INFINITY;
+        p.var_upper[1] = f64::INFINITY;
+        p.var_lower[2] = -1.0;
+        p.var_upper[2] = 1.0;
+        let d = DualActiveSet::new(&p).expect("convex on its free variables");
+        assert_eq!(d.eps.len(), n);
+        assert_eq!(
+            (d.eps[0], d.eps[1], d.eps[2]),
+            (EPS_BOXED, EPS_FREE, EPS_BOXED)
+        );
     }
 
     #[test]
