@@ -339,11 +339,15 @@ impl DualActiveSet {
             }
             p[i + j * n] += v;
         }
+        let mut is_binary = vec![false; n];
+        for &b in &problem.binary {
+            is_binary[b] = true;
+        }
         // Boxed as in the certificate: a binary (whatever bounds it was given, it lies in
         // [0, 1]) or two finite bounds.
         let eps: Vec<f64> = (0..n)
             .map(|j| {
-                let boxed = problem.binary.contains(&j)
+                let boxed = is_binary[j]
                     || (problem.var_lower[j].is_finite() && problem.var_upper[j].is_finite());
                 if boxed {
                     EPS_BOXED
@@ -423,10 +427,6 @@ impl DualActiveSet {
 
         // The certified bound (module docs) needs P positive definite on the variables without
         // a finite box.
-        let mut is_binary = vec![false; n];
-        for &b in &problem.binary {
-            is_binary[b] = true;
-        }
         let cert = Certificate::new(
             &p,
             n,

@@ -266,14 +266,14 @@ impl Regions {
             self.regions.push(out);
             let l = self.centre_len;
             let at = self.centres.len();
-            let old_centre = &old.centres[i * l..(i + 1) * l];
-            if old_centre.iter().any(|v| v.is_nan()) {
-                self.centres.extend(std::iter::repeat_n(f32::NAN, l));
-            } else {
-                self.centres.extend(std::iter::repeat_n(0.0, l));
-                for (&v, &to) in old_centre.iter().zip(centre_shift) {
-                    if to != TickShift::NONE {
-                        self.centres[at + to] = v;
+            match old.centre(i) {
+                None => self.centres.extend(std::iter::repeat_n(f32::NAN, l)),
+                Some(old_centre) => {
+                    self.centres.extend(std::iter::repeat_n(0.0, l));
+                    for (&v, &to) in old_centre.iter().zip(centre_shift) {
+                        if to != TickShift::NONE {
+                            self.centres[at + to] = v;
+                        }
                     }
                 }
             }
