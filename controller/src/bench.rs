@@ -256,6 +256,14 @@ pub struct SolverSettings {
     /// recorded, which all used clarabel).
     #[serde(default)]
     pub node_solver: String,
+    /// Threads per solve ([`crate::miqp::Settings::threads`]; 1 in files from before it was
+    /// recorded).
+    #[serde(default = "one")]
+    pub threads: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 /// One solve of one instance.
@@ -636,6 +644,7 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
             NodeSolver::DualActiveSet => "dual_active_set",
         }
         .to_string(),
+        threads: cfg.solver.threads,
     };
     let solver_settings = cfg.solver.settings();
     let loaded = load_all(&opts.dirs)?;
@@ -1096,6 +1105,7 @@ mod tests {
         abs_gap: 1e-6,
         max_nodes: 100,
         node_solver: String::new(),
+        threads: 1,
     };
 
     #[test]

@@ -323,10 +323,19 @@ pub struct SolverConfig {
     /// `binary_period_s == period_s`; otherwise ignored). Default on.
     #[serde(default = "default_true")]
     pub reuse_tree: bool,
+    /// Threads searching each tick's tree together (1 to 8): the control thread and
+    /// `threads − 1` helper threads, started with the controller, which run at the control
+    /// thread's real-time priority and on its `runtime.cpu_affinity` CPUs. Default 1.
+    #[serde(default = "default_threads")]
+    pub threads: usize,
 }
 
 fn default_true() -> bool {
     true
+}
+
+fn default_threads() -> usize {
+    1
 }
 
 impl SolverConfig {
@@ -338,6 +347,7 @@ impl SolverConfig {
             .abs_gap(self.abs_gap)
             .max_nodes(self.max_nodes)
             .node_solver(self.node_solver)
+            .threads(self.threads)
     }
 }
 
@@ -547,6 +557,16 @@ impl ControllerConfig {
         c.non_negative("solver.deadline_ms", s.deadline_ms)?;
         if s.max_nodes == 0 {
             return Err(c.err("solver.max_nodes", "must be at least 1".to_string()));
+        }
+        if !(1..=crate::miqp::MAX_THREADS).contains(&s.threads) {
+            return Err(c.err(
+                "solver.threads",
+                format!(
+                    "must be 1 to {}, got {}",
+                    crate::miqp::MAX_THREADS,
+                    s.threads
+                ),
+            ));
         }
         self.validate_runtime(&c)
     }

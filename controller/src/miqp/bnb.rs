@@ -1,20 +1,41 @@
 //! The branch-and-bound driver: set-up, data updates, candidates, depth-first search with
-//! best-bound backtracking.
+//! best-bound backtracking, on one thread or several ([`Settings::threads`]).
 //!
 //! Everything is allocated in [`BranchAndBound::new`]; `update_*` and `solve` only write into the
 //! buffers made there (the node stack is a boxed `heapless::Vec` of capacity
 //! [`NODE_STACK_CAPACITY`]). clarabel's own per-solve allocation is the only one left.
+//!
+//! # Parts
+//!
+//! - `Core`: the problem data, settings and the previous tick's regions; every thread reads it
+//!   during a solve, only `&mut self` methods (between solves) write it.
+//! - `Worker`: one node solver (the dense dual active-set solver, clarabel, the propagation)
+//!   with its state; one per thread.
+//! - `Tree`: the open nodes with their warm-start copies, the incumbent, the regions this search
+//!   closes and the report; shared by the threads behind one mutex.
+//!
+//! A node goes through three steps: `Core::take` (under the lock: pick an open node, copy its
+//! warm start into the worker), `Core::evaluate` (without the lock: propagation, floor, the
+//! carried region's Lagrangian bound, the node QP) and `Core::settle` (under the lock: close,
+//! branch or offer the incumbent). With one thread this is the serial search. With more, each
+//! helper thread ([`super::threads`]) runs the same loop on its own worker: a worker dives below
+//! the node it solved last, and once its dive ends takes the open node with the lowest bound
+//! (or, without an incumbent, the top of the stack). A bound computed against an older, larger
+//! incumbent is still a valid bound, so every prune stays exact; `settle` closes a node whose
+//! bound the newer incumbent reaches instead of branching on it.
 
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
 use super::dual::{DualActiveSet, DualStatus};
 use super::problem::{binary_bounds, check_binary_bounds, check_bounds, Problem, SparseMatrix};
 use super::propagate::{Propagation, Propagator};
 use super::qp::{QpStatus, QpWorkspace, RowSlots, NO_ROW};
+use super::threads::Helper;
 use super::tree::Regions;
 use super::{
     Bits, DifferenceBox, NodeSolver, Report, Settings, SetupError, Status, TickShift, UpdateError,
-    MAX_BINARIES, NODE_STACK_CAPACITY,
+    MAX_BINARIES, MAX_THREADS, NODE_STACK_CAPACITY,
 };
 
 /// Regions of one search kept for the next tick (`tree.rs`); more make the store incomplete and
@@ -57,17 +78,15 @@ const NO_SEED: u16 = u16::MAX;
 /// Where a node's QP starts from.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Warm {
-    /// The last root's working set (the root).
+    /// The working set copied into the worker without sides and multipliers: the last root's
+    /// (the root and the candidates). A candidate is centred at itself (copied to the worker's
+    /// `x`): it is near the node's minimiser (the shifted previous solution), where the last
+    /// root's minimiser is not (measured with `controller bench` on push_forward_040N before
+    /// the sparse `D_i` rows: warm 73 → 47 active-set iterations per QP, p50 3.4 → 1.9 ms).
     Root,
-    /// The last root's working set, with the candidate (copied to `cand_x`) as the proximal
-    /// centre: it is near the node's minimiser (the shifted previous solution), where the
-    /// last root's minimiser is not (measured with `controller bench` on push_forward_040N
-    /// before the sparse `D_i` rows: warm 73 → 47 active-set iterations per QP, p50 3.4 →
-    /// 1.9 ms).
-    Candidate,
-    /// The copy kept with the node at this stack position (or the parent itself, when the
-    /// dense solver still holds it).
-    Slot(usize),
+    /// The parent's working set and multipliers taken with the node (or the parent itself,
+    /// when the worker's dense solver still holds it).
+    Taken,
     /// The hint of this region of the previous tick.
     Region(usize),
 }
@@ -76,18 +95,18 @@ enum Warm {
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum HintFrom {
     Nothing,
-    /// The copy kept at this stack position (the parent's working set and multipliers).
-    Slot(usize),
+    /// The copy the worker took with the node (the parent's working set and multipliers).
+    Taken,
     /// The hint of this region of the previous tick, carried on.
     Region(usize),
-    /// The node QP just solved (if the dense solver solved it).
+    /// The node QP the worker just solved (if its dense solver solved it).
     Solved,
 }
 
 /// How one node's QP relaxation ended, whichever solver answered.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum NodeQp {
-    /// Solved; the lower bound (without `r`). The minimiser is in `node_x()`.
+    /// Solved; the lower bound (without `r`). The minimiser is in `Worker::node_x()`.
     Solved(f64),
     /// The dense solver stopped inside a proximal iteration once a valid bound (without `r`)
     /// reached the pruning threshold: the node is pruned, and there is no minimiser (the
@@ -102,7 +121,7 @@ enum NodeQp {
 const SLACK_FRACTION: f64 = 1e-2;
 
 /// Why the search stopped early.
-#[derive(Clone, Copy, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Stop {
     None,
     Time,
@@ -110,7 +129,7 @@ enum Stop {
     RootFailure,
 }
 
-/// Mutable state of one solve.
+/// Mutable state of one solve (in the [`Tree`]).
 struct Search {
     incumbent: f64,
     /// Smallest bound of every subtree closed without an incumbent improvement (pruned by bound,
@@ -121,7 +140,259 @@ struct Search {
     /// The search started from the previous tick's regions; the next one not yet taken.
     reusing: bool,
     next_region: usize,
+    /// A region of the previous tick was taken and handed back unexplored at a stop (recorded
+    /// as an open region of this search; its bound is unknown).
+    region_handed_back: bool,
+    stop: Stop,
+    /// Workers evaluating a node now.
+    busy: usize,
     report: Report,
+}
+
+impl Search {
+    fn new(reusing: bool) -> Self {
+        Search {
+            incumbent: f64::INFINITY,
+            closed_bound: f64::INFINITY,
+            uncertain: false,
+            reusing,
+            next_region: 0,
+            region_handed_back: false,
+            stop: Stop::None,
+            busy: 0,
+            report: Report {
+                status: Status::Error,
+                objective: f64::INFINITY,
+                bound: f64::NEG_INFINITY,
+                gap: f64::INFINITY,
+                nodes: 0,
+                qp_solves: 0,
+                qp_iterations: 0,
+                propagated_prunes: 0,
+                floor_prunes: 0,
+                reused_leaves: 0,
+                reuse_prunes: 0,
+                prox_iterations: 0,
+                dual_retries: 0,
+                dual_cuts: 0,
+                indifferent_fixings: 0,
+                qp_failures: 0,
+                clarabel_solves: 0,
+                dual_failures: 0,
+                dual_infeasible: 0,
+                inexact_leaves: 0,
+                candidates_accepted: 0,
+                solve_time: Duration::ZERO,
+            },
+        }
+    }
+}
+
+/// The counters a worker adds up while it evaluates a node (outside the lock), added to the
+/// report when the node is settled.
+#[derive(Clone, Copy, Default)]
+struct Counts {
+    qp_solves: u32,
+    qp_iterations: u32,
+    prox_iterations: u32,
+    dual_retries: u32,
+    dual_cuts: u32,
+    clarabel_solves: u32,
+    dual_failures: u32,
+    dual_infeasible: u32,
+    propagated_prunes: u32,
+    floor_prunes: u32,
+    reuse_prunes: u32,
+    indifferent_fixings: u32,
+    inexact_leaves: u32,
+    qp_failures: u32,
+}
+
+impl Counts {
+    /// Adds the counts to `r` and resets them.
+    fn drain_into(&mut self, r: &mut Report) {
+        r.qp_solves += self.qp_solves;
+        r.qp_iterations += self.qp_iterations;
+        r.prox_iterations += self.prox_iterations;
+        r.dual_retries += self.dual_retries;
+        r.dual_cuts += self.dual_cuts;
+        r.clarabel_solves += self.clarabel_solves;
+        r.dual_failures += self.dual_failures;
+        r.dual_infeasible += self.dual_infeasible;
+        r.propagated_prunes += self.propagated_prunes;
+        r.floor_prunes += self.floor_prunes;
+        r.reuse_prunes += self.reuse_prunes;
+        r.indifferent_fixings += self.indifferent_fixings;
+        r.inexact_leaves += self.inexact_leaves;
+        r.qp_failures += self.qp_failures;
+        *self = Counts::default();
+    }
+}
+
+/// Problem data and settings, read by every worker during a solve (see the module docs).
+struct Core {
+    settings: Settings,
+    n: usize,
+    m: usize,
+    /// Variable index of each binary, ascending (binary position `k` ↔ variable `binaries[k]`).
+    binaries: Vec<usize>,
+    /// Positions (in `binaries`) branched on only once every other binary is integral.
+    branch_last: Bits,
+    /// Positions of the binaries without cost in `q` or `P` (this tick's `q`): the node fixes
+    /// those whose rows hold either way ([`Propagator::fix_indifferent`]; with
+    /// [`Settings::propagation`] only).
+    indifferent: Bits,
+    /// Variables with a nonzero entry in `P`.
+    curved: Vec<bool>,
+    is_binary: Vec<bool>,
+    p: SparseMatrix,
+    /// `A` as given (to recognise problems with the same matrices).
+    a: SparseMatrix,
+    q: Vec<f64>,
+    r: f64,
+    /// `c₀` of [`BranchAndBound::update_objective_floor`] (`-∞`: none), and whether `P` leaves
+    /// the binaries out (needed for a floor).
+    floor: f64,
+    binaries_linear: bool,
+    /// Binaries fixed by their variable bounds, and the problem has a binary with no value left.
+    root_fixed: Bits,
+    root_value: Bits,
+    root_conflict: bool,
+    /// Tree reuse (`tree.rs`): how one tick maps onto the next, and the regions of the previous
+    /// search (shifted) that the next one starts from.
+    tick_shift: Option<TickShift>,
+    prev_regions: Regions,
+    /// The origin a hint's bound is taken around (clipped into the node's box; `tree.rs`).
+    zero_x: Vec<f64>,
+    /// The variables without a finite box at set-up (the jerks of the walking MIQP), whose
+    /// values each region keeps as its centre (`tree.rs`), and where centre value `c` goes one
+    /// tick later.
+    centre_vars: Vec<usize>,
+    centre_shift: Vec<usize>,
+}
+
+/// One node solver with its state (see the module docs); one per thread.
+struct Worker {
+    qp: QpWorkspace,
+    prop: Propagator,
+    /// The dense node solver (None: `P` is not positive semidefinite, clarabel only).
+    dual: Option<DualActiveSet>,
+    /// Whether the last node QP's point is the dense solver's (else clarabel's): its minimiser,
+    /// or an infeasible intermediate iterate when that solve was cut short.
+    x_from_dual: bool,
+    /// The binaries fixed at the node the dense solver solved last, and their values.
+    last_fixed: Bits,
+    last_value: Bits,
+    /// Sequence number of the state the dense solver holds, and of this worker's last node
+    /// solve (its dive goes on below that node).
+    dual_seq: u32,
+    seq: u32,
+    work_x: Vec<f64>,
+    /// A hint converted for the dense solver.
+    hint_rows: Vec<usize>,
+    hint_mus: Vec<f64>,
+    /// The proximal centre of a region's QP built from its centre.
+    region_x: Vec<f64>,
+    /// The warm start taken with the current node: a working set (`ws_len` entries), its sides
+    /// and multipliers, and a point (the parent's minimiser, the last root's, or a candidate).
+    ws: Vec<usize>,
+    side: Vec<i8>,
+    mu: Vec<f64>,
+    ws_len: usize,
+    x: Vec<f64>,
+    counts: Counts,
+}
+
+/// The search state the workers share (see the module docs).
+struct Tree {
+    stack: Box<heapless::Vec<Node, NODE_STACK_CAPACITY>>,
+    /// Per stack position: the working set and minimiser of the parent of the node stored there.
+    ws_pool: Vec<usize>,
+    side_pool: Vec<i8>,
+    mu_pool: Vec<f64>,
+    ws_len: Vec<usize>,
+    x_pool: Vec<f64>,
+    /// The regions this search closes (the next tick's `Core::prev_regions`).
+    regions: Regions,
+    best_x: Vec<f64>,
+    /// The root's working set and minimiser of the last solve (warm start of the next one).
+    root_ws: Vec<usize>,
+    root_x: Vec<f64>,
+    /// Sequence number of the last node solve handed out.
+    seq: u32,
+    search: Search,
+}
+
+/// The tree and the condition variable idle workers wait on.
+struct Shared {
+    tree: Mutex<Tree>,
+    idle: Condvar,
+}
+
+impl Shared {
+    fn lock(&self) -> MutexGuard<'_, Tree> {
+        // A panic while the lock is held fails the solve (`Helper::run` raises it again); the
+        // next solve resets every field it reads.
+        self.tree.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+/// What `Core::take` found for a worker (returned by value once per node, never stored;
+/// boxing the task would allocate).
+#[allow(clippy::large_enum_variant)]
+enum Take {
+    Task(Task),
+    /// Nothing to take now, but another worker is busy (it may branch).
+    Wait,
+    /// The search is over (explored, or stopped).
+    Done,
+}
+
+/// A node handed to a worker.
+struct Task {
+    /// The node, propagated by `evaluate`.
+    node: Node,
+    /// The node as taken (its region: what is closed when its carried bound prunes it).
+    region_node: Node,
+    inherited: HintFrom,
+    is_root: bool,
+    /// The incumbent when the node was taken.
+    incumbent: f64,
+    /// Sequence number of the node's solve (the `parent` of its children).
+    seq: u32,
+    /// The node's QP was the root's, solved by the dense solver: its working set and minimiser
+    /// become the next root's warm start.
+    save_root: bool,
+}
+
+/// What `Core::evaluate` decided for a node.
+enum Outcome {
+    /// Closed with this bound (None: infeasible, or pruned by propagation), recorded as a region
+    /// (the taken node when `as_taken`) with the hint from `from`.
+    Close {
+        bound: Option<f64>,
+        from: HintFrom,
+        as_taken: bool,
+        uncertain: bool,
+    },
+    /// Branch on binary `k`, the child `= 1` first when `one_first`.
+    Branch {
+        k: usize,
+        one_first: bool,
+        bound: f64,
+    },
+    /// An integral relaxation: the worker's `work_x` (objective `objective`) is offered as
+    /// incumbent and the node closed with `bound`.
+    Leaf {
+        bound: f64,
+        objective: f64,
+        from: HintFrom,
+        uncertain: bool,
+    },
+    /// The deadline interrupted the node's QP: the node goes back unexplored.
+    Interrupted,
+    /// The root's QP failed: the search ends.
+    RootFailure,
 }
 
 /// Branch-and-bound MIQP solver over one reusable clarabel QP (see the [module docs](super)).
@@ -148,83 +419,35 @@ struct Search {
 /// assert!((report.objective - 0.09).abs() < 1e-6);
 /// ```
 pub struct BranchAndBound {
-    settings: Settings,
-    n: usize,
-    /// Variable index of each binary, ascending (binary position `k` ↔ variable `binaries[k]`).
-    binaries: Vec<usize>,
-    /// Positions (in `binaries`) branched on only once every other binary is integral.
-    branch_last: Bits,
-    /// Positions of the binaries without cost in `q` or `P` (this tick's `q`): the node fixes
-    /// those whose rows hold either way ([`Propagator::fix_indifferent`]; with
-    /// [`Settings::propagation`] only).
-    indifferent: Bits,
-    /// Variables with a nonzero entry in `P`.
-    curved: Vec<bool>,
-    is_binary: Vec<bool>,
-    p: SparseMatrix,
-    /// `A` as given (to recognise problems with the same matrices).
-    a: SparseMatrix,
-    q: Vec<f64>,
-    r: f64,
-    /// `c₀` of [`Self::update_objective_floor`] (`-∞`: none), and whether `P` leaves the
-    /// binaries out (needed for a floor).
-    floor: f64,
-    binaries_linear: bool,
-    /// Binaries fixed by their variable bounds, and the problem has a binary with no value left.
-    root_fixed: Bits,
-    root_value: Bits,
-    root_conflict: bool,
-    qp: QpWorkspace,
-    prop: Propagator,
-    stack: Box<heapless::Vec<Node, NODE_STACK_CAPACITY>>,
-    tried: heapless::Vec<Bits, MAX_TRIED_CANDIDATES>,
+    core: Core,
+    /// Worker 0 runs on the calling thread, worker `i ≥ 1` on helper `i − 1`.
+    workers: Vec<Worker>,
+    helpers: Vec<Helper>,
+    shared: Shared,
+    /// The incumbent of the last solve (copied from the tree when it ends).
     best_x: Vec<f64>,
-    work_x: Vec<f64>,
-    /// The dense node solver (None: `P` is not positive semidefinite, clarabel only).
-    dual: Option<DualActiveSet>,
-    /// Whether the last node QP's point is the dense solver's (else clarabel's): its minimiser,
-    /// or an infeasible intermediate iterate when that solve was cut short.
-    x_from_dual: bool,
-    /// The binaries fixed at the node the dense solver solved last, and their values.
-    last_fixed: Bits,
-    last_value: Bits,
-    /// Per stack position: the working set and minimiser of the parent of the node stored there.
-    ws_pool: Vec<usize>,
-    side_pool: Vec<i8>,
-    mu_pool: Vec<f64>,
-    ws_len: Vec<usize>,
-    x_pool: Vec<f64>,
-    /// The root's working set and minimiser of the last solve (warm start of the next one).
-    root_ws: Vec<usize>,
-    root_x: Vec<f64>,
-    /// The candidate being solved (its proximal centre).
-    cand_x: Vec<f64>,
-    /// Sequence number of the last node solve and of the state the dense solver holds.
-    seq: u32,
-    dual_seq: u32,
-    /// Tree reuse (`tree.rs`): how one tick maps onto the next, the regions the current (last)
-    /// search records, those the next search starts from, and whether it will.
-    tick_shift: Option<TickShift>,
-    regions: Regions,
-    prev_regions: Regions,
+    /// The next solve starts from the previous tick's regions ([`Self::shift_tree`]).
     reuse_next: bool,
-    /// A hint converted for the dense solver, and the origin its bound is taken around
-    /// (clipped into the node's box; `tree.rs`).
-    hint_rows: Vec<usize>,
-    hint_mus: Vec<f64>,
-    zero_x: Vec<f64>,
-    /// The variables without a finite box at set-up (the jerks of the walking MIQP), whose
-    /// values each region keeps as its centre (`tree.rs`); where centre value `c` goes one tick
-    /// later; and the proximal centre of a region's QP built from it.
-    centre_vars: Vec<usize>,
-    centre_shift: Vec<usize>,
-    region_x: Vec<f64>,
 }
+
+/// Code a helper thread runs first (real-time priority, CPU affinity; see
+/// [`BranchAndBound::with_thread_setup`]).
+pub type ThreadSetup = Arc<dyn Fn() + Send + Sync>;
 
 impl BranchAndBound {
     /// Validates the problem and settings and does all allocation: clarabel set-up (one
-    /// `DefaultSolver`, presolve and zero-dropping off), the propagation copy of `A`, buffers.
+    /// `DefaultSolver` per thread, presolve and zero-dropping off), the propagation copy of `A`,
+    /// buffers, and the [`Settings::threads`]` − 1` helper threads.
     pub fn new(problem: &Problem, settings: Settings) -> Result<Self, SetupError> {
+        Self::with_thread_setup(problem, settings, None)
+    }
+
+    /// [`Self::new`], with `setup` run first on each helper thread.
+    pub fn with_thread_setup(
+        problem: &Problem,
+        settings: Settings,
+        setup: Option<ThreadSetup>,
+    ) -> Result<Self, SetupError> {
         problem.validate()?;
         settings.validate()?;
         if problem.binary.len() > MAX_BINARIES {
@@ -240,7 +463,6 @@ impl BranchAndBound {
         for &b in &binaries {
             is_binary[b] = true;
         }
-        let qp = QpWorkspace::new(problem, &is_binary)?;
         let binaries_linear = problem
             .p
             .triplets()
@@ -252,29 +474,30 @@ impl BranchAndBound {
                 curved[j] = true;
             }
         }
-        let dual = DualActiveSet::new(problem).ok();
-        if dual.is_none() && settings.node_solver == NodeSolver::DualActiveSet {
+        let mut workers = Vec::with_capacity(settings.threads);
+        for _ in 0..settings.threads {
+            workers.push(Worker::new(problem, &binaries, &is_binary, &settings)?);
+        }
+        if workers[0].dual.is_none() && settings.node_solver == NodeSolver::DualActiveSet {
             tracing::warn!(
                 "the dense node solver cannot certify this problem (P not positive definite on \
                  the variables without a finite box); every node is solved by clarabel"
             );
         }
-        let prop = Propagator::new(
-            &problem.a,
-            &binaries,
-            &problem.lower,
-            &problem.upper,
-            &problem.var_lower,
-            &problem.var_upper,
-            settings.propagation_passes,
-        );
         let centre_vars: Vec<usize> = (0..n)
             .filter(|&j| !(problem.var_lower[j].is_finite() && problem.var_upper[j].is_finite()))
             .collect();
         let nc = centre_vars.len();
-        let mut bnb = BranchAndBound {
+        let mut helpers = Vec::with_capacity(settings.threads - 1);
+        for i in 1..settings.threads {
+            let helper = Helper::spawn(&format!("miqp-helper-{i}"), setup.clone())
+                .map_err(|e| SetupError::Thread(e.to_string()))?;
+            helpers.push(helper);
+        }
+        let core = Core {
             settings,
             n,
+            m: problem.lower.len(),
             binaries,
             branch_last: Bits::ZERO,
             indifferent: Bits::ZERO,
@@ -289,36 +512,36 @@ impl BranchAndBound {
             root_fixed: Bits::ZERO,
             root_value: Bits::ZERO,
             root_conflict: false,
-            qp,
-            prop,
+            tick_shift: None,
+            prev_regions: Regions::new(MAX_REGIONS, MAX_HINT_ENTRIES, nc),
+            zero_x: vec![0.0; n],
+            centre_vars,
+            centre_shift: vec![TickShift::NONE; nc],
+        };
+        let tree = Tree {
             stack: Box::new(heapless::Vec::new()),
-            tried: heapless::Vec::new(),
-            best_x: vec![f64::NAN; n],
-            work_x: vec![0.0; n],
-            dual,
-            x_from_dual: false,
-            last_fixed: Bits::ZERO,
-            last_value: Bits::ZERO,
             ws_pool: vec![0; NODE_STACK_CAPACITY * n],
             side_pool: vec![0; NODE_STACK_CAPACITY * n],
             mu_pool: vec![0.0; NODE_STACK_CAPACITY * n],
             ws_len: vec![0; NODE_STACK_CAPACITY],
             x_pool: vec![0.0; NODE_STACK_CAPACITY * n],
+            regions: Regions::new(MAX_REGIONS, MAX_HINT_ENTRIES, nc),
+            best_x: vec![f64::NAN; n],
             root_ws: Vec::with_capacity(n),
             root_x: vec![0.0; n],
-            cand_x: vec![0.0; n],
             seq: 0,
-            dual_seq: u32::MAX,
-            tick_shift: None,
-            regions: Regions::new(MAX_REGIONS, MAX_HINT_ENTRIES, nc),
-            prev_regions: Regions::new(MAX_REGIONS, MAX_HINT_ENTRIES, nc),
+            search: Search::new(false),
+        };
+        let mut bnb = BranchAndBound {
+            core,
+            workers,
+            helpers,
+            shared: Shared {
+                tree: Mutex::new(tree),
+                idle: Condvar::new(),
+            },
+            best_x: vec![f64::NAN; n],
             reuse_next: false,
-            hint_rows: Vec::with_capacity(n),
-            hint_mus: Vec::with_capacity(n),
-            zero_x: vec![0.0; n],
-            centre_vars,
-            centre_shift: vec![TickShift::NONE; nc],
-            region_x: vec![0.0; n],
         };
         bnb.compute_root_fixings();
         bnb.compute_indifferent();
@@ -327,18 +550,18 @@ impl BranchAndBound {
 
     /// Number of variables.
     pub fn n(&self) -> usize {
-        self.n
+        self.core.n
     }
 
     /// Number of constraint rows of `A`.
     pub fn m(&self) -> usize {
-        self.prop.lower.len()
+        self.core.m
     }
 
     /// Rows of clarabel's conic form (equalities, finite row bounds, finite variable bounds and
     /// the two bound rows of every binary).
     pub fn clarabel_rows(&self) -> usize {
-        self.qp.clarabel_rows()
+        self.workers[0].qp.clarabel_rows()
     }
 
     /// Whether `problem` has the matrices (`P`, `A`) and the binaries this solver was set up
@@ -346,19 +569,27 @@ impl BranchAndBound {
     pub fn same_matrices(&self, problem: &Problem) -> bool {
         let mut binary = problem.binary.clone();
         binary.sort_unstable();
-        self.p == problem.p && self.a == problem.a && self.binaries == binary
+        self.core.p == problem.p && self.core.a == problem.a && self.core.binaries == binary
     }
 
     /// The settings in use.
     pub fn settings(&self) -> &Settings {
-        &self.settings
+        &self.core.settings
     }
 
-    /// Replaces the settings (no re-allocation).
+    /// Replaces the settings (no re-allocation). [`Settings::threads`] is fixed at set-up: a
+    /// different count is an error.
     pub fn set_settings(&mut self, settings: Settings) -> Result<(), SetupError> {
         settings.validate()?;
-        self.settings = settings;
-        self.prop.set_max_passes(settings.propagation_passes);
+        if settings.threads != self.workers.len() {
+            return Err(SetupError::InvalidSettings(
+                "threads is fixed at set-up (make a new solver for another count)",
+            ));
+        }
+        self.core.settings = settings;
+        for w in &mut self.workers {
+            w.prop.set_max_passes(settings.propagation_passes);
+        }
         Ok(())
     }
 
@@ -369,36 +600,38 @@ impl BranchAndBound {
     }
 
     fn compute_root_fixings(&mut self) {
-        self.root_fixed = Bits::ZERO;
-        self.root_value = Bits::ZERO;
-        self.root_conflict = false;
-        for (k, &j) in self.binaries.iter().enumerate() {
-            let (lo, hi) = self.prop.var_bounds(j);
+        let c = &mut self.core;
+        c.root_fixed = Bits::ZERO;
+        c.root_value = Bits::ZERO;
+        c.root_conflict = false;
+        for (k, &j) in c.binaries.iter().enumerate() {
+            let (lo, hi) = self.workers[0].prop.var_bounds(j);
             let (lo, hi) = binary_bounds(lo, hi);
             if lo > hi {
-                self.root_conflict = true;
+                c.root_conflict = true;
             } else if lo == hi {
-                self.root_fixed.set(k, true);
-                self.root_value.set(k, lo == 1);
+                c.root_fixed.set(k, true);
+                c.root_value.set(k, lo == 1);
             }
         }
     }
 
     fn compute_indifferent(&mut self) {
-        self.indifferent = Bits::ZERO;
-        for (k, &j) in self.binaries.iter().enumerate() {
-            if self.q[j] == 0.0 && !self.curved[j] {
-                self.indifferent.set(k, true);
+        let c = &mut self.core;
+        c.indifferent = Bits::ZERO;
+        for (k, &j) in c.binaries.iter().enumerate() {
+            if c.q[j] == 0.0 && !c.curved[j] {
+                c.indifferent.set(k, true);
             }
         }
     }
 
     /// Replaces `q` (same length, finite entries).
     pub fn update_q(&mut self, q: &[f64]) -> Result<(), UpdateError> {
-        if q.len() != self.n {
+        if q.len() != self.core.n {
             return Err(UpdateError::LengthMismatch {
                 field: "q",
-                expected: self.n,
+                expected: self.core.n,
                 found: q.len(),
             });
         }
@@ -410,11 +643,13 @@ impl BranchAndBound {
             }
             .into());
         }
-        self.q.copy_from_slice(q);
+        self.core.q.copy_from_slice(q);
         self.compute_indifferent();
-        self.qp.set_q(q);
-        if let Some(d) = &mut self.dual {
-            d.set_q(q);
+        for w in &mut self.workers {
+            w.qp.set_q(q);
+            if let Some(d) = &mut w.dual {
+                d.set_q(q);
+            }
         }
         Ok(())
     }
@@ -429,7 +664,7 @@ impl BranchAndBound {
             }
             .into());
         }
-        self.r = r;
+        self.core.r = r;
         Ok(())
     }
 
@@ -450,10 +685,10 @@ impl BranchAndBound {
             }
             .into());
         }
-        if c0.is_finite() && !self.binaries_linear {
+        if c0.is_finite() && !self.core.binaries_linear {
             return Err(UpdateError::FloorWithCurvedBinaries);
         }
-        self.floor = c0;
+        self.core.floor = c0;
         Ok(())
     }
 
@@ -466,12 +701,14 @@ impl BranchAndBound {
     /// or inverted) or one that leaves a free coordinate without curvature changes nothing and
     /// is an error. Replaces any earlier list.
     pub fn set_difference_boxes(&mut self, pairs: &[DifferenceBox]) -> Result<(), UpdateError> {
-        match &mut self.dual {
-            Some(d) => d
-                .set_difference_boxes(pairs)
-                .map_err(|_| UpdateError::DifferenceBoxes),
-            None => Ok(()),
+        for w in &mut self.workers {
+            if let Some(d) = &mut w.dual {
+                // Every worker's solver is the same, so the first one decides for all.
+                d.set_difference_boxes(pairs)
+                    .map_err(|_| UpdateError::DifferenceBoxes)?;
+            }
         }
+        Ok(())
     }
 
     /// Names binaries (variable indices) to branch on only once every other binary is integral
@@ -484,12 +721,13 @@ impl BranchAndBound {
         let mut last = Bits::ZERO;
         for &j in vars {
             let k = self
+                .core
                 .binaries
                 .binary_search(&j)
                 .map_err(|_| UpdateError::BranchLastNotBinary(j))?;
             last.set(k, true);
         }
-        self.branch_last = last;
+        self.core.branch_last = last;
         Ok(())
     }
 
@@ -498,7 +736,8 @@ impl BranchAndBound {
     /// every target is in range and used once, a variable keeps its kind (binary or not), and
     /// binary `k ≥ dropped` (ascending variable order) maps to binary `k − dropped`.
     pub fn set_tick_shift(&mut self, shift: TickShift) -> Result<(), UpdateError> {
-        let (n, m) = (self.n, self.m());
+        let c = &mut self.core;
+        let (n, m) = (c.n, c.m);
         if shift.var.len() != n {
             return Err(UpdateError::LengthMismatch {
                 field: "tick_shift.var",
@@ -533,16 +772,16 @@ impl BranchAndBound {
             }
         }
         for (j, &t) in shift.var.iter().enumerate() {
-            if t != TickShift::NONE && self.is_binary[j] != self.is_binary[t] {
+            if t != TickShift::NONE && c.is_binary[j] != c.is_binary[t] {
                 return Err(UpdateError::TickShift(
                     "a variable changes kind (binary or not)",
                 ));
             }
         }
-        let nb = self.binaries.len();
+        let nb = c.binaries.len();
         if shift.dropped > nb
             || (shift.dropped..nb)
-                .any(|k| shift.var[self.binaries[k]] != self.binaries[k - shift.dropped])
+                .any(|k| shift.var[c.binaries[k]] != c.binaries[k - shift.dropped])
         {
             return Err(UpdateError::TickShift(
                 "the binaries do not move down by `dropped` positions",
@@ -550,16 +789,13 @@ impl BranchAndBound {
         }
         // Centre value c (variable centre_vars[c]) moves to the position of its variable's
         // image among the centre variables.
-        for (c, &j) in self.centre_vars.iter().enumerate() {
-            self.centre_shift[c] = match shift.var[j] {
+        for (i, &j) in c.centre_vars.iter().enumerate() {
+            c.centre_shift[i] = match shift.var[j] {
                 TickShift::NONE => TickShift::NONE,
-                t => self
-                    .centre_vars
-                    .binary_search(&t)
-                    .unwrap_or(TickShift::NONE),
+                t => c.centre_vars.binary_search(&t).unwrap_or(TickShift::NONE),
             };
         }
-        self.tick_shift = Some(shift);
+        c.tick_shift = Some(shift);
         Ok(())
     }
 
@@ -575,90 +811,38 @@ impl BranchAndBound {
     /// `solve` uses it.
     pub fn shift_tree(&mut self) -> bool {
         self.reuse_next = false;
-        let Some(shift) = &self.tick_shift else {
+        let c = &mut self.core;
+        let Some(shift) = &c.tick_shift else {
             return false;
         };
+        let tree = self
+            .shared
+            .tree
+            .get_mut()
+            .unwrap_or_else(PoisonError::into_inner);
         // (A partition is never empty: an empty store is a search that did not run.)
-        if !self.regions.complete()
-            || self.regions.len() == 0
+        if !tree.regions.complete()
+            || tree.regions.len() == 0
             || self.best_x.iter().any(|v| !v.is_finite())
         {
             return false;
         }
         let mut applied = Bits::ZERO;
-        for (k, &j) in self.binaries.iter().enumerate().take(shift.dropped) {
+        for (k, &j) in c.binaries.iter().enumerate().take(shift.dropped) {
             applied.set(k, self.best_x[j] >= 0.5);
         }
-        let m = self.prop.lower.len();
-        self.prev_regions.shift_from(
-            &self.regions,
+        c.prev_regions.shift_from(
+            &tree.regions,
             shift,
-            m,
-            self.binaries.len(),
+            c.m,
+            c.binaries.len(),
             &applied,
-            &self.centre_shift,
+            &c.centre_shift,
         );
         // Both stores have the same capacity, so the shifted one is complete; a search from an
         // incomplete one would miss part of the binaries' space.
-        self.reuse_next = self.prev_regions.complete();
+        self.reuse_next = c.prev_regions.complete();
         self.reuse_next
-    }
-
-    /// Records `node` as a closed (or open, at a stop) region of this search, with its hint and
-    /// centre.
-    fn close(&mut self, node: &Node, from: HintFrom) {
-        let n = self.n;
-        match from {
-            HintFrom::Region(i) => {
-                let b = &mut self.regions;
-                // Same origin: the region's own branching decisions are unchanged.
-                b.push_from(&self.prev_regions, i);
-            }
-            HintFrom::Slot(i) => {
-                let len = self.ws_len[i];
-                self.regions.push(
-                    node.branched,
-                    node.value,
-                    Some((
-                        &self.ws_pool[i * n..i * n + len],
-                        &self.mu_pool[i * n..i * n + len],
-                    )),
-                    Some((&self.centre_vars, &self.x_pool[i * n..(i + 1) * n])),
-                );
-            }
-            HintFrom::Solved => match &self.dual {
-                Some(d) if self.x_from_dual => {
-                    let (_, mus) = d.working_state();
-                    self.regions.push(
-                        node.branched,
-                        node.value,
-                        Some((d.working_set(), mus)),
-                        Some((&self.centre_vars, d.x())),
-                    );
-                }
-                _ => self.regions.push(node.branched, node.value, None, None),
-            },
-            HintFrom::Nothing => self.regions.push(node.branched, node.value, None, None),
-        }
-    }
-
-    /// The objective floor of a node (see [`Self::update_objective_floor`]).
-    fn node_floor(&self, fixed: &Bits, value: &Bits) -> f64 {
-        if self.floor == f64::NEG_INFINITY {
-            return f64::NEG_INFINITY;
-        }
-        let mut lb = self.floor;
-        for (k, &j) in self.binaries.iter().enumerate() {
-            let c = self.q[j];
-            if fixed.get(k) {
-                if value.get(k) {
-                    lb += c;
-                }
-            } else {
-                lb += c.min(0.0);
-            }
-        }
-        lb
     }
 
     /// Replaces the row bounds. Which bounds are finite and which rows are equalities must be as
@@ -675,7 +859,7 @@ impl BranchAndBound {
             }
         }
         check_bounds(lower, upper, "lower", "upper", "lower/upper")?;
-        for (i, slots) in self.qp.row_slots().iter().enumerate() {
+        for (i, slots) in self.workers[0].qp.row_slots().iter().enumerate() {
             let (l, u) = (lower[i], upper[i]);
             match *slots {
                 RowSlots::Equality(_) => {
@@ -696,11 +880,13 @@ impl BranchAndBound {
                 }
             }
         }
-        self.prop.lower.copy_from_slice(lower);
-        self.prop.upper.copy_from_slice(upper);
-        self.qp.set_row_bounds(lower, upper);
-        if let Some(d) = &mut self.dual {
-            d.set_row_bounds(lower, upper);
+        for w in &mut self.workers {
+            w.prop.lower.copy_from_slice(lower);
+            w.prop.upper.copy_from_slice(upper);
+            w.qp.set_row_bounds(lower, upper);
+            if let Some(d) = &mut w.dual {
+                d.set_row_bounds(lower, upper);
+            }
         }
         Ok(())
     }
@@ -708,7 +894,7 @@ impl BranchAndBound {
     /// Replaces the variable bounds. A continuous variable's bounds must keep their finiteness;
     /// a binary's bounds may change freely within `[0, 1]` (or ±∞ for none).
     pub fn update_var_bounds(&mut self, lower: &[f64], upper: &[f64]) -> Result<(), UpdateError> {
-        let n = self.n;
+        let n = self.core.n;
         for (field, v) in [("var_lower", lower), ("var_upper", upper)] {
             if v.len() != n {
                 return Err(UpdateError::LengthMismatch {
@@ -725,40 +911,231 @@ impl BranchAndBound {
             "var_upper",
             "var_lower/var_upper",
         )?;
-        for (j, s) in self.qp.var_slots().iter().enumerate() {
-            if self.is_binary[j] {
+        let is_binary = &self.core.is_binary;
+        for (j, s) in self.workers[0].qp.var_slots().iter().enumerate() {
+            if is_binary[j] {
                 check_binary_bounds(j, lower[j], upper[j])?;
             } else {
                 finiteness("var_upper", j, s.upper != NO_ROW, upper[j])?;
                 finiteness("var_lower", j, s.lower != NO_ROW, lower[j])?;
             }
         }
-        self.prop.set_var_bounds(lower, upper);
-        self.qp.set_continuous_bounds(lower, upper, &self.is_binary);
-        if let Some(d) = &mut self.dual {
-            for j in (0..self.n).filter(|&j| !self.is_binary[j]) {
-                d.set_var_bounds(j, lower[j], upper[j]);
+        for w in &mut self.workers {
+            w.prop.set_var_bounds(lower, upper);
+            w.qp.set_continuous_bounds(lower, upper, is_binary);
+            if let Some(d) = &mut w.dual {
+                for j in (0..n).filter(|&j| !is_binary[j]) {
+                    d.set_var_bounds(j, lower[j], upper[j]);
+                }
             }
         }
         self.compute_root_fixings();
         Ok(())
     }
 
-    /// Sends the node's binary bounds to clarabel (partial `b` update of the changed entries).
-    fn apply_node(&mut self, fixed: &Bits, value: &Bits) {
-        for (k, &j) in self.binaries.iter().enumerate() {
-            let (lo, hi) = if fixed.get(k) {
-                let v = if value.get(k) { 1.0 } else { 0.0 };
-                (v, v)
-            } else {
-                (0.0, 1.0)
-            };
-            self.qp.set_var_rows(j, lo, hi);
-            if let Some(d) = &mut self.dual {
-                d.set_var_bounds(j, lo, hi);
+    /// Solves the MIQP.
+    ///
+    /// 1. Each candidate (a full `x` of length `n`; others are ignored) has its binaries rounded
+    ///    and fixed; after propagation its QP is solved and, if feasible, it becomes the incumbent
+    ///    when better. Duplicate candidates are skipped.
+    /// 2. Depth-first branch-and-bound from the root, or, after [`Self::shift_tree`], below each
+    ///    region of the previous tick in turn (each first bounded by its carried multipliers);
+    ///    once a dive ends and an incumbent exists, the next dive starts from the open node with
+    ///    the lowest bound. With [`Settings::threads`] > 1 the helper threads dive too (see the
+    ///    module docs of `bnb.rs`).
+    ///    Every closed node (and every open one at a stop) is recorded as a region for the next
+    ///    tick. A node is pruned when its bound ≥ incumbent
+    ///    − max(abs_gap, rel_gap · |incumbent|), when propagation proves it infeasible, or when
+    ///    its QP is (almost) primal infeasible. After its propagation, a node fixes to 0 the
+    ///    binaries without cost whose rows hold for either value (`propagate.rs`).
+    ///    A node whose QP fails numerically is branched on
+    ///    its first free binary (`branch_last` ones after the others) with the parent's bound; a failed leaf prevents Optimal. A failed
+    ///    root QP ends the search (Error, or Feasible with a candidate incumbent).
+    /// 3. The deadline (the earlier of `deadline` and `Settings::time_limit`) is checked between
+    ///    nodes and inside the node QPs; on expiry the incumbent is returned (Feasible)
+    ///    or TimeLimit.
+    pub fn solve(&mut self, candidates: &[&[f64]], deadline: Option<Instant>) -> Report {
+        let start = Instant::now();
+        let deadline = match (deadline, self.core.settings.time_limit) {
+            (d, None) => d,
+            (None, Some(t)) => Some(start + t),
+            (Some(d), Some(t)) => Some(d.min(start + t)),
+        };
+        for w in &mut self.workers {
+            w.qp.set_deadline(deadline);
+            if let Some(d) = &mut w.dual {
+                d.set_deadline(deadline);
+            }
+            // The last tick's binaries are numbered differently: no node of it lies in a region.
+            w.last_fixed = Bits::ZERO;
+            w.last_value = Bits::ZERO;
+        }
+        let reusing = std::mem::take(&mut self.reuse_next);
+        {
+            let t = self
+                .shared
+                .tree
+                .get_mut()
+                .unwrap_or_else(PoisonError::into_inner);
+            t.best_x.fill(f64::NAN);
+            t.stack.clear();
+            t.regions.clear();
+            t.search = Search::new(reusing);
+        }
+        let stop = if self.core.root_conflict {
+            // No region was searched: the next tick must not start from an empty partition.
+            self.tree().regions.lose();
+            Stop::None
+        } else {
+            self.run(candidates, deadline)
+        };
+        for w in &mut self.workers {
+            w.qp.set_deadline(None);
+        }
+        let core = &self.core;
+        let t = self
+            .shared
+            .tree
+            .get_mut()
+            .unwrap_or_else(PoisonError::into_inner);
+        if stop != Stop::None {
+            core.close_open(t);
+        }
+        self.best_x.copy_from_slice(&t.best_x);
+        core.finish(t, stop, start)
+    }
+
+    fn tree(&mut self) -> &mut Tree {
+        self.shared
+            .tree
+            .get_mut()
+            .unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn run(&mut self, candidates: &[&[f64]], deadline: Option<Instant>) -> Stop {
+        let core = &self.core;
+        let root = core.root();
+        let t = self
+            .shared
+            .tree
+            .get_mut()
+            .unwrap_or_else(PoisonError::into_inner);
+        // The root first: a stop among the candidates leaves it open (and recorded as the one
+        // region of this search), not an empty, "complete" tree.
+        if !t.search.reusing {
+            let _ = t.stack.push(root);
+        }
+        let w = &mut self.workers[0];
+        let mut tried: heapless::Vec<Bits, MAX_TRIED_CANDIDATES> = heapless::Vec::new();
+        for cand in candidates {
+            if Core::expired(deadline) {
+                return Stop::Time;
+            }
+            if cand.len() != core.n {
+                continue;
+            }
+            let mut node = root;
+            let mut ok = true;
+            for (k, &j) in core.binaries.iter().enumerate() {
+                let v = cand[j] >= 0.5;
+                if !cand[j].is_finite() || (node.fixed.get(k) && node.value.get(k) != v) {
+                    ok = false;
+                    break;
+                }
+                node.fixed.set(k, true);
+                node.value.set(k, v);
+            }
+            if !ok || tried.contains(&node.value) {
+                continue;
+            }
+            let _ = tried.push(node.value);
+            if core.settings.propagation
+                && w.prop.run(&mut node.fixed, &mut node.value) == Propagation::Infeasible
+            {
+                continue;
+            }
+            core.apply_node(w, &node.fixed, &node.value);
+            w.ws_len = t.root_ws.len();
+            w.ws[..w.ws_len].copy_from_slice(&t.root_ws);
+            w.x.copy_from_slice(cand);
+            t.seq = t.seq.wrapping_add(1);
+            let qp = core.solve_node(w, &node, Warm::Root, t.search.incumbent, t.seq);
+            w.counts.drain_into(&mut t.search.report);
+            match qp {
+                NodeQp::Solved(_) => {
+                    let obj = core.round_into_work(w);
+                    if core.offer_incumbent(t, w, obj) {
+                        t.search.report.candidates_accepted += 1;
+                    }
+                }
+                NodeQp::Interrupted => return Stop::Time,
+                NodeQp::Failed => t.search.report.qp_failures += 1,
+                // It cannot beat the incumbent.
+                NodeQp::Infeasible | NodeQp::Cut(_) => {}
             }
         }
-        self.qp.flush();
+
+        let shared = &self.shared;
+        let (own, rest) = self.workers.split_first_mut().expect("one worker at least");
+        if self.helpers.is_empty() {
+            core.work(shared, own, deadline);
+        } else {
+            let mut jobs: heapless::Vec<_, MAX_THREADS> = rest
+                .iter_mut()
+                .map(|w| move || core.work(shared, w, deadline))
+                .collect();
+            run_all(&self.helpers, &mut jobs, || {
+                core.work(shared, own, deadline)
+            });
+        }
+        self.tree().search.stop
+    }
+}
+
+/// Runs `jobs[i]` on `helpers[i]` and `own` on this thread; returns when all have returned.
+fn run_all<J: FnMut() + Send>(helpers: &[Helper], jobs: &mut [J], own: impl FnOnce()) {
+    match (helpers.split_first(), jobs.split_first_mut()) {
+        (Some((h, hs)), Some((j, js))) => h.run(j, || run_all(hs, js, own)),
+        _ => own(),
+    }
+}
+
+impl Worker {
+    fn new(
+        problem: &Problem,
+        binaries: &[usize],
+        is_binary: &[bool],
+        settings: &Settings,
+    ) -> Result<Self, SetupError> {
+        let n = problem.n;
+        Ok(Worker {
+            qp: QpWorkspace::new(problem, is_binary)?,
+            prop: Propagator::new(
+                &problem.a,
+                binaries,
+                &problem.lower,
+                &problem.upper,
+                &problem.var_lower,
+                &problem.var_upper,
+                settings.propagation_passes,
+            ),
+            dual: DualActiveSet::new(problem).ok(),
+            x_from_dual: false,
+            last_fixed: Bits::ZERO,
+            last_value: Bits::ZERO,
+            dual_seq: u32::MAX,
+            seq: u32::MAX,
+            work_x: vec![0.0; n],
+            hint_rows: Vec::with_capacity(n),
+            hint_mus: Vec::with_capacity(n),
+            region_x: vec![0.0; n],
+            ws: vec![0; n],
+            side: vec![0; n],
+            mu: vec![0.0; n],
+            ws_len: 0,
+            x: vec![0.0; n],
+            counts: Counts::default(),
+        })
     }
 
     /// The minimiser of the last node QP.
@@ -768,29 +1145,563 @@ impl BranchAndBound {
             _ => self.qp.x(),
         }
     }
+}
 
-    /// Solves the relaxation of `node` (its binaries already applied): the dense dual
-    /// active-set solver first, warm-started as `warm` says (the parent's working set kept at the
-    /// stack position the node was popped from, or the parent itself when the solver still holds
-    /// it; the last root's working set for the root and the candidates, these centred at
-    /// themselves; a carried region starts from its hint, and continues from the solver's state
-    /// instead, when that is valid, without a hint or when the node solved last lies in the
-    /// region), clarabel when the dense solver is off or fails, or when a cut bound falls short
-    /// of the threshold by rounding.
-    fn solve_node(&mut self, node: &Node, warm: Warm, s: &mut Search) -> NodeQp {
-        self.seq = self.seq.wrapping_add(1);
+impl Core {
+    fn root(&self) -> Node {
+        Node {
+            fixed: self.root_fixed,
+            value: self.root_value,
+            branched: Bits::ZERO,
+            bound: f64::NEG_INFINITY,
+            parent: u32::MAX,
+            region: NO_REGION,
+            seed: NO_SEED,
+        }
+    }
+
+    fn expired(deadline: Option<Instant>) -> bool {
+        super::shutdown_requested() || deadline.is_some_and(|d| Instant::now() >= d)
+    }
+
+    /// One worker's search loop: take a node, evaluate it without the lock, settle it; until
+    /// the tree is explored or the search stops.
+    fn work(&self, shared: &Shared, w: &mut Worker, deadline: Option<Instant>) {
+        let threads = self.settings.threads;
+        let mut t = shared.lock();
+        loop {
+            match self.take(&mut t, w, deadline) {
+                Take::Task(mut task) => {
+                    t.search.busy += 1;
+                    drop(t);
+                    let outcome = self.evaluate(w, &mut task);
+                    t = shared.lock();
+                    t.search.busy -= 1;
+                    self.settle(&mut t, w, &task, outcome);
+                    if threads > 1 {
+                        shared.idle.notify_all();
+                    }
+                }
+                Take::Wait => {
+                    t = shared.idle.wait(t).unwrap_or_else(PoisonError::into_inner);
+                }
+                Take::Done => {
+                    drop(t);
+                    if threads > 1 {
+                        shared.idle.notify_all();
+                    }
+                    return;
+                }
+            }
+        }
+    }
+
+    /// Picks the next node for `w` and copies its warm start into it; closes the nodes that
+    /// need no QP on the way (bound, conflicting region).
+    fn take(&self, t: &mut Tree, w: &mut Worker, deadline: Option<Instant>) -> Take {
+        let nb = self.binaries.len();
+        loop {
+            if t.search.stop != Stop::None {
+                return Take::Done;
+            }
+            let len = t.stack.len();
+            let (node, slot) = if len > 0 {
+                // Its own dive first: the children of the node it solved last.
+                let own = (0..len).rev().find(|&i| t.stack[i].parent == w.seq);
+                let i = match own {
+                    Some(i) => i,
+                    None => {
+                        // A new dive from the open node with the lowest bound (the most recent
+                        // of equal ones), while one more dive per busy worker fits in the stack
+                        // (each keeps at most one open node per depth plus the two children
+                        // just made); else depth-first, or wait for the busy ones.
+                        let room = len + (t.search.busy + 1) * (nb + 2) <= NODE_STACK_CAPACITY;
+                        if !room && t.search.busy > 0 {
+                            return Take::Wait;
+                        }
+                        if t.search.incumbent.is_finite() && room {
+                            let mut best = len - 1;
+                            for i in (0..len - 1).rev() {
+                                if t.stack[i].bound < t.stack[best].bound {
+                                    best = i;
+                                }
+                            }
+                            best
+                        } else {
+                            len - 1
+                        }
+                    }
+                };
+                Self::move_to_top(t, i, self.n);
+                let node = t.stack.pop().expect("a node was found");
+                (node, len - 1)
+            } else if t.search.reusing && t.search.next_region < self.prev_regions.len() {
+                let i = t.search.next_region;
+                t.search.next_region += 1;
+                t.search.report.reused_leaves += 1;
+                let r = *self.prev_regions.get(i);
+                let mut node = Node {
+                    branched: r.branched,
+                    region: i as u32,
+                    seed: NO_SEED,
+                    ..self.root()
+                };
+                let mut conflict = false;
+                for k in 0..nb {
+                    if r.branched.get(k) {
+                        if node.fixed.get(k) && node.value.get(k) != r.value.get(k) {
+                            conflict = true;
+                        }
+                        node.fixed.set(k, true);
+                        node.value.set(k, r.value.get(k));
+                    }
+                }
+                if conflict {
+                    // Empty under this tick's variable bounds.
+                    t.search.report.propagated_prunes += 1;
+                    self.close(t, w, &node, HintFrom::Region(i));
+                    continue;
+                }
+                (node, NODE_STACK_CAPACITY)
+            } else if t.search.busy > 0 {
+                return Take::Wait;
+            } else {
+                return Take::Done;
+            };
+            // A carried region without decisions is the whole problem: solved as the root (from
+            // the last root's working set, which it then replaces).
+            let is_root = if t.search.reusing {
+                node.branched == Bits::ZERO
+            } else {
+                t.search.report.nodes == 0
+            };
+            // What this node can hand on as a hint without a QP of its own.
+            let inherited = if node.region != NO_REGION {
+                HintFrom::Region(node.region as usize)
+            } else if slot < NODE_STACK_CAPACITY && !is_root {
+                let n = self.n;
+                let len = t.ws_len[slot];
+                w.ws_len = len;
+                w.ws[..len].copy_from_slice(&t.ws_pool[slot * n..slot * n + len]);
+                w.side[..len].copy_from_slice(&t.side_pool[slot * n..slot * n + len]);
+                w.mu[..len].copy_from_slice(&t.mu_pool[slot * n..slot * n + len]);
+                w.x.copy_from_slice(&t.x_pool[slot * n..(slot + 1) * n]);
+                HintFrom::Taken
+            } else {
+                HintFrom::Nothing
+            };
+            if node.bound >= self.threshold(t.search.incumbent) {
+                t.search.closed_bound = t.search.closed_bound.min(node.bound);
+                self.close(t, w, &node, inherited);
+                continue;
+            }
+            if t.search.report.nodes >= self.settings.max_nodes {
+                self.hand_back(t, w, node, inherited);
+                t.search.stop = Stop::Nodes;
+                return Take::Done;
+            }
+            if Self::expired(deadline) {
+                self.hand_back(t, w, node, inherited);
+                t.search.stop = Stop::Time;
+                return Take::Done;
+            }
+            t.search.report.nodes += 1;
+            if is_root {
+                w.ws_len = t.root_ws.len();
+                w.ws[..w.ws_len].copy_from_slice(&t.root_ws);
+                w.x.copy_from_slice(&t.root_x);
+            }
+            t.seq = t.seq.wrapping_add(1);
+            return Take::Task(Task {
+                node,
+                region_node: node,
+                inherited,
+                is_root,
+                incumbent: t.search.incumbent,
+                seq: t.seq,
+                save_root: false,
+            });
+        }
+    }
+
+    /// Moves the node at stack position `i` to the top, with the copy kept at its position; the
+    /// others keep their order.
+    fn move_to_top(t: &mut Tree, i: usize, n: usize) {
+        let top = t.stack.len() - 1;
+        if i == top {
+            return;
+        }
+        let node = t.stack.remove(i);
+        // Cannot fail: an element was just removed.
+        let _ = t.stack.push(node);
+        let range = i * n..(top + 1) * n;
+        t.x_pool[range.clone()].rotate_left(n);
+        t.ws_pool[range.clone()].rotate_left(n);
+        t.side_pool[range.clone()].rotate_left(n);
+        t.mu_pool[range].rotate_left(n);
+        t.ws_len[i..=top].rotate_left(1);
+    }
+
+    /// Puts a node taken but not explored back when the search stops: a region of the previous
+    /// tick is recorded as an open region of this search (its bound unknown), any other node
+    /// goes back on the stack with the warm start taken with it.
+    fn hand_back(&self, t: &mut Tree, w: &Worker, node: Node, taken: HintFrom) {
+        if node.region != NO_REGION {
+            t.search.report.reused_leaves -= 1;
+            t.search.region_handed_back = true;
+            t.regions
+                .push_from(&self.prev_regions, node.region as usize);
+            return;
+        }
+        let i = t.stack.len();
+        if i < NODE_STACK_CAPACITY {
+            let n = self.n;
+            let len = if taken == HintFrom::Taken {
+                w.ws_len
+            } else {
+                0
+            };
+            t.ws_pool[i * n..i * n + len].copy_from_slice(&w.ws[..len]);
+            t.side_pool[i * n..i * n + len].copy_from_slice(&w.side[..len]);
+            t.mu_pool[i * n..i * n + len].copy_from_slice(&w.mu[..len]);
+            t.ws_len[i] = len;
+            t.x_pool[i * n..(i + 1) * n].copy_from_slice(&w.x);
+        }
+        if t.stack.push(node).is_err() {
+            t.search.uncertain = true;
+            t.regions.lose();
+        }
+    }
+
+    /// Propagation, objective floor, the carried region's bound and the node QP (without the
+    /// lock; `task.incumbent` is the incumbent when the node was taken).
+    fn evaluate(&self, w: &mut Worker, task: &mut Task) -> Outcome {
+        let inherited = task.inherited;
+        let threshold = self.threshold(task.incumbent);
+        let node = &mut task.node;
+        let close = |bound, from, as_taken| Outcome::Close {
+            bound,
+            from,
+            as_taken,
+            uncertain: false,
+        };
+        if self.settings.propagation
+            && match node.seed {
+                NO_SEED => w.prop.run(&mut node.fixed, &mut node.value),
+                k => w
+                    .prop
+                    .run_after(usize::from(k), &mut node.fixed, &mut node.value),
+            } == Propagation::Infeasible
+        {
+            w.counts.propagated_prunes += 1;
+            return close(None, inherited, false);
+        }
+        if self.settings.propagation {
+            w.counts.indifferent_fixings +=
+                w.prop
+                    .fix_indifferent(&self.indifferent, &mut node.fixed, &mut node.value);
+        }
+        let floor = self.node_floor(&node.fixed, &node.value);
+        if floor >= threshold {
+            w.counts.floor_prunes += 1;
+            return close(Some(floor), inherited, false);
+        }
+        self.apply_node(w, &node.fixed, &node.value);
+        // A region of the previous tick: the Lagrangian bound of its carried multipliers on
+        // this tick's data first (no QP).
+        let mut warm = match inherited {
+            _ if task.is_root => Warm::Root,
+            HintFrom::Region(i) => {
+                // Without a hint: from the solver's state, or an empty working set.
+                w.hint_rows.clear();
+                w.hint_mus.clear();
+                Warm::Region(i)
+            }
+            HintFrom::Taken => Warm::Taken,
+            _ => Warm::Root,
+        };
+        if let (HintFrom::Region(i), Some(d), NodeSolver::DualActiveSet) =
+            (inherited, &mut w.dual, self.settings.node_solver)
+        {
+            if let Some(h) = self.prev_regions.hint(i) {
+                w.hint_rows.clear();
+                w.hint_rows.extend(h.rows.iter().map(|&r| r as usize));
+                w.hint_mus.clear();
+                w.hint_mus.extend(h.mus.iter().map(|&m| f64::from(m)));
+                let lb = d.lagrangian_bound(&self.zero_x, &w.hint_rows, &w.hint_mus) + self.r;
+                if lb >= threshold {
+                    w.counts.reuse_prunes += 1;
+                    return close(Some(lb), inherited, true);
+                }
+                node.bound = node.bound.max(lb);
+                if !task.is_root {
+                    warm = Warm::Region(i);
+                }
+            }
+        }
+        let node = *node;
+        let qp = self.solve_node(w, &node, warm, task.incumbent, task.seq);
+        task.save_root =
+            task.is_root && w.x_from_dual && matches!(qp, NodeQp::Solved(_)) && w.dual.is_some();
+        match qp {
+            NodeQp::Infeasible => close(None, HintFrom::Nothing, false),
+            // The working set and multipliers that gave the bound are the hint (measured:
+            // the region's carried hint instead gives more QPs on the next ticks).
+            NodeQp::Cut(qp_bound) => close(
+                Some(node.bound.max(qp_bound + self.r)),
+                HintFrom::Solved,
+                false,
+            ),
+            NodeQp::Interrupted => Outcome::Interrupted,
+            NodeQp::Solved(qp_bound) => {
+                let bound = node.bound.max(qp_bound + self.r);
+                if bound >= threshold {
+                    return close(Some(bound), HintFrom::Solved, false);
+                }
+                if let Some((k, one_first)) = self.fractional(w, &node.fixed) {
+                    return Outcome::Branch {
+                        k,
+                        one_first,
+                        bound,
+                    };
+                }
+                // Integral relaxation: the rounded minimiser solves this subtree — if the node
+                // QP was solved exactly. The dense solver's proximal iterations may stop short
+                // of the optimum; then clarabel solves the node again, exactly.
+                let objective = self.round_into_work(w);
+                if !(w.x_from_dual && objective - bound > self.gap_tolerance(objective)) {
+                    return Outcome::Leaf {
+                        bound,
+                        objective,
+                        from: HintFrom::Solved,
+                        uncertain: false,
+                    };
+                }
+                w.counts.inexact_leaves += 1;
+                match self.clarabel_node(w) {
+                    NodeQp::Solved(qp_bound) => {
+                        let exact = bound.max(qp_bound + self.r);
+                        if exact >= threshold {
+                            return close(Some(exact), HintFrom::Nothing, false);
+                        }
+                        match self.fractional(w, &node.fixed) {
+                            Some((k, one_first)) => Outcome::Branch {
+                                k,
+                                one_first,
+                                bound: exact,
+                            },
+                            None => Outcome::Leaf {
+                                bound: exact,
+                                objective: self.round_into_work(w),
+                                from: HintFrom::Nothing,
+                                uncertain: false,
+                            },
+                        }
+                    }
+                    NodeQp::Interrupted => Outcome::Interrupted,
+                    // The dense solver found a feasible point, so this is numerical trouble:
+                    // keep the valid bound and the dense point (in `work_x`), lose the proof
+                    // (clarabel never cuts a solve short).
+                    NodeQp::Infeasible | NodeQp::Failed | NodeQp::Cut(_) => {
+                        w.counts.qp_failures += 1;
+                        Outcome::Leaf {
+                            bound,
+                            objective,
+                            from: HintFrom::Nothing,
+                            uncertain: true,
+                        }
+                    }
+                }
+            }
+            NodeQp::Failed => {
+                w.counts.qp_failures += 1;
+                if task.is_root {
+                    return Outcome::RootFailure;
+                }
+                // The first free binary, those of `branch_last` after all others.
+                let first_free = (0..self.binaries.len())
+                    .find(|&k| !node.fixed.get(k) && !self.branch_last.get(k))
+                    .or_else(|| (0..self.binaries.len()).find(|&k| !node.fixed.get(k)));
+                match first_free {
+                    Some(k) => {
+                        let x = w.node_x()[self.binaries[k]];
+                        Outcome::Branch {
+                            k,
+                            one_first: x.is_finite() && x >= 0.5,
+                            bound: node.bound,
+                        }
+                    }
+                    None => Outcome::Close {
+                        bound: Some(node.bound),
+                        from: HintFrom::Nothing,
+                        as_taken: false,
+                        uncertain: true,
+                    },
+                }
+            }
+        }
+    }
+
+    /// Applies an evaluated node's outcome to the tree (under the lock).
+    fn settle(&self, t: &mut Tree, w: &mut Worker, task: &Task, outcome: Outcome) {
+        w.counts.drain_into(&mut t.search.report);
+        if task.save_root {
+            if let Some(d) = &w.dual {
+                t.root_ws.clear();
+                t.root_ws.extend_from_slice(d.working_set());
+                t.root_x.copy_from_slice(d.x());
+            }
+        }
+        let node = &task.node;
+        match outcome {
+            Outcome::Close {
+                bound,
+                from,
+                as_taken,
+                uncertain,
+            } => {
+                if let Some(b) = bound {
+                    t.search.closed_bound = t.search.closed_bound.min(b);
+                }
+                t.search.uncertain |= uncertain;
+                let closed = if as_taken { &task.region_node } else { node };
+                self.close(t, w, closed, from);
+            }
+            Outcome::Branch {
+                k,
+                one_first,
+                bound,
+            } => {
+                // Another worker's incumbent may prune it now.
+                if t.search.incumbent < task.incumbent
+                    && bound >= self.threshold(t.search.incumbent)
+                {
+                    t.search.closed_bound = t.search.closed_bound.min(bound);
+                    self.close(t, w, node, HintFrom::Solved);
+                } else {
+                    self.branch(t, w, node, k, one_first, bound, task.seq);
+                }
+            }
+            Outcome::Leaf {
+                bound,
+                objective,
+                from,
+                uncertain,
+            } => {
+                t.search.uncertain |= uncertain;
+                t.search.closed_bound = t.search.closed_bound.min(bound);
+                self.offer_incumbent(t, w, objective);
+                self.close(t, w, node, from);
+            }
+            Outcome::Interrupted => {
+                self.hand_back(t, w, task.region_node, task.inherited);
+                t.search.stop = Stop::Time;
+            }
+            Outcome::RootFailure => {
+                t.search.uncertain = true;
+                t.search.closed_bound = t.search.closed_bound.min(node.bound);
+                self.close(t, w, node, HintFrom::Nothing);
+                t.search.stop = Stop::RootFailure;
+            }
+        }
+    }
+
+    /// Records `node` as a closed (or open, at a stop) region of this search, with its hint and
+    /// centre.
+    fn close(&self, t: &mut Tree, w: &Worker, node: &Node, from: HintFrom) {
+        let centre_vars = &self.centre_vars[..];
+        match from {
+            HintFrom::Region(i) => {
+                // Same origin: the region's own branching decisions are unchanged.
+                t.regions.push_from(&self.prev_regions, i);
+            }
+            HintFrom::Taken => t.regions.push(
+                node.branched,
+                node.value,
+                Some((&w.ws[..w.ws_len], &w.mu[..w.ws_len])),
+                Some((centre_vars, &w.x)),
+            ),
+            HintFrom::Solved => match &w.dual {
+                Some(d) if w.x_from_dual => {
+                    let (_, mus) = d.working_state();
+                    t.regions.push(
+                        node.branched,
+                        node.value,
+                        Some((d.working_set(), mus)),
+                        Some((centre_vars, d.x())),
+                    );
+                }
+                _ => t.regions.push(node.branched, node.value, None, None),
+            },
+            HintFrom::Nothing => t.regions.push(node.branched, node.value, None, None),
+        }
+    }
+
+    /// The objective floor of a node (see [`BranchAndBound::update_objective_floor`]).
+    fn node_floor(&self, fixed: &Bits, value: &Bits) -> f64 {
+        if self.floor == f64::NEG_INFINITY {
+            return f64::NEG_INFINITY;
+        }
+        let mut lb = self.floor;
+        for (k, &j) in self.binaries.iter().enumerate() {
+            let c = self.q[j];
+            if fixed.get(k) {
+                if value.get(k) {
+                    lb += c;
+                }
+            } else {
+                lb += c.min(0.0);
+            }
+        }
+        lb
+    }
+
+    /// Sends the node's binary bounds to the worker's QP solvers (for clarabel a partial `b`
+    /// update of the changed entries).
+    fn apply_node(&self, w: &mut Worker, fixed: &Bits, value: &Bits) {
+        for (k, &j) in self.binaries.iter().enumerate() {
+            let (lo, hi) = if fixed.get(k) {
+                let v = if value.get(k) { 1.0 } else { 0.0 };
+                (v, v)
+            } else {
+                (0.0, 1.0)
+            };
+            w.qp.set_var_rows(j, lo, hi);
+            if let Some(d) = &mut w.dual {
+                d.set_var_bounds(j, lo, hi);
+            }
+        }
+        w.qp.flush();
+    }
+
+    /// Solves the relaxation of `node` (its binaries already applied) on worker `w`, as node
+    /// solve number `seq`: the dense dual active-set solver first, warm-started as `warm` says
+    /// (the parent's working set taken with the node, or the parent itself when the solver
+    /// still holds it; the last root's working set for the root and the candidates, these
+    /// centred at themselves; a carried region starts from its hint, and continues from the
+    /// solver's state instead, when that is valid, without a hint or when the node solved last
+    /// lies in the region), clarabel when the dense solver is off or fails, or when a cut bound
+    /// falls short of the threshold by rounding.
+    fn solve_node(
+        &self,
+        w: &mut Worker,
+        node: &Node,
+        warm: Warm,
+        incumbent: f64,
+        seq: u32,
+    ) -> NodeQp {
+        w.seq = seq;
         // The dense solver's early stop compares bounds without the constant `r`.
-        let threshold = self.threshold(s.incumbent) - self.r;
+        let threshold = self.threshold(incumbent) - self.r;
         // A bound tighter than a small part of the gap tolerance changes nothing.
-        let reference = if s.incumbent.is_finite() {
-            s.incumbent
+        let reference = if incumbent.is_finite() {
+            incumbent
         } else {
             0.0
         };
         let slack_tol = SLACK_FRACTION * self.gap_tolerance(reference);
         if self.settings.node_solver == NodeSolver::DualActiveSet {
-            if let Some(d) = &mut self.dual {
-                let n = self.n;
+            if let Some(d) = &mut w.dual {
                 // A region of the previous tick starts from its own hint, the working set and
                 // multipliers it closed with. It continues from the state the solver holds
                 // instead (when valid) if it has no hint, or if the node solved last lies in
@@ -804,28 +1715,22 @@ impl BranchAndBound {
                 // when the last node lies in the region, 250 k (push_forward_020N: 49 → 33 per
                 // QP).
                 let continues = match warm {
-                    Warm::Slot(_) => node.parent == self.dual_seq,
+                    Warm::Taken => node.parent == w.dual_seq,
                     Warm::Region(_) => {
-                        self.dual_seq != u32::MAX
-                            && (self.hint_rows.is_empty()
-                                || node.branched.agrees(
-                                    &node.value,
-                                    &self.last_fixed,
-                                    &self.last_value,
-                                ))
+                        w.dual_seq != u32::MAX
+                            && (w.hint_rows.is_empty()
+                                || node
+                                    .branched
+                                    .agrees(&node.value, &w.last_fixed, &w.last_value))
                     }
-                    Warm::Root | Warm::Candidate => false,
+                    Warm::Root => false,
                 };
                 let x0: &[f64] = match warm {
                     _ if continues => &[],
-                    Warm::Slot(i) => {
-                        let len = self.ws_len[i];
-                        d.load_working_set(
-                            &self.ws_pool[i * n..i * n + len],
-                            &self.side_pool[i * n..i * n + len],
-                            &self.mu_pool[i * n..i * n + len],
-                        );
-                        &self.x_pool[i * n..(i + 1) * n]
+                    Warm::Taken => {
+                        let len = w.ws_len;
+                        d.load_working_set(&w.ws[..len], &w.side[..len], &w.mu[..len]);
+                        &w.x
                     }
                     // `hint_*` hold the region's hint (converted when its bound was taken).
                     // Centred at the region's carried centre on the variables without a box,
@@ -837,96 +1742,92 @@ impl BranchAndBound {
                     // region's own (and 16.5 nodes). Before the cut, measured on walk_forward:
                     // 48 nodes per tick at the origin, 56 at the last root's minimiser.
                     Warm::Region(i) => {
-                        d.load_working_set_by_sign(&self.hint_rows, &self.hint_mus);
+                        d.load_working_set_by_sign(&w.hint_rows, &w.hint_mus);
                         match self.prev_regions.centre(i) {
                             Some(c) => {
-                                self.region_x.fill(0.0);
+                                w.region_x.fill(0.0);
                                 for (&j, &v) in self.centre_vars.iter().zip(c) {
-                                    self.region_x[j] = f64::from(v);
+                                    w.region_x[j] = f64::from(v);
                                 }
-                                &self.region_x
+                                &w.region_x
                             }
                             None => &self.zero_x,
                         }
                     }
                     Warm::Root => {
-                        d.load_working_set(&self.root_ws, &[], &[]);
-                        &self.root_x
-                    }
-                    Warm::Candidate => {
-                        d.load_working_set(&self.root_ws, &[], &[]);
-                        &self.cand_x
+                        d.load_working_set(&w.ws[..w.ws_len], &[], &[]);
+                        &w.x
                     }
                 };
                 // Continuing from the parent: the proximal centre is the parent's minimiser,
                 // which the solver holds.
                 d.set_slack_tolerance(slack_tol);
                 if continues {
-                    self.work_x.copy_from_slice(d.x());
+                    w.work_x.copy_from_slice(d.x());
                 } else {
-                    self.work_x.copy_from_slice(x0);
+                    w.work_x.copy_from_slice(x0);
                 }
                 let warm = !d.working_set().is_empty();
-                let mut r = d.solve(&self.work_x, threshold, self.settings.int_tol);
-                s.report.qp_solves += 1;
-                s.report.qp_iterations += r.iterations;
-                s.report.prox_iterations += r.outer;
+                let mut r = d.solve(&w.work_x, threshold, self.settings.int_tol);
+                w.counts.qp_solves += 1;
+                w.counts.qp_iterations += r.iterations;
+                w.counts.prox_iterations += r.outer;
                 // A warm working set can hold rows that are dependent in all but rounding, which
                 // makes the solver give up or "prove" infeasibility; from an empty working set
                 // it usually solves the node (measured: nearly every such report was false).
                 if warm && matches!(r.status, DualStatus::Infeasible | DualStatus::Failed) {
                     d.clear_working_set();
-                    r = d.solve(&self.work_x, threshold, self.settings.int_tol);
-                    s.report.qp_solves += 1;
-                    s.report.dual_retries += 1;
-                    s.report.qp_iterations += r.iterations;
-                    s.report.prox_iterations += r.outer;
+                    r = d.solve(&w.work_x, threshold, self.settings.int_tol);
+                    w.counts.qp_solves += 1;
+                    w.counts.dual_retries += 1;
+                    w.counts.qp_iterations += r.iterations;
+                    w.counts.prox_iterations += r.outer;
                 }
-                self.dual_seq = self.seq;
-                self.last_fixed = node.fixed;
-                self.last_value = node.value;
+                w.dual_seq = seq;
+                w.last_fixed = node.fixed;
+                w.last_value = node.value;
                 match r.status {
                     DualStatus::Solved => {
-                        self.x_from_dual = true;
+                        w.x_from_dual = true;
                         // The cut compared its bound without `r`: added back, it can fall short of
                         // the threshold by rounding, and then clarabel decides the node.
-                        if r.cut && r.bound + self.r >= self.threshold(s.incumbent) {
-                            s.report.dual_cuts += 1;
+                        if r.cut && r.bound + self.r >= self.threshold(incumbent) {
+                            w.counts.dual_cuts += 1;
                             return NodeQp::Cut(r.bound);
                         }
                         if !r.cut {
                             return NodeQp::Solved(r.bound);
                         }
-                        self.dual_seq = u32::MAX;
+                        w.dual_seq = u32::MAX;
                     }
                     // Not trusted as a proof: on ill-conditioned working sets the exchange
                     // test meets "certificates" that are rounding (measured: all of them on
                     // some walking ticks). clarabel decides.
                     DualStatus::Infeasible => {
-                        s.report.dual_infeasible += 1;
-                        self.dual_seq = u32::MAX;
+                        w.counts.dual_infeasible += 1;
+                        w.dual_seq = u32::MAX;
                     }
                     DualStatus::Failed => {
-                        s.report.dual_failures += 1;
-                        self.dual_seq = u32::MAX;
+                        w.counts.dual_failures += 1;
+                        w.dual_seq = u32::MAX;
                     }
                     DualStatus::Interrupted => {
-                        self.dual_seq = u32::MAX;
+                        w.dual_seq = u32::MAX;
                         return NodeQp::Interrupted;
                     }
                 }
             }
         }
-        self.clarabel_node(s)
+        self.clarabel_node(w)
     }
 
-    /// Solves the current node's relaxation (binaries already applied) with clarabel.
-    fn clarabel_node(&mut self, s: &mut Search) -> NodeQp {
-        self.x_from_dual = false;
-        let r = self.qp.solve();
-        s.report.qp_solves += 1;
-        s.report.clarabel_solves += 1;
-        s.report.qp_iterations += r.iterations;
+    /// Solves the worker's current node relaxation (binaries already applied) with clarabel.
+    fn clarabel_node(&self, w: &mut Worker) -> NodeQp {
+        w.x_from_dual = false;
+        let r = w.qp.solve();
+        w.counts.qp_solves += 1;
+        w.counts.clarabel_solves += 1;
+        w.counts.qp_iterations += r.iterations;
         match r.status {
             QpStatus::Solved => NodeQp::Solved(r.bound),
             QpStatus::Infeasible => NodeQp::Infeasible,
@@ -952,25 +1853,25 @@ impl BranchAndBound {
         v
     }
 
-    /// Copies the QP solution with rounded binaries into `work_x`; returns its objective.
-    fn round_into_work(&mut self) -> f64 {
-        let x = match &self.dual {
-            Some(d) if self.x_from_dual => d.x(),
-            _ => self.qp.x(),
+    /// Copies the worker's QP solution with rounded binaries into its `work_x`; returns its
+    /// objective.
+    fn round_into_work(&self, w: &mut Worker) -> f64 {
+        let x = match &w.dual {
+            Some(d) if w.x_from_dual => d.x(),
+            _ => w.qp.x(),
         };
-        self.work_x.copy_from_slice(x);
+        w.work_x.copy_from_slice(x);
         for &j in &self.binaries {
-            self.work_x[j] = if self.work_x[j] >= 0.5 { 1.0 } else { 0.0 };
+            w.work_x[j] = if w.work_x[j] >= 0.5 { 1.0 } else { 0.0 };
         }
-        self.objective(&self.work_x)
+        self.objective(&w.work_x)
     }
 
-    /// Offers the rounded QP solution as incumbent; true if accepted.
-    fn offer_incumbent(&mut self, search: &mut Search) -> bool {
-        let obj = self.round_into_work();
-        if obj < search.incumbent {
-            search.incumbent = obj;
-            self.best_x.copy_from_slice(&self.work_x);
+    /// Offers the worker's `work_x` (objective `obj`) as incumbent; true if accepted.
+    fn offer_incumbent(&self, t: &mut Tree, w: &Worker, obj: f64) -> bool {
+        if obj < t.search.incumbent {
+            t.search.incumbent = obj;
+            t.best_x.copy_from_slice(&w.work_x);
             true
         } else {
             false
@@ -994,12 +1895,12 @@ impl BranchAndBound {
         }
     }
 
-    /// The first free binary whose relaxed value is farther than `int_tol` from 0 and 1 (lowest
-    /// index first: the model orders binaries by time; a tie-break is not needed because the
-    /// first one wins), those of `branch_last` after all others, with whether the child `= 1`
-    /// is nearer.
-    fn fractional(&self, fixed: &Bits) -> Option<(usize, bool)> {
-        let x = self.node_x();
+    /// The first free binary whose relaxed value (the worker's last QP) is farther than
+    /// `int_tol` from 0 and 1 (lowest index first: the model orders binaries by time; a
+    /// tie-break is not needed because the first one wins), those of `branch_last` after all
+    /// others, with whether the child `= 1` is nearer.
+    fn fractional(&self, w: &Worker, fixed: &Bits) -> Option<(usize, bool)> {
+        let x = w.node_x();
         // The binaries of `branch_last` only when every other one is integral.
         for last in [false, true] {
             for (k, &j) in self.binaries.iter().enumerate() {
@@ -1018,514 +1919,94 @@ impl BranchAndBound {
         None
     }
 
-    /// Pushes the two children of `node` on binary `k`, the nearer one last (explored first).
-    fn branch(&mut self, node: &Node, k: usize, one_first: bool, bound: f64, search: &mut Search) {
+    /// Pushes the two children of `node` (solved as number `seq` by `w`) on binary `k`, the
+    /// nearer one last (explored first), each with a copy of `w`'s working set and minimiser.
+    #[allow(clippy::too_many_arguments)]
+    fn branch(
+        &self,
+        t: &mut Tree,
+        w: &Worker,
+        node: &Node,
+        k: usize,
+        one_first: bool,
+        bound: f64,
+        seq: u32,
+    ) {
         for v in [!one_first, one_first] {
             let mut child = *node;
             child.fixed.set(k, true);
             child.value.set(k, v);
             child.branched.set(k, true);
             child.bound = bound;
-            child.parent = self.seq;
+            child.parent = seq;
             child.region = NO_REGION;
             // The node was propagated just before its QP (nothing propagates in between).
-            child.seed =
-                if self.settings.propagation && self.prop.complete() && k < NO_SEED as usize {
-                    k as u16
-                } else {
-                    NO_SEED
-                };
-            let i = self.stack.len();
+            child.seed = if self.settings.propagation && w.prop.complete() && k < NO_SEED as usize {
+                k as u16
+            } else {
+                NO_SEED
+            };
+            let i = t.stack.len();
             if i < NODE_STACK_CAPACITY {
                 let n = self.n;
-                let x = match &self.dual {
-                    Some(d) if self.x_from_dual => d.x(),
-                    _ => self.qp.x(),
-                };
-                self.x_pool[i * n..(i + 1) * n].copy_from_slice(x);
-                let len = match &self.dual {
-                    Some(d) if self.x_from_dual => {
+                t.x_pool[i * n..(i + 1) * n].copy_from_slice(w.node_x());
+                let len = match &w.dual {
+                    Some(d) if w.x_from_dual => {
                         let ws = d.working_set();
                         let (sides, mus) = d.working_state();
-                        self.ws_pool[i * n..i * n + ws.len()].copy_from_slice(ws);
-                        self.side_pool[i * n..i * n + ws.len()].copy_from_slice(sides);
-                        self.mu_pool[i * n..i * n + ws.len()].copy_from_slice(mus);
+                        t.ws_pool[i * n..i * n + ws.len()].copy_from_slice(ws);
+                        t.side_pool[i * n..i * n + ws.len()].copy_from_slice(sides);
+                        t.mu_pool[i * n..i * n + ws.len()].copy_from_slice(mus);
                         ws.len()
                     }
                     _ => 0,
                 };
-                self.ws_len[i] = len;
+                t.ws_len[i] = len;
             }
-            if self.stack.push(child).is_err() {
+            if t.stack.push(child).is_err() {
                 // Cannot happen (see NODE_STACK_CAPACITY); stay correct if it does.
-                search.uncertain = true;
-                self.regions.lose();
-                search.closed_bound = search.closed_bound.min(bound);
+                t.search.uncertain = true;
+                t.regions.lose();
+                t.search.closed_bound = t.search.closed_bound.min(bound);
             }
-        }
-    }
-
-    fn expired(deadline: Option<Instant>) -> bool {
-        super::shutdown_requested() || deadline.is_some_and(|d| Instant::now() >= d)
-    }
-
-    /// Solves the MIQP.
-    ///
-    /// 1. Each candidate (a full `x` of length `n`; others are ignored) has its binaries rounded
-    ///    and fixed; after propagation its QP is solved and, if feasible, it becomes the incumbent
-    ///    when better. Duplicate candidates are skipped.
-    /// 2. Depth-first branch-and-bound from the root, or, after [`Self::shift_tree`], below each
-    ///    region of the previous tick in turn (each first bounded by its carried multipliers);
-    ///    once a dive ends and an incumbent exists, the next dive starts from the open node with
-    ///    the lowest bound (`best_bound_to_top`).
-    ///    Every closed node (and every open one at a stop) is recorded as a region for the next
-    ///    tick. A node is pruned when its bound ≥ incumbent
-    ///    − max(abs_gap, rel_gap · |incumbent|), when propagation proves it infeasible, or when
-    ///    its QP is (almost) primal infeasible. After its propagation, a node fixes to 0 the
-    ///    binaries without cost whose rows hold for either value (`propagate.rs`).
-    ///    A node whose QP fails numerically is branched on
-    ///    its first free binary (`branch_last` ones after the others) with the parent's bound; a failed leaf prevents Optimal. A failed
-    ///    root QP ends the search (Error, or Feasible with a candidate incumbent).
-    /// 3. The deadline (the earlier of `deadline` and `Settings::time_limit`) is checked between
-    ///    nodes and inside clarabel's iterations; on expiry the incumbent is returned (Feasible)
-    ///    or TimeLimit.
-    pub fn solve(&mut self, candidates: &[&[f64]], deadline: Option<Instant>) -> Report {
-        let start = Instant::now();
-        let deadline = match (deadline, self.settings.time_limit) {
-            (d, None) => d,
-            (None, Some(t)) => Some(start + t),
-            (Some(d), Some(t)) => Some(d.min(start + t)),
-        };
-        self.qp.set_deadline(deadline);
-        if let Some(d) = &mut self.dual {
-            d.set_deadline(deadline);
-        }
-        self.best_x.fill(f64::NAN);
-        self.stack.clear();
-        self.tried.clear();
-        let reusing = std::mem::take(&mut self.reuse_next);
-        self.regions.clear();
-        // The last tick's binaries are numbered differently: no node of it lies in a region.
-        self.last_fixed = Bits::ZERO;
-        self.last_value = Bits::ZERO;
-        let mut search = Search {
-            incumbent: f64::INFINITY,
-            closed_bound: f64::INFINITY,
-            uncertain: false,
-            reusing,
-            next_region: 0,
-            report: Report {
-                status: Status::Error,
-                objective: f64::INFINITY,
-                bound: f64::NEG_INFINITY,
-                gap: f64::INFINITY,
-                nodes: 0,
-                qp_solves: 0,
-                qp_iterations: 0,
-                propagated_prunes: 0,
-                floor_prunes: 0,
-                reused_leaves: 0,
-                reuse_prunes: 0,
-                prox_iterations: 0,
-                dual_retries: 0,
-                dual_cuts: 0,
-                indifferent_fixings: 0,
-                qp_failures: 0,
-                clarabel_solves: 0,
-                dual_failures: 0,
-                dual_infeasible: 0,
-                inexact_leaves: 0,
-                candidates_accepted: 0,
-                solve_time: Duration::ZERO,
-            },
-        };
-        let stop = if self.root_conflict {
-            // No region was searched: the next tick must not start from an empty partition.
-            self.regions.lose();
-            Stop::None
-        } else {
-            self.run(candidates, deadline, &mut search)
-        };
-        if stop != Stop::None {
-            self.close_open(&search);
-        }
-        self.qp.set_deadline(None);
-        self.finish(search, stop, start)
-    }
-
-    fn run(&mut self, candidates: &[&[f64]], deadline: Option<Instant>, s: &mut Search) -> Stop {
-        let root = Node {
-            fixed: self.root_fixed,
-            value: self.root_value,
-            branched: Bits::ZERO,
-            bound: f64::NEG_INFINITY,
-            parent: u32::MAX,
-            region: NO_REGION,
-            seed: NO_SEED,
-        };
-        // The root first: a stop among the candidates leaves it open (and recorded as the one
-        // region of this search), not an empty, "complete" tree.
-        if !s.reusing {
-            let _ = self.stack.push(root);
-        }
-        for cand in candidates {
-            if Self::expired(deadline) {
-                return Stop::Time;
-            }
-            if cand.len() != self.n {
-                continue;
-            }
-            let mut node = root;
-            let mut ok = true;
-            for (k, &j) in self.binaries.iter().enumerate() {
-                let v = cand[j] >= 0.5;
-                if !cand[j].is_finite() || (node.fixed.get(k) && node.value.get(k) != v) {
-                    ok = false;
-                    break;
-                }
-                node.fixed.set(k, true);
-                node.value.set(k, v);
-            }
-            if !ok || self.tried.contains(&node.value) {
-                continue;
-            }
-            let _ = self.tried.push(node.value);
-            if self.settings.propagation
-                && self.prop.run(&mut node.fixed, &mut node.value) == Propagation::Infeasible
-            {
-                continue;
-            }
-            self.apply_node(&node.fixed, &node.value);
-            self.cand_x.copy_from_slice(cand);
-            match self.solve_node(&node, Warm::Candidate, s) {
-                NodeQp::Solved(_) => {
-                    if self.offer_incumbent(s) {
-                        s.report.candidates_accepted += 1;
-                    }
-                }
-                NodeQp::Interrupted => return Stop::Time,
-                NodeQp::Failed => s.report.qp_failures += 1,
-                // It cannot beat the incumbent.
-                NodeQp::Infeasible | NodeQp::Cut(_) => {}
-            }
-        }
-
-        loop {
-            // Depth-first below each region of the previous tick in turn (or below the root);
-            // once a dive ends, from the open node with the lowest bound.
-            if s.incumbent.is_finite() {
-                self.best_bound_to_top();
-            }
-            let (mut node, slot) = match self.stack.pop() {
-                Some(node) => (node, self.stack.len()),
-                None if s.reusing && s.next_region < self.prev_regions.len() => {
-                    let i = s.next_region;
-                    s.next_region += 1;
-                    s.report.reused_leaves += 1;
-                    let r = *self.prev_regions.get(i);
-                    let mut node = Node {
-                        branched: r.branched,
-                        region: i as u32,
-                        seed: NO_SEED,
-                        ..root
-                    };
-                    let mut conflict = false;
-                    for k in 0..self.binaries.len() {
-                        if r.branched.get(k) {
-                            if node.fixed.get(k) && node.value.get(k) != r.value.get(k) {
-                                conflict = true;
-                            }
-                            node.fixed.set(k, true);
-                            node.value.set(k, r.value.get(k));
-                        }
-                    }
-                    if conflict {
-                        // Empty under this tick's variable bounds.
-                        s.report.propagated_prunes += 1;
-                        self.close(&node, HintFrom::Region(i));
-                        continue;
-                    }
-                    (node, NODE_STACK_CAPACITY)
-                }
-                None => break,
-            };
-            // What this node can hand on as a hint without a QP of its own.
-            let inherited = if node.region != NO_REGION {
-                HintFrom::Region(node.region as usize)
-            } else if slot < NODE_STACK_CAPACITY {
-                HintFrom::Slot(slot)
-            } else {
-                HintFrom::Nothing
-            };
-            if node.bound >= self.threshold(s.incumbent) {
-                s.closed_bound = s.closed_bound.min(node.bound);
-                self.close(&node, inherited);
-                continue;
-            }
-            if s.report.nodes >= self.settings.max_nodes {
-                self.push_back(node, s);
-                return Stop::Nodes;
-            }
-            if Self::expired(deadline) {
-                self.push_back(node, s);
-                return Stop::Time;
-            }
-            // A carried region without decisions is the whole problem: solved as the root (from
-            // the last root's working set, which it then replaces).
-            let is_root = if s.reusing {
-                node.branched == Bits::ZERO
-            } else {
-                s.report.nodes == 0
-            };
-            s.report.nodes += 1;
-            let region_node = node;
-            if self.settings.propagation
-                && match node.seed {
-                    NO_SEED => self.prop.run(&mut node.fixed, &mut node.value),
-                    k => self
-                        .prop
-                        .run_after(usize::from(k), &mut node.fixed, &mut node.value),
-                } == Propagation::Infeasible
-            {
-                s.report.propagated_prunes += 1;
-                self.close(&node, inherited);
-                continue;
-            }
-            if self.settings.propagation {
-                s.report.indifferent_fixings +=
-                    self.prop
-                        .fix_indifferent(&self.indifferent, &mut node.fixed, &mut node.value);
-            }
-            let floor = self.node_floor(&node.fixed, &node.value);
-            if floor >= self.threshold(s.incumbent) {
-                s.report.floor_prunes += 1;
-                s.closed_bound = s.closed_bound.min(floor);
-                self.close(&node, inherited);
-                continue;
-            }
-            self.apply_node(&node.fixed, &node.value);
-            // A region of the previous tick: the Lagrangian bound of its carried multipliers on
-            // this tick's data first (no QP).
-            let mut warm = match inherited {
-                _ if is_root => Warm::Root,
-                HintFrom::Region(i) => {
-                    // Without a hint: from the solver's state, or an empty working set.
-                    self.hint_rows.clear();
-                    self.hint_mus.clear();
-                    Warm::Region(i)
-                }
-                HintFrom::Slot(i) => Warm::Slot(i),
-                _ => Warm::Root,
-            };
-            if let (HintFrom::Region(i), Some(d), NodeSolver::DualActiveSet) =
-                (inherited, &mut self.dual, self.settings.node_solver)
-            {
-                if let Some(h) = self.prev_regions.hint(i) {
-                    self.hint_rows.clear();
-                    self.hint_rows.extend(h.rows.iter().map(|&r| r as usize));
-                    self.hint_mus.clear();
-                    self.hint_mus.extend(h.mus.iter().map(|&m| f64::from(m)));
-                    let lb =
-                        d.lagrangian_bound(&self.zero_x, &self.hint_rows, &self.hint_mus) + self.r;
-                    if lb >= self.threshold(s.incumbent) {
-                        s.report.reuse_prunes += 1;
-                        s.closed_bound = s.closed_bound.min(lb);
-                        self.close(&region_node, inherited);
-                        continue;
-                    }
-                    node.bound = node.bound.max(lb);
-                    if !is_root {
-                        warm = Warm::Region(i);
-                    }
-                }
-            }
-            let qp = self.solve_node(&node, warm, s);
-            if is_root && self.x_from_dual {
-                if let (NodeQp::Solved(_), Some(d)) = (qp, &self.dual) {
-                    self.root_ws.clear();
-                    self.root_ws.extend_from_slice(d.working_set());
-                    self.root_x.copy_from_slice(d.x());
-                }
-            }
-            match qp {
-                NodeQp::Infeasible => self.close(&node, HintFrom::Nothing),
-                // The working set and multipliers that gave the bound are the hint (measured:
-                // the region's carried hint instead gives more QPs on the next ticks).
-                NodeQp::Cut(qp_bound) => {
-                    let bound = node.bound.max(qp_bound + self.r);
-                    s.closed_bound = s.closed_bound.min(bound);
-                    self.close(&node, HintFrom::Solved);
-                }
-                NodeQp::Interrupted => {
-                    self.push_back(region_node, s);
-                    return Stop::Time;
-                }
-                NodeQp::Solved(qp_bound) => {
-                    let bound = node.bound.max(qp_bound + self.r);
-                    if bound >= self.threshold(s.incumbent) {
-                        s.closed_bound = s.closed_bound.min(bound);
-                        self.close(&node, HintFrom::Solved);
-                        continue;
-                    }
-                    match self.fractional(&node.fixed) {
-                        Some((k, one_first)) => self.branch(&node, k, one_first, bound, s),
-                        None => {
-                            // Integral relaxation: the rounded minimiser solves this subtree —
-                            // if the node QP was solved exactly. The dense solver's proximal
-                            // iterations may stop short of the optimum; then clarabel solves the
-                            // node again, exactly.
-                            let obj = self.round_into_work();
-                            if self.x_from_dual && obj - bound > self.gap_tolerance(obj) {
-                                s.report.inexact_leaves += 1;
-                                match self.clarabel_node(s) {
-                                    NodeQp::Solved(qp_bound) => {
-                                        let exact = bound.max(qp_bound + self.r);
-                                        if exact >= self.threshold(s.incumbent) {
-                                            s.closed_bound = s.closed_bound.min(exact);
-                                            self.close(&node, HintFrom::Nothing);
-                                            continue;
-                                        }
-                                        match self.fractional(&node.fixed) {
-                                            Some((k, one_first)) => {
-                                                self.branch(&node, k, one_first, exact, s)
-                                            }
-                                            None => {
-                                                s.closed_bound = s.closed_bound.min(exact);
-                                                self.offer_incumbent(s);
-                                                self.close(&node, HintFrom::Nothing);
-                                            }
-                                        }
-                                        continue;
-                                    }
-                                    NodeQp::Interrupted => {
-                                        self.push_back(region_node, s);
-                                        return Stop::Time;
-                                    }
-                                    // The dense solver found a feasible point, so this is
-                                    // numerical trouble: keep the valid bound, lose the proof
-                                    // (clarabel never cuts a solve short).
-                                    NodeQp::Infeasible | NodeQp::Failed | NodeQp::Cut(_) => {
-                                        s.report.qp_failures += 1;
-                                        s.uncertain = true;
-                                    }
-                                }
-                            }
-                            s.closed_bound = s.closed_bound.min(bound);
-                            self.offer_incumbent(s);
-                            self.close(&node, HintFrom::Solved);
-                        }
-                    }
-                }
-                NodeQp::Failed => {
-                    s.report.qp_failures += 1;
-                    if is_root {
-                        s.uncertain = true;
-                        s.closed_bound = s.closed_bound.min(node.bound);
-                        self.close(&node, HintFrom::Nothing);
-                        return Stop::RootFailure;
-                    }
-                    // The first free binary, those of `branch_last` after all others.
-                    let first_free = (0..self.binaries.len())
-                        .find(|&k| !node.fixed.get(k) && !self.branch_last.get(k))
-                        .or_else(|| (0..self.binaries.len()).find(|&k| !node.fixed.get(k)));
-                    match first_free {
-                        Some(k) => {
-                            let x = self.node_x()[self.binaries[k]];
-                            let one_first = x.is_finite() && x >= 0.5;
-                            self.branch(&node, k, one_first, node.bound, s);
-                        }
-                        None => {
-                            s.uncertain = true;
-                            s.closed_bound = s.closed_bound.min(node.bound);
-                            self.close(&node, HintFrom::Nothing);
-                        }
-                    }
-                }
-            }
-        }
-        Stop::None
-    }
-
-    /// Best-bound backtracking: when the node on top of the stack is not a child of the node
-    /// solved last (a dive has ended), the open node with the lowest bound (the most recent of
-    /// equal ones) is moved to the top, with the copy kept at its stack position, so that the
-    /// search dives next from there instead of from the deepest open sibling. Depth-first
-    /// search finds the incumbents from which the proof prunes late when the first dive ends
-    /// far from the optimum (walk_forward tick 0, cold: incumbents 0.257, 0.209, 0.202, 0.173,
-    /// the optimum 0.167 at node 122 of 148, from the second child of a depth-1 node).
-    /// Measured on the 460 benchmark ticks: cold 39.6 → 36.7 nodes and 615 k → 586 k
-    /// active-set iterations per tick, warm 17.4 → 16.8 nodes and 12.1 → 11.6 QPs; the
-    /// largest trees: walk_forward tick 0 148 → 70 nodes, push_recovery tick 11 125 → 74 (cold).
-    ///
-    /// Each dive keeps at most one open node per depth plus the two children just made, so a
-    /// jump is taken only while another full dive fits in the stack ([`NODE_STACK_CAPACITY`]);
-    /// otherwise the search goes on depth-first.
-    fn best_bound_to_top(&mut self) {
-        let len = self.stack.len();
-        if len < 2
-            || self.stack[len - 1].parent == self.seq
-            || len + self.binaries.len() + 2 > NODE_STACK_CAPACITY
-        {
-            return;
-        }
-        let top = len - 1;
-        let mut best = top;
-        for i in (0..top).rev() {
-            if self.stack[i].bound < self.stack[best].bound {
-                best = i;
-            }
-        }
-        if best == top {
-            return;
-        }
-        let node = self.stack.remove(best);
-        // Cannot fail: an element was just removed.
-        let _ = self.stack.push(node);
-        let n = self.n;
-        let range = best * n..(top + 1) * n;
-        self.x_pool[range.clone()].rotate_left(n);
-        self.ws_pool[range.clone()].rotate_left(n);
-        self.side_pool[range.clone()].rotate_left(n);
-        self.mu_pool[range].rotate_left(n);
-        self.ws_len[best..=top].rotate_left(1);
-    }
-
-    /// Puts an unexplored node back when the search stops early: a region of the previous tick
-    /// is handed back to the list it came from (it is still open), any other node to the stack.
-    fn push_back(&mut self, node: Node, s: &mut Search) {
-        if node.region != NO_REGION {
-            debug_assert_eq!(node.region as usize + 1, s.next_region);
-            s.next_region -= 1;
-            s.report.reused_leaves -= 1;
-        } else {
-            let _ = self.stack.push(node);
         }
     }
 
     /// After a stop: the open nodes and the regions of the previous tick not taken yet are
     /// regions of this search too (open ones).
-    fn close_open(&mut self, s: &Search) {
-        for i in 0..self.stack.len() {
-            let node = self.stack[i];
-            self.close(&node, HintFrom::Slot(i));
+    fn close_open(&self, t: &mut Tree) {
+        for i in 0..t.stack.len() {
+            let node = t.stack[i];
+            let len = t.ws_len[i];
+            let n = self.n;
+            t.regions.push(
+                node.branched,
+                node.value,
+                Some((
+                    &t.ws_pool[i * n..i * n + len],
+                    &t.mu_pool[i * n..i * n + len],
+                )),
+                Some((&self.centre_vars, &t.x_pool[i * n..(i + 1) * n])),
+            );
         }
-        if s.reusing {
-            for i in s.next_region..self.prev_regions.len() {
-                self.regions.push_from(&self.prev_regions, i);
+        if t.search.reusing {
+            for i in t.search.next_region..self.prev_regions.len() {
+                t.regions.push_from(&self.prev_regions, i);
             }
         }
     }
 
-    fn finish(&mut self, mut s: Search, stop: Stop, start: Instant) -> Report {
-        let mut open = self
+    fn finish(&self, t: &mut Tree, stop: Stop, start: Instant) -> Report {
+        let s = &mut t.search;
+        let mut open = t
             .stack
             .iter()
             .fold(f64::INFINITY, |acc, node| acc.min(node.bound));
-        if s.reusing && s.next_region < self.prev_regions.len() {
+        if s.region_handed_back || (s.reusing && s.next_region < self.prev_regions.len()) {
             // Regions of the previous tick not looked at: nothing is known about them.
             open = f64::NEG_INFINITY;
         }
-        self.stack.clear();
+        t.stack.clear();
         let has_inc = s.incumbent.is_finite();
         let bound = s.incumbent.min(s.closed_bound).min(open);
         let tol = self
@@ -1561,7 +2042,7 @@ impl BranchAndBound {
             f64::INFINITY
         };
         r.solve_time = start.elapsed();
-        s.report
+        *r
     }
 }
 
@@ -1719,11 +2200,17 @@ mod tests {
         let ticks: Vec<&[f64]> = (0..5).map(|t| &targets[t..t + 5]).collect();
         let (mut reused, mut prunes) = (0, 0);
         for k in [1.5, 2.5, 3.0] {
-            for node_solver in [NodeSolver::DualActiveSet, NodeSolver::Clarabel] {
+            for (node_solver, threads) in [
+                (NodeSolver::DualActiveSet, 1),
+                (NodeSolver::Clarabel, 1),
+                (NodeSolver::DualActiveSet, 2),
+            ] {
                 // How the first tick ends: node limits (open nodes are regions too), a time limit
                 // that expires before the first candidate, or a full search.
                 for first in [Some(1), Some(3), None, Some(100)] {
-                    let settings = Settings::default().node_solver(node_solver);
+                    let settings = Settings::default()
+                        .node_solver(node_solver)
+                        .threads(threads);
                     let p0 = toy(ticks[0], k);
                     let first_settings = match first {
                         Some(limit) => settings.max_nodes(limit),
@@ -1733,7 +2220,7 @@ mod tests {
                     bnb.set_tick_shift(toy_shift(&p0)).unwrap();
                     let zeros = vec![0.0; p0.n];
                     let r0 = bnb.solve(&[&zeros], None);
-                    assert_partition(&bnb.regions, 5, "first tick");
+                    assert_partition(&bnb.tree().regions, 5, "first tick");
                     bnb.set_settings(settings).unwrap();
                     if !r0.status.has_solution() {
                         // Nothing to carry over without an incumbent.
@@ -1753,16 +2240,16 @@ mod tests {
                         bnb.update_row_bounds(&p.lower, &p.upper).unwrap();
                         bnb.update_var_bounds(&p.var_lower, &p.var_upper).unwrap();
                         assert!(bnb.shift_tree());
-                        assert_partition(&bnb.prev_regions, 5, "shifted");
+                        assert_partition(&bnb.core.prev_regions, 5, "shifted");
                         let r = bnb.solve(&[], None);
-                        assert_partition(&bnb.regions, 5, "reused tick");
+                        assert_partition(&bnb.tree().regions, 5, "reused tick");
                         reused += r.reused_leaves;
                         prunes += r.reuse_prunes;
                         let fresh = BranchAndBound::new(&p, settings).unwrap().solve(&[], None);
-                        assert_eq!(r.status, Status::Optimal, "{node_solver:?} {r:?}");
+                        assert_eq!(r.status, Status::Optimal, "{node_solver:?} {threads} {r:?}");
                         assert!(
                             (r.objective - fresh.objective).abs() < 1e-6,
-                            "{node_solver:?} k {k}: {} vs {}",
+                            "{node_solver:?} {threads} k {k}: {} vs {}",
                             r.objective,
                             fresh.objective
                         );
@@ -1777,13 +2264,29 @@ mod tests {
         assert!(reused > 0, "{reused} regions reused, {prunes} closed");
     }
 
+    /// Which open node `Core::take` hands a worker: its own dive's (the children of the node it
+    /// solved last, wherever they are in the stack), else the lowest bound while another dive
+    /// fits, else the top; the node's copy goes with it and the others keep their order.
     #[test]
-    fn best_bound_backtracking_moves_the_lowest_open_node_and_its_copy() {
+    fn a_worker_takes_its_own_child_else_the_lowest_open_node_with_its_copy() {
         let p = toy(&[0.9, 0.8, 0.9, 0.1], 2.0);
         let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
-        let n = bnb.n;
-        let fill = |bnb: &mut BranchAndBound, bounds: &[f64]| {
-            bnb.stack.clear();
+        let n = bnb.n();
+        let nb = bnb.core.binaries.len();
+        let BranchAndBound {
+            core,
+            workers,
+            shared,
+            ..
+        } = &mut bnb;
+        let t = shared.tree.get_mut().unwrap();
+        let w = &mut workers[0];
+        let fill = |t: &mut Tree, bounds: &[f64]| {
+            t.stack.clear();
+            t.search = Search::new(false);
+            t.search.incumbent = 100.0;
+            // Not the first node (the root).
+            t.search.report.nodes = 1;
             for (i, &b) in bounds.iter().enumerate() {
                 let node = Node {
                     fixed: Bits::ZERO,
@@ -1794,50 +2297,74 @@ mod tests {
                     region: NO_REGION,
                     seed: NO_SEED,
                 };
-                bnb.stack.push(node).unwrap();
-                bnb.x_pool[i * n..(i + 1) * n].fill(i as f64);
-                bnb.ws_pool[i * n] = i;
-                bnb.side_pool[i * n] = i as i8;
-                bnb.mu_pool[i * n] = -(i as f64);
-                bnb.ws_len[i] = i + 1;
+                t.stack.push(node).unwrap();
+                t.x_pool[i * n..(i + 1) * n].fill(i as f64);
+                t.ws_pool[i * n] = i;
+                t.side_pool[i * n] = i as i8;
+                t.mu_pool[i * n] = -(i as f64);
+                t.ws_len[i] = i % n + 1;
             }
         };
-        let parents =
-            |bnb: &BranchAndBound| bnb.stack.iter().map(|nd| nd.parent).collect::<Vec<_>>();
-        // A dive has ended (the top is not a child of the last solve): the lowest bound (the
-        // later of the two 1.0) goes to the top with its copy; the others keep their order.
-        fill(&mut bnb, &[2.0, 1.0, 3.0, 1.0, 5.0, 4.0]);
-        bnb.seq = 7;
-        bnb.best_bound_to_top();
-        assert_eq!(parents(&bnb), [100, 101, 102, 104, 105, 103]);
-        for (pos, from) in [(3, 4), (4, 5), (5, 3)] {
-            assert!(bnb.x_pool[pos * n..(pos + 1) * n]
+        let parents = |t: &Tree| t.stack.iter().map(|nd| nd.parent).collect::<Vec<_>>();
+        let taken = |t: &mut Tree, w: &mut Worker| match core.take(t, w, None) {
+            Take::Task(task) => task.node.parent,
+            Take::Wait => 0,
+            Take::Done => 1,
+        };
+        // A dive has ended (no open node is a child of the worker's last solve): the lowest
+        // bound (the later of the two 1.0) is taken with its copy; the others keep their order.
+        fill(t, &[2.0, 1.0, 3.0, 1.0, 5.0, 4.0]);
+        w.seq = 7;
+        assert_eq!(taken(t, w), 103);
+        assert_eq!(parents(t), [100, 101, 102, 104, 105]);
+        assert!(w.x.iter().all(|&v| v == 3.0));
+        assert_eq!((w.ws_len, w.ws[0], w.side[0], w.mu[0]), (4, 3, 3, -3.0));
+        for (pos, from) in [(3, 4), (4, 5)] {
+            assert!(t.x_pool[pos * n..(pos + 1) * n]
                 .iter()
                 .all(|&v| v == from as f64));
-            assert_eq!(bnb.ws_pool[pos * n], from);
-            assert_eq!(bnb.side_pool[pos * n], from as i8);
-            assert_eq!(bnb.mu_pool[pos * n], -(from as f64));
-            assert_eq!(bnb.ws_len[pos], from + 1);
+            assert_eq!(t.ws_pool[pos * n], from);
+            assert_eq!(t.side_pool[pos * n], from as i8);
+            assert_eq!(t.mu_pool[pos * n], -(from as f64));
+            assert_eq!(t.ws_len[pos], from % n + 1);
         }
         // Diving: the top is a child of the node solved last.
-        fill(&mut bnb, &[2.0, 1.0, 3.0]);
-        bnb.seq = 102;
-        bnb.best_bound_to_top();
-        assert_eq!(parents(&bnb), [100, 101, 102]);
-        // No room for another dive: depth-first.
-        let nb = bnb.binaries.len();
+        fill(t, &[2.0, 1.0, 3.0]);
+        w.seq = 102;
+        assert_eq!(taken(t, w), 102);
+        // Its own child below another worker's: still its own.
+        fill(t, &[2.0, 1.0, 3.0]);
+        w.seq = 100;
+        assert_eq!(taken(t, w), 100);
+        assert_eq!(parents(t), [101, 102]);
+        // Without an incumbent: the top.
+        fill(t, &[2.0, 1.0, 3.0]);
+        t.search.incumbent = f64::INFINITY;
+        w.seq = 7;
+        assert_eq!(taken(t, w), 102);
+        // No room for another dive: depth-first; with another worker busy, wait.
         let full: Vec<f64> = (0..NODE_STACK_CAPACITY - nb - 1)
             .map(|i| 10.0 - i as f64 * 1e-3)
             .collect();
-        fill(&mut bnb, &full);
-        bnb.stack[0].bound = 0.0;
-        bnb.seq = 7;
-        bnb.best_bound_to_top();
-        assert_eq!(bnb.stack[0].bound, 0.0);
-        fill(&mut bnb, &full[1..]);
-        bnb.stack[0].bound = 0.0;
-        bnb.best_bound_to_top();
-        assert_eq!(bnb.stack.last().unwrap().bound, 0.0);
+        fill(t, &full);
+        t.stack[0].bound = 0.0;
+        assert_eq!(taken(t, w), 100 + full.len() as u32 - 1);
+        assert_eq!(t.stack[0].bound, 0.0);
+        fill(t, &full);
+        t.search.busy = 1;
+        assert_eq!(taken(t, w), 0, "waits");
+        fill(t, &full[1..]);
+        t.stack[0].bound = 0.0;
+        assert_eq!(taken(t, w), 100);
+        // One more dive fits, but not one per worker: wait for the busy one.
+        fill(t, &full[1..]);
+        t.search.busy = 1;
+        assert_eq!(taken(t, w), 0, "waits");
+        // A bound at the incumbent is closed, not handed out; an empty stack with nobody busy
+        // ends the search.
+        fill(t, &[100.0]);
+        assert_eq!(taken(t, w), 1);
+        assert_eq!(t.regions.len(), 1);
     }
 
     #[test]
@@ -2004,9 +2531,10 @@ mod tests {
             let rep = bnb.solve(&[], None);
             assert_eq!(rep.status, Status::Optimal);
             assert!((rep.objective - 0.87).abs() < 1e-6, "{rep:?}");
-            assert!(bnb.regions.len() > 1, "the root is branched on");
+            let regions = &bnb.tree().regions;
+            assert!(regions.len() > 1, "the root is branched on");
             (0..4)
-                .filter(|&k| (0..bnb.regions.len()).all(|i| bnb.regions.get(i).branched.get(k)))
+                .filter(|&k| (0..regions.len()).all(|i| regions.get(i).branched.get(k)))
                 .collect::<Vec<_>>()
         };
         assert!(root_branches(&[]).contains(&0));

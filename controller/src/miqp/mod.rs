@@ -40,6 +40,7 @@ pub mod instance;
 mod problem;
 mod propagate;
 mod qp;
+mod threads;
 mod tree;
 
 pub use bnb::BranchAndBound;
@@ -72,6 +73,9 @@ pub const MAX_BINARIES: usize = 256;
 /// best-bound backtracking starts a new dive only while another full one (the number of
 /// binaries + 2 nodes) fits.
 pub const NODE_STACK_CAPACITY: usize = MAX_BINARIES + 2;
+
+/// Largest [`Settings::threads`].
+pub const MAX_THREADS: usize = 8;
 
 /// A fixed-size set of binary positions (bit `k` = binary number `k` in sorted order).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -124,6 +128,12 @@ pub struct Settings {
     pub propagation_passes: u32,
     /// Which solver answers the node QPs. Default [`NodeSolver::DualActiveSet`].
     pub node_solver: NodeSolver,
+    /// Threads searching the tree together, 1 to [`MAX_THREADS`]: the calling thread and
+    /// `threads − 1` helper threads started at set-up, each with its own node solvers (see
+    /// `bnb.rs`). Fixed at set-up. With one thread the search is deterministic; with more, the
+    /// optimum is the same (within the gap) but which nodes are explored depends on timing.
+    /// Default 1.
+    pub threads: usize,
 }
 
 /// The solver of the QP relaxations (`[solver] node_solver` in the controller config).
@@ -150,6 +160,7 @@ impl Default for Settings {
             propagation: true,
             propagation_passes: 20,
             node_solver: NodeSolver::DualActiveSet,
+            threads: 1,
         }
     }
 }
@@ -190,6 +201,11 @@ impl Settings {
         self.node_solver = v;
         self
     }
+    /// Sets [`Settings::threads`].
+    pub fn threads(mut self, v: usize) -> Self {
+        self.threads = v;
+        self
+    }
     /// Sets [`Settings::propagation_passes`].
     pub fn propagation_passes(mut self, v: u32) -> Self {
         self.propagation_passes = v;
@@ -206,6 +222,9 @@ impl Settings {
         }
         if !(self.int_tol >= 0.0 && self.int_tol < 0.5) {
             return Err(bad("int_tol must be in [0, 0.5)"));
+        }
+        if !(1..=MAX_THREADS).contains(&self.threads) {
+            return Err(bad("threads must be in 1..=8"));
         }
         Ok(())
     }
@@ -350,6 +369,8 @@ pub enum SetupError {
     InvalidSettings(&'static str),
     /// clarabel refused the problem.
     Clarabel(String),
+    /// A helper thread could not be started.
+    Thread(String),
 }
 
 impl fmt::Display for SetupError {
@@ -361,6 +382,7 @@ impl fmt::Display for SetupError {
             }
             SetupError::InvalidSettings(s) => write!(f, "invalid settings: {s}"),
             SetupError::Clarabel(s) => write!(f, "{s}"),
+            SetupError::Thread(s) => write!(f, "cannot start a solver helper thread: {s}"),
         }
     }
 }
