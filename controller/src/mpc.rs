@@ -162,8 +162,19 @@ pub struct Mpc {
 }
 
 impl Mpc {
-    /// Builds the controller: the model, the solver and every buffer.
+    /// Builds the controller: the model, the solver (with its `solver.threads − 1` helper
+    /// threads) and every buffer.
     pub fn new(robot: &RobotConfig, cfg: &ControllerConfig) -> Result<Self, MpcError> {
+        Self::with_thread_setup(robot, cfg, None)
+    }
+
+    /// [`Self::new`], with `setup` run first on each of the solver's helper threads (the
+    /// controller process gives them the control thread's priority and CPUs).
+    pub fn with_thread_setup(
+        robot: &RobotConfig,
+        cfg: &ControllerConfig,
+        setup: Option<miqp::ThreadSetup>,
+    ) -> Result<Self, MpcError> {
         let t = cfg.horizon.period_s;
         let l = &robot.limits;
         let span = l.max_step_length_m.max(l.max_step_width_m);
@@ -183,8 +194,8 @@ impl Mpc {
         }
         let model = WalkingModel::new(robot, cfg);
         let problem = model.problem();
-        let mut solver =
-            BranchAndBound::new(&problem, cfg.solver.settings()).map_err(MpcError::Setup)?;
+        let mut solver = BranchAndBound::with_thread_setup(&problem, cfg.solver.settings(), setup)
+            .map_err(MpcError::Setup)?;
         solver
             .set_difference_boxes(&model.difference_boxes())
             .map_err(MpcError::Update)?;

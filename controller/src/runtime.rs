@@ -36,7 +36,7 @@ use shared_types::{Plan, PlanStatus, Telemetry};
 use tracing::{debug, info, warn};
 
 use crate::alloc;
-use crate::config::{ControllerConfig, CpuList, RobotConfig};
+use crate::config::{ControllerConfig, CpuList, RobotConfig, RuntimeConfig};
 use crate::ipc::{ControllerPorts, Endpoint, IpcError, WatchdogPorts};
 use crate::mpc::{Mpc, MpcError, TickReport};
 use crate::rt::{self, RtOutcome};
@@ -105,6 +105,15 @@ fn watchdog_thread_setup(priority: i32, cpus: CpuList) -> Box<dyn FnOnce() + Sen
     })
 }
 
+/// The solver's helper threads search the control thread's tree: its priority, its CPUs.
+fn solver_thread_setup(rtc: &RuntimeConfig) -> crate::miqp::ThreadSetup {
+    let (priority, cpus) = (rtc.sched_fifo_priority, rtc.cpu_affinity);
+    Arc::new(move || {
+        log_outcome("solver helper thread", &rt::set_fifo_priority(priority));
+        log_outcome("solver helper thread", &rt::set_affinity(&cpus));
+    })
+}
+
 /// Counters kept by the control thread.
 #[derive(Default)]
 struct Counters {
@@ -142,7 +151,8 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, RunError>
         pool.bytes / 1024,
         pool.region_bytes / 1024
     );
-    let mut mpc = Mpc::new(&robot, &cfg).map_err(err)?;
+    let mut mpc =
+        Mpc::with_thread_setup(&robot, &cfg, Some(solver_thread_setup(&rtc))).map_err(err)?;
     mpc.set_dump_dir(opts.dump_miqp.as_deref()).map_err(err)?;
     if let Some(d) = &opts.dump_miqp {
         warn!(

@@ -24,6 +24,7 @@
 //! incumbent is still a valid bound, so every prune stays exact; `settle` closes a node whose
 //! bound the newer incumbent reaches instead of branching on it.
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
@@ -31,7 +32,7 @@ use super::dual::{DualActiveSet, DualStatus};
 use super::problem::{binary_bounds, check_binary_bounds, check_bounds, Problem, SparseMatrix};
 use super::propagate::{Propagation, Propagator};
 use super::qp::{QpStatus, QpWorkspace, RowSlots, NO_ROW};
-use super::threads::Helper;
+use super::threads::{Helper, Lease};
 use super::tree::Regions;
 use super::{
     Bits, DifferenceBox, NodeSolver, Report, Settings, SetupError, Status, TickShift, UpdateError,
@@ -48,6 +49,9 @@ const MAX_REGIONS: usize = 2048;
 const MAX_HINT_ENTRIES: usize = 65536;
 /// `Node::region` of a node that is not a region of the previous tick.
 const NO_REGION: u32 = u32::MAX;
+
+/// `Search::first_region` and `Search::skip_region` when there is none.
+const NO_INDEX: usize = usize::MAX;
 
 /// Candidates remembered per solve to skip duplicates.
 const MAX_TRIED_CANDIDATES: usize = 8;
@@ -140,16 +144,36 @@ struct Search {
     /// The search started from the previous tick's regions; the next one not yet taken.
     reusing: bool,
     next_region: usize,
+    /// The region taken before the others (the one holding the last candidate, which the
+    /// calling thread's dense solver can continue from), until taken; and, once taken, the
+    /// index `next_region` skips.
+    first_region: usize,
+    skip_region: usize,
     /// A region of the previous tick was taken and handed back unexplored at a stop (recorded
     /// as an open region of this search; its bound is unknown).
     region_handed_back: bool,
     stop: Stop,
-    /// Workers evaluating a node now.
+    /// Workers evaluating a node now, and workers waiting for one of them.
     busy: usize,
+    waiting: usize,
     report: Report,
 }
 
 impl Search {
+    /// Whether some region of the previous tick (of `count`) has not been taken yet.
+    fn regions_left(&self, count: usize) -> bool {
+        self.reusing && (self.first_region != NO_INDEX || self.cursor() < count)
+    }
+
+    /// The next region in order, past the one taken first.
+    fn cursor(&self) -> usize {
+        if self.next_region == self.skip_region {
+            self.next_region + 1
+        } else {
+            self.next_region
+        }
+    }
+
     fn new(reusing: bool) -> Self {
         Search {
             incumbent: f64::INFINITY,
@@ -157,9 +181,12 @@ impl Search {
             uncertain: false,
             reusing,
             next_region: 0,
+            first_region: NO_INDEX,
+            skip_region: NO_INDEX,
             region_handed_back: false,
             stop: Stop::None,
             busy: 0,
+            waiting: 0,
             report: Report {
                 status: Status::Error,
                 objective: f64::INFINITY,
@@ -269,6 +296,12 @@ struct Core {
     /// tick later.
     centre_vars: Vec<usize>,
     centre_shift: Vec<usize>,
+    /// The pruning threshold of the current incumbent without `r` (`f64` bits), which every
+    /// worker's dense solver reads during its solves (`DualActiveSet::set_live_threshold`): a
+    /// node QP another worker's incumbent has made prunable stops at its next cut test.
+    live: Arc<AtomicU64>,
+    /// The current incumbent (`f64` bits), for the same purpose in the prune tests.
+    live_incumbent: AtomicU64,
 }
 
 /// One node solver with its state (see the module docs); one per thread.
@@ -474,9 +507,14 @@ impl BranchAndBound {
                 curved[j] = true;
             }
         }
+        let live = Arc::new(AtomicU64::new(f64::INFINITY.to_bits()));
         let mut workers = Vec::with_capacity(settings.threads);
         for _ in 0..settings.threads {
-            workers.push(Worker::new(problem, &binaries, &is_binary, &settings)?);
+            let mut w = Worker::new(problem, &binaries, &is_binary, &settings)?;
+            if let Some(d) = &mut w.dual {
+                d.set_live_threshold(Arc::clone(&live));
+            }
+            workers.push(w);
         }
         if workers[0].dual.is_none() && settings.node_solver == NodeSolver::DualActiveSet {
             tracing::warn!(
@@ -517,6 +555,8 @@ impl BranchAndBound {
             zero_x: vec![0.0; n],
             centre_vars,
             centre_shift: vec![TickShift::NONE; nc],
+            live,
+            live_incumbent: AtomicU64::new(f64::INFINITY.to_bits()),
         };
         let tree = Tree {
             stack: Box::new(heapless::Vec::new()),
@@ -971,6 +1011,9 @@ impl BranchAndBound {
             w.last_value = Bits::ZERO;
         }
         let reusing = std::mem::take(&mut self.reuse_next);
+        for live in [&*self.core.live, &self.core.live_incumbent] {
+            live.store(f64::INFINITY.to_bits(), Ordering::Relaxed);
+        }
         {
             let t = self
                 .shared
@@ -1075,28 +1118,40 @@ impl BranchAndBound {
             }
         }
 
+        // With helpers, the region holding the last candidate first: the calling thread's dense
+        // solver holds that candidate's solution and continues from it, where a helper would
+        // start from the region's hint (measured on the 460 benchmark ticks with 2 threads:
+        // ticks of 7–12 nodes 1.23 → 0.92 ms; alone it costs the serial search 2.6 % more
+        // active-set iterations, so the serial order is kept).
+        if !self.helpers.is_empty() && t.search.reusing && w.last_fixed != Bits::ZERO {
+            t.search.first_region = (0..core.prev_regions.len())
+                .find(|&i| {
+                    let r = core.prev_regions.get(i);
+                    r.branched.agrees(&r.value, &w.last_fixed, &w.last_value)
+                })
+                .unwrap_or(NO_INDEX);
+        }
         let shared = &self.shared;
         let (own, rest) = self.workers.split_first_mut().expect("one worker at least");
         if self.helpers.is_empty() {
-            core.work(shared, own, deadline);
+            core.work(shared, own, deadline, Some(&[]));
         } else {
             let mut jobs: heapless::Vec<_, MAX_THREADS> = rest
                 .iter_mut()
-                .map(|w| move || core.work(shared, w, deadline))
+                .map(|w| move || core.work(shared, w, deadline, None))
                 .collect();
-            run_all(&self.helpers, &mut jobs, || {
-                core.work(shared, own, deadline)
-            });
+            let leases: heapless::Vec<Lease<'_>, MAX_THREADS> = self
+                .helpers
+                .iter()
+                .zip(jobs.iter_mut())
+                // SAFETY: `leases` is dropped below (or while unwinding), never leaked.
+                .map(|(h, job)| unsafe { h.lend(job) })
+                .collect();
+            core.work(shared, own, deadline, Some(&leases));
+            // Waits until every helper is done with its job.
+            drop(leases);
         }
         self.tree().search.stop
-    }
-}
-
-/// Runs `jobs[i]` on `helpers[i]` and `own` on this thread; returns when all have returned.
-fn run_all<J: FnMut() + Send>(helpers: &[Helper], jobs: &mut [J], own: impl FnOnce()) {
-    match (helpers.split_first(), jobs.split_first_mut()) {
-        (Some((h, hs)), Some((j, js))) => h.run(j, || run_all(hs, js, own)),
-        _ => own(),
     }
 }
 
@@ -1165,29 +1220,51 @@ impl Core {
     }
 
     /// One worker's search loop: take a node, evaluate it without the lock, settle it; until
-    /// the tree is explored or the search stops.
-    fn work(&self, shared: &Shared, w: &mut Worker, deadline: Option<Instant>) {
-        let threads = self.settings.threads;
+    /// the tree is explored or the search stops. The calling thread's worker (`leases`: the
+    /// helpers' jobs) waits when nothing can be taken while a helper is busy, and starts the
+    /// helpers whenever it leaves a node to take; a helper's worker returns instead of waiting
+    /// (so that a helper is woken only when there is work to share, and never has to be woken
+    /// for the search to end).
+    fn work(
+        &self,
+        shared: &Shared,
+        w: &mut Worker,
+        deadline: Option<Instant>,
+        leases: Option<&[Lease<'_>]>,
+    ) {
+        let main = leases.is_some();
         let mut t = shared.lock();
         loop {
             match self.take(&mut t, w, deadline) {
                 Take::Task(mut task) => {
                     t.search.busy += 1;
+                    let spare =
+                        !t.stack.is_empty() || t.search.regions_left(self.prev_regions.len());
+                    if spare && t.search.waiting > 0 {
+                        shared.idle.notify_one();
+                    }
                     drop(t);
+                    if let (true, Some(leases)) = (spare, leases) {
+                        for lease in leases {
+                            lease.start();
+                        }
+                    }
                     let outcome = self.evaluate(w, &mut task);
                     t = shared.lock();
                     t.search.busy -= 1;
                     self.settle(&mut t, w, &task, outcome);
-                    if threads > 1 {
+                    if t.search.waiting > 0 {
                         shared.idle.notify_all();
                     }
                 }
+                Take::Wait if !main => return,
                 Take::Wait => {
+                    t.search.waiting += 1;
                     t = shared.idle.wait(t).unwrap_or_else(PoisonError::into_inner);
+                    t.search.waiting -= 1;
                 }
                 Take::Done => {
-                    drop(t);
-                    if threads > 1 {
+                    if t.search.waiting > 0 {
                         shared.idle.notify_all();
                     }
                     return;
@@ -1235,9 +1312,16 @@ impl Core {
                 Self::move_to_top(t, i, self.n);
                 let node = t.stack.pop().expect("a node was found");
                 (node, len - 1)
-            } else if t.search.reusing && t.search.next_region < self.prev_regions.len() {
-                let i = t.search.next_region;
-                t.search.next_region += 1;
+            } else if t.search.regions_left(self.prev_regions.len()) {
+                let i = if t.search.first_region != NO_INDEX {
+                    let i = std::mem::replace(&mut t.search.first_region, NO_INDEX);
+                    t.search.skip_region = i;
+                    i
+                } else {
+                    let i = t.search.cursor();
+                    t.search.next_region = i + 1;
+                    i
+                };
                 t.search.report.reused_leaves += 1;
                 let r = *self.prev_regions.get(i);
                 let mut node = Node {
@@ -1443,6 +1527,9 @@ impl Core {
         let qp = self.solve_node(w, &node, warm, task.incumbent, task.seq);
         task.save_root =
             task.is_root && w.x_from_dual && matches!(qp, NodeQp::Solved(_)) && w.dual.is_some();
+        // Another worker may have found a better incumbent during the QP (the dense solver's
+        // stops used it already).
+        let threshold = self.live_threshold(task.incumbent);
         match qp {
             NodeQp::Infeasible => close(None, HintFrom::Nothing, false),
             // The working set and multipliers that gave the bound are the hint (measured:
@@ -1791,7 +1878,7 @@ impl Core {
                         w.x_from_dual = true;
                         // The cut compared its bound without `r`: added back, it can fall short of
                         // the threshold by rounding, and then clarabel decides the node.
-                        if r.cut && r.bound + self.r >= self.threshold(incumbent) {
+                        if r.cut && r.bound + self.r >= self.live_threshold(incumbent) {
                             w.counts.dual_cuts += 1;
                             return NodeQp::Cut(r.bound);
                         }
@@ -1871,6 +1958,9 @@ impl Core {
     fn offer_incumbent(&self, t: &mut Tree, w: &Worker, obj: f64) -> bool {
         if obj < t.search.incumbent {
             t.search.incumbent = obj;
+            self.live_incumbent.store(obj.to_bits(), Ordering::Relaxed);
+            self.live
+                .store((self.threshold(obj) - self.r).to_bits(), Ordering::Relaxed);
             t.best_x.copy_from_slice(&w.work_x);
             true
         } else {
@@ -1881,6 +1971,13 @@ impl Core {
     /// The gap allowed at objective value `v`: max(abs_gap, rel_gap · |v|).
     fn gap_tolerance(&self, v: f64) -> f64 {
         self.settings.abs_gap.max(self.settings.rel_gap * v.abs())
+    }
+
+    /// The pruning threshold of the better of `incumbent` (a worker's snapshot) and the current
+    /// one, which another worker may have improved since.
+    fn live_threshold(&self, incumbent: f64) -> f64 {
+        let live = f64::from_bits(self.live_incumbent.load(Ordering::Relaxed));
+        self.threshold(incumbent.min(live))
     }
 
     fn threshold(&self, incumbent: f64) -> f64 {
@@ -1990,8 +2087,14 @@ impl Core {
             );
         }
         if t.search.reusing {
+            let first = t.search.first_region;
+            if first != NO_INDEX {
+                t.regions.push_from(&self.prev_regions, first);
+            }
             for i in t.search.next_region..self.prev_regions.len() {
-                t.regions.push_from(&self.prev_regions, i);
+                if i != t.search.skip_region && i != first {
+                    t.regions.push_from(&self.prev_regions, i);
+                }
             }
         }
     }
@@ -2002,7 +2105,7 @@ impl Core {
             .stack
             .iter()
             .fold(f64::INFINITY, |acc, node| acc.min(node.bound));
-        if s.region_handed_back || (s.reusing && s.next_region < self.prev_regions.len()) {
+        if s.region_handed_back || s.regions_left(self.prev_regions.len()) {
             // Regions of the previous tick not looked at: nothing is known about them.
             open = f64::NEG_INFINITY;
         }

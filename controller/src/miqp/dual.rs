@@ -299,6 +299,9 @@ pub(crate) struct DualActiveSet {
     /// proximal objective and the bound at the last check.
     cut: f64,
     cut_bound: Option<f64>,
+    /// A threshold other threads may lower while a solve runs (`f64` bits; a parallel search's
+    /// current incumbent, [`Self::set_live_threshold`]).
+    live: Option<std::sync::Arc<std::sync::atomic::AtomicU64>>,
     dual_value: f64,
     prox_offset: f64,
     last_gap: f64,
@@ -563,6 +566,7 @@ impl DualActiveSet {
             rb_mu: Vec::with_capacity(n),
             cut: f64::INFINITY,
             cut_bound: None,
+            live: None,
             dual_value: 0.0,
             prox_offset: 0.0,
             last_gap: 0.0,
@@ -739,6 +743,7 @@ impl DualActiveSet {
             if !f.is_finite() || !slack.is_finite() {
                 return res;
             }
+            let threshold = self.current_threshold(threshold);
             let fractional = || {
                 self.binaries
                     .iter()
@@ -954,6 +959,7 @@ impl DualActiveSet {
     /// `f(x)` when `x` is in the variable box; an estimate, so it may skip a cut that would
     /// succeed, which costs iterations, never validity).
     fn cut_test(&mut self) -> Option<f64> {
+        self.cut = self.current_threshold(self.cut);
         if !self.cut.is_finite() {
             return None;
         }
@@ -1448,6 +1454,25 @@ impl DualActiveSet {
         } else {
             PROX_SLACK
         };
+    }
+
+    /// Shares a threshold (`f64` bits, in the units of [`Self::solve`]'s, without `r`) that
+    /// another thread may lower during a solve: each cut test and proximal stop uses the
+    /// smaller of it and the solve's own threshold. Any value is a valid threshold for the cut
+    /// (a bound that reaches a lower threshold still prunes the node).
+    pub(crate) fn set_live_threshold(
+        &mut self,
+        live: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    ) {
+        self.live = Some(live);
+    }
+
+    /// The solve's threshold, lowered to the live one.
+    fn current_threshold(&self, threshold: f64) -> f64 {
+        match &self.live {
+            Some(l) => threshold.min(f64::from_bits(l.load(std::sync::atomic::Ordering::Relaxed))),
+            None => threshold,
+        }
     }
 
     pub(crate) fn set_deadline(&mut self, deadline: Option<std::time::Instant>) {

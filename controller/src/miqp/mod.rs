@@ -43,7 +43,7 @@ mod qp;
 mod threads;
 mod tree;
 
-pub use bnb::BranchAndBound;
+pub use bnb::{BranchAndBound, ThreadSetup};
 pub use problem::{Axis, Problem, ProblemError, SparseError, SparseMatrix};
 
 use std::fmt;

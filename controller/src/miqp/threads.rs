@@ -1,29 +1,35 @@
 //! The helper threads of a parallel branch-and-bound search ([`super::Settings::threads`]).
 //!
-//! Each [`Helper`] is one long-lived thread, started at set-up and joined on drop, that runs
-//! one job per solve: the caller lends it a closure that borrows the solve's state
-//! ([`Helper::run`] does not return before the helper has finished with it, even when the
-//! caller's own part panics), so a solve starts no thread and allocates nothing: the hand-over
-//! is one mutex and one condition variable (futex-based in `std` on Linux, no allocation).
-//! A panic inside a job is caught on the helper thread and raised again on the caller's.
+//! Each [`Helper`] is one long-lived thread, started at set-up and joined on drop. A solve lends
+//! it a job, a closure that borrows the solve's state ([`Helper::lend`]), and starts that job
+//! whenever there is work to share ([`Lease::start`]); the job returns when it finds none, and
+//! the helper sleeps until the next start. Dropping the lease waits until the helper is done
+//! with the job. So a solve starts no thread and allocates nothing (a start is one mutex and
+//! one condition variable, futex-based in `std` on Linux), and a solve that never shares work
+//! (a tree of one node) never wakes the helper. A panic inside a job is caught on the helper
+//! thread and raised again when the lease is dropped.
 
+use std::marker::PhantomData;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 
-/// A job lent to a helper: a closure on the caller's stack, its lifetime erased.
+/// A job lent to a helper: a closure owned by the lender, its lifetime erased.
 #[derive(Clone, Copy)]
 struct Job(*mut (dyn FnMut() + Send + 'static));
 
-// SAFETY: the closure behind the pointer is `Send`, and `Helper::run` keeps it alive and does not
-// touch it until the helper has reported that it is done with it.
+// SAFETY: the closure behind the pointer is `Send`, and the lease keeps it alive (and does not
+// touch it) until the helper has reported that it is done with it.
 unsafe impl Send for Job {}
 
 #[derive(Default)]
 struct Slot {
-    job: Option<Job>,
-    /// The last job handed over has returned (or panicked).
-    finished: bool,
+    /// The job lent now (None between leases).
+    lent: Option<Job>,
+    /// A start is pending (the helper has not picked it up yet).
+    start: bool,
+    /// The helper is running the job.
+    running: bool,
     panicked: bool,
     quit: bool,
 }
@@ -46,6 +52,13 @@ pub(crate) struct Helper {
     handle: Option<JoinHandle<()>>,
 }
 
+/// A job lent to a [`Helper`]: [`Self::start`] runs it (again) there; dropping the lease waits
+/// until the helper is done with it.
+pub(crate) struct Lease<'a> {
+    shared: &'a Shared,
+    _job: PhantomData<&'a mut ()>,
+}
+
 impl Helper {
     /// Starts the thread (named `name`); `setup` runs on it first (scheduling priority, CPU
     /// affinity).
@@ -54,10 +67,7 @@ impl Helper {
         setup: Option<Arc<dyn Fn() + Send + Sync>>,
     ) -> std::io::Result<Self> {
         let shared = Arc::new(Shared {
-            slot: Mutex::new(Slot {
-                finished: true,
-                ..Slot::default()
-            }),
+            slot: Mutex::new(Slot::default()),
             cv: Condvar::new(),
         });
         let inner = Arc::clone(&shared);
@@ -75,45 +85,63 @@ impl Helper {
         })
     }
 
-    /// Runs `job` on the helper thread while `own` runs on this one, and returns once both have
-    /// returned. Panics (after both have stopped) if either panicked.
-    pub(crate) fn run<R>(&self, job: &mut (dyn FnMut() + Send), own: impl FnOnce() -> R) -> R {
-        let ptr: *mut (dyn FnMut() + Send + '_) = job;
-        // SAFETY: only the lifetime is erased. `Wait` below blocks until the helper has finished
-        // the job (it runs on every exit from this function, unwinding included), so the
-        // closure outlives every use the helper makes of it.
+    /// Lends `job` to the helper until the returned lease is dropped (one lease at a time).
+    ///
+    /// # Safety
+    ///
+    /// The lease must be dropped, not leaked (`mem::forget`): its drop is what keeps the helper
+    /// from running `job` after `job`'s borrows have ended.
+    pub(crate) unsafe fn lend<'a>(&'a self, job: &'a mut (dyn FnMut() + Send)) -> Lease<'a> {
+        let ptr: *mut (dyn FnMut() + Send + 'a) = job;
+        // SAFETY: only the lifetime is erased; the lease (not leaked, by the caller's promise)
+        // waits in its drop until the helper no longer uses the closure.
         let ptr: *mut (dyn FnMut() + Send + 'static) = unsafe { std::mem::transmute(ptr) };
-        {
-            let mut slot = self.shared.lock();
-            debug_assert!(slot.finished && slot.job.is_none());
-            slot.job = Some(Job(ptr));
-            slot.finished = false;
-            slot.panicked = false;
+        let mut slot = self.shared.lock();
+        debug_assert!(slot.lent.is_none() && !slot.running && !slot.start);
+        slot.lent = Some(Job(ptr));
+        slot.panicked = false;
+        Lease {
+            shared: &self.shared,
+            _job: PhantomData,
         }
-        self.shared.cv.notify_all();
-        let wait = Wait(&self.shared);
-        let r = own();
-        drop(wait);
-        if self.shared.lock().panicked {
+    }
+}
+
+impl Lease<'_> {
+    /// Runs the job on the helper, unless a run is pending; a start while the job runs makes
+    /// the helper run it once more when it returns.
+    pub(crate) fn start(&self) {
+        let mut slot = self.shared.lock();
+        if !slot.start {
+            slot.start = true;
+            drop(slot);
+            self.shared.cv.notify_all();
+        }
+    }
+}
+
+impl Drop for Lease<'_> {
+    fn drop(&mut self) {
+        let mut slot = self.shared.lock();
+        // A start not picked up yet is cancelled; a running job is waited for.
+        slot.start = false;
+        while slot.running {
+            slot = self
+                .shared
+                .cv
+                .wait(slot)
+                .unwrap_or_else(PoisonError::into_inner);
+        }
+        slot.lent = None;
+        let panicked = std::mem::take(&mut slot.panicked);
+        drop(slot);
+        if panicked && !std::thread::panicking() {
             panic!("a branch-and-bound helper thread panicked");
         }
-        r
     }
 }
 
-/// Blocks, when dropped, until the helper has finished its job.
-struct Wait<'a>(&'a Shared);
-
-impl Drop for Wait<'_> {
-    fn drop(&mut self) {
-        let mut slot = self.0.lock();
-        while !slot.finished {
-            slot = self.0.cv.wait(slot).unwrap_or_else(PoisonError::into_inner);
-        }
-    }
-}
-
-/// The helper thread's loop: waits for a job, runs it, reports, until told to quit.
+/// The helper thread's loop: waits for a start, runs the job, until told to quit.
 fn serve(shared: &Shared) {
     loop {
         let job = {
@@ -122,17 +150,21 @@ fn serve(shared: &Shared) {
                 if slot.quit {
                     return;
                 }
-                if let Some(job) = slot.job.take() {
-                    break job;
+                if slot.start {
+                    if let Some(job) = slot.lent {
+                        slot.start = false;
+                        slot.running = true;
+                        break job;
+                    }
                 }
                 slot = shared.cv.wait(slot).unwrap_or_else(PoisonError::into_inner);
             }
         };
-        // SAFETY: `Helper::run` keeps the closure alive until `finished` is set below.
+        // SAFETY: the lease keeps the closure alive while `running` is set (its drop waits).
         let result = catch_unwind(AssertUnwindSafe(|| unsafe { (*job.0)() }));
         let mut slot = shared.lock();
-        slot.finished = true;
-        slot.panicked = result.is_err();
+        slot.running = false;
+        slot.panicked |= result.is_err();
         drop(slot);
         shared.cv.notify_all();
     }
@@ -154,51 +186,91 @@ mod tests {
     use std::sync::atomic::{AtomicUsize, Ordering};
 
     #[test]
-    fn a_job_runs_on_the_helper_beside_the_callers_part() {
+    fn started_jobs_run_on_the_helper_and_the_lease_waits_for_them() {
         let helper = Helper::spawn("test-helper", None).unwrap();
         let caller = std::thread::current().id();
-        for round in 0..50 {
-            let count = AtomicUsize::new(0);
-            let mut on: Option<std::thread::ThreadId> = None;
+        for _ in 0..20 {
+            let (began, done) = (AtomicUsize::new(0), AtomicUsize::new(0));
+            let mut on = None;
             let mut job = || {
-                count.fetch_add(1, Ordering::SeqCst);
+                began.fetch_add(1, Ordering::SeqCst);
+                std::thread::sleep(std::time::Duration::from_millis(2));
                 on = Some(std::thread::current().id());
+                done.fetch_add(1, Ordering::SeqCst);
             };
-            let own = helper.run(&mut job, || {
-                count.fetch_add(10, Ordering::SeqCst);
-                round
-            });
-            assert_eq!(own, round);
-            assert_eq!(count.load(Ordering::SeqCst), 11);
+            {
+                // SAFETY: dropped at the end of this block.
+                let lease = unsafe { helper.lend(&mut job) };
+                lease.start();
+                while began.load(Ordering::SeqCst) == 0 {
+                    std::thread::yield_now();
+                }
+            }
+            // The drop waited for the run to finish.
+            assert_eq!(done.load(Ordering::SeqCst), began.load(Ordering::SeqCst));
             assert!(on.is_some_and(|id| id != caller));
         }
+        // A lease never started runs nothing.
+        let mut ran = false;
+        let mut job = || ran = true;
+        // SAFETY: dropped at once.
+        drop(unsafe { helper.lend(&mut job) });
+        assert!(!ran);
     }
 
     #[test]
-    fn a_panicking_job_is_reported_and_the_helper_serves_on() {
+    fn a_start_while_the_job_runs_runs_it_again() {
         let helper = Helper::spawn("test-helper", None).unwrap();
-        let mut bad = || panic!("job panic (expected in this test)");
-        let r = catch_unwind(AssertUnwindSafe(|| helper.run(&mut bad, || ())));
+        let count = AtomicUsize::new(0);
+        let started = AtomicUsize::new(0);
+        let mut job = || {
+            started.fetch_add(1, Ordering::SeqCst);
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            count.fetch_add(1, Ordering::SeqCst);
+        };
+        // SAFETY: dropped below.
+        let lease = unsafe { helper.lend(&mut job) };
+        lease.start();
+        while started.load(Ordering::SeqCst) == 0 {
+            std::thread::yield_now();
+        }
+        lease.start();
+        // Wait for the second run to begin: a start pending at the drop is cancelled.
+        while started.load(Ordering::SeqCst) < 2 {
+            std::thread::yield_now();
+        }
+        drop(lease);
+        assert_eq!(count.load(Ordering::SeqCst), 2);
+    }
+
+    #[test]
+    fn a_panicking_job_is_raised_at_the_drop_and_the_helper_serves_on() {
+        let helper = Helper::spawn("test-helper", None).unwrap();
+        let began = AtomicUsize::new(0);
+        let mut bad = || {
+            began.store(1, Ordering::SeqCst);
+            panic!("job panic (expected in this test)")
+        };
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            // SAFETY: dropped inside this closure.
+            let lease = unsafe { helper.lend(&mut bad) };
+            lease.start();
+            while began.load(Ordering::SeqCst) == 0 {
+                std::thread::yield_now();
+            }
+        }));
         assert!(r.is_err());
         let mut ran = false;
         let mut good = || ran = true;
-        helper.run(&mut good, || ());
+        {
+            // SAFETY: dropped at the end of this block.
+            let lease = unsafe { helper.lend(&mut good) };
+            lease.start();
+            // The drop may cancel a start not yet picked up: wait until it is.
+            while !helper.shared.lock().running && helper.shared.lock().start {
+                std::thread::yield_now();
+            }
+        }
         assert!(ran);
-    }
-
-    #[test]
-    fn the_caller_waits_for_the_job_even_when_its_own_part_panics() {
-        let helper = Helper::spawn("test-helper", None).unwrap();
-        let done = AtomicUsize::new(0);
-        let mut slow = || {
-            std::thread::sleep(std::time::Duration::from_millis(50));
-            done.store(1, Ordering::SeqCst);
-        };
-        let r = catch_unwind(AssertUnwindSafe(|| {
-            helper.run(&mut slow, || panic!("own panic (expected in this test)"))
-        }));
-        assert!(r.is_err());
-        // `run` returned (by unwinding) only after the job had finished with its borrows.
-        assert_eq!(done.load(Ordering::SeqCst), 1);
     }
 }
