@@ -326,6 +326,9 @@ pub struct SolveRecord {
     pub qp_iterations: u32,
     /// Candidates that became an incumbent.
     pub candidates_accepted: u32,
+    /// Nodes the helper threads explored (absent in older files).
+    #[serde(default)]
+    pub helper_nodes: u32,
     /// Solve time (ms).
     pub time_ms: f64,
 }
@@ -368,6 +371,7 @@ impl SolveRecord {
             prox_iterations: r.prox_iterations,
             qp_iterations: r.qp_iterations,
             candidates_accepted: r.candidates_accepted,
+            helper_nodes: r.helper_nodes,
             time_ms: r.solve_time.as_secs_f64() * 1e3,
         }
     }
@@ -1096,6 +1100,7 @@ mod tests {
             prox_iterations: 0,
             qp_iterations: 0,
             candidates_accepted: 0,
+            helper_nodes: 0,
             time_ms,
         }
     }

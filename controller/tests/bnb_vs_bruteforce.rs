@@ -432,6 +432,8 @@ fn bnb_matches_brute_force_on_random_miqps() {
     let (mut feasible, mut infeasible) = (0, 0);
     let mut with_prop = Totals::default();
     let mut without_prop = Totals::default();
+    let mut parallel = Totals::default();
+    let mut helper_nodes = 0;
     let mut bf_time = Duration::ZERO;
     for seed in 0..CASES {
         let case = random_case(seed);
@@ -443,15 +445,21 @@ fn bnb_matches_brute_force_on_random_miqps() {
             Some(_) => feasible += 1,
             None => infeasible += 1,
         }
-        for propagation in [true, false] {
-            let mut bnb = BranchAndBound::new(&problem, settings.propagation(propagation)).unwrap();
+        // Serial with and without propagation, and the parallel search on 2 and 3 threads.
+        for (propagation, threads) in [(true, 1), (false, 1), (true, 2), (true, 3)] {
+            let mut bnb =
+                BranchAndBound::new(&problem, settings.propagation(propagation).threads(threads))
+                    .unwrap();
             let rep = bnb.solve(&[], None);
-            let ctx =
-                format!("seed {seed}, propagation {propagation}: {rep:?}, expected {expected:?}");
-            let tot = if propagation {
-                &mut with_prop
-            } else {
-                &mut without_prop
+            let ctx = format!(
+                "seed {seed}, propagation {propagation}, threads {threads}: {rep:?}, \
+                 expected {expected:?}"
+            );
+            helper_nodes += rep.helper_nodes;
+            let tot = match (propagation, threads) {
+                (true, 1) => &mut with_prop,
+                (false, _) => &mut without_prop,
+                _ => &mut parallel,
             };
             tot.nodes += u64::from(rep.nodes);
             tot.qp_solves += u64::from(rep.qp_solves);
@@ -492,6 +500,7 @@ fn bnb_matches_brute_force_on_random_miqps() {
     for (name, t) in [
         ("propagation on", &with_prop),
         ("propagation off", &without_prop),
+        ("2 and 3 threads, propagation on", &parallel),
     ] {
         eprintln!(
             "{name}: nodes {}, qp_solves {}, propagated prunes {}, {:.1} iterations/QP, \
@@ -511,6 +520,7 @@ fn bnb_matches_brute_force_on_random_miqps() {
         "{feasible} / {infeasible}"
     );
     assert!(with_prop.propagated_prunes > 0);
+    assert!(helper_nodes > 0, "the helper threads explored no node");
     assert!(with_prop.qp_solves < without_prop.qp_solves);
 }
 

@@ -4,7 +4,8 @@
 //! cold and with the tick's warm-start candidates. Both must certify every tick and agree on the
 //! optimum within the gap. The ticks are also replayed in order by one dense solver, as the
 //! controller solves them: each tick's search starts from the previous tick's tree (the files'
-//! `tick_shift`), and must certify the same optimum.
+//! `tick_shift`), and must certify the same optimum; so must a replay by a parallel search on
+//! two threads.
 
 use std::path::{Path, PathBuf};
 
@@ -43,8 +44,8 @@ fn compare(dir: &Path) {
     files.sort();
     assert!(files.len() >= 10, "{} ticks dumped", files.len());
     let mut dense_qps = 0;
-    let mut replay: Option<BranchAndBound> = None;
-    let (mut reused, mut reuse_prunes) = (0, 0);
+    let mut replays: [Option<BranchAndBound>; 2] = [None, None];
+    let (mut reused, mut reuse_prunes, mut helper_nodes) = (0, 0, 0);
     for f in &files {
         let inst = instance::read(f).unwrap();
         let mut reference = f64::NAN;
@@ -88,41 +89,48 @@ fn compare(dir: &Path) {
             );
             reference = out[0];
         }
-        // The controller's way: one solver across the ticks, the tree carried over.
-        let bnb = replay.get_or_insert_with(|| {
-            let mut b = BranchAndBound::new(&inst.problem, Settings::default()).unwrap();
-            inst.apply_hints(&mut b).unwrap();
-            b
-        });
-        let p = &inst.problem;
-        bnb.update_q(&p.q).unwrap();
-        bnb.update_r(p.r).unwrap();
-        bnb.update_objective_floor(inst.objective_floor.unwrap_or(f64::NEG_INFINITY))
-            .unwrap();
-        bnb.update_row_bounds(&p.lower, &p.upper).unwrap();
-        bnb.update_var_bounds(&p.var_lower, &p.var_upper).unwrap();
-        if let Some(shift) = &inst.tick_shift {
-            bnb.set_tick_shift(shift.clone()).unwrap();
-            assert!(bnb.shift_tree(), "{}: no tree to carry over", f.display());
+        // The controller's way: one solver across the ticks, the tree carried over; on one
+        // thread and on two.
+        for (replay, threads) in replays.iter_mut().zip([1, 2]) {
+            let bnb = replay.get_or_insert_with(|| {
+                let mut b =
+                    BranchAndBound::new(&inst.problem, Settings::default().threads(threads))
+                        .unwrap();
+                inst.apply_hints(&mut b).unwrap();
+                b
+            });
+            let p = &inst.problem;
+            bnb.update_q(&p.q).unwrap();
+            bnb.update_r(p.r).unwrap();
+            bnb.update_objective_floor(inst.objective_floor.unwrap_or(f64::NEG_INFINITY))
+                .unwrap();
+            bnb.update_row_bounds(&p.lower, &p.upper).unwrap();
+            bnb.update_var_bounds(&p.var_lower, &p.var_upper).unwrap();
+            if let Some(shift) = &inst.tick_shift {
+                bnb.set_tick_shift(shift.clone()).unwrap();
+                assert!(bnb.shift_tree(), "{}: no tree to carry over", f.display());
+            }
+            let candidates: Vec<&[f64]> = inst.warm_start.iter().map(Vec::as_slice).collect();
+            let r = bnb.solve(&candidates, None);
+            let ctx = format!("{}: replay on {threads} thread(s)", f.display());
+            assert_eq!(r.status, Status::Optimal, "{ctx}: {r:?}");
+            let viol = p.max_violation(bnb.solution());
+            assert!(viol < 1e-6, "{ctx}: violates by {viol:e}");
+            let tol = 2.0 * 1e-6f64.max(1e-4 * reference.abs());
+            assert!(
+                (r.objective - reference).abs() <= tol && r.bound <= reference + tol,
+                "{ctx}: {} (bound {}) vs clarabel {reference}",
+                r.objective,
+                r.bound
+            );
+            reused += r.reused_leaves;
+            reuse_prunes += r.reuse_prunes;
+            helper_nodes += r.helper_nodes;
         }
-        let candidates: Vec<&[f64]> = inst.warm_start.iter().map(Vec::as_slice).collect();
-        let r = bnb.solve(&candidates, None);
-        assert_eq!(r.status, Status::Optimal, "{}: replay {r:?}", f.display());
-        let viol = p.max_violation(bnb.solution());
-        assert!(viol < 1e-6, "{}: replay violates by {viol:e}", f.display());
-        let tol = 2.0 * 1e-6f64.max(1e-4 * reference.abs());
-        assert!(
-            (r.objective - reference).abs() <= tol && r.bound <= reference + tol,
-            "{}: replay {} (bound {}) vs clarabel {reference}",
-            f.display(),
-            r.objective,
-            r.bound
-        );
-        reused += r.reused_leaves;
-        reuse_prunes += r.reuse_prunes;
     }
     assert!(reused > 0, "no tick started from the previous tree");
     assert!(reuse_prunes > 0, "no carried bound closed a region");
+    assert!(helper_nodes > 0, "the helper thread explored no node");
     assert!(
         dense_qps > files.len() as u32,
         "the dense solver answered nodes"

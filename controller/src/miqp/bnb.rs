@@ -209,6 +209,7 @@ impl Search {
                 dual_infeasible: 0,
                 inexact_leaves: 0,
                 candidates_accepted: 0,
+                helper_nodes: 0,
                 solve_time: Duration::ZERO,
             },
         }
@@ -320,6 +321,8 @@ struct Worker {
     /// solve (its dive goes on below that node).
     dual_seq: u32,
     seq: u32,
+    /// Runs on a helper thread (not the calling one).
+    helper: bool,
     work_x: Vec<f64>,
     /// A hint converted for the dense solver.
     hint_rows: Vec<usize>,
@@ -509,8 +512,9 @@ impl BranchAndBound {
         }
         let live = Arc::new(AtomicU64::new(f64::INFINITY.to_bits()));
         let mut workers = Vec::with_capacity(settings.threads);
-        for _ in 0..settings.threads {
+        for i in 0..settings.threads {
             let mut w = Worker::new(problem, &binaries, &is_binary, &settings)?;
+            w.helper = i > 0;
             if let Some(d) = &mut w.dual {
                 d.set_live_threshold(Arc::clone(&live));
             }
@@ -1180,6 +1184,7 @@ impl Worker {
             last_value: Bits::ZERO,
             dual_seq: u32::MAX,
             seq: u32::MAX,
+            helper: false,
             work_x: vec![0.0; n],
             hint_rows: Vec::with_capacity(n),
             hint_mus: Vec::with_capacity(n),
@@ -1390,6 +1395,7 @@ impl Core {
                 return Take::Done;
             }
             t.search.report.nodes += 1;
+            t.search.report.helper_nodes += u32::from(w.helper);
             if is_root {
                 w.ws_len = t.root_ws.len();
                 w.ws[..w.ws_len].copy_from_slice(&t.root_ws);
@@ -2820,30 +2826,36 @@ mod tests {
     #[test]
     fn deadline_returns_feasible_or_time_limit() {
         let p = endless();
-        let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
-        // Already expired: nothing is solved.
-        let rep = bnb.solve(&[], Some(Instant::now()));
-        assert_eq!(
-            (rep.status, rep.nodes, rep.qp_solves),
-            (Status::TimeLimit, 0, 0)
-        );
-        // Expiring during the search with a candidate incumbent.
-        let cand = vec![1.0; 40];
-        let budget = Duration::from_millis(30);
-        let rep = bnb.solve(&[&cand], Some(Instant::now() + budget));
-        assert_eq!(rep.status, Status::Feasible, "{rep:?}");
-        assert!((rep.objective - 10.0).abs() < 1e-6);
-        assert!(rep.gap > 0.0 && rep.bound < rep.objective);
-        assert!(
-            rep.solve_time < budget + Duration::from_millis(50),
-            "{rep:?}"
-        );
-        // The same through Settings::time_limit, without a candidate: the first dive finds one.
-        bnb.set_settings(Settings::default().time_limit(Some(budget)))
-            .unwrap();
-        let rep = bnb.solve(&[], None);
-        assert_eq!(rep.status, Status::Feasible, "{rep:?}");
-        assert!(rep.nodes > 1 && rep.solve_time < budget + Duration::from_millis(50));
+        for threads in [1, 2] {
+            let settings = Settings::default().threads(threads);
+            let mut bnb = BranchAndBound::new(&p, settings).unwrap();
+            // Already expired: nothing is solved.
+            let rep = bnb.solve(&[], Some(Instant::now()));
+            assert_eq!(
+                (rep.status, rep.nodes, rep.qp_solves),
+                (Status::TimeLimit, 0, 0)
+            );
+            // Expiring during the search with a candidate incumbent.
+            let cand = vec![1.0; 40];
+            let budget = Duration::from_millis(30);
+            let rep = bnb.solve(&[&cand], Some(Instant::now() + budget));
+            assert_eq!(rep.status, Status::Feasible, "{threads}: {rep:?}");
+            assert!((rep.objective - 10.0).abs() < 1e-6);
+            assert!(rep.gap > 0.0 && rep.bound < rep.objective);
+            assert!(
+                rep.solve_time < budget + Duration::from_millis(50),
+                "{rep:?}"
+            );
+            // (A helper may get no node here: the 40-binary dives soon fill the stack beyond
+            // room for a second one, and then the calling thread searches alone.)
+            assert!(rep.helper_nodes < rep.nodes && (threads > 1 || rep.helper_nodes == 0));
+            // The same through Settings::time_limit, without a candidate: the first dive finds
+            // one.
+            bnb.set_settings(settings.time_limit(Some(budget))).unwrap();
+            let rep = bnb.solve(&[], None);
+            assert_eq!(rep.status, Status::Feasible, "{threads}: {rep:?}");
+            assert!(rep.nodes > 1 && rep.solve_time < budget + Duration::from_millis(50));
+        }
     }
 
     #[test]

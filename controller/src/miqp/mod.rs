@@ -349,6 +349,8 @@ pub struct Report {
     pub qp_failures: u32,
     /// Candidates that became an incumbent.
     pub candidates_accepted: u32,
+    /// Of [`Self::nodes`], those the helper threads explored ([`Settings::threads`] > 1).
+    pub helper_nodes: u32,
     /// Wall time of the solve.
     pub solve_time: Duration,
 }
