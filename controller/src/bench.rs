@@ -1,7 +1,7 @@
 //! `controller bench`: times the branch-and-bound on the MIQPs of whole runs, cold and warm.
 //!
 //! ```text
-//! controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE]
+//! controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE] [--threads N]
 //! ```
 //!
 //! Each `DIR` is one scenario's `--dump-miqp` directory: its `tick_*.json` files
@@ -60,6 +60,9 @@ pub struct BenchOptions {
     pub json: Option<PathBuf>,
     /// A previous [`BenchReport`] to compare with (`--baseline`).
     pub baseline: Option<PathBuf>,
+    /// Threads per solve instead of the config's `[solver] threads` (`--threads`, 1 to
+    /// [`crate::miqp::MAX_THREADS`]; 1 gives deterministic node counts).
+    pub threads: Option<usize>,
 }
 
 impl BenchOptions {
@@ -70,6 +73,7 @@ impl BenchOptions {
             config: PathBuf::from(DEFAULT_CONFIG),
             json: None,
             baseline: None,
+            threads: None,
         };
         let mut it = args.iter();
         while let Some(a) = it.next() {
@@ -82,6 +86,15 @@ impl BenchOptions {
                 "--config" => opts.config = value()?,
                 "--json" => opts.json = Some(value()?),
                 "--baseline" => opts.baseline = Some(value()?),
+                "--threads" => {
+                    let v = value()?;
+                    let v = v.to_string_lossy();
+                    let max = crate::miqp::MAX_THREADS;
+                    match v.parse::<usize>() {
+                        Ok(t) if (1..=max).contains(&t) => opts.threads = Some(t),
+                        _ => return Err(format!("--threads must be 1 to {max}, got `{v}`")),
+                    }
+                }
                 s if s.starts_with('-') => return Err(format!("unknown option `{s}`")),
                 s => opts.dirs.push(PathBuf::from(s)),
             }
@@ -638,7 +651,10 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
         given: opts.config.clone(),
         from_root,
     })?;
-    let cfg = ControllerConfig::load(&config).map_err(BenchError::Config)?;
+    let mut cfg = ControllerConfig::load(&config).map_err(BenchError::Config)?;
+    if let Some(t) = opts.threads {
+        cfg.solver.threads = t;
+    }
     let settings = SolverSettings {
         rel_gap: cfg.solver.rel_gap,
         abs_gap: cfg.solver.abs_gap,
@@ -875,7 +891,8 @@ pub fn table(r: &BenchReport, baseline: Option<&[SummaryRow]>) -> String {
         .max("scenario".len());
     let _ = writeln!(
         out,
-        "solver: rel_gap {:e}, abs_gap {:e}, max_nodes {}, node_solver {}, no deadline ({})",
+        "solver: rel_gap {:e}, abs_gap {:e}, max_nodes {}, node_solver {}, {} thread{}, no \
+         deadline ({})",
         r.settings.rel_gap,
         r.settings.abs_gap,
         r.settings.max_nodes,
@@ -884,6 +901,8 @@ pub fn table(r: &BenchReport, baseline: Option<&[SummaryRow]>) -> String {
         } else {
             &r.settings.node_solver
         },
+        r.settings.threads,
+        if r.settings.threads == 1 { "" } else { "s" },
         r.config
     );
     // Column groups: 4 times of 8 characters, nodes 3 × 6 + 8, QP solves 7 + 6 + 7.
@@ -1244,6 +1263,16 @@ mod tests {
         assert!(BenchOptions::parse(&args(&["a", "--fast"]))
             .unwrap_err()
             .contains("--fast"));
+        assert_eq!(
+            BenchOptions::parse(&args(&["a", "--threads", "2"]))
+                .unwrap()
+                .threads,
+            Some(2)
+        );
+        for bad in ["0", "9", "two"] {
+            let e = BenchOptions::parse(&args(&["a", "--threads", bad])).unwrap_err();
+            assert!(e.contains("--threads") && e.contains(bad), "{e}");
+        }
         let d = BenchOptions::parse(&args(&["a"])).unwrap();
         assert_eq!(d.config, PathBuf::from(DEFAULT_CONFIG));
         assert!(resolve(&d.config).is_ok());

@@ -429,7 +429,7 @@ pub struct RuntimeConfig {
     /// `SCHED_FIFO` priority of the control thread (1–98; the watchdog thread runs one above);
     /// 0 = leave the scheduler alone.
     pub sched_fifo_priority: i32,
-    /// CPUs the control and watchdog threads are pinned to; empty = no pinning.
+    /// CPUs the control, solver helper and watchdog threads are pinned to; empty = no pinning.
     pub cpu_affinity: CpuList,
     /// Guard of the guard: when no plan answered a state within this time after it was received
     /// (ms), the watchdog thread publishes the last valid plan as a fallback; 0 = no watchdog.
@@ -729,6 +729,27 @@ mod tests {
         assert_eq!(r.reset_warm_start_after, 5);
         assert_eq!((r.debug_delay_every, r.debug_delay_ms), (2, 20.0));
         assert_eq!(r.wait_timeout_ms, RuntimeConfig::default().wait_timeout_ms);
+    }
+
+    #[test]
+    fn solver_threads_are_checked_and_default_to_one() {
+        let text = controller_text();
+        let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), &text).unwrap();
+        assert_eq!(cfg.solver.settings().threads, cfg.solver.threads);
+        let without = text
+            .lines()
+            .filter(|l| !l.starts_with("threads"))
+            .collect::<Vec<_>>()
+            .join("\n");
+        let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), &without).unwrap();
+        assert_eq!(cfg.solver.threads, 1);
+        for bad in [0, 9] {
+            let text = without.replace("[solver]", &format!("[solver]\nthreads = {bad}"));
+            let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), &text).unwrap();
+            let err = cfg.validate(Path::new("c.toml")).unwrap_err();
+            assert_eq!(err.field, "solver.threads", "{err}");
+            assert!(err.to_string().contains(&format!("got {bad}")), "{err}");
+        }
     }
 
     #[test]

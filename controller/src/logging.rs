@@ -174,6 +174,9 @@ pub fn init() -> Option<LogGuard> {
     let thread_shared = Arc::clone(&shared);
     let thread = std::thread::Builder::new()
         .name("log-writer".to_string())
+        // It only copies the ring to stderr; with `mlockall` a default 2 MiB stack would be
+        // resident as a whole.
+        .stack_size(256 * 1024)
         .spawn(move || writer_thread(&thread_shared))
         .ok()?;
     Some(LogGuard {

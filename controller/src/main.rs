@@ -5,7 +5,8 @@
 //!   iceoryx2 until SIGINT/SIGTERM (exit code 0), see `controller::runtime`.
 //! - `controller solve FILE.json [--time-limit-ms T] [--rel-gap G] [--abs-gap G]`: solves one
 //!   `miqp-instance/1` file with our branch-and-bound and prints the result JSON (DESIGN.md §5).
-//! - `controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE]`: solves every
+//! - `controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE] [--threads N]`:
+//!   solves every
 //!   tick of `--dump-miqp` directories cold and warm-started and prints time and node
 //!   statistics per scenario, see `controller::bench`.
 //!
@@ -36,11 +37,12 @@ const USAGE: &str = "usage:
       iceoryx2's default prefix. RUST_LOG sets the log filter (default info).
   controller solve FILE.json [--time-limit-ms T] [--rel-gap G] [--abs-gap G] [--max-nodes N]
       Solve a miqp-instance/1 file and print the result as JSON.
-  controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE]
+  controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE] [--threads N]
       Solve every tick_*.json of each --dump-miqp directory (one scenario each) cold and
       warm-started, with the [solver] settings of --config (default config/controller.toml)
       and no deadline; print time and node statistics per scenario. --json writes every
-      number, --baseline compares with such a file. Exit code 1 if cold and warm disagree.";
+      number, --baseline compares with such a file, --threads overrides [solver] threads
+      (1: deterministic node counts). Exit code 1 if cold and warm disagree.";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();

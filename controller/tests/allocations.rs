@@ -1,11 +1,14 @@
 //! Allocation-free steady state: 1 000 in-process MPC ticks of a standing robot with small CoM
 //! velocity changes, counted by the controller's own global allocator.
 //!
-//! Per tick the calling thread must allocate exactly once per clarabel QP solve (clarabel's timer
-//! `HashMap`, DESIGN.md §3): our own code, the dense node solver included, allocates nothing. With the pool switched on, none of
-//! those allocations may reach the system allocator, and the pool must not grow (no leak).
+//! Per tick the process must allocate exactly once per clarabel QP solve (clarabel's timer
+//! `HashMap`, DESIGN.md §3), on whichever thread of the search solved it (the shipped config
+//! searches on two threads): our own code, the dense node solver and the helper thread's
+//! hand-over included, allocates nothing. With the pool switched on, none of those allocations
+//! may reach the system allocator, and the pool must not grow (no leak).
 //!
-//! Everything runs in one test function: the steady-state switch is process-wide.
+//! Everything runs in one test function: the steady-state switch and the counts are
+//! process-wide (no other thread of the test process allocates meanwhile).
 
 use std::path::Path;
 
@@ -80,12 +83,12 @@ fn run_ticks(
         all: 0,
         first_extra: None,
     };
-    let start = alloc::thread_counts();
+    let start = alloc::counts();
     for k in from..from + n {
         let state = standing(k, robot, period);
-        let before = alloc::thread_counts().allocations;
+        let before = alloc::counts().allocations;
         let report = mpc.tick(&state, &mut plan).expect("tick");
-        let made = alloc::thread_counts().allocations - before;
+        let made = alloc::counts().allocations - before;
         assert_ne!(report.status, PlanStatus::Fallback, "tick {k}");
         if !strict && made != report.clarabel_solves as u64 && p.first_extra.is_none() {
             // Printed after the loop: printing allocates (the harness captures the output).
@@ -101,7 +104,7 @@ fn run_ticks(
         p.all_qp += report.qp_solves as u64;
         p.max_per_tick = p.max_per_tick.max(made);
     }
-    let end = alloc::thread_counts();
+    let end = alloc::counts();
     p.system = end.system_allocations - start.system_allocations;
     p.all = end.allocations - start.allocations;
     if let Some((k, made, qp)) = p.first_extra {

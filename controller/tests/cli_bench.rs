@@ -97,8 +97,16 @@ fn bench_prints_a_row_per_scenario_and_writes_json() {
     std::fs::write(toy.join("notes.txt"), "not an instance").unwrap();
     let json = root.join("bench.json");
 
-    let (code, stdout, stderr) = bench(&[&walk, &toy, Path::new("--json"), &json]);
+    let (code, stdout, stderr) = bench(&[
+        &walk,
+        &toy,
+        Path::new("--json"),
+        &json,
+        Path::new("--threads"),
+        Path::new("1"),
+    ]);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
+    assert!(stdout.contains(", 1 thread, no deadline"), "{stdout}");
     let row = |scenario: &str, mode: &str| {
         stdout.lines().any(|l| {
             let mut w = l.split_whitespace();
@@ -141,8 +149,15 @@ fn bench_prints_a_row_per_scenario_and_writes_json() {
     assert!(summary[0]["time_ms"]["p50"].as_f64().unwrap() > 0.0);
     assert_eq!(v["warm_cold_node_ratio"].as_array().unwrap().len(), 3);
 
-    // Against itself as the baseline: the node counts are deterministic.
-    let (code, stdout, stderr) = bench(&[&walk, &toy, Path::new("--baseline"), &json]);
+    // Against itself as the baseline: on one thread the node counts are deterministic.
+    let (code, stdout, stderr) = bench(&[
+        &walk,
+        &toy,
+        Path::new("--baseline"),
+        &json,
+        Path::new("--threads"),
+        Path::new("1"),
+    ]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("vs baseline"), "{stdout}");
     let compared = stdout.lines().filter(|l| l.ends_with(", 1.00x")).count();

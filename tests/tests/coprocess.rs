@@ -357,8 +357,11 @@ fn lockstep_matches_in_process(test: &str, scenario: &Path, limit: Duration) {
 #[test]
 fn lockstep_push_recovery_coprocess_gives_the_in_process_footsteps() {
     let dir = temp_dir("push-scenario");
-    // The shipped scenario, with absolute paths (the bridge may run from anywhere).
-    let sc = scenario_copy(&dir, "push_recovery.toml", "push.toml", None, &[]);
+    // The shipped scenario, with absolute paths (the bridge may run from anywhere), searched on
+    // one thread: the parallel search is not deterministic (which of two optima within the gap
+    // it returns depends on timing), and this test compares the runs to the last bit.
+    let ctrl = controller_copy(&dir, &[("threads", "1")]);
+    let sc = scenario_copy(&dir, "push_recovery.toml", "push.toml", Some(&ctrl), &[]);
     lockstep_matches_in_process("pushls", &sc, Duration::from_secs(300));
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -369,11 +372,13 @@ fn lockstep_push_recovery_coprocess_gives_the_in_process_footsteps() {
 #[test]
 fn lockstep_walk_coprocess_gives_the_in_process_footsteps() {
     let dir = temp_dir("walk-scenario");
+    // One search thread, as above.
+    let ctrl = controller_copy(&dir, &[("threads", "1")]);
     let sc = scenario_copy(
         &dir,
         "walk_forward.toml",
         "walk.toml",
-        None,
+        Some(&ctrl),
         &[("duration_s", "duration_s = 3.0")],
     );
     lockstep_matches_in_process("walkls", &sc, Duration::from_secs(600));

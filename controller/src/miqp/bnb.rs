@@ -511,10 +511,23 @@ impl BranchAndBound {
             }
         }
         let live = Arc::new(AtomicU64::new(f64::INFINITY.to_bits()));
-        let mut workers = Vec::with_capacity(settings.threads);
+        let mut workers: Vec<Worker> = Vec::with_capacity(settings.threads);
         for i in 0..settings.threads {
-            let mut w = Worker::new(problem, &binaries, &is_binary, &settings)?;
+            // The helpers' dense solvers are clones of the first: they share its constant
+            // matrices (the Gram matrix of all rows, 5 MB on the shipped problem).
+            let dual = match workers.first() {
+                None => DualActiveSet::new(problem).ok(),
+                Some(w) => w.dual.clone(),
+            };
+            let mut w = Worker::new(problem, &binaries, &is_binary, &settings, dual)?;
             w.helper = i > 0;
+            if w.helper {
+                // clarabel's first solve allocates once more than the later ones (its timer
+                // map grows): done here, so that a helper's first clarabel node in the steady
+                // state allocates only what every clarabel solve does. The controller's own
+                // worker does it on its first tick, which is not steady state.
+                let _ = w.qp.solve();
+            }
             if let Some(d) = &mut w.dual {
                 d.set_live_threshold(Arc::clone(&live));
             }
@@ -1165,6 +1178,7 @@ impl Worker {
         binaries: &[usize],
         is_binary: &[bool],
         settings: &Settings,
+        dual: Option<DualActiveSet>,
     ) -> Result<Self, SetupError> {
         let n = problem.n;
         Ok(Worker {
@@ -1178,7 +1192,7 @@ impl Worker {
                 &problem.var_upper,
                 settings.propagation_passes,
             ),
-            dual: DualActiveSet::new(problem).ok(),
+            dual,
             x_from_dual: false,
             last_fixed: Bits::ZERO,
             last_value: Bits::ZERO,

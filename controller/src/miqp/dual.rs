@@ -174,19 +174,22 @@ const UPPER: i8 = -1;
 const EQUAL: i8 = 0;
 
 /// The dense dual active-set solver (see the [module docs](self)).
+#[derive(Clone)]
 pub(crate) struct DualActiveSet {
     n: usize,
     /// Rows of `A`; rows `m..m + n` are the variable bounds.
     m: usize,
-    /// `L` of `P + E = L Lᵀ`, column-major (`l[i + j·n]`), and its transpose.
-    l: Vec<f64>,
-    lt: Vec<f64>,
-    /// Upper triangle of `P`, dense column-major, for objective values.
-    p: Vec<f64>,
-    /// `M_i · M_j`, row-major `total × total`.
-    gram: Vec<f64>,
-    /// `D_i = L⁻ᵀ M_i` for every row.
-    d_rows: DRows,
+    /// `L` of `P + E = L Lᵀ`, column-major (`l[i + j·n]`), and its transpose (constant after
+    /// set-up, shared by clones like `gram`).
+    l: std::sync::Arc<[f64]>,
+    lt: std::sync::Arc<[f64]>,
+    /// Upper triangle of `P`, dense column-major, for objective values (constant, shared).
+    p: std::sync::Arc<[f64]>,
+    /// `M_i · M_j`, row-major `total × total` (constant after set-up: shared by the clones of
+    /// a parallel search, [`Self::clone`]; 5 MB on the shipped problem).
+    gram: std::sync::Arc<[f64]>,
+    /// `D_i = L⁻ᵀ M_i` for every row (constant, shared like `gram`).
+    d_rows: std::sync::Arc<DRows>,
     /// `|M_i|²`.
     m_norm2: Vec<f64>,
     /// CSR copy of `A` for the feasibility check.
@@ -497,11 +500,11 @@ impl DualActiveSet {
         Ok(DualActiveSet {
             n,
             m,
-            l,
-            lt,
-            p,
-            gram,
-            d_rows,
+            l: l.into(),
+            lt: lt.into(),
+            p: p.into(),
+            gram: gram.into(),
+            d_rows: std::sync::Arc::new(d_rows),
             m_norm2,
             row_ptr,
             col,
@@ -1939,6 +1942,7 @@ impl DualActiveSet {
 /// factor has exact zeros there), so the steps that add up `D_i` of the working rows touch only
 /// those entries for such rows (`controller bench` on walk_forward: the same trees, cold solve
 /// time 16.3 → 14.9 s over the 80 ticks).
+#[derive(Clone)]
 struct DRows {
     n: usize,
     /// Row `i` at `dense[i·n..(i + 1)·n]`.
@@ -2048,6 +2052,7 @@ impl Coord {
 /// What the certified bound needs, set up once: the free coordinates `F` (no box; `P` must be
 /// positive definite on them), the boxed ones `B`, the factor of `P_FF = (TᵀPT)_FF` and
 /// `P_FB = (TᵀPT)_FB`.
+#[derive(Clone)]
 struct Certificate {
     free: Vec<Coord>,
     boxed: Vec<Coord>,

@@ -14,6 +14,11 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 
+/// Stack of a helper thread. A node evaluation needs a few kB (no recursion; clarabel's solve
+/// included); with `mlockall` every page of a stack is resident, and the default 2 MiB would
+/// be most of a helper's memory.
+const HELPER_STACK: usize = 256 * 1024;
+
 /// A job lent to a helper: a closure owned by the lender, its lifetime erased.
 #[derive(Clone, Copy)]
 struct Job(*mut (dyn FnMut() + Send + 'static));
@@ -73,6 +78,7 @@ impl Helper {
         let inner = Arc::clone(&shared);
         let handle = std::thread::Builder::new()
             .name(name.to_owned())
+            .stack_size(HELPER_STACK)
             .spawn(move || {
                 if let Some(setup) = setup {
                     setup();
