@@ -1,14 +1,16 @@
 //! Allocation-free steady state: 1 000 in-process MPC ticks of a standing robot with small CoM
 //! velocity changes, counted by the controller's own global allocator.
 //!
-//! Per tick the process must allocate exactly once per clarabel QP solve (clarabel's timer
-//! `HashMap`, DESIGN.md §3), on whichever thread of the search solved it (the shipped config
-//! searches on two threads): our own code, the dense node solver and the helper thread's
-//! hand-over included, allocates nothing. With the pool switched on, none of those allocations
-//! may reach the system allocator, and the pool must not grow (no leak).
+//! Per tick the controller must allocate exactly once per clarabel QP solve (clarabel's timer
+//! `HashMap`, DESIGN.md §3), on whichever thread of the search solved it: our own code, the
+//! dense node solver and the hand-over to the helper thread included, allocates nothing. With
+//! the pool switched on, none of those allocations may reach the system allocator, and the pool
+//! must not grow (no leak).
 //!
-//! Everything runs in one test function: the steady-state switch and the counts are
-//! process-wide (no other thread of the test process allocates meanwhile).
+//! Everything runs in one test function: the steady-state switch is process-wide. The shipped
+//! configuration searches on two threads, so its phase counts the whole process's allocations
+//! (it comes first and is short: the test harness allocates for its "running for over 60
+//! seconds" message); the 1 000-tick phase runs on one thread and counts that thread's.
 
 use std::path::Path;
 
@@ -61,8 +63,27 @@ struct Phase {
     first_extra: Option<(u64, u64, u32)>,
 }
 
+/// The allocations counted: the whole process's, or the calling thread's.
+fn allocations(process_wide: bool) -> (u64, u64, u64) {
+    if process_wide {
+        let c = alloc::counts();
+        (
+            c.allocations,
+            c.system_allocations,
+            c.steady_system_allocations,
+        )
+    } else {
+        let c = alloc::thread_counts();
+        (
+            c.allocations,
+            c.system_allocations,
+            c.steady_system_allocations,
+        )
+    }
+}
+
 /// Runs `n` ticks from state `from`; `strict`: assert allocations == clarabel solves on every
-/// tick.
+/// tick (counted process-wide or on this thread).
 fn run_ticks(
     mpc: &mut Mpc,
     robot: &RobotConfig,
@@ -70,6 +91,7 @@ fn run_ticks(
     from: u64,
     n: u64,
     strict: bool,
+    process_wide: bool,
 ) -> Phase {
     let mut plan = Box::new(Plan::default());
     let mut p = Phase {
@@ -83,12 +105,12 @@ fn run_ticks(
         all: 0,
         first_extra: None,
     };
-    let start = alloc::counts();
+    let start = allocations(process_wide);
     for k in from..from + n {
         let state = standing(k, robot, period);
-        let before = alloc::counts().allocations;
+        let before = allocations(process_wide).0;
         let report = mpc.tick(&state, &mut plan).expect("tick");
-        let made = alloc::counts().allocations - before;
+        let made = allocations(process_wide).0 - before;
         assert_ne!(report.status, PlanStatus::Fallback, "tick {k}");
         if !strict && made != report.clarabel_solves as u64 && p.first_extra.is_none() {
             // Printed after the loop: printing allocates (the harness captures the output).
@@ -104,13 +126,13 @@ fn run_ticks(
         p.all_qp += report.qp_solves as u64;
         p.max_per_tick = p.max_per_tick.max(made);
     }
-    let end = alloc::counts();
-    p.system = end.system_allocations - start.system_allocations;
-    p.all = end.allocations - start.allocations;
+    let end = allocations(process_wide);
+    p.system = end.1 - start.1;
+    p.all = end.0 - start.0;
     if let Some((k, made, qp)) = p.first_extra {
         println!("warm-up tick {k}: {made} allocations, {qp} QP solves");
     }
-    p.steady_system = end.steady_system_allocations - start.steady_system_allocations;
+    p.steady_system = end.2 - start.2;
     p
 }
 
@@ -127,26 +149,31 @@ fn steady_state_ticks_allocate_once_per_clarabel_solve_and_never_reach_the_syste
     // (one allocation per solve, served by the pool) for the 1 000-tick run, which keeps the
     // test short; what allocates does not depend on the horizon.
     let mut shipped = Mpc::new(&robot, &cfg).unwrap();
+    assert!(
+        cfg.solver.threads > 1,
+        "the shipped config searches on helper threads too"
+    );
     let mut short_cfg = cfg;
     short_cfg.horizon.steps = 6;
     short_cfg.solver.node_solver = NodeSolver::Clarabel;
+    short_cfg.solver.threads = 1;
     let mut short = Mpc::new(&robot, &short_cfg).unwrap();
     let pool = alloc::reserve_pool(8 << 20).unwrap();
 
     // Start-up and the first ticks: the system allocator.
-    let warm = run_ticks(&mut shipped, &robot, period, 0, 20, false);
+    let warm = run_ticks(&mut shipped, &robot, period, 0, 20, false, true);
     assert_eq!(
         warm.system, warm.all,
         "without the pool every allocation goes to the system"
     );
-    run_ticks(&mut short, &robot, period, 0, 20, false);
+    run_ticks(&mut short, &robot, period, 0, 20, false, false);
 
     // Steady state: the pool.
     alloc::enter_steady_state();
-    let full = run_ticks(&mut shipped, &robot, period, 20, 100, true);
-    let first = run_ticks(&mut short, &robot, period, 20, 100, true);
+    let full = run_ticks(&mut shipped, &robot, period, 20, 100, true, true);
+    let first = run_ticks(&mut short, &robot, period, 20, 100, true, false);
     let in_use_mid = alloc::counts().pool_blocks_in_use;
-    let rest = run_ticks(&mut short, &robot, period, 120, 900, true);
+    let rest = run_ticks(&mut short, &robot, period, 120, 900, true, false);
     let in_use_end = alloc::counts().pool_blocks_in_use;
     let counts = alloc::counts();
     alloc::leave_steady_state();

@@ -131,6 +131,8 @@ enum Stop {
     Time,
     Nodes,
     RootFailure,
+    /// A worker panicked while evaluating a node (the panic is raised again by the solve).
+    Failed,
 }
 
 /// Mutable state of one solve (in the [`Tree`]).
@@ -303,6 +305,9 @@ struct Core {
     live: Arc<AtomicU64>,
     /// The current incumbent (`f64` bits), for the same purpose in the prune tests.
     live_incumbent: AtomicU64,
+    /// Test hook: the next node a helper evaluates panics.
+    #[cfg(test)]
+    panic_in_helper: std::sync::atomic::AtomicBool,
 }
 
 /// One node solver with its state (see the module docs); one per thread.
@@ -367,9 +372,26 @@ struct Shared {
 
 impl Shared {
     fn lock(&self) -> MutexGuard<'_, Tree> {
-        // A panic while the lock is held fails the solve (`Helper::run` raises it again); the
-        // next solve resets every field it reads.
+        // A panic while the lock is held fails the solve (the lease's drop raises a helper's
+        // again); the next solve resets every field it reads.
         self.tree.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+/// Armed while a worker evaluates a node without the lock; dropped only by a panic inside the
+/// evaluation (`Core::work` forgets it otherwise): the node is lost, so the search stops, with
+/// an incomplete tree and no proof, and the waiting workers are woken.
+struct Busy<'a>(&'a Shared);
+
+impl Drop for Busy<'_> {
+    fn drop(&mut self) {
+        let mut t = self.0.lock();
+        t.search.busy -= 1;
+        t.search.uncertain = true;
+        t.search.stop = Stop::Failed;
+        t.regions.lose();
+        drop(t);
+        self.0.idle.notify_all();
     }
 }
 
@@ -574,6 +596,8 @@ impl BranchAndBound {
             centre_shift: vec![TickShift::NONE; nc],
             live,
             live_incumbent: AtomicU64::new(f64::INFINITY.to_bits()),
+            #[cfg(test)]
+            panic_in_helper: std::sync::atomic::AtomicBool::new(false),
         };
         let tree = Tree {
             stack: Box::new(heapless::Vec::new()),
@@ -1263,12 +1287,16 @@ impl Core {
                         shared.idle.notify_one();
                     }
                     drop(t);
+                    // Should `evaluate` panic, the guard ends the search (the other workers
+                    // would otherwise wait for this one forever) and the panic goes on.
+                    let guard = Busy(shared);
                     if let (true, Some(leases)) = (spare, leases) {
                         for lease in leases {
                             lease.start();
                         }
                     }
                     let outcome = self.evaluate(w, &mut task);
+                    std::mem::forget(guard);
                     t = shared.lock();
                     t.search.busy -= 1;
                     self.settle(&mut t, w, &task, outcome);
@@ -1331,7 +1359,10 @@ impl Core {
                 Self::move_to_top(t, i, self.n);
                 let node = t.stack.pop().expect("a node was found");
                 (node, len - 1)
-            } else if t.search.regions_left(self.prev_regions.len()) {
+            } else if t.search.regions_left(self.prev_regions.len())
+                && (t.search.busy == 0
+                    || len + (t.search.busy + 1) * (nb + 2) <= NODE_STACK_CAPACITY)
+            {
                 let i = if t.search.first_region != NO_INDEX {
                     let i = std::mem::replace(&mut t.search.first_region, NO_INDEX);
                     t.search.skip_region = i;
@@ -1480,6 +1511,10 @@ impl Core {
     /// Propagation, objective floor, the carried region's bound and the node QP (without the
     /// lock; `task.incumbent` is the incumbent when the node was taken).
     fn evaluate(&self, w: &mut Worker, task: &mut Task) -> Outcome {
+        #[cfg(test)]
+        if w.helper && self.panic_in_helper.swap(false, Ordering::Relaxed) {
+            panic!("injected helper panic (expected in this test)");
+        }
         let inherited = task.inherited;
         let threshold = self.threshold(task.incumbent);
         let node = &mut task.node;
@@ -1702,7 +1737,10 @@ impl Core {
             }
             Outcome::Interrupted => {
                 self.hand_back(t, w, task.region_node, task.inherited);
-                t.search.stop = Stop::Time;
+                // (Another worker may have stopped the search first, at the node limit.)
+                if t.search.stop == Stop::None {
+                    t.search.stop = Stop::Time;
+                }
             }
             Outcome::RootFailure => {
                 t.search.uncertain = true;
@@ -2081,7 +2119,8 @@ impl Core {
                 t.ws_len[i] = len;
             }
             if t.stack.push(child).is_err() {
-                // Cannot happen (see NODE_STACK_CAPACITY); stay correct if it does.
+                // Cannot happen on one thread (see NODE_STACK_CAPACITY; `take` keeps room for
+                // one dive per busy worker); stay correct if it does.
                 t.search.uncertain = true;
                 t.regions.lose();
                 t.search.closed_bound = t.search.closed_bound.min(bound);
@@ -2149,7 +2188,7 @@ impl Core {
             _ if has_inc => Status::Feasible,
             Stop::Time => Status::TimeLimit,
             Stop::Nodes => Status::NodeLimit,
-            Stop::RootFailure => Status::Error,
+            Stop::RootFailure | Stop::Failed => Status::Error,
         };
         let r = &mut s.report;
         r.status = status;
@@ -2820,7 +2859,11 @@ mod tests {
     /// 40 binaries with cost Σ (x_i − ½)²: every assignment ties, the relaxation bound grows by ¼
     /// per level, so the tree cannot be pruned before its 2⁴⁰ leaves.
     fn endless() -> Problem {
-        let n = 40;
+        endless_n(40)
+    }
+
+    /// min Σ (x_j − ½)² over `n` binaries: every relaxation is fractional, the tree is complete.
+    fn endless_n(n: usize) -> Problem {
         let diag: Vec<usize> = (0..n).collect();
         Problem {
             n,
@@ -2870,6 +2913,38 @@ mod tests {
             assert_eq!(rep.status, Status::Feasible, "{threads}: {rep:?}");
             assert!(rep.nodes > 1 && rep.solve_time < budget + Duration::from_millis(50));
         }
+    }
+
+    /// A panic while a helper evaluates a node ends the search and reaches the caller (it used
+    /// to leave the calling thread waiting for the helper forever).
+    #[test]
+    fn a_panic_on_a_helper_reaches_the_caller() {
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            // 20 binaries: the stack keeps room for a second dive, so the helper gets nodes
+            // (with 40 it may not, see the deadline test); a solve whose nodes all went to the
+            // calling thread is tried again.
+            let mut bnb =
+                BranchAndBound::new(&endless_n(20), Settings::default().threads(2)).unwrap();
+            bnb.core.panic_in_helper.store(true, Ordering::Relaxed);
+            for _ in 0..20 {
+                let deadline = Instant::now() + Duration::from_millis(200);
+                let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    bnb.solve(&[], Some(deadline))
+                }));
+                let armed = bnb.core.panic_in_helper.load(Ordering::Relaxed);
+                if !armed {
+                    let _ = tx.send((r.is_err(), armed));
+                    return;
+                }
+            }
+            let _ = tx.send((false, true));
+        });
+        let (panicked, still_armed) = rx
+            .recv_timeout(Duration::from_secs(20))
+            .expect("the solve hung after a helper panicked");
+        assert!(!still_armed, "no helper evaluated a node");
+        assert!(panicked, "the helper's panic was not raised");
     }
 
     #[test]

@@ -27,6 +27,13 @@
 //! infeasibility it reports, and re-solves an integral node whose dense solution is not within
 //! the gap of its bound.
 //!
+//! Parallel search ([`Settings::threads`], `bnb.rs` and `threads.rs`): helper threads started at
+//! set-up, each with its own node solvers, share the open nodes; a thread dives below the node
+//! it solved last, and takes the open node with the lowest bound when its dive ends. Every
+//! bound stays a proof (a bound taken against an older incumbent is still a lower bound), so
+//! the certificate is the serial one; which of several optima within the gap is returned, and
+//! the node counts, then depend on timing.
+//!
 //! Tree reuse across ticks (`tree.rs`, [`BranchAndBound::shift_tree`]): the regions a search
 //! closes partition the binaries; moved one tick forward by a [`TickShift`] (from the model) they
 //! partition the next tick's binaries, and the next search starts from them instead of the root.
