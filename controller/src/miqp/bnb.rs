@@ -2,8 +2,8 @@
 //! best-bound backtracking, on one thread or several ([`Settings::threads`]).
 //!
 //! Everything is allocated in [`BranchAndBound::new`]; `update_*` and `solve` only write into the
-//! buffers made there (the node stack is a boxed `heapless::Vec` of capacity
-//! [`NODE_STACK_CAPACITY`]). clarabel's own per-solve allocation is the only one left.
+//! buffers made there (the node stack is a `Vec` that never grows past the capacity reserved
+//! there, `Tree::cap`). clarabel's own per-solve allocation is the only one left.
 //!
 //! # Parts
 //!
@@ -346,7 +346,11 @@ struct Worker {
 
 /// The search state the workers share (see the module docs).
 struct Tree {
-    stack: Box<heapless::Vec<Node, NODE_STACK_CAPACITY>>,
+    /// The open nodes, at most `cap` (reserved at set-up: [`NODE_STACK_CAPACITY`] on one
+    /// thread, and room for one dive per thread plus one on more, `(threads + 1)·(nb + 2)`,
+    /// when that is larger; pushing past it is refused, never a reallocation).
+    stack: Vec<Node>,
+    cap: usize,
     /// Per stack position: the working set and minimiser of the parent of the node stored there.
     ws_pool: Vec<usize>,
     side_pool: Vec<i8>,
@@ -362,6 +366,18 @@ struct Tree {
     /// Sequence number of the last node solve handed out.
     seq: u32,
     search: Search,
+}
+
+impl Tree {
+    /// Pushes an open node unless the stack is full (false).
+    fn push(&mut self, node: Node) -> bool {
+        if self.stack.len() < self.cap {
+            self.stack.push(node);
+            true
+        } else {
+            false
+        }
+    }
 }
 
 /// The tree and the condition variable idle workers wait on.
@@ -599,13 +615,20 @@ impl BranchAndBound {
             #[cfg(test)]
             panic_in_helper: std::sync::atomic::AtomicBool::new(false),
         };
+        let nb = core.binaries.len();
+        let cap = if settings.threads == 1 {
+            NODE_STACK_CAPACITY
+        } else {
+            NODE_STACK_CAPACITY.max((settings.threads + 1) * (nb + 2))
+        };
         let tree = Tree {
-            stack: Box::new(heapless::Vec::new()),
-            ws_pool: vec![0; NODE_STACK_CAPACITY * n],
-            side_pool: vec![0; NODE_STACK_CAPACITY * n],
-            mu_pool: vec![0.0; NODE_STACK_CAPACITY * n],
-            ws_len: vec![0; NODE_STACK_CAPACITY],
-            x_pool: vec![0.0; NODE_STACK_CAPACITY * n],
+            stack: Vec::with_capacity(cap),
+            cap,
+            ws_pool: vec![0; cap * n],
+            side_pool: vec![0; cap * n],
+            mu_pool: vec![0.0; cap * n],
+            ws_len: vec![0; cap],
+            x_pool: vec![0.0; cap * n],
             regions: Regions::new(MAX_REGIONS, MAX_HINT_ENTRIES, nc),
             best_x: vec![f64::NAN; n],
             root_ws: Vec::with_capacity(n),
@@ -1107,7 +1130,7 @@ impl BranchAndBound {
         // The root first: a stop among the candidates leaves it open (and recorded as the one
         // region of this search), not an empty, "complete" tree.
         if !t.search.reusing {
-            let _ = t.stack.push(root);
+            t.push(root);
         }
         let w = &mut self.workers[0];
         let mut tried: heapless::Vec<Bits, MAX_TRIED_CANDIDATES> = heapless::Vec::new();
@@ -1339,7 +1362,7 @@ impl Core {
                         // of equal ones), while one more dive per busy worker fits in the stack
                         // (each keeps at most one open node per depth plus the two children
                         // just made); else depth-first, or wait for the busy ones.
-                        let room = len + (t.search.busy + 1) * (nb + 2) <= NODE_STACK_CAPACITY;
+                        let room = len + (t.search.busy + 1) * (nb + 2) <= t.cap;
                         if !room && t.search.busy > 0 {
                             return Take::Wait;
                         }
@@ -1360,8 +1383,7 @@ impl Core {
                 let node = t.stack.pop().expect("a node was found");
                 (node, len - 1)
             } else if t.search.regions_left(self.prev_regions.len())
-                && (t.search.busy == 0
-                    || len + (t.search.busy + 1) * (nb + 2) <= NODE_STACK_CAPACITY)
+                && (t.search.busy == 0 || len + (t.search.busy + 1) * (nb + 2) <= t.cap)
             {
                 let i = if t.search.first_region != NO_INDEX {
                     let i = std::mem::replace(&mut t.search.first_region, NO_INDEX);
@@ -1396,7 +1418,7 @@ impl Core {
                     self.close(t, w, &node, HintFrom::Region(i));
                     continue;
                 }
-                (node, NODE_STACK_CAPACITY)
+                (node, NO_INDEX)
             } else if t.search.busy > 0 {
                 return Take::Wait;
             } else {
@@ -1412,7 +1434,7 @@ impl Core {
             // What this node can hand on as a hint without a QP of its own.
             let inherited = if node.region != NO_REGION {
                 HintFrom::Region(node.region as usize)
-            } else if slot < NODE_STACK_CAPACITY && !is_root {
+            } else if slot != NO_INDEX && !is_root {
                 let n = self.n;
                 let len = t.ws_len[slot];
                 w.ws_len = len;
@@ -1467,8 +1489,7 @@ impl Core {
             return;
         }
         let node = t.stack.remove(i);
-        // Cannot fail: an element was just removed.
-        let _ = t.stack.push(node);
+        t.stack.push(node);
         let range = i * n..(top + 1) * n;
         t.x_pool[range.clone()].rotate_left(n);
         t.ws_pool[range.clone()].rotate_left(n);
@@ -1489,7 +1510,7 @@ impl Core {
             return;
         }
         let i = t.stack.len();
-        if i < NODE_STACK_CAPACITY {
+        if i < t.cap {
             let n = self.n;
             let len = if taken == HintFrom::Taken {
                 w.ws_len
@@ -1502,7 +1523,7 @@ impl Core {
             t.ws_len[i] = len;
             t.x_pool[i * n..(i + 1) * n].copy_from_slice(&w.x);
         }
-        if t.stack.push(node).is_err() {
+        if !t.push(node) {
             t.search.uncertain = true;
             t.regions.lose();
         }
@@ -2102,7 +2123,7 @@ impl Core {
                 NO_SEED
             };
             let i = t.stack.len();
-            if i < NODE_STACK_CAPACITY {
+            if i < t.cap {
                 let n = self.n;
                 t.x_pool[i * n..(i + 1) * n].copy_from_slice(w.node_x());
                 let len = match &w.dual {
@@ -2118,9 +2139,9 @@ impl Core {
                 };
                 t.ws_len[i] = len;
             }
-            if t.stack.push(child).is_err() {
-                // Cannot happen on one thread (see NODE_STACK_CAPACITY; `take` keeps room for
-                // one dive per busy worker); stay correct if it does.
+            if !t.push(child) {
+                // Cannot happen (see `Tree::cap`: `take` keeps room for one dive per busy
+                // worker); stay correct if it does.
                 t.search.uncertain = true;
                 t.regions.lose();
                 t.search.closed_bound = t.search.closed_bound.min(bound);
@@ -2459,7 +2480,7 @@ mod tests {
                     region: NO_REGION,
                     seed: NO_SEED,
                 };
-                t.stack.push(node).unwrap();
+                assert!(t.push(node));
                 t.x_pool[i * n..(i + 1) * n].fill(i as f64);
                 t.ws_pool[i * n] = i;
                 t.side_pool[i * n] = i as i8;

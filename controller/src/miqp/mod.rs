@@ -75,10 +75,12 @@ pub fn shutdown_requested() -> bool {
 /// Largest number of binary variables a [`BranchAndBound`] accepts (node bitsets are `[u64; 4]`).
 pub const MAX_BINARIES: usize = 256;
 
-/// Capacity of the depth-first node stack. Depth-first search keeps at most one unexplored
-/// sibling per level plus the two children just created, so `MAX_BINARIES + 2` always suffices;
-/// best-bound backtracking starts a new dive only while another full one (the number of
-/// binaries + 2 nodes) fits.
+/// Capacity of the depth-first node stack on one thread. Depth-first search keeps at most one
+/// unexplored sibling per level plus the two children just created, so `MAX_BINARIES + 2` always
+/// suffices; best-bound backtracking starts a new dive only while another full one (the number
+/// of binaries + 2 nodes) fits. A parallel search reserves room for one more dive per thread,
+/// `(threads + 1)·(binaries + 2)`, when that is larger, and a thread starts a new dive only
+/// while one per busy thread still fits.
 pub const NODE_STACK_CAPACITY: usize = MAX_BINARIES + 2;
 
 /// Largest [`Settings::threads`].
