@@ -1345,6 +1345,17 @@ impl Core {
 
     /// Picks the next node for `w` and copies its warm start into it; closes the nodes that
     /// need no QP on the way (bound, conflicting region).
+    ///
+    /// Best-bound backtracking: once a dive has ended (no open node is a child of the node `w`
+    /// solved last) and an incumbent exists, the next dive starts from the open node with the
+    /// lowest bound (the most recent of equal ones) instead of the deepest open sibling.
+    /// Depth-first search finds the incumbents from which the proof prunes late when the first
+    /// dive ends far from the optimum (walk_forward tick 0, cold: incumbents 0.257, 0.209,
+    /// 0.202, 0.173, the optimum 0.167 at node 122 of 148, from the second child of a depth-1
+    /// node). Measured on the 460 benchmark ticks (one thread): cold 39.6 → 36.7 nodes and
+    /// 615 k → 586 k active-set iterations per tick, warm 17.4 → 16.8 nodes and 12.1 → 11.6
+    /// QPs; the largest trees: walk_forward tick 0 148 → 70 nodes, push_recovery tick 11
+    /// 125 → 74 (cold).
     fn take(&self, t: &mut Tree, w: &mut Worker, deadline: Option<Instant>) -> Take {
         let nb = self.binaries.len();
         loop {
