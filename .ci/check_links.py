@@ -43,7 +43,7 @@ FORBIDDEN = ("DESIGN" + ".md", ".." + "/shared")
 LINK = re.compile(r"!?\[(?:[^\]\\]|\\.)*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
 INLINE_CODE = re.compile(r"(`+)(.+?)\1")
 FENCE = re.compile(r"^\s*(```|~~~)")
-RUST_DOC_CITE = re.compile(r"\bdocs/[A-Za-z0-9_./-]+\.md\b")
+RUST_DOC_CITE = re.compile(r"(?<![\w/.-])docs/[A-Za-z0-9_./-]+\.md\b")
 
 
 def repo_files(root):
@@ -185,7 +185,11 @@ def main(argv):
             check_markdown(root, rel, lines, problems, anchor_cache)
         elif rel.endswith(".rs"):
             check_rust(root, rel, lines, problems)
-    for p in problems:
+    def position(problem):
+        file, line, _ = problem.split(":", 2)
+        return file, int(line)
+
+    for p in sorted(problems, key=position):
         print(p)
     if problems:
         print(f"check_links: {len(problems)} problem(s)", file=sys.stderr)
