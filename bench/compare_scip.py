@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Solve miqp-instance/1 files (DESIGN.md §5) with SCIP and with `controller solve`, and compare.
+"""Solve miqp-instance/1 files (docs/outputs.md) with SCIP and with `controller solve`, and compare.
 
 SCIP runs single-threaded with a relative gap of 1e-6 and an absolute gap of 1e-9 (tighter than
 ours), so its answer is the reference; see SCIP_PARAMS. ½xᵀPx goes in as a sum of epigraphs of
