@@ -6,7 +6,6 @@
 //! - [`model`]: the walking MIQP of the paper (contact-state variables, CoM preview, constraints, costs).
 //! - [`mpc`]: one control tick: state in, warm-started solve, plan out.
 //! - [`watchdog`]: the last valid plan (the fallback rule) and the deadline watchdog thread.
-//! - [`bench`](mod@bench): `controller bench`, cold and warm solves of `--dump-miqp` directories, timed.
 //!
 //! The control process (`controller run`):
 //! - [`runtime`]: start-up and the control loop;
@@ -20,7 +19,6 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod alloc;
-pub mod bench;
 pub mod config;
 pub mod ipc;
 pub mod logging;

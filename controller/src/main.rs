@@ -8,7 +8,7 @@
 //! - `controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE] [--threads N]`:
 //!   solves every
 //!   tick of `--dump-miqp` directories cold and warm-started and prints time and node
-//!   statistics per scenario, see `controller::bench`.
+//!   statistics per scenario, see the binary's `bench` module.
 //!
 //! The process's global allocator is [`CountingAllocator`]: it counts every allocation and, once
 //! `controller run` is in its steady state, serves them from the real-time pool.
@@ -18,11 +18,14 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use bench::BenchOptions;
+
 use controller::alloc::CountingAllocator;
-use controller::bench::{self, BenchOptions};
 use controller::ipc::Endpoint;
 use controller::miqp::{self, BranchAndBound, Settings};
 use controller::runtime::{self, RunOptions};
+
+mod bench;
 
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;

@@ -84,6 +84,23 @@ fn dump_walk(dir: &Path) {
     }
 }
 
+/// Every string in `v` (keys included) that starts with `/`.
+fn absolute_strings(v: &serde_json::Value, out: &mut Vec<String>) {
+    match v {
+        serde_json::Value::String(s) if s.starts_with('/') => out.push(s.clone()),
+        serde_json::Value::Array(a) => a.iter().for_each(|x| absolute_strings(x, out)),
+        serde_json::Value::Object(o) => {
+            for (k, x) in o {
+                if k.starts_with('/') {
+                    out.push(k.clone());
+                }
+                absolute_strings(x, out);
+            }
+        }
+        _ => {}
+    }
+}
+
 #[test]
 fn bench_prints_a_row_per_scenario_and_writes_json() {
     let root = scratch("ok");
@@ -126,7 +143,26 @@ fn bench_prints_a_row_per_scenario_and_writes_json() {
 
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    assert_eq!(v["format"], "miqp-bench/1");
+    assert_eq!(v["format"], "miqp-bench/2");
+    let meta = &v["meta"];
+    for key in ["commit", "date", "cpu_model"] {
+        assert!(
+            meta[key].as_str().is_some_and(|s| !s.is_empty()),
+            "meta.{key}: {meta}"
+        );
+    }
+    assert!(meta["dirty"].is_boolean(), "{meta}");
+    assert!(meta["cpus"].as_u64().is_some_and(|n| n >= 1), "{meta}");
+    assert_eq!(meta["threads"], 1);
+    assert_eq!(v["config"], "config/controller.toml");
+    // The dumps were given as absolute paths: none of them (nor any other machine path) is in
+    // the file.
+    let mut absolute = Vec::new();
+    absolute_strings(&v, &mut absolute);
+    assert!(
+        absolute.is_empty(),
+        "machine paths in bench.json: {absolute:?}"
+    );
     assert_eq!(v["instances"], 5);
     assert_eq!(v["disagreements"], 0);
     let scenarios = v["scenarios"].as_array().unwrap();
