@@ -1,0 +1,309 @@
+#!/usr/bin/env python3
+"""bench/tables.py: the documentation's performance tables, rendered from the committed numbers.
+
+The measured numbers have one source: bench/baseline.json (`controller bench --json`, format
+miqp-bench/2, or /1 without metadata) and bench/scaling.json (bench/scaling.sh). This script
+rewrites the generated blocks of Markdown files from them; nothing in those blocks is typed by
+hand. A block is
+
+    <!-- BEGIN GENERATED: <table-name> (bench/tables.py) -->
+    ... replaced on every run ...
+    <!-- END GENERATED: <table-name> -->
+
+Tables:
+  perf-summary    warm and cold over all scenarios (ticks certified, solve p50/p99/max, mean
+                  nodes and QP solves) and the line saying where it was measured
+  perf-scenarios  every scenario in both modes, with the columns `controller bench` prints
+  perf-scaling    bench/scaling.json: one row per horizon, binary grid and scenario (a line
+                  saying it is missing when there is no such file)
+
+Times are in ms with 2 significant digits (values of 10 ms and more rounded to the ms), counts
+are integers and means have one decimal: the figures are as precise as a timing on a shared
+machine is, and a re-run does not rewrite every digit.
+
+    bench/tables.py [--check] [--baseline FILE] [--scaling FILE] [FILE.md ...]
+
+  FILE.md          the files to rewrite (default: README.md and docs/performance.md)
+  --check          rewrite nothing; exit 1 with a diff when a block differs from what the
+                   committed JSON renders (CI runs this)
+  --baseline FILE  default bench/baseline.json
+  --scaling FILE   default bench/scaling.json
+
+Default paths are taken from the repository root, paths given from the working directory. A
+marker without its pair, a malformed marker or an unknown table name is an error naming the file
+and line (exit code 2).
+"""
+
+import argparse
+import difflib
+import json
+import math
+import os
+import re
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DEFAULT_FILES = ["README.md", os.path.join("docs", "performance.md")]
+DEFAULT_BASELINE = os.path.join("bench", "baseline.json")
+DEFAULT_SCALING = os.path.join("bench", "scaling.json")
+
+BEGIN = re.compile(r"^<!-- BEGIN GENERATED: ([A-Za-z0-9_-]+) \(bench/tables\.py\) -->$")
+END = re.compile(r"^<!-- END GENERATED: ([A-Za-z0-9_-]+) -->$")
+ALL = "(all)"
+
+
+class MarkerError(Exception):
+    """A malformed or unpaired marker, or an unknown table name, at FILE:LINE."""
+
+
+class Sources:
+    """The JSON files, read on first use (a file with no generated block needs none)."""
+
+    def __init__(self, baseline, scaling):
+        self.baseline_path, self.scaling_path = baseline, scaling
+        self._baseline = None
+
+    @staticmethod
+    def label(path):
+        """How a table names its source: relative to the repository, else the file name."""
+        rel = os.path.relpath(os.path.abspath(path), ROOT)
+        return os.path.basename(path) if rel.startswith("..") else rel
+
+    def baseline(self):
+        if self._baseline is None:
+            with open(self.baseline_path, encoding="utf-8") as f:
+                self._baseline = json.load(f)
+            fmt = self._baseline.get("format")
+            if fmt not in ("miqp-bench/1", "miqp-bench/2"):
+                raise ValueError(f"{self.baseline_path}: format {fmt!r} is not a bench report")
+        return self._baseline
+
+    def scaling(self):
+        """The scaling JSON, or None when the file does not exist."""
+        if not os.path.exists(self.scaling_path):
+            return None
+        with open(self.scaling_path, encoding="utf-8") as f:
+            return json.load(f)
+
+
+# ---- number formatting ---------------------------------------------------------------------
+
+
+def ms(v):
+    """A time in ms with 2 significant digits; 10 ms and more as whole ms."""
+    if v is None:
+        return "—"
+    if v == 0:
+        return "0"
+    x = float(f"{v:.2g}")  # rounds to 2 significant digits (9.96 -> 10)
+    if abs(x) >= 10:
+        return f"{round(x):d}"
+    decimals = max(0, 1 - math.floor(math.log10(abs(x)) + 1e-12))
+    return f"{x:.{decimals}f}"
+
+
+def mean(v):
+    """A mean count, one decimal."""
+    return f"{v:.1f}"
+
+
+def gap(v):
+    """A certified gap like `controller bench` prints it."""
+    return "inf" if v is None else f"{v:.1e}"
+
+
+def cell(text):
+    """A table cell: pipes escaped."""
+    return str(text).replace("|", "\\|")
+
+
+def table(head, rows):
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(cell(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def measured_on(meta, what):
+    """The line saying where and on what the numbers of `what` were measured."""
+    if not meta:
+        return f"{what}: no metadata recorded (format miqp-bench/1)."
+    commit = meta.get("commit", "unknown") + (" with uncommitted changes" if meta.get("dirty") else "")
+    return (
+        f"{what}: measured on {meta.get('cpu_model', 'unknown')}, {meta.get('cpus', '?')} CPUs, "
+        f"{meta.get('threads', '?')} threads, commit {commit}, {meta.get('date', 'unknown')}."
+    )
+
+
+# ---- the tables ----------------------------------------------------------------------------
+
+
+def rows_of(report, scenario):
+    """The summary rows of `scenario`, warm first."""
+    rows = [r for r in report["summary"] if r["scenario"] == scenario]
+    return sorted(rows, key=lambda r: r["mode"] != "warm")
+
+
+def perf_summary(src):
+    b = src.baseline()
+    rows = [
+        [
+            r["mode"],
+            f"{r['optimal']}/{r['ticks']}",
+            ms(r["time_ms"]["p50"]),
+            ms(r["time_ms"]["p99"]),
+            ms(r["time_ms"]["max"]),
+            mean(r["nodes"]["mean"]),
+            mean(r["qp_solves"]["mean"]),
+        ]
+        for r in rows_of(b, ALL)
+    ]
+    head = ["mode", "ticks certified", "solve p50 (ms)", "p99 (ms)", "max (ms)", "nodes mean",
+            "QP solves mean"]
+    n = len(b["scenarios"])
+    what = f"All {n} scenario{'s' if n != 1 else ''} of `{src.label(src.baseline_path)}`, every tick solved warm and cold"
+    return table(head, rows) + "\n\n" + measured_on(b.get("meta"), what)
+
+
+def perf_scenarios(src):
+    b = src.baseline()
+    names = [s["name"] for s in b["scenarios"]] + [ALL]
+    rows = []
+    for name in names:
+        for r in rows_of(b, name):
+            t, n, q = r["time_ms"], r["nodes"], r["qp_solves"]
+            rows.append([
+                name, r["mode"], r["ticks"], r["optimal"],
+                ms(t["p50"]), ms(t["p90"]), ms(t["p99"]), ms(t["max"]),
+                n["p50"], n["p90"], n["max"], mean(n["mean"]),
+                mean(q["mean"]), q["max"], mean(q.get("iterations_per_qp", 0.0)),
+                gap(r["max_gap"]),
+            ])
+    head = ["scenario", "mode", "ticks", "optimal", "p50 (ms)", "p90 (ms)", "p99 (ms)",
+            "max (ms)", "nodes p50", "p90", "max", "mean", "QP solves mean", "max", "it/QP",
+            "max gap"]
+    s = b["settings"]
+    what = (
+        f"`{src.label(src.baseline_path)}` (rel_gap {s['rel_gap']:g}, abs_gap {s['abs_gap']:g}, "
+        f"node solver {s.get('node_solver') or 'clarabel'}, no deadline)"
+    )
+    return table(head, rows) + "\n\n" + measured_on(b.get("meta"), what)
+
+
+def perf_scaling(src):
+    sc = src.scaling()
+    if sc is None:
+        return ("No scaling measurement is committed (`bench/scaling.json` is missing): run "
+                "`bench/scaling.sh`, copy its `scaling.json` to `bench/scaling.json` and run "
+                "`bench/tables.py`.")
+    rows = []
+    for r in sc["records"]:
+        lead = [f"{r['horizon_s']:g} s", f"{r['binary_period_s']:g} s", r["scenario"]]
+        if r["status"] != "ok":
+            rows.append(lead + [r.get("message", r["status"])] + ["—"] * 8)
+            continue
+        t, n, robot = r["solve_ms"], r["nodes"], r["robot"]
+        v = robot["com_velocity_mean"]
+        motion = ("fell" if robot["fell"] else "ok") + f", {robot['steps']} steps, " \
+            f"v [{v[0]:.3f}, {v[1]:.3f}] m/s"
+        rows.append(lead + [
+            f"{r['optimal_ticks']}/{r['ticks']}", ms(t["p50"]), ms(t["p90"]), ms(t["p99"]),
+            ms(t["max"]), n["p50"], n["max"], mean(n["mean"]), motion,
+        ])
+    head = ["horizon", "binaries every", "scenario", "certified", "solve p50 (ms)", "p90 (ms)",
+            "p99 (ms)", "max (ms)", "nodes p50", "max", "mean", "robot"]
+    what = (f"`{src.label(src.scaling_path)}` (warm, in-process, each run given "
+            f"{sc.get('timeout_s', '?')} s)")
+    return table(head, rows) + "\n\n" + measured_on(sc.get("meta"), what)
+
+
+TABLES = {
+    "perf-summary": perf_summary,
+    "perf-scenarios": perf_scenarios,
+    "perf-scaling": perf_scaling,
+}
+
+
+# ---- the blocks ----------------------------------------------------------------------------
+
+
+def render(text, name, src):
+    """`text` (a Markdown file named `name`) with every generated block rendered anew."""
+    out, open_at, fence, lines = [], None, False, text.split("\n")
+    for i, line in enumerate(lines, 1):
+        stripped = line.strip()
+        if open_at is None and stripped.startswith("```"):
+            fence = not fence  # a marker shown in a code block is not one
+        marker = not fence and re.match(r"<!--\s*(BEGIN|END) GENERATED", stripped)
+        begin = marker and BEGIN.match(stripped)
+        end = marker and END.match(stripped)
+        if marker and not (begin or end):
+            raise MarkerError(f"{name}:{i}: malformed marker (expected "
+                              "`<!-- BEGIN GENERATED: NAME (bench/tables.py) -->` or "
+                              "`<!-- END GENERATED: NAME -->`)")
+        if begin:
+            if open_at is not None:
+                raise MarkerError(f"{name}:{i}: BEGIN of `{begin.group(1)}` inside the block "
+                                  f"`{open_at[1]}` opened at line {open_at[0]} (no END)")
+            if begin.group(1) not in TABLES:
+                raise MarkerError(f"{name}:{i}: unknown table `{begin.group(1)}` (known: "
+                                  f"{', '.join(TABLES)})")
+            open_at = (i, begin.group(1))
+            out.append(line)
+        elif end:
+            if open_at is None:
+                raise MarkerError(f"{name}:{i}: END of `{end.group(1)}` without its BEGIN")
+            if end.group(1) != open_at[1]:
+                raise MarkerError(f"{name}:{i}: END of `{end.group(1)}` closes the block "
+                                  f"`{open_at[1]}` opened at line {open_at[0]}")
+            out += ["", TABLES[open_at[1]](src), "", line]
+            open_at = None
+        elif open_at is None:
+            out.append(line)
+    if open_at is not None:
+        raise MarkerError(f"{name}:{open_at[0]}: block `{open_at[1]}` has no END")
+    return "\n".join(out)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(
+        description="Render the performance tables of Markdown files from bench/*.json.")
+    p.add_argument("files", nargs="*", help="Markdown files (default: README.md, "
+                   "docs/performance.md)")
+    p.add_argument("--check", action="store_true",
+                   help="exit 1 with a diff when a block is not what the JSON renders")
+    p.add_argument("--baseline", default=os.path.join(ROOT, DEFAULT_BASELINE))
+    p.add_argument("--scaling", default=os.path.join(ROOT, DEFAULT_SCALING))
+    a = p.parse_args(argv)
+    files = a.files or [os.path.join(ROOT, f) for f in DEFAULT_FILES]
+    src = Sources(a.baseline, a.scaling)
+    stale = 0
+    for path in files:
+        name = os.path.relpath(path)
+        try:
+            with open(path, encoding="utf-8") as f:
+                text = f.read()
+            new = render(text, name, src)
+        except (OSError, ValueError, KeyError, MarkerError) as e:
+            print(f"tables.py: {e}" if not isinstance(e, KeyError)
+                  else f"tables.py: {name}: the JSON lacks the field {e}", file=sys.stderr)
+            return 2
+        if new == text:
+            continue
+        stale += 1
+        if a.check:
+            sys.stdout.writelines(difflib.unified_diff(
+                text.splitlines(keepends=True), new.splitlines(keepends=True),
+                f"{name} (committed)", f"{name} (rendered from the JSON)"))
+        else:
+            with open(path, "w", encoding="utf-8") as f:
+                f.write(new)
+            print(f"updated {name}")
+    if a.check and stale:
+        print(f"tables.py --check: {stale} file(s) differ from what the JSON renders; run "
+              "bench/tables.py", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,167 @@
+"""Tests of bench/tables.py: number formatting, the blocks and their errors, --check.
+
+    python3 -m unittest discover -s bench -p 'test_*.py'
+"""
+
+import io
+import json
+import os
+import sys
+import tempfile
+import unittest
+from contextlib import redirect_stderr, redirect_stdout
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import tables  # noqa: E402
+
+
+def row(scenario, mode, p50, mean):
+    return {
+        "scenario": scenario, "mode": mode, "ticks": 10, "optimal": 10,
+        "time_ms": {"p50": p50, "p90": 2 * p50, "p99": 3 * p50, "max": 4 * p50},
+        "nodes": {"p50": 5, "p90": 9, "max": 12, "mean": mean},
+        "qp_solves": {"mean": 6.25, "max": 13, "iterations_per_qp": 20.0},
+        "max_gap": 9.9e-5,
+    }
+
+
+REPORT = {
+    "format": "miqp-bench/2",
+    "meta": {"commit": "abc1234", "dirty": False, "date": "2026-01-31T12:00:00Z",
+             "cpu_model": "Test CPU", "cpus": 4, "threads": 2},
+    "config": "config/controller.toml",
+    "settings": {"rel_gap": 1e-4, "abs_gap": 1e-6, "max_nodes": 100,
+                 "node_solver": "dual_active_set", "threads": 2},
+    "scenarios": [{"name": "walk", "ticks": []}],
+    "summary": [row("walk", "cold", 12.34, 20.0), row("walk", "warm", 1.234, 7.04),
+                row("(all)", "cold", 12.34, 20.0), row("(all)", "warm", 1.234, 7.04)],
+    "warm_cold_node_ratio": [],
+    "instances": 10,
+    "disagreements": 0,
+}
+
+SCALING = {
+    "format": "miqp-scaling/1",
+    "meta": REPORT["meta"],
+    "timeout_s": 60,
+    "records": [
+        {"horizon_s": 1.0, "binary_period_s": 0.1, "scenario": "walk_forward", "status": "ok",
+         "optimal_ticks": 80, "ticks": 80,
+         "solve_ms": {"p50": 4.04, "p90": 6.0, "p99": 9.2, "max": 9.24},
+         "nodes": {"p50": 30, "max": 64, "mean": 36.04},
+         "robot": {"fell": False, "steps": 7, "com_velocity_mean": [0.1971, 0.0]}},
+        {"horizon_s": 2.0, "binary_period_s": 0.1, "scenario": "walk_forward",
+         "status": "did_not_finish", "message": "did not finish within 60 s"},
+    ],
+}
+
+BLOCK = "<!-- BEGIN GENERATED: {0} (bench/tables.py) -->\n{1}\n<!-- END GENERATED: {0} -->\n"
+
+
+class Formatting(unittest.TestCase):
+    def test_times_have_two_significant_digits(self):
+        cases = {0: "0", 1.234: "1.2", 0.0996: "0.10", 0.512: "0.51", 9.96: "10", 12.34: "12",
+                 101.7: "100", 0.0123: "0.012", 5: "5.0", None: "—"}
+        for v, text in cases.items():
+            self.assertEqual(tables.ms(v), text, v)
+
+    def test_counts(self):
+        self.assertEqual(tables.mean(7.04), "7.0")
+        self.assertEqual(tables.gap(9.9e-5), "9.9e-05")
+        self.assertEqual(tables.gap(None), "inf")
+
+
+class Blocks(unittest.TestCase):
+    def setUp(self):
+        self.dir = tempfile.TemporaryDirectory()
+        self.baseline = self.write("baseline.json", json.dumps(REPORT))
+        self.scaling = os.path.join(self.dir.name, "scaling.json")
+        self.src = tables.Sources(self.baseline, self.scaling)
+
+    def tearDown(self):
+        self.dir.cleanup()
+
+    def write(self, name, text):
+        path = os.path.join(self.dir.name, name)
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(text)
+        return path
+
+    def run_main(self, *args):
+        out, err = io.StringIO(), io.StringIO()
+        with redirect_stdout(out), redirect_stderr(err):
+            code = tables.main(["--baseline", self.baseline, "--scaling", self.scaling, *args])
+        return code, out.getvalue(), err.getvalue()
+
+    def test_summary_block(self):
+        text = tables.render("a\n" + BLOCK.format("perf-summary", "STALE") + "b\n", "x.md",
+                             self.src)
+        self.assertNotIn("STALE", text)
+        self.assertTrue(text.startswith("a\n<!-- BEGIN GENERATED: perf-summary"))
+        self.assertTrue(text.endswith("<!-- END GENERATED: perf-summary -->\nb\n"))
+        self.assertIn("| warm | 10/10 | 1.2 | 3.7 | 4.9 | 7.0 | 6.2 |", text)
+        self.assertIn("| cold | 10/10 | 12 | 37 | 49 | 20.0 | 6.2 |", text)
+        self.assertIn("measured on Test CPU, 4 CPUs, 2 threads, commit abc1234, "
+                      "2026-01-31T12:00:00Z", text)
+
+    def test_scenarios_block_has_every_row(self):
+        text = tables.render(BLOCK.format("perf-scenarios", ""), "x.md", self.src)
+        rows = [line for line in text.splitlines() if line.startswith("| walk") or
+                line.startswith("| (all)")]
+        self.assertEqual(len(rows), 4, text)
+        self.assertIn("| walk | warm | 10 | 10 | 1.2 | 2.5 | 3.7 | 4.9 | 5 | 9 | 12 | 7.0 | 6.2 | "
+                      "13 | 20.0 | 9.9e-05 |", text)
+
+    def test_scaling_block_with_and_without_the_file(self):
+        block = BLOCK.format("perf-scaling", "")
+        self.assertIn("is missing", tables.render(block, "x.md", self.src))
+        self.write("scaling.json", json.dumps(SCALING))
+        text = tables.render(block, "x.md", self.src)
+        self.assertIn("| 1 s | 0.1 s | walk_forward | 80/80 | 4.0 | 6.0 | 9.2 | 9.2 | 30 | 64 | "
+                      "36.0 | ok, 7 steps, v [0.197, 0.000] m/s |", text)
+        self.assertIn("| 2 s | 0.1 s | walk_forward | did not finish within 60 s |", text)
+
+    def test_marker_errors_name_file_and_line(self):
+        bad = {
+            "unpaired begin": ("x\n<!-- BEGIN GENERATED: perf-summary (bench/tables.py) -->\n",
+                               "x.md:2", "no END"),
+            "unpaired end": ("<!-- END GENERATED: perf-summary -->\n", "x.md:1", "without"),
+            "unknown": (BLOCK.format("perf-nothing", ""), "x.md:1", "unknown table"),
+            "mismatch": ("<!-- BEGIN GENERATED: perf-summary (bench/tables.py) -->\n"
+                         "<!-- END GENERATED: perf-scaling -->\n", "x.md:2", "closes"),
+            "malformed": ("<!-- BEGIN GENERATED: perf-summary -->\n", "x.md:1", "malformed"),
+        }
+        for case, (text, where, what) in bad.items():
+            with self.assertRaises(tables.MarkerError, msg=case) as e:
+                tables.render(text, "x.md", self.src)
+            self.assertIn(where, str(e.exception), case)
+            self.assertIn(what, str(e.exception), case)
+
+    def test_markers_in_code_are_not_blocks(self):
+        text = "`<!-- BEGIN GENERATED: x (bench/tables.py) -->`\n```\n" + \
+            BLOCK.format("perf-nothing", "kept") + "```\n"
+        self.assertEqual(tables.render(text, "x.md", self.src), text)
+
+    def test_check_then_write_then_check(self):
+        md = self.write("doc.md", "# Doc\n" + BLOCK.format("perf-summary", "stale"))
+        code, out, err = self.run_main("--check", md)
+        self.assertEqual(code, 1, err)
+        self.assertIn("-stale", out)
+        self.assertIn("differ", err)
+        code, out, _ = self.run_main(md)
+        self.assertEqual(code, 0)
+        self.assertIn("updated", out)
+        self.assertEqual(self.run_main("--check", md)[0], 0)
+
+    def test_errors_exit_2(self):
+        md = self.write("doc.md", "<!-- END GENERATED: perf-summary -->\n")
+        code, _, err = self.run_main("--check", md)
+        self.assertEqual(code, 2)
+        self.assertIn("doc.md:1", err)
+        code, _, err = self.run_main(os.path.join(self.dir.name, "missing.md"))
+        self.assertEqual(code, 2)
+        self.assertIn("missing.md", err)
+
+
+if __name__ == "__main__":
+    unittest.main()
