@@ -20,10 +20,10 @@
 #                      scenarios/NAME.toml  the scenario copies that were run
 #                      runs/NAME/           sim-bridge outputs (summary.json, log.csv, plots)
 #                      dumps/NAME/          tick_*.json, one miqp-instance/1 file per tick
-#                      bench.json           controller bench --json (every solve, the summary)
+#                      bench.json           controller bench --json (every solve, the summary,
+#                                           and `meta`: commit, date, CPU, threads)
 #                      bench.txt            the printed table
 #                      sweep.txt            forces run, the first fall, the largest recovered
-#                      meta.txt             commit, date, machine
 #   --config FILE    controller config for the runs and the bench (default
 #                    config/controller.toml): the scenario copies' `controller =` points to it
 #   --baseline FILE  compare the bench with a previous bench.json (bench/baseline.json)
@@ -31,10 +31,9 @@
 #
 # Relative paths are taken from the directory the script is started in. Exit code non-zero if
 # the build, a run or the bench fails (the bench fails when cold and warm solves disagree).
-# Time: with the dense node solver and tree reuse ~0.04 s per walking tick warm (the run and the
-# warm solve) and ~0.04 s cold, ~0.005 s per standing tick; the full run takes about 25 s on
-# 2 cores (bench/README.md), --quick about half that. With node_solver = "clarabel": 14 min and
-# 8 min.
+# Nothing is copied into the documentation: the script ends by printing how to make its
+# bench.json the committed baseline, from which bench/tables.py renders the tables of README.md
+# and docs/performance.md (which also says how long a run takes).
 set -euo pipefail
 
 usage() {
@@ -88,14 +87,8 @@ cargo build --release
 
 mkdir -p "$out"
 rm -rf "$out/scenarios" "$out/runs" "$out/dumps"
-rm -f "$out/bench.json" "$out/bench.txt" "$out/sweep.txt"
+rm -f "$out/bench.json" "$out/bench.txt" "$out/sweep.txt" "$out/meta.txt"
 mkdir -p "$out/scenarios" "$out/runs" "$out/dumps"
-{
-    echo "commit: $(git rev-parse HEAD 2>/dev/null || echo unknown)$(git diff --quiet HEAD 2>/dev/null || echo ' (with uncommitted changes)')"
-    echo "date: $(date -u +%Y-%m-%dT%H:%M:%SZ)"
-    echo "machine: $(uname -srm), $(nproc) CPUs, $(sed -n 's/^model name[[:space:]]*: //p' /proc/cpuinfo 2>/dev/null | head -n 1)"
-    echo "config: $config"
-} >"$out/meta.txt"
 
 # A copy of a scenario whose robot and controller paths are absolute (the copy does not live in
 # config/scenarios/, so the scenario's own "repository root" fallback would not find them),
@@ -176,8 +169,14 @@ if [ "$quick" = 0 ]; then
 fi
 
 echo "== controller bench"
-bench_args=(--config "$config" --json "$out/bench.json")
+# The bench runs from the repository root and records the config as given: relative to the root
+# when it is inside it, so that bench.json names no machine path.
+bench_config=$config
+case "$config" in "$root"/*) bench_config=${config#"$root"/} ;; esac
+bench_args=(--config "$bench_config" --json "$out/bench.json")
 [ -z "$baseline" ] || bench_args+=(--baseline "$baseline")
 ./target/release/controller bench "${dumps[@]}" "${bench_args[@]}" | tee "$out/bench.txt"
 [ "$quick" = 1 ] || tail -n 1 "$out/sweep.txt"
 echo "total $(($(date +%s) - began)) s; outputs in $out"
+echo "to make this run the committed baseline and regenerate the documentation's tables:"
+echo "  cp $out/bench.json bench/baseline.json && bench/tables.py"
