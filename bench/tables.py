@@ -197,14 +197,15 @@ def perf_scaling(src):
                 "`bench/tables.py`.")
     rows = []
     for r in sc["records"]:
-        lead = [f"{r['horizon_s']:g} s", f"{r['binary_period_s']:g} s", r["scenario"]]
+        lead = [f"{r['horizon_s']:.1f} s", f"{r['binary_period_s']:g} s", r["scenario"]]
         if r["status"] != "ok":
             rows.append(lead + [r.get("message", r["status"])] + ["—"] * 8)
             continue
         t, n, robot = r["solve_ms"], r["nodes"], r["robot"]
-        v = robot["com_velocity_mean"]
-        motion = ("fell" if robot["fell"] else "ok") + f", {robot['steps']} steps, " \
-            f"v [{v[0]:.3f}, {v[1]:.3f}] m/s"
+        v = [0.0 if abs(x) < 5e-4 else x for x in robot["com_velocity_mean"]]  # no "-0.000"
+        steps = robot["steps"]
+        motion = ("fell" if robot["fell"] else "ok") + \
+            f", {steps} step{'' if steps == 1 else 's'}, v [{v[0]:.3f}, {v[1]:.3f}] m/s"
         rows.append(lead + [
             f"{r['optimal_ticks']}/{r['ticks']}", ms(t["p50"]), ms(t["p90"]), ms(t["p99"]),
             ms(t["max"]), n["p50"], n["max"], mean(n["mean"]), motion,
@@ -212,7 +213,7 @@ def perf_scaling(src):
     head = ["horizon", "binaries every", "scenario", "certified", "solve p50 (ms)", "p90 (ms)",
             "p99 (ms)", "max (ms)", "nodes p50", "max", "mean", "robot"]
     what = (f"`{src.label(src.scaling_path)}` (warm, in-process, each run given "
-            f"{sc.get('timeout_s', '?')} s)")
+            f"{sc.get('timeout_s', 0):g} s)")
     return table(head, rows) + "\n\n" + measured_on(sc.get("meta"), what)
 
 

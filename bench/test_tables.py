@@ -117,9 +117,9 @@ class Blocks(unittest.TestCase):
         self.assertIn("is missing", tables.render(block, "x.md", self.src))
         self.write("scaling.json", json.dumps(SCALING))
         text = tables.render(block, "x.md", self.src)
-        self.assertIn("| 1 s | 0.1 s | walk_forward | 80/80 | 4.0 | 6.0 | 9.2 | 9.2 | 30 | 64 | "
+        self.assertIn("| 1.0 s | 0.1 s | walk_forward | 80/80 | 4.0 | 6.0 | 9.2 | 9.2 | 30 | 64 | "
                       "36.0 | ok, 7 steps, v [0.197, 0.000] m/s |", text)
-        self.assertIn("| 2 s | 0.1 s | walk_forward | did not finish within 60 s |", text)
+        self.assertIn("| 2.0 s | 0.1 s | walk_forward | did not finish within 60 s |", text)
 
     def test_marker_errors_name_file_and_line(self):
         bad = {
