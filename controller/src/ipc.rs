@@ -1,22 +1,16 @@
 //! The controller's iceoryx2 ports: the co-process contract as seen from the controller.
 //!
-//! This module owns the service settings (one function per service, used for every port the
-//! controller opens: [`state_service`], [`plan_service`], [`telemetry_service`],
-//! [`state_event`], [`plan_event`]), node creation (iceoryx2 signal handling disabled, stale
-//! resources of dead nodes cleaned) and the ports of the two threads: [`ControllerPorts`] for the
-//! control thread and [`WatchdogPorts`] (its own node, a second `PLAN` publisher) for the
-//! watchdog thread.
+//! The contract itself (iceoryx2 configuration, service names and settings, node creation,
+//! resource clean-up) is `shared_types::protocol`, shared with the robot side. This module owns
+//! the ports of the controller's two threads: [`ControllerPorts`] for the control thread and
+//! [`WatchdogPorts`] (its own node, a second `PLAN` publisher) for the watchdog thread, and what
+//! they do per tick.
 //!
-//! Settings (both sides use `open_or_create` with the same values, because a service opens only
-//! with settings it supports): every publish–subscribe service has a subscriber buffer of
-//! [`SUBSCRIBER_BUFFER`] samples with safe overflow (the newest samples win) and history 0;
-//! `PLAN` allows [`PLAN_PUBLISHERS`] publishers (the control thread and the watchdog), `STATE`
-//! and `TELEMETRY` one; the event services keep iceoryx2's defaults.
-//!
-//! Set-up allocates and reports errors as text ([`SetupError`]); after set-up the port methods
-//! allocate nothing of ours (iceoryx2's `loan_uninit` allocates one `Rc`, DESIGN.md §3) and their
-//! errors are small `Copy` values ([`IpcError`]). Plans are written in place into the loaned
-//! shared-memory sample. This module does not log and knows nothing of the MPC.
+//! Set-up allocates and reports [`SetupError`]s; after set-up the port methods allocate nothing
+//! of ours (iceoryx2's `loan_uninit` allocates one `Rc`: see the measured facts about the
+//! dependencies in `docs/design.md`) and their errors are small `Copy` values ([`IpcError`]).
+//! Plans are written in place into the loaned shared-memory sample. This module does not log and
+//! knows nothing of the MPC.
 
 use std::fmt;
 use std::time::Duration;
@@ -26,52 +20,17 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::{Notifier, NotifierNotifyError};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::port::{LoanError, ReceiveError, SendError};
 use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::{event, publish_subscribe};
-use shared_types::{services, Plan, RobotState, Telemetry};
+use shared_types::protocol::controller_side::{self as side, update_connections};
+use shared_types::{Plan, RobotState, Telemetry};
 
 use crate::watchdog::PlanSink;
 
-/// The iceoryx2 service flavour: inter-process, single-threaded ports.
-pub type Ipc = ipc::Service;
-
+pub use shared_types::protocol::{
+    create_node, remove_domain_if_empty, Endpoint, Ipc, ProtocolError as SetupError,
+};
 pub use shared_types::services::{PLAN_PUBLISHERS, SUBSCRIBER_BUFFER};
-
-/// Where the controller's services live.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Endpoint {
-    /// iceoryx2 `global.prefix` (`--ipc-prefix`); `None` = iceoryx2's default.
-    pub prefix: Option<String>,
-    /// Root of the service names (`--service-root`).
-    pub service_root: String,
-}
-
-impl Default for Endpoint {
-    fn default() -> Self {
-        Endpoint {
-            prefix: None,
-            service_root: services::DEFAULT_ROOT.to_string(),
-        }
-    }
-}
-
-/// A port or service could not be set up.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct SetupError(pub String);
-
-impl fmt::Display for SetupError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for SetupError {}
-
-fn setup_err<E: fmt::Debug>(what: impl fmt::Display) -> impl FnOnce(E) -> SetupError {
-    move |e| SetupError(format!("{what}: {e:?}"))
-}
 
 /// A port operation failed after set-up.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -102,138 +61,6 @@ impl fmt::Display for IpcError {
 
 impl std::error::Error for IpcError {}
 
-/// The iceoryx2 configuration for `endpoint`: the default one with `global.prefix` replaced.
-pub fn iceoryx_config(endpoint: &Endpoint) -> Result<Config, SetupError> {
-    let mut config = Config::default();
-    if let Some(p) = &endpoint.prefix {
-        config.global.prefix = FileName::new(p.as_bytes()).map_err(setup_err(format!(
-            "--ipc-prefix `{p}` is not a valid file name"
-        )))?;
-    }
-    Ok(config)
-}
-
-/// Creates a node named `name` (signal handling disabled: ctrlc owns SIGINT/SIGTERM) and
-/// removes the stale resources of dead nodes under the same prefix.
-pub fn create_node(
-    endpoint: &Endpoint,
-    name: &str,
-) -> Result<(Node<Ipc>, CleanupState), SetupError> {
-    let config = iceoryx_config(endpoint)?;
-    let node_name = NodeName::new(name).map_err(setup_err(format!("node name `{name}`")))?;
-    let node = NodeBuilder::new()
-        .name(&node_name)
-        .config(&config)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Ipc>()
-        .map_err(setup_err("cannot create the iceoryx2 node"))?;
-    let cleaned = node.try_cleanup_dead_nodes();
-    Ok((node, cleaned))
-}
-
-/// Removes the domain's persistent management segment (`<prefix>…node.<version>.global_mgmt`,
-/// a node counter that iceoryx2 creates per prefix and never removes) when no node, alive or
-/// dead, is left under the prefix. Only for an explicit `--ipc-prefix`: the default domain is
-/// shared with other applications. Call after every node of the process is dropped. Returns
-/// whether the segment was removed.
-pub fn remove_domain_if_empty(endpoint: &Endpoint) -> Result<bool, SetupError> {
-    if endpoint.prefix.is_none() {
-        return Ok(false);
-    }
-    let config = iceoryx_config(endpoint)?;
-    let mut nodes = 0usize;
-    Node::<Ipc>::list(&config, |_| {
-        nodes += 1;
-        CallbackProgression::Continue
-    })
-    .map_err(setup_err("cannot list the iceoryx2 nodes"))?;
-    if nodes > 0 {
-        return Ok(false);
-    }
-    // SAFETY: no node uses the domain any more (a peer creating one right now would recreate
-    // the segment: the counter only seeds unique node ids together with the process id).
-    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Ipc>(&config) }
-        .map_err(setup_err("cannot remove the iceoryx2 management segment"))
-}
-
-fn service_name(endpoint: &Endpoint, name: &str) -> Result<ServiceName, SetupError> {
-    let full = services::full_name(&endpoint.service_root, name);
-    ServiceName::new(&full).map_err(setup_err(format!("service name `{full}`")))
-}
-
-fn pub_sub<T: fmt::Debug + ZeroCopySend + 'static>(
-    node: &Node<Ipc>,
-    endpoint: &Endpoint,
-    name: &str,
-    publishers: usize,
-) -> Result<publish_subscribe::PortFactory<Ipc, T, ()>, SetupError> {
-    let service = service_name(endpoint, name)?;
-    node.service_builder(&service)
-        .publish_subscribe::<T>()
-        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
-        .history_size(0)
-        .max_publishers(publishers)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(setup_err(format!(
-            "cannot open or create service `{service}`"
-        )))
-}
-
-fn event_service(
-    node: &Node<Ipc>,
-    endpoint: &Endpoint,
-    name: &str,
-) -> Result<event::PortFactory<Ipc>, SetupError> {
-    let service = service_name(endpoint, name)?;
-    node.service_builder(&service)
-        .event()
-        .open_or_create()
-        .map_err(setup_err(format!(
-            "cannot open or create event `{service}`"
-        )))
-}
-
-/// The `STATE` service (robot → controller).
-pub fn state_service(
-    node: &Node<Ipc>,
-    endpoint: &Endpoint,
-) -> Result<publish_subscribe::PortFactory<Ipc, RobotState, ()>, SetupError> {
-    pub_sub(node, endpoint, services::STATE, 1)
-}
-
-/// The `PLAN` service (controller → robot).
-pub fn plan_service(
-    node: &Node<Ipc>,
-    endpoint: &Endpoint,
-) -> Result<publish_subscribe::PortFactory<Ipc, Plan, ()>, SetupError> {
-    pub_sub(node, endpoint, services::PLAN, PLAN_PUBLISHERS)
-}
-
-/// The `TELEMETRY` service (controller → anyone).
-pub fn telemetry_service(
-    node: &Node<Ipc>,
-    endpoint: &Endpoint,
-) -> Result<publish_subscribe::PortFactory<Ipc, Telemetry, ()>, SetupError> {
-    pub_sub(node, endpoint, services::TELEMETRY, 1)
-}
-
-/// The `STATE_EVENT` event (the robot notifies after each state).
-pub fn state_event(
-    node: &Node<Ipc>,
-    endpoint: &Endpoint,
-) -> Result<event::PortFactory<Ipc>, SetupError> {
-    event_service(node, endpoint, services::STATE_EVENT)
-}
-
-/// The `PLAN_EVENT` event (the controller notifies after each plan).
-pub fn plan_event(
-    node: &Node<Ipc>,
-    endpoint: &Endpoint,
-) -> Result<event::PortFactory<Ipc>, SetupError> {
-    event_service(node, endpoint, services::PLAN_EVENT)
-}
-
 /// A `PLAN` publisher with its `PLAN_EVENT` notifier.
 pub struct PlanPorts {
     publisher: Publisher<Ipc, Plan, ()>,
@@ -243,14 +70,8 @@ pub struct PlanPorts {
 impl PlanPorts {
     /// Opens the plan publisher and notifier on `node`.
     pub fn open(node: &Node<Ipc>, endpoint: &Endpoint) -> Result<Self, SetupError> {
-        let publisher = plan_service(node, endpoint)?
-            .publisher_builder()
-            .create()
-            .map_err(setup_err("cannot create the plan publisher"))?;
-        let notifier = plan_event(node, endpoint)?
-            .notifier_builder()
-            .create()
-            .map_err(setup_err("cannot create the plan notifier"))?;
+        let publisher = side::plan_publisher(node, endpoint)?;
+        let notifier = side::plan_notifier(node, endpoint)?;
         Ok(PlanPorts {
             publisher,
             notifier,
@@ -278,9 +99,7 @@ impl PlanPorts {
 
     /// Connects to peers that appeared since the last call.
     pub fn update_connections(&self) -> Result<(), SetupError> {
-        self.publisher
-            .update_connections()
-            .map_err(setup_err("plan publisher: update_connections"))
+        update_connections(&self.publisher, "plan publisher")
     }
 }
 
@@ -299,19 +118,10 @@ impl ControllerPorts {
     /// Creates the node and every service and port of the control thread, then connects them.
     pub fn open(endpoint: &Endpoint) -> Result<Self, SetupError> {
         let (node, cleaned) = create_node(endpoint, "miqp_controller")?;
-        let states = state_service(&node, endpoint)?
-            .subscriber_builder()
-            .create()
-            .map_err(setup_err("cannot create the state subscriber"))?;
-        let state_event = state_event(&node, endpoint)?
-            .listener_builder()
-            .create()
-            .map_err(setup_err("cannot create the state listener"))?;
+        let states = side::state_subscriber(&node, endpoint)?;
+        let state_event = side::state_listener(&node, endpoint)?;
         let plans = PlanPorts::open(&node, endpoint)?;
-        let telemetry = telemetry_service(&node, endpoint)?
-            .publisher_builder()
-            .create()
-            .map_err(setup_err("cannot create the telemetry publisher"))?;
+        let telemetry = side::telemetry_publisher(&node, endpoint)?;
         let ports = ControllerPorts {
             states,
             state_event,
@@ -337,13 +147,9 @@ impl ControllerPorts {
     /// Connects every port to peers that appeared since the last call (call outside the tick:
     /// a new connection maps the peer's memory).
     pub fn update_connections(&self) -> Result<(), SetupError> {
-        self.states
-            .update_connections()
-            .map_err(setup_err("state subscriber: update_connections"))?;
+        update_connections(&self.states, "state subscriber")?;
         self.plans.update_connections()?;
-        self.telemetry
-            .update_connections()
-            .map_err(setup_err("telemetry publisher: update_connections"))
+        update_connections(&self.telemetry, "telemetry publisher")
     }
 
     /// Waits up to `timeout` for a `STATE_EVENT` notification (collecting all pending ones).

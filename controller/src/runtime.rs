@@ -1,12 +1,14 @@
 //! `controller run`: the control process.
 //!
-//! This module owns the order of start-up and the control loop. Start-up does every allocation:
+//! This module owns the order of start-up and the control loop, as the phases of one
+//! `Runtime`: `start` (set-up), `step` (wait, then `tick` or `idle`) and `shutdown`. Start-up does every allocation:
 //! configuration, the allocation pool, the MPC (model, clarabel set-up, buffers), the iceoryx2
 //! node, services and ports (`update_connections`), the watchdog thread with its own node and
 //! plan publisher; then the real-time settings (`[runtime]`: mlockall, SCHED_FIFO, affinity),
 //! [`crate::alloc::enter_steady_state`], and one `Telemetry` sample with `ticks = 0` ("ready").
 //!
-//! The loop, per state sample (DESIGN.md §2 and the co-process contract):
+//! The loop, per state sample (the data flow per tick and the co-process protocol are in
+//! `docs/design.md`):
 //! 1. wait on `STATE_EVENT` with a timeout (`runtime.wait_timeout_ms`: no busy spin, and the stop
 //!    flag set by SIGINT/SIGTERM is seen within that time);
 //! 2. drain the subscriber, keep the newest sample (the skipped ones count as received), note
@@ -32,12 +34,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use shared_types::{Plan, PlanStatus, Telemetry};
+use shared_types::{Plan, PlanStatus, RobotState, Telemetry};
 use tracing::{debug, info, warn};
 
 use crate::alloc;
 use crate::config::{ControllerConfig, CpuList, RobotConfig, RuntimeConfig};
-use crate::ipc::{ControllerPorts, Endpoint, IpcError, WatchdogPorts};
+use crate::ipc::{remove_domain_if_empty, ControllerPorts, Endpoint, IpcError, WatchdogPorts};
 use crate::mpc::{Mpc, MpcError, TickReport};
 use crate::rt::{self, RtOutcome};
 use crate::watchdog::{AnswerSlot, Watchdog};
@@ -138,126 +140,204 @@ struct TickOutcome {
     late: bool,
 }
 
+impl Counters {
+    fn ipc_error(&mut self, e: IpcError) {
+        self.ipc_errors += 1;
+        self.last_ipc_error = Some(e);
+    }
+}
+
 /// Runs the controller until `stop` is set (by the SIGINT/SIGTERM handler). Returns the final
 /// counters, or the start-up error.
 pub fn run(opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, RunError> {
-    let robot = RobotConfig::load(&opts.robot).map_err(err)?;
-    let cfg = ControllerConfig::load(&opts.controller).map_err(err)?;
-    let rtc = cfg.runtime;
-
-    let pool = alloc::reserve_pool(rtc.alloc_pool_kib * 1024).map_err(err)?;
-    debug!(
-        "allocation pool: {} KiB, {} KiB per size class",
-        pool.bytes / 1024,
-        pool.region_bytes / 1024
-    );
-    let mut mpc =
-        Mpc::with_thread_setup(&robot, &cfg, Some(solver_thread_setup(&rtc))).map_err(err)?;
-    mpc.set_dump_dir(opts.dump_miqp.as_deref()).map_err(err)?;
-    if let Some(d) = &opts.dump_miqp {
-        warn!(
-            "--dump-miqp {}: every tick writes a file (allocates and blocks)",
-            d.display()
-        );
-    }
-    let ports = ControllerPorts::open(&opts.endpoint).map_err(err)?;
-    let cleaned = ports.cleanup_state();
-    if cleaned.cleanups > 0 || cleaned.failed_cleanups > 0 {
-        info!(
-            "stale iceoryx2 nodes: {} cleaned up, {} could not be",
-            cleaned.cleanups, cleaned.failed_cleanups
-        );
-    }
-    let slot = Arc::new(AnswerSlot::new());
-    let watchdog = if rtc.hard_deadline_ms > 0.0 {
-        let endpoint = opts.endpoint.clone();
-        let wd = Watchdog::spawn(
-            Arc::clone(&slot),
-            Arc::clone(mpc.last_valid_plan()),
-            Duration::from_secs_f64(rtc.hard_deadline_ms * 1e-3),
-            move || WatchdogPorts::open(&endpoint),
-            watchdog_thread_setup(rtc.sched_fifo_priority, rtc.cpu_affinity),
-        )
-        .map_err(err)?;
-        Some(wd)
-    } else {
-        None
-    };
-    ports.update_connections().map_err(err)?;
-    let mut scratch = Box::new(Plan::default());
-    let wait = Duration::from_secs_f64(rtc.wait_timeout_ms * 1e-3);
-
-    log_outcome("memory", &rt::lock_memory(rtc.mlockall));
-    log_outcome(
-        "control thread",
-        &rt::set_fifo_priority(rtc.sched_fifo_priority),
-    );
-    log_outcome("control thread", &rt::set_affinity(&rtc.cpu_affinity));
-    info!(
-        "controller ready: services under `{}`{}, solve deadline {}, watchdog {}",
-        opts.endpoint.service_root,
-        opts.endpoint
-            .prefix
-            .as_deref()
-            .map(|p| format!(" (iceoryx2 prefix `{p}`)"))
-            .unwrap_or_default(),
-        mpc.deadline()
-            .map(|d| format!("{} ms", d.as_secs_f64() * 1e3))
-            .unwrap_or_else(|| "off".to_string()),
-        if watchdog.is_some() {
-            format!("{} ms", rtc.hard_deadline_ms)
-        } else {
-            "off".to_string()
-        }
-    );
-
-    let mut c = Counters::default();
+    let mut runtime = Runtime::start(opts)?;
     alloc::enter_steady_state();
-    let publish_idle = |c: &mut Counters| {
-        if let Err(e) = ports.publish_telemetry_with(|| c.telemetry) {
-            c.ipc_errors += 1;
-            c.last_ipc_error = Some(e);
-        }
-    };
-    publish_idle(&mut c);
-
-    let mut logged_errors = 0u64;
+    runtime.publish_idle();
     while !stop.load(Ordering::Relaxed) {
+        runtime.step();
+    }
+    Ok(runtime.shutdown())
+}
+
+/// The control process after start-up: what the loop works with.
+struct Runtime {
+    rtc: RuntimeConfig,
+    endpoint: Endpoint,
+    mpc: Mpc,
+    ports: ControllerPorts,
+    slot: Arc<AnswerSlot>,
+    watchdog: Option<Watchdog>,
+    /// Where a tick writes its plan when no sample could be loaned.
+    scratch: Box<Plan>,
+    /// Bound on one wait for a state.
+    wait: Duration,
+    c: Counters,
+    /// IPC errors already logged.
+    logged_errors: u64,
+}
+
+impl Runtime {
+    /// Start-up: loads the files, reserves the allocation pool, builds the MPC, opens the ports,
+    /// starts the watchdog, applies the real-time settings and logs "ready". Everything that
+    /// allocates happens here.
+    fn start(opts: &RunOptions) -> Result<Runtime, RunError> {
+        let robot = RobotConfig::load(&opts.robot).map_err(err)?;
+        let cfg = ControllerConfig::load(&opts.controller).map_err(err)?;
+        let rtc = cfg.runtime;
+
+        let pool = alloc::reserve_pool(rtc.alloc_pool_kib * 1024).map_err(err)?;
+        debug!(
+            "allocation pool: {} KiB, {} KiB per size class",
+            pool.bytes / 1024,
+            pool.region_bytes / 1024
+        );
+        let mut mpc =
+            Mpc::with_thread_setup(&robot, &cfg, Some(solver_thread_setup(&rtc))).map_err(err)?;
+        mpc.set_dump_dir(opts.dump_miqp.as_deref()).map_err(err)?;
+        if let Some(d) = &opts.dump_miqp {
+            warn!(
+                "--dump-miqp {}: every tick writes a file (allocates and blocks)",
+                d.display()
+            );
+        }
+        let ports = ControllerPorts::open(&opts.endpoint).map_err(err)?;
+        let cleaned = ports.cleanup_state();
+        if cleaned.cleanups > 0 || cleaned.failed_cleanups > 0 {
+            info!(
+                "stale iceoryx2 nodes: {} cleaned up, {} could not be",
+                cleaned.cleanups, cleaned.failed_cleanups
+            );
+        }
+        let slot = Arc::new(AnswerSlot::new());
+        let watchdog = if rtc.hard_deadline_ms > 0.0 {
+            let endpoint = opts.endpoint.clone();
+            let wd = Watchdog::spawn(
+                Arc::clone(&slot),
+                Arc::clone(mpc.last_valid_plan()),
+                Duration::from_secs_f64(rtc.hard_deadline_ms * 1e-3),
+                move || WatchdogPorts::open(&endpoint),
+                watchdog_thread_setup(rtc.sched_fifo_priority, rtc.cpu_affinity),
+            )
+            .map_err(err)?;
+            Some(wd)
+        } else {
+            None
+        };
+        ports.update_connections().map_err(err)?;
+        let runtime = Runtime {
+            rtc,
+            endpoint: opts.endpoint.clone(),
+            mpc,
+            ports,
+            slot,
+            watchdog,
+            scratch: Box::new(Plan::default()),
+            wait: Duration::from_secs_f64(rtc.wait_timeout_ms * 1e-3),
+            c: Counters::default(),
+            logged_errors: 0,
+        };
+        runtime.apply_realtime_settings();
+        Ok(runtime)
+    }
+
+    /// The `[runtime]` settings of the control thread (mlockall, SCHED_FIFO, affinity), then
+    /// the "ready" log line.
+    fn apply_realtime_settings(&self) {
+        let rtc = &self.rtc;
+        log_outcome("memory", &rt::lock_memory(rtc.mlockall));
+        log_outcome(
+            "control thread",
+            &rt::set_fifo_priority(rtc.sched_fifo_priority),
+        );
+        log_outcome("control thread", &rt::set_affinity(&rtc.cpu_affinity));
+        info!(
+            "controller ready: services under `{}`{}, solve deadline {}, watchdog {}",
+            self.endpoint.service_root,
+            self.endpoint
+                .prefix
+                .as_deref()
+                .map(|p| format!(" (iceoryx2 prefix `{p}`)"))
+                .unwrap_or_default(),
+            self.mpc
+                .deadline()
+                .map(|d| format!("{} ms", d.as_secs_f64() * 1e3))
+                .unwrap_or_else(|| "off".to_string()),
+            if self.watchdog.is_some() {
+                format!("{} ms", rtc.hard_deadline_ms)
+            } else {
+                "off".to_string()
+            }
+        );
+    }
+
+    /// One pass of the loop: waits for a state, then runs a tick on the newest one, or idles
+    /// when the wait timed out.
+    fn step(&mut self) {
         // A signal interrupting the wait is a wake-up like any other.
-        let notified = ports.wait_for_state(wait).unwrap_or(true);
+        let notified = self.ports.wait_for_state(self.wait).unwrap_or(true);
         let before = alloc::thread_counts().allocations;
-        let (state, skipped) = match ports.take_newest_state() {
-            Ok(Some(s)) => s,
+        match self.ports.take_newest_state() {
+            Ok(Some((state, skipped))) => {
+                self.tick(&state, skipped, before);
+                self.log_between_ticks();
+            }
             Ok(None) => {
                 if !notified {
-                    // Idle: connect peers that appeared, and repeat the telemetry.
-                    let _ = ports.update_connections();
-                    publish_idle(&mut c);
+                    self.idle();
                 }
-                continue;
             }
-            Err(e) => {
-                c.ipc_errors += 1;
-                c.last_ipc_error = Some(e);
-                continue;
-            }
-        };
+            Err(e) => self.c.ipc_error(e),
+        }
+    }
+
+    /// While no state comes: connect peers that appeared, and repeat the telemetry.
+    fn idle(&mut self) {
+        let _ = self.ports.update_connections();
+        self.publish_idle();
+    }
+
+    /// Publishes the current telemetry unchanged ("ready", and the idle heartbeat).
+    fn publish_idle(&mut self) {
+        if let Err(e) = self.ports.publish_telemetry_with(|| self.c.telemetry) {
+            self.c.ipc_error(e);
+        }
+    }
+
+    /// Steps 2–5 of the loop for `state` (received with `skipped` older ones dropped);
+    /// `before` is the thread's allocation count before the state was taken.
+    fn tick(&mut self, state: &RobotState, skipped: u64, before: u64) {
         let received = Instant::now();
-        let steady = c.taken >= WARM_UP_TICKS;
-        c.taken += 1;
-        let ticket = slot.open(&state, received);
+        let steady = self.c.taken >= WARM_UP_TICKS;
+        self.c.taken += 1;
+        let out = self.answer(state, received);
+        self.count(&out, skipped);
+        self.publish_telemetry(before, steady);
+    }
+
+    /// Ticks the MPC into a loaned plan sample and publishes it unless the watchdog answered
+    /// the state first.
+    fn answer(&mut self, state: &RobotState, received: Instant) -> TickOutcome {
+        let Runtime {
+            mpc,
+            ports,
+            slot,
+            scratch,
+            c,
+            ..
+        } = self;
+        let ticket = slot.open(state, received);
         let deadline = mpc.deadline().map(|d| received + d);
         let mut out = TickOutcome::default();
         let mut solve =
-            |plan: &mut Plan, out: &mut TickOutcome| match mpc.tick_until(&state, plan, deadline) {
+            |plan: &mut Plan, out: &mut TickOutcome| match mpc.tick_until(state, plan, deadline) {
                 Ok(r) => out.report = Some(r),
                 Err(MpcError::BadState(_)) => {
                     out.rejected = true;
-                    mpc.fallback(&state, plan);
+                    mpc.fallback(state, plan);
                 }
                 Err(_) => {
                     out.failed = true;
-                    mpc.fallback(&state, plan);
+                    mpc.fallback(state, plan);
                 }
             };
         let mut ran = false;
@@ -274,18 +354,22 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, RunError>
             }
         });
         if let Err(e) = sent {
-            c.ipc_errors += 1;
-            c.last_ipc_error = Some(e);
+            c.ipc_error(e);
             if !ran {
                 // No sample to write into: tick anyway (history, warm start) and leave the
                 // answer to the watchdog, if there is one.
-                solve(&mut scratch, &mut out);
+                solve(scratch, &mut out);
             }
         }
+        out
+    }
 
+    /// Updates the counters with what the tick found out.
+    fn count(&mut self, out: &TickOutcome, skipped: u64) {
+        let c = &mut self.c;
         let t = &mut c.telemetry;
         t.states_received += 1 + skipped;
-        t.ticks = mpc.ticks();
+        t.ticks = self.mpc.ticks();
         if out.rejected {
             t.states_rejected += 1;
         }
@@ -311,11 +395,17 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, RunError>
         if out.published_status == Some(PlanStatus::Fallback) {
             c.own_fallbacks += 1;
         }
-        let wd_fallbacks = watchdog
+        let wd_fallbacks = self
+            .watchdog
             .as_ref()
             .map_or(0, |w| w.counters().fallbacks.load(Ordering::Relaxed));
         t.watchdog_fallbacks = wd_fallbacks;
         t.fallbacks = c.own_fallbacks + wd_fallbacks;
+    }
+
+    /// Publishes the tick's telemetry; its allocation count runs from `before` to the loan.
+    fn publish_telemetry(&mut self, before: u64, steady: bool) {
+        let Runtime { ports, slot, c, .. } = self;
         let r = ports.publish_telemetry_with(|| {
             let t = &mut c.telemetry;
             t.plan_seq = slot.last_plan_seq();
@@ -328,20 +418,22 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, RunError>
             *t
         });
         if let Err(e) = r {
-            c.ipc_errors += 1;
-            c.last_ipc_error = Some(e);
+            c.ipc_error(e);
         }
+    }
 
-        // Between ticks: logging.
-        if c.ipc_errors > logged_errors {
+    /// Between ticks: new IPC errors, and the periodic debug summary of the counters.
+    fn log_between_ticks(&mut self) {
+        let c = &self.c;
+        if c.ipc_errors > self.logged_errors {
             if let Some(e) = c.last_ipc_error {
                 warn!("{} IPC error(s) so far, last: {e}", c.ipc_errors);
             }
-            logged_errors = c.ipc_errors;
+            self.logged_errors = c.ipc_errors;
         }
-        let ticks = c.telemetry.ticks;
-        if rtc.log_every_ticks > 0 && ticks > 0 && ticks.is_multiple_of(rtc.log_every_ticks) {
-            let t = &c.telemetry;
+        let every = self.rtc.log_every_ticks;
+        let t = &c.telemetry;
+        if every > 0 && t.ticks > 0 && t.ticks.is_multiple_of(every) {
             debug!(
                 "ticks {} states {} rejected {} misses {} fallbacks {} (watchdog {}) late {} \
                  optimal {} allocations last/max {}/{}",
@@ -359,42 +451,53 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, RunError>
         }
     }
 
-    let allocations = alloc::counts();
-    alloc::leave_steady_state();
-    if let Some(w) = watchdog {
-        w.stop();
+    /// Leaves the steady state, stops the watchdog, closes the ports, removes the iceoryx2
+    /// domain if this was its last node, and logs and returns the final counters.
+    fn shutdown(self) -> RunSummary {
+        let allocations = alloc::counts();
+        alloc::leave_steady_state();
+        let Runtime {
+            endpoint,
+            ports,
+            watchdog,
+            c,
+            ..
+        } = self;
+        if let Some(w) = watchdog {
+            w.stop();
+        }
+        drop(ports);
+        match remove_domain_if_empty(&endpoint) {
+            Ok(true) => debug!("last node of the iceoryx2 domain: management segment removed"),
+            Ok(false) => {}
+            Err(e) => warn!("{e}"),
+        }
+        let t = c.telemetry;
+        info!(
+            "controller stopped: {} ticks, {} states ({} rejected), {} deadline misses, {} \
+             fallbacks ({} by the watchdog, {} late plans dropped), allocations per steady tick \
+             max {} total {}, pool {} / system {} in steady state, {} warm-start resets, {} MPC \
+             errors, {} IPC errors",
+            t.ticks,
+            t.states_received,
+            t.states_rejected,
+            t.deadline_misses,
+            t.fallbacks,
+            t.watchdog_fallbacks,
+            c.late_plans,
+            t.allocations_max_tick,
+            t.allocations_total,
+            allocations.pool_allocations,
+            allocations.steady_system_allocations,
+            c.warm_start_resets,
+            c.mpc_errors,
+            c.ipc_errors
+        );
+        RunSummary {
+            telemetry: t,
+            late_plans: c.late_plans,
+            ipc_errors: c.ipc_errors,
+            allocations,
+        }
     }
-    drop(ports);
-    match crate::ipc::remove_domain_if_empty(&opts.endpoint) {
-        Ok(true) => debug!("last node of the iceoryx2 domain: management segment removed"),
-        Ok(false) => {}
-        Err(e) => warn!("{e}"),
-    }
-    let t = c.telemetry;
-    info!(
-        "controller stopped: {} ticks, {} states ({} rejected), {} deadline misses, {} \
-         fallbacks ({} by the watchdog, {} late plans dropped), allocations per steady tick \
-         max {} total {}, pool {} / system {} in steady state, {} warm-start resets, {} MPC \
-         errors, {} IPC errors",
-        t.ticks,
-        t.states_received,
-        t.states_rejected,
-        t.deadline_misses,
-        t.fallbacks,
-        t.watchdog_fallbacks,
-        c.late_plans,
-        t.allocations_max_tick,
-        t.allocations_total,
-        allocations.pool_allocations,
-        allocations.steady_system_allocations,
-        c.warm_start_resets,
-        c.mpc_errors,
-        c.ipc_errors
-    );
-    Ok(RunSummary {
-        telemetry: t,
-        late_plans: c.late_plans,
-        ipc_errors: c.ipc_errors,
-        allocations,
-    })
 }

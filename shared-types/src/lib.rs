@@ -3,6 +3,11 @@
 //! Every type here is `#[repr(C)]`, `Copy` and fixed-size: no heap, no pointers, no nalgebra or
 //! heapless types, so the same structs can later travel through zero-copy shared memory unchanged.
 //! Positions are in the world frame (x forward, y left), in metres; times in seconds.
+//!
+//! [`protocol`] holds the rest of the co-process contract: the iceoryx2 configuration, the
+//! service names and settings, each side's ports and the resource clean-up. With the `serde`
+//! feature, the messages except [`Plan`] (its arrays are longer than serde supports) implement
+//! `Serialize` and `Deserialize`.
 
 #![deny(missing_docs)]
 
@@ -14,6 +19,7 @@ pub const MAX_PREVIEW: usize = 40;
 pub const MAX_FOOTSTEPS: usize = 16;
 
 /// Which foot.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ZeroCopySend)]
 pub enum Foot {
@@ -43,6 +49,7 @@ impl Foot {
 }
 
 /// Position and contact flag of one foot (feet stay parallel to the ground and to the x axis).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
 pub struct FootState {
@@ -60,6 +67,7 @@ impl FootState {
 }
 
 /// One sample of the robot state, sent by the robot side every control tick.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
 pub struct RobotState {
@@ -82,6 +90,7 @@ pub struct RobotState {
 }
 
 /// How a plan was obtained.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ZeroCopySend)]
 pub enum PlanStatus {
@@ -110,6 +119,7 @@ impl PlanStatus {
 /// Sample 0 is the state the plan starts from. For `j ≥ 1`, `jerk` is the constant CoM jerk over
 /// the interval that ends at sample `j`, and the contact fields describe the support from sample
 /// `j` on (an event at sample `j` happens at its instant).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
 pub struct PlanSample {
@@ -136,6 +146,7 @@ pub struct PlanSample {
 }
 
 /// A planned touchdown.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
 pub struct Footstep {
@@ -226,6 +237,7 @@ impl Plan {
 }
 
 /// Controller counters, published after every tick.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
 pub struct Telemetry {
@@ -255,29 +267,7 @@ pub struct Telemetry {
     pub last_solve_us: u64,
 }
 
-/// Names of the iceoryx2 services both sides use (prefixed by the deployment's service root).
-pub mod services {
-    /// Default root of the service names.
-    pub const DEFAULT_ROOT: &str = "miqp_walk";
-    /// Robot → controller: [`crate::RobotState`] samples (publish–subscribe).
-    pub const STATE: &str = "robot_state";
-    /// Robot → controller: "a new state sample is there" (event).
-    pub const STATE_EVENT: &str = "robot_state_event";
-    /// Controller → robot: [`crate::Plan`] (publish–subscribe).
-    pub const PLAN: &str = "plan";
-    /// Controller → robot: "a new plan is there" (event).
-    pub const PLAN_EVENT: &str = "plan_event";
-    /// Controller → anyone: [`crate::Telemetry`] (publish–subscribe).
-    pub const TELEMETRY: &str = "telemetry";
+pub mod protocol;
 
-    /// Subscriber buffer of every publish–subscribe service (samples; safe overflow, history 0).
-    /// Both sides open the services with the same settings, or iceoryx2 refuses the second one.
-    pub const SUBSCRIBER_BUFFER: usize = 4;
-    /// Publishers of [`PLAN`]: the controller's control thread and its watchdog thread.
-    pub const PLAN_PUBLISHERS: usize = 2;
-
-    /// `root/name`, the full service name.
-    pub fn full_name(root: &str, name: &str) -> String {
-        format!("{root}/{name}")
-    }
-}
+/// The service names and the numbers of their settings (see [`protocol::services`]).
+pub use protocol::services;

@@ -1,8 +1,8 @@
 //! Run outputs: the summary (numbers a script or a test reads), `log.csv`, `plans.csv`,
 //! `summary.json` and the two plots `top_view.png` and `timeseries.png`.
 //!
-//! This module owns every statistic of a run and the output formats (DESIGN.md §5). Percentiles are
-//! nearest-rank: the smallest sample with at least p % of the samples at or below it.
+//! This module owns every statistic of a run and the output formats (described in
+//! `docs/outputs.md`). Percentiles are nearest-rank: the smallest sample with at least p % of the samples at or below it.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -12,7 +12,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
-use shared_types::{Foot, PlanStatus};
+use shared_types::{Foot, PlanStatus, Telemetry};
 
 use std::collections::BTreeSet;
 
@@ -102,29 +102,16 @@ impl LatencyStats {
     }
 }
 
-/// The controller's own counters, from its last telemetry sample (co-process modes).
+/// The controller's own counters, from its last telemetry sample (co-process modes): every
+/// [`Telemetry`] field (flattened into this object in `summary.json`) and how many samples the
+/// bridge received.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ControllerCounters {
     /// Telemetry samples the bridge received.
     pub telemetry_samples: u64,
-    /// State samples the controller received.
-    pub states_received: u64,
-    /// State samples it rejected in validation.
-    pub states_rejected: u64,
-    /// Ticks it ran.
-    pub ticks: u64,
-    /// Ticks whose solve hit the deadline.
-    pub deadline_misses: u64,
-    /// Ticks answered with the last valid plan.
-    pub fallbacks: u64,
-    /// Ticks answered by its watchdog thread.
-    pub watchdog_fallbacks: u64,
-    /// Ticks solved to the certified gap.
-    pub optimal_ticks: u64,
-    /// Largest number of heap allocations of one steady-state tick.
-    pub allocations_max_tick: u64,
-    /// Heap allocations of all steady-state ticks.
-    pub allocations_total: u64,
+    /// The controller's last telemetry sample.
+    #[serde(flatten)]
+    pub last: Telemetry,
 }
 
 /// Timing of a realtime run.
@@ -157,7 +144,7 @@ pub struct ControllerExit {
     pub killed: bool,
 }
 
-/// The outcome of a run (`summary.json`, DESIGN.md §5).
+/// The outcome of a run (`summary.json`, described in `docs/outputs.md`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     /// Scenario name.
@@ -349,15 +336,7 @@ pub fn summarize(scenario: &str, log: &RunLog) -> Summary {
         stand_steps: log.stand_steps,
         controller: log.controller.map(|c| ControllerCounters {
             telemetry_samples: c.samples,
-            states_received: c.last.states_received,
-            states_rejected: c.last.states_rejected,
-            ticks: c.last.ticks,
-            deadline_misses: c.last.deadline_misses,
-            fallbacks: c.last.fallbacks,
-            watchdog_fallbacks: c.last.watchdog_fallbacks,
-            optimal_ticks: c.last.optimal_ticks,
-            allocations_max_tick: c.last.allocations_max_tick,
-            allocations_total: c.last.allocations_total,
+            last: c.last,
         }),
         realtime: log.realtime.as_ref().map(|rt| realtime_summary(log, rt)),
         controller_exit: None,
@@ -1223,7 +1202,10 @@ mod tests {
         );
         assert_eq!(s.round_trip_us.unwrap().max, 33000.0);
         let c = s.controller.unwrap();
-        assert_eq!((c.ticks, c.fallbacks, c.telemetry_samples), (31, 3, 32));
+        assert_eq!(
+            (c.last.ticks, c.last.fallbacks, c.telemetry_samples),
+            (31, 3, 32)
+        );
         let rt = s.realtime.unwrap();
         assert_eq!((rt.steps, rt.late_steps), (3000, 1));
         assert_eq!(rt.step_late_us.max, 1500.0);

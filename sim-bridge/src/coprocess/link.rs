@@ -1,0 +1,159 @@
+//! [`Link`]: the bridge's iceoryx2 node and ports (the robot side of `shared_types::protocol`),
+//! with what the bridge does with them: send a state, take plans and telemetry, wait for
+//! `PLAN_EVENT` precisely, and release the prefix's last file when the link goes away.
+
+use std::time::Duration;
+
+use iceoryx2::prelude::*;
+use shared_types::protocol::{self, Endpoint, Ipc, ProtocolError, RobotPorts};
+use shared_types::{Plan, RobotState, Telemetry};
+
+use super::{err, CoprocessError, IpcNames};
+
+/// A protocol failure, with the prefix it happened under.
+fn in_prefix(names: &IpcNames) -> impl Fn(ProtocolError) -> CoprocessError + '_ {
+    move |e| err(format!("{e} (iceoryx2 prefix \"{}\")", names.prefix))
+}
+
+/// The bridge's iceoryx2 node and ports.
+pub struct Link {
+    names: IpcNames,
+    ports: RobotPorts,
+    // Dropped after every port and service.
+    node: Node<Ipc>,
+    // Declared last: runs once the node is gone.
+    _domain: DomainRelease,
+}
+
+impl Link {
+    /// Creates the node (signal handling disabled, stale nodes cleaned) and opens or creates the
+    /// five services and the bridge's ports ([`RobotPorts`]).
+    pub fn open(names: &IpcNames) -> Result<Link, CoprocessError> {
+        let endpoint = names.endpoint();
+        let (node, _) = protocol::create_node(&endpoint, "sim-bridge").map_err(in_prefix(names))?;
+        let ports = RobotPorts::open(&node, &endpoint).map_err(in_prefix(names))?;
+        Ok(Link {
+            names: names.clone(),
+            ports,
+            node,
+            _domain: DomainRelease(names.prefix.clone()),
+        })
+    }
+
+    /// The bridge's iceoryx2 node.
+    pub fn node(&self) -> &Node<Ipc> {
+        &self.node
+    }
+
+    /// The prefix and root in use.
+    pub fn names(&self) -> &IpcNames {
+        &self.names
+    }
+
+    /// Connects every port to the peers present now (done again implicitly on send/receive).
+    pub fn update_connections(&self) -> Result<(), CoprocessError> {
+        self.ports
+            .update_connections()
+            .map_err(|e| err(e.to_string()))
+    }
+
+    /// Whether the controller's ports are there: a state subscriber and listener, a plan
+    /// publisher and a telemetry publisher.
+    pub fn controller_present(&self) -> bool {
+        self.ports.controller_present()
+    }
+
+    /// Publishes `state` and notifies `STATE_EVENT`.
+    pub fn send_state(&self, state: &RobotState) -> Result<(), String> {
+        let sample = self
+            .ports
+            .state_publisher
+            .loan_uninit()
+            .map_err(|e| format!("cannot loan a state sample: {e}"))?;
+        sample
+            .write_payload(*state)
+            .send()
+            .map_err(|e| format!("cannot send the state: {e}"))?;
+        self.ports
+            .state_notifier
+            .notify()
+            .map_err(|e| format!("cannot notify the state event: {e}"))?;
+        Ok(())
+    }
+
+    /// Copies the oldest plan not yet taken into `out`; `false` when there is none.
+    pub fn receive_plan(&self, out: &mut Plan) -> Result<bool, String> {
+        match self.ports.plan_subscriber.receive() {
+            Ok(Some(sample)) => {
+                *out = *sample;
+                Ok(true)
+            }
+            Ok(None) => Ok(false),
+            Err(e) => Err(format!("cannot receive a plan: {e}")),
+        }
+    }
+
+    /// The oldest telemetry sample not yet taken.
+    pub fn receive_telemetry(&self) -> Result<Option<Telemetry>, String> {
+        self.ports
+            .telemetry_subscriber
+            .receive()
+            .map(|s| s.map(|s| *s))
+            .map_err(|e| format!("cannot receive telemetry: {e}"))
+    }
+
+    /// Waits at most `timeout` for a `PLAN_EVENT` notification (all pending ones are consumed).
+    ///
+    /// `ppoll` on the listener's file descriptor, not the listener's own timed wait: that one is
+    /// a socket receive timeout, rounded up to the kernel's tick, far too coarse to pace 1 ms
+    /// steps; `ppoll` sleeps on a high-resolution timer.
+    pub fn wait_plan_event(&self, timeout: Duration) -> Result<(), String> {
+        let listener = &self.ports.plan_listener;
+        // SAFETY: the descriptor stays open as long as the listener, which outlives this call.
+        let fd = unsafe { listener.file_descriptor().native_handle() };
+        let mut pfd = libc::pollfd {
+            fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs() as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+        let n = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+        if n < 0 {
+            let e = std::io::Error::last_os_error();
+            if e.kind() == std::io::ErrorKind::Interrupted {
+                return Ok(());
+            }
+            return Err(format!("cannot wait for the plan event: {e}"));
+        }
+        if n > 0 {
+            listener
+                .try_wait(|_| {})
+                .map_err(|e| format!("cannot take the plan event: {e}"))?;
+        }
+        Ok(())
+    }
+}
+
+/// Removes what iceoryx2 keeps of the domain `prefix` after its last node is gone: the
+/// node-counter segment (`/dev/shm/<prefix>…global_mgmt`), which it never removes by design
+/// ([`protocol::remove_domain_if_empty`]). Does nothing while any node (alive or dead) is
+/// registered under `prefix`; returns whether the segment was removed. The prefixes the bridge
+/// makes are unique to one run, so no other process uses the domain once its nodes are gone.
+pub fn release_domain(prefix: &str) -> bool {
+    protocol::remove_domain_if_empty(&Endpoint::with_prefix(prefix)).unwrap_or(false)
+}
+
+/// Releases the domain (see [`release_domain`]) when dropped.
+struct DomainRelease(String);
+
+impl Drop for DomainRelease {
+    fn drop(&mut self) {
+        if release_domain(&self.0) {
+            tracing::debug!(prefix = self.0, "iceoryx2 domain released");
+        }
+    }
+}
