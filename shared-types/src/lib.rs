@@ -271,3 +271,27 @@ pub mod protocol;
 
 /// The service names and the numbers of their settings (see [`protocol::services`]).
 pub use protocol::services;
+
+#[cfg(all(test, feature = "serde"))]
+mod serde_tests {
+    use super::*;
+
+    #[test]
+    fn telemetry_round_trips_through_json_with_its_field_names() {
+        let t = Telemetry {
+            ticks: 7,
+            allocations_max_tick: 3,
+            ..Telemetry::default()
+        };
+        let json = serde_json::to_value(t).unwrap();
+        assert_eq!(json["ticks"], 7);
+        assert_eq!(json["allocations_max_tick"], 3);
+        assert_eq!(serde_json::from_value::<Telemetry>(json).unwrap(), t);
+        let s = RobotState {
+            feet: [FootState::planted([0.0, 0.08]), FootState::default()],
+            ..RobotState::default()
+        };
+        let back: RobotState = serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
+        assert_eq!(back, s);
+    }
+}

@@ -211,7 +211,7 @@ fn lockstep_and_realtime_over_iceoryx2_against_a_stand_in_controller() {
         let ipc = s.ipc_us.expect("measured");
         assert!(ipc.max < 30_000.0, "{clock:?}: {ipc:?}");
         let c = s.controller.expect("telemetry");
-        assert_eq!(c.ticks, 10, "{clock:?}");
+        assert_eq!(c.last.ticks, 10, "{clock:?}");
         assert!(!s.fell);
         no_leftovers(&names.prefix);
     }
