@@ -37,8 +37,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{ConfigError, ControllerConfig};
-use crate::miqp::instance::{self, Instance, InstanceError};
-use crate::miqp::{BranchAndBound, NodeSolver, Report, SetupError, Status, UpdateError};
+use miqp::instance::{self, Instance, InstanceError};
+use miqp::{BranchAndBound, NodeSolver, Report, SetupError, Status, UpdateError};
 
 /// The `format` string of the `--json` output.
 pub const FORMAT: &str = "miqp-bench/1";
@@ -61,7 +61,7 @@ pub struct BenchOptions {
     /// A previous [`BenchReport`] to compare with (`--baseline`).
     pub baseline: Option<PathBuf>,
     /// Threads per solve instead of the config's `[solver] threads` (`--threads`, 1 to
-    /// [`crate::miqp::MAX_THREADS`]; 1 gives deterministic node counts).
+    /// [`miqp::MAX_THREADS`]; 1 gives deterministic node counts).
     pub threads: Option<usize>,
 }
 
@@ -89,7 +89,7 @@ impl BenchOptions {
                 "--threads" => {
                     let v = value()?;
                     let v = v.to_string_lossy();
-                    let max = crate::miqp::MAX_THREADS;
+                    let max = miqp::MAX_THREADS;
                     match v.parse::<usize>() {
                         Ok(t) if (1..=max).contains(&t) => opts.threads = Some(t),
                         _ => return Err(format!("--threads must be 1 to {max}, got `{v}`")),
@@ -269,7 +269,7 @@ pub struct SolverSettings {
     /// recorded, which all used clarabel).
     #[serde(default)]
     pub node_solver: String,
-    /// Threads per solve ([`crate::miqp::Settings::threads`]; 1 in files from before it was
+    /// Threads per solve ([`miqp::Settings::threads`]; 1 in files from before it was
     /// recorded).
     #[serde(default = "one")]
     pub threads: usize,
@@ -711,9 +711,9 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
             let bnb = warm_bnb.as_mut().expect("set up above");
             // The controller started this tick from its previous tree: so does the replay
             // (from the previous file's solve, which is the previous tick's).
-            if let Some(shift) = &inst.tick_shift {
+            if let Some(shift) = &inst.shift {
                 if reused {
-                    bnb.set_tick_shift(shift.clone())
+                    bnb.set_shift(shift.clone())
                         .map_err(|error| BenchError::Hints {
                             file: file.clone(),
                             error,

@@ -317,7 +317,7 @@ pub struct SolverConfig {
     /// warm-started from the parent node, clarabel as its fallback) or `"clarabel"` (every node
     /// by clarabel, the reference path).
     #[serde(default)]
-    pub node_solver: crate::miqp::NodeSolver,
+    pub node_solver: miqp::NodeSolver,
     /// Start each tick's search from the previous tick's tree, shifted by one step, instead of
     /// from the root (needs `warm_start` and binaries on the control grid,
     /// `binary_period_s == period_s`; otherwise ignored). Default on.
@@ -341,8 +341,8 @@ fn default_threads() -> usize {
 impl SolverConfig {
     /// The branch-and-bound settings this section asks for (no time limit: the deadline is
     /// passed per solve).
-    pub fn settings(&self) -> crate::miqp::Settings {
-        crate::miqp::Settings::default()
+    pub fn settings(&self) -> miqp::Settings {
+        miqp::Settings::default()
             .rel_gap(self.rel_gap)
             .abs_gap(self.abs_gap)
             .max_nodes(self.max_nodes)
@@ -558,14 +558,10 @@ impl ControllerConfig {
         if s.max_nodes == 0 {
             return Err(c.err("solver.max_nodes", "must be at least 1".to_string()));
         }
-        if !(1..=crate::miqp::MAX_THREADS).contains(&s.threads) {
+        if !(1..=miqp::MAX_THREADS).contains(&s.threads) {
             return Err(c.err(
                 "solver.threads",
-                format!(
-                    "must be 1 to {}, got {}",
-                    crate::miqp::MAX_THREADS,
-                    s.threads
-                ),
+                format!("must be 1 to {}, got {}", miqp::MAX_THREADS, s.threads),
             ));
         }
         self.validate_runtime(&c)

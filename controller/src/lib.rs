@@ -2,7 +2,8 @@
 //! Mixed-Integer Quadratic Program".
 //!
 //! - [`config`]: robot and controller files.
-//! - [`miqp`]: a generic branch-and-bound MIQP solver over clarabel QP relaxations.
+//! - the solver is the workspace crate [`miqp`]: a generic branch-and-bound MIQP solver (the
+//!   controller's MIQP is one of its problems).
 //! - [`model`]: the walking MIQP of the paper (contact-state variables, CoM preview, constraints, costs).
 //! - [`mpc`]: one control tick: state in, warm-started solve, plan out.
 //! - [`watchdog`]: the last valid plan (the fallback rule) and the deadline watchdog thread.
@@ -24,7 +25,6 @@ pub mod bench;
 pub mod config;
 pub mod ipc;
 pub mod logging;
-pub mod miqp;
 pub mod model;
 pub mod mpc;
 pub mod rt;

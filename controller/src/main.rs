@@ -21,8 +21,8 @@ use std::time::{Duration, Instant};
 use controller::alloc::CountingAllocator;
 use controller::bench::{self, BenchOptions};
 use controller::ipc::Endpoint;
-use controller::miqp::{self, BranchAndBound, Settings};
 use controller::runtime::{self, RunOptions};
+use miqp::{BranchAndBound, Settings};
 
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
@@ -129,14 +129,16 @@ fn run_options(args: &[String]) -> Result<RunOptions, String> {
 /// `controller run`: logging, the signal handler, then the control loop.
 fn run(opts: &RunOptions) -> ExitCode {
     let log = controller::logging::init();
-    if let Err(e) = ctrlc::set_handler(|| {
+    let cancel = miqp::CancelToken::new();
+    let solver_cancel = cancel.clone();
+    if let Err(e) = ctrlc::set_handler(move || {
         STOP.store(true, Ordering::Relaxed);
-        controller::miqp::request_shutdown();
+        cancel.cancel();
     }) {
         eprintln!("controller run: cannot install the SIGINT/SIGTERM handler: {e}");
         return ExitCode::from(1);
     }
-    let code = match runtime::run(opts, &STOP) {
+    let code = match runtime::run(opts, &STOP, &solver_cancel) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("controller run: {e}");

@@ -26,9 +26,9 @@ use shared_types::{
 };
 
 use crate::config::{ControllerConfig, RobotConfig};
-use crate::miqp::{self, BranchAndBound, Status};
 use crate::model::{Bin, TickParams, WalkingModel};
 use crate::watchdog::LastValidPlan;
+use miqp::{BranchAndBound, Status};
 
 /// Control periods of contact history kept (must exceed every window that reaches into it).
 pub const HISTORY_LEN: usize = 64;
@@ -148,7 +148,7 @@ pub struct Mpc {
     /// Start each search from the previous tick's tree (`solver.reuse_tree`, binaries on the
     /// control grid), and the shift it uses (written into `--dump-miqp` files).
     reuse_tree: bool,
-    tick_shift: Option<crate::miqp::TickShift>,
+    tick_shift: Option<miqp::Shift>,
     solution: Vec<f64>,
     shifted: Vec<f64>,
     stay: Vec<f64>,
@@ -209,7 +209,7 @@ impl Mpc {
         };
         let reuse_tree = tick_shift.is_some();
         if let Some(shift) = tick_shift.clone() {
-            solver.set_tick_shift(shift).map_err(MpcError::Update)?;
+            solver.set_shift(shift).map_err(MpcError::Update)?;
         }
         let n = model.layout().n;
         Ok(Mpc {
@@ -239,6 +239,13 @@ impl Mpc {
             dump_dir: None,
             ticks: 0,
         })
+    }
+
+    /// Makes `token` stop the solver's solves (the SIGINT/SIGTERM handler cancels it: a solve
+    /// without a deadline can otherwise run for seconds). Call it before the first tick (it
+    /// allocates).
+    pub fn set_cancel_token(&mut self, token: miqp::CancelToken) {
+        self.solver.set_cancel_token(token);
     }
 
     /// The solve budget per tick (`solver.deadline_ms`), `None` without one.
@@ -421,7 +428,7 @@ impl Mpc {
             objective_floor: Some(self.model.objective_floor()).filter(|c| c.is_finite()),
             difference_boxes: self.model.difference_boxes(),
             branch_last: self.model.branch_last(),
-            tick_shift: self.tick_shift.clone().filter(|_| reused),
+            shift: self.tick_shift.clone().filter(|_| reused),
         };
         instance
             .save(dir.join(format!("tick_{tick:05}.json")))

@@ -106,7 +106,7 @@ fn watchdog_thread_setup(priority: i32, cpus: CpuList) -> Box<dyn FnOnce() + Sen
 }
 
 /// The solver's helper threads search the control thread's tree: its priority, its CPUs.
-fn solver_thread_setup(rtc: &RuntimeConfig) -> crate::miqp::ThreadSetup {
+fn solver_thread_setup(rtc: &RuntimeConfig) -> miqp::ThreadSetup {
     let (priority, cpus) = (rtc.sched_fifo_priority, rtc.cpu_affinity);
     Arc::new(move || {
         log_outcome("solver helper thread", &rt::set_fifo_priority(priority));
@@ -138,9 +138,14 @@ struct TickOutcome {
     late: bool,
 }
 
-/// Runs the controller until `stop` is set (by the SIGINT/SIGTERM handler). Returns the final
-/// counters, or the start-up error.
-pub fn run(opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, RunError> {
+/// Runs the controller until `stop` is set (by the SIGINT/SIGTERM handler, which also cancels
+/// `cancel`, the token that stops a solve in progress). Returns the final counters, or the
+/// start-up error.
+pub fn run(
+    opts: &RunOptions,
+    stop: &AtomicBool,
+    cancel: &miqp::CancelToken,
+) -> Result<RunSummary, RunError> {
     let robot = RobotConfig::load(&opts.robot).map_err(err)?;
     let cfg = ControllerConfig::load(&opts.controller).map_err(err)?;
     let rtc = cfg.runtime;
@@ -153,6 +158,7 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, RunError>
     );
     let mut mpc =
         Mpc::with_thread_setup(&robot, &cfg, Some(solver_thread_setup(&rtc))).map_err(err)?;
+    mpc.set_cancel_token(cancel.clone());
     mpc.set_dump_dir(opts.dump_miqp.as_deref()).map_err(err)?;
     if let Some(d) = &opts.dump_miqp {
         warn!(

@@ -16,8 +16,8 @@ use std::path::Path;
 
 use controller::alloc::{self, CountingAllocator};
 use controller::config::{ControllerConfig, RobotConfig};
-use controller::miqp::NodeSolver;
 use controller::mpc::Mpc;
+use miqp::NodeSolver;
 use shared_types::{FootState, Plan, PlanStatus, RobotState};
 
 #[global_allocator]

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use controller::config::{ControllerConfig, RobotConfig};
-use controller::miqp::instance;
 use controller::mpc::Mpc;
+use miqp::instance;
 use shared_types::{FootState, Plan, PlanStatus, RobotState};
 
 fn config() -> (RobotConfig, ControllerConfig) {

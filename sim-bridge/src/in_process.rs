@@ -25,6 +25,11 @@ impl InProcess {
         mpc.set_dump_dir(dump_dir).map_err(|e| e.to_string())?;
         Ok(InProcess { mpc })
     }
+
+    /// Makes `token` stop the controller's solves (see [`Mpc::set_cancel_token`]).
+    pub fn set_cancel_token(&mut self, token: miqp::CancelToken) {
+        self.mpc.set_cancel_token(token);
+    }
 }
 
 impl PlanSource for InProcess {

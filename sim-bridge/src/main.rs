@@ -216,15 +216,17 @@ fn main() -> ExitCode {
         return ExitCode::SUCCESS;
     }
     let stop = Arc::new(AtomicBool::new(false));
+    let cancel = miqp::CancelToken::new();
     {
         let stop = stop.clone();
+        let cancel = cancel.clone();
         // SIGINT, SIGTERM (ctrlc's `termination` feature) and SIGHUP: stop the loop, and stop
         // an in-process solve at its next iteration (a tick of a long horizon can take minutes;
         // without this the signal waited for it). No effect in co-process mode: this process
         // solves nothing.
         if let Err(e) = ctrlc::set_handler(move || {
             stop.store(true, Ordering::Relaxed);
-            controller::miqp::request_shutdown();
+            cancel.cancel();
         }) {
             eprintln!("sim-bridge: cannot install the signal handler: {e}");
             return ExitCode::from(1);
@@ -253,11 +255,16 @@ fn main() -> ExitCode {
         );
         return ExitCode::from(2);
     }
-    run(&args, &scenario, &stop)
+    run(&args, &scenario, &stop, &cancel)
 }
 
 /// Runs the scenario in the chosen mode, writes the outputs and prints the summary.
-fn run(args: &Args, scenario: &Scenario, stop: &Arc<AtomicBool>) -> ExitCode {
+fn run(
+    args: &Args,
+    scenario: &Scenario,
+    stop: &Arc<AtomicBool>,
+    cancel: &miqp::CancelToken,
+) -> ExitCode {
     let out = args.out.clone().expect("checked by parse_args");
     let (log, exit) = match args.mode {
         Mode::InProcess => {
@@ -272,6 +279,7 @@ fn run(args: &Args, scenario: &Scenario, stop: &Arc<AtomicBool>) -> ExitCode {
                     return ExitCode::from(1);
                 }
             };
+            source.set_cancel_token(cancel.clone());
             (
                 runner::run_lockstep_until(scenario, &mut source, stop),
                 None,

@@ -9,8 +9,8 @@
 
 use std::path::{Path, PathBuf};
 
-use controller::miqp::instance;
-use controller::miqp::{BranchAndBound, NodeSolver, Settings, Status};
+use miqp::instance;
+use miqp::{BranchAndBound, NodeSolver, Settings, Status};
 use sim_bridge::in_process::InProcess;
 use sim_bridge::{run_scenario, Scenario};
 
@@ -106,8 +106,8 @@ fn compare(dir: &Path) {
                 .unwrap();
             bnb.update_row_bounds(&p.lower, &p.upper).unwrap();
             bnb.update_var_bounds(&p.var_lower, &p.var_upper).unwrap();
-            if let Some(shift) = &inst.tick_shift {
-                bnb.set_tick_shift(shift.clone()).unwrap();
+            if let Some(shift) = &inst.shift {
+                bnb.set_shift(shift.clone()).unwrap();
                 assert!(bnb.shift_tree(), "{}: no tree to carry over", f.display());
             }
             let candidates: Vec<&[f64]> = inst.warm_start.iter().map(Vec::as_slice).collect();

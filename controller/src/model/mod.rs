@@ -374,13 +374,13 @@ impl WalkingModel {
 
     /// The support widths `a − b` of every slot and axis lie in `[0, span]`: (17) gives `b ≤ a`,
     /// (20) `a − b ≤ span·γ`. For the node solver's certified bound
-    /// ([`crate::miqp::BranchAndBound::set_difference_boxes`]).
-    pub fn difference_boxes(&self) -> Vec<crate::miqp::DifferenceBox> {
+    /// ([`miqp::BranchAndBound::set_difference_boxes`]).
+    pub fn difference_boxes(&self) -> Vec<miqp::DifferenceBox> {
         let lay = self.layout;
         let mut out = Vec::with_capacity(2 * lay.slots);
         for s in 0..lay.slots {
             for axis in 0..2 {
-                out.push(crate::miqp::DifferenceBox {
+                out.push(miqp::DifferenceBox {
                     i: lay.a(s, axis),
                     j: lay.b(s, axis),
                     lower: 0.0,
@@ -393,7 +393,7 @@ impl WalkingModel {
 
     /// The foot-configuration binaries δ of every slot, for the branch-and-bound to branch on
     /// only once the contact binaries (γ, α, β) are integral
-    /// ([`crate::miqp::BranchAndBound::set_branch_last`]). The relaxation leaves δ fractional
+    /// ([`miqp::BranchAndBound::set_branch_last`]). The relaxation leaves δ fractional
     /// early in the preview while the timing is still open; branching on it there splits the
     /// tree into halves of nearly the same bound, whereas with the timing fixed δ is mostly
     /// integral already. Measured cold on the ticks that set the benchmark's p99 and max
@@ -406,7 +406,7 @@ impl WalkingModel {
     }
 
     /// How this tick's variables and rows reappear one control period later, for the
-    /// branch-and-bound's tree reuse ([`crate::miqp::BranchAndBound::shift_tree`]); `None`
+    /// branch-and-bound's tree reuse ([`miqp::BranchAndBound::shift_tree`]); `None`
     /// unless the binaries live on the control grid (`ratio == 1`: only then does the next tick
     /// see the same slots, one earlier).
     ///
@@ -416,15 +416,15 @@ impl WalkingModel {
     /// row of the same family whose coefficients on the shifted variables are the same (the
     /// condensed CoM makes the CoP rows time-invariant in the jerks), when that row is unique;
     /// terms on leaving variables become constants of the new row. The map is a hint (see
-    /// [`crate::miqp::TickShift`]): a row without a match simply carries no multiplier over.
-    pub fn tick_shift(&self) -> Option<crate::miqp::TickShift> {
-        use crate::miqp::TickShift;
+    /// [`miqp::Shift`]): a row without a match simply carries no multiplier over.
+    pub fn tick_shift(&self) -> Option<miqp::Shift> {
+        use miqp::Shift;
         use std::collections::HashMap;
         let lay = self.layout;
         if lay.ratio != 1 {
             return None;
         }
-        let mut var = vec![TickShift::NONE; lay.n];
+        let mut var = vec![Shift::NONE; lay.n];
         for j in 2..=lay.steps {
             for axis in 0..2 {
                 var[lay.u(j, axis)] = lay.u(j - 1, axis);
@@ -447,7 +447,7 @@ impl WalkingModel {
             var[lay.m(0)] = lay.m_init();
         }
         let mut has_source = vec![false; lay.n];
-        for &t in var.iter().filter(|&&t| t != TickShift::NONE) {
+        for &t in var.iter().filter(|&&t| t != Shift::NONE) {
             has_source[t] = true;
         }
         // Row signatures: family and the quantised coefficients on the variables both ticks
@@ -463,7 +463,7 @@ impl WalkingModel {
             if has_source[v] {
                 terms[r].push((v, quantise(c)));
             }
-            if var[v] != TickShift::NONE {
+            if var[v] != Shift::NONE {
                 old_terms[r].push((var[v], quantise(c)));
             }
         }
@@ -477,10 +477,10 @@ impl WalkingModel {
             // Ambiguous signatures map nowhere.
             by_key
                 .entry(key)
-                .and_modify(|e| *e = TickShift::NONE)
+                .and_modify(|e| *e = Shift::NONE)
                 .or_insert(r);
         }
-        let mut row = vec![TickShift::NONE; rows];
+        let mut row = vec![Shift::NONE; rows];
         let mut taken = vec![false; rows];
         for (r, mut t) in old_terms.into_iter().enumerate() {
             t.sort_unstable();
@@ -488,12 +488,12 @@ impl WalkingModel {
                 continue;
             }
             if let Some(&to) = by_key.get(&(self.structure.family[r] as u8, t)) {
-                if to != TickShift::NONE && !std::mem::replace(&mut taken[to], true) {
+                if to != Shift::NONE && !std::mem::replace(&mut taken[to], true) {
                     row[r] = to;
                 }
             }
         }
-        Some(TickShift {
+        Some(Shift {
             var,
             row,
             dropped: BINS_PER_SLOT,
@@ -505,7 +505,7 @@ impl WalkingModel {
     /// binaries, so `c₀` is the constant of those linear terms. `-∞` if the cost is not of that
     /// shape (checked at set-up: no negative weight, no binary in a square, nothing but binaries
     /// in a linear term). The branch-and-bound prunes nodes with it before any QP
-    /// ([`crate::miqp::BranchAndBound::update_objective_floor`]).
+    /// ([`miqp::BranchAndBound::update_objective_floor`]).
     pub fn objective_floor(&self) -> f64 {
         if self.floor_valid {
             self.r_linear
@@ -1091,8 +1091,8 @@ fn mat_vec(a: &[[f64; 3]; 3], v: &[f64; 3]) -> [f64; 3] {
 impl WalkingModel {
     /// The MIQP with the current numbers, in the solver's generic form (allocates: set-up and
     /// `--dump-miqp` only).
-    pub fn problem(&self) -> crate::miqp::Problem {
-        use crate::miqp::SparseMatrix;
+    pub fn problem(&self) -> miqp::Problem {
+        use miqp::SparseMatrix;
         let n = self.layout.n;
         let m = self.rows();
         let split = |t: &[(usize, usize, f64)]| {
@@ -1103,7 +1103,7 @@ impl WalkingModel {
         };
         let (pr, pc, pv) = split(&self.structure.p);
         let (ar, ac, av) = split(&self.structure.a);
-        crate::miqp::Problem {
+        miqp::Problem {
             n,
             p: SparseMatrix::upper_triangular_from_triplets(n, &pr, &pc, &pv)
                 .expect("model Hessian is upper triangular"),

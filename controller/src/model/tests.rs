@@ -14,7 +14,7 @@
 
 use super::*;
 use crate::config::{ControllerConfig, RobotConfig};
-use crate::miqp::{BranchAndBound, Settings, Status};
+use miqp::{BranchAndBound, Settings, Status};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 use std::path::{Path, PathBuf};

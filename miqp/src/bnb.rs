@@ -35,8 +35,8 @@ use super::qp::{QpStatus, QpWorkspace, RowSlots, NO_ROW};
 use super::threads::{Helper, Lease};
 use super::tree::Regions;
 use super::{
-    Bits, DifferenceBox, NodeSolver, Report, Settings, SetupError, Status, TickShift, UpdateError,
-    MAX_BINARIES, MAX_THREADS, NODE_STACK_CAPACITY,
+    Bits, CancelToken, DifferenceBox, NodeSolver, Report, Settings, SetupError, Shift, Status,
+    UpdateError, MAX_BINARIES, MAX_THREADS, NODE_STACK_CAPACITY,
 };
 
 /// Regions of one search kept for the next tick (`tree.rs`); more make the store incomplete and
@@ -290,7 +290,7 @@ struct Core {
     root_conflict: bool,
     /// Tree reuse (`tree.rs`): how one tick maps onto the next, and the regions of the previous
     /// search (shifted) that the next one starts from.
-    tick_shift: Option<TickShift>,
+    shift: Option<Shift>,
     prev_regions: Regions,
     /// The origin a hint's bound is taken around (clipped into the node's box; `tree.rs`).
     zero_x: Vec<f64>,
@@ -305,6 +305,9 @@ struct Core {
     live: Arc<AtomicU64>,
     /// The current incumbent (`f64` bits), for the same purpose in the prune tests.
     live_incumbent: AtomicU64,
+    /// Stops the search when cancelled ([`BranchAndBound::set_cancel_token`]); every worker's
+    /// node solvers hold a clone.
+    cancel: CancelToken,
     /// Test hook: the next node a helper evaluates panics.
     #[cfg(test)]
     panic_in_helper: std::sync::atomic::AtomicBool,
@@ -472,7 +475,7 @@ enum Outcome {
 /// Branch-and-bound MIQP solver over one reusable clarabel QP (see the [module docs](super)).
 ///
 /// ```
-/// use controller::miqp::{BranchAndBound, Problem, Settings, SparseMatrix, Status};
+/// use miqp::{BranchAndBound, Problem, Settings, SparseMatrix, Status};
 /// // min (x0 − 0.7)² + (x1 − 0.2)² with x0 binary and x0 + x1 ≥ 1.
 /// let problem = Problem {
 ///     n: 2,
@@ -549,6 +552,7 @@ impl BranchAndBound {
             }
         }
         let live = Arc::new(AtomicU64::new(f64::INFINITY.to_bits()));
+        let cancel = CancelToken::new();
         let mut workers: Vec<Worker> = Vec::with_capacity(settings.threads);
         for i in 0..settings.threads {
             // The helpers' dense solvers are clones of the first: they share its constant
@@ -568,7 +572,9 @@ impl BranchAndBound {
             }
             if let Some(d) = &mut w.dual {
                 d.set_live_threshold(Arc::clone(&live));
+                d.set_cancel(cancel.clone());
             }
+            w.qp.set_cancel(&cancel);
             workers.push(w);
         }
         if workers[0].dual.is_none() && settings.node_solver == NodeSolver::DualActiveSet {
@@ -605,13 +611,14 @@ impl BranchAndBound {
             root_fixed: Bits::ZERO,
             root_value: Bits::ZERO,
             root_conflict: false,
-            tick_shift: None,
+            shift: None,
             prev_regions: Regions::new(MAX_REGIONS, MAX_HINT_ENTRIES, nc),
             zero_x: vec![0.0; n],
             centre_vars,
-            centre_shift: vec![TickShift::NONE; nc],
+            centre_shift: vec![Shift::NONE; nc],
             live,
             live_incumbent: AtomicU64::new(f64::INFINITY.to_bits()),
+            cancel,
             #[cfg(test)]
             panic_in_helper: std::sync::atomic::AtomicBool::new(false),
         };
@@ -650,6 +657,26 @@ impl BranchAndBound {
         bnb.compute_root_fixings();
         bnb.compute_indifferent();
         Ok(bnb)
+    }
+
+    /// The token that stops this solver's solves (a clone: cancelling it stops them). Each
+    /// solver starts with a token of its own; [`Self::set_cancel_token`] replaces it.
+    pub fn cancel_token(&self) -> CancelToken {
+        self.core.cancel.clone()
+    }
+
+    /// Makes `token` the one that stops this solver's solves, on every thread of the search
+    /// (e.g. one token for every solver a signal handler must stop). Call it between solves
+    /// (it re-installs clarabel's termination callbacks, which allocates); a token cancelled
+    /// already makes every later solve stop at once.
+    pub fn set_cancel_token(&mut self, token: CancelToken) {
+        for w in &mut self.workers {
+            if let Some(d) = &mut w.dual {
+                d.set_cancel(token.clone());
+            }
+            w.qp.set_cancel(&token);
+        }
+        self.core.cancel = token;
     }
 
     /// Number of variables.
@@ -835,39 +862,39 @@ impl BranchAndBound {
         Ok(())
     }
 
-    /// Declares how this problem's variables and rows reappear one tick later ([`TickShift`]),
+    /// Declares how this problem's variables and rows reappear one tick later ([`Shift`]),
     /// which [`Self::shift_tree`] needs. Checked: `var` has length `n` and `row` length `m`,
     /// every target is in range and used once, a variable keeps its kind (binary or not), and
     /// binary `k ≥ dropped` (ascending variable order) maps to binary `k − dropped`.
-    pub fn set_tick_shift(&mut self, shift: TickShift) -> Result<(), UpdateError> {
+    pub fn set_shift(&mut self, shift: Shift) -> Result<(), UpdateError> {
         let c = &mut self.core;
         let (n, m) = (c.n, c.m);
         if shift.var.len() != n {
             return Err(UpdateError::LengthMismatch {
-                field: "tick_shift.var",
+                field: "shift.var",
                 expected: n,
                 found: shift.var.len(),
             });
         }
         if shift.row.len() != m {
             return Err(UpdateError::LengthMismatch {
-                field: "tick_shift.row",
+                field: "shift.row",
                 expected: m,
                 found: shift.row.len(),
             });
         }
         for (map, len, what) in [(&shift.var, n, "var"), (&shift.row, m, "row")] {
             let mut used = vec![false; len];
-            for &t in map.iter().filter(|&&t| t != TickShift::NONE) {
+            for &t in map.iter().filter(|&&t| t != Shift::NONE) {
                 if t >= len {
-                    return Err(UpdateError::TickShift(if what == "var" {
+                    return Err(UpdateError::Shift(if what == "var" {
                         "a variable maps out of range"
                     } else {
                         "a row maps out of range"
                     }));
                 }
                 if std::mem::replace(&mut used[t], true) {
-                    return Err(UpdateError::TickShift(if what == "var" {
+                    return Err(UpdateError::Shift(if what == "var" {
                         "two variables map to the same one"
                     } else {
                         "two rows map to the same one"
@@ -876,8 +903,8 @@ impl BranchAndBound {
             }
         }
         for (j, &t) in shift.var.iter().enumerate() {
-            if t != TickShift::NONE && c.is_binary[j] != c.is_binary[t] {
-                return Err(UpdateError::TickShift(
+            if t != Shift::NONE && c.is_binary[j] != c.is_binary[t] {
+                return Err(UpdateError::Shift(
                     "a variable changes kind (binary or not)",
                 ));
             }
@@ -887,7 +914,7 @@ impl BranchAndBound {
             || (shift.dropped..nb)
                 .any(|k| shift.var[c.binaries[k]] != c.binaries[k - shift.dropped])
         {
-            return Err(UpdateError::TickShift(
+            return Err(UpdateError::Shift(
                 "the binaries do not move down by `dropped` positions",
             ));
         }
@@ -895,16 +922,16 @@ impl BranchAndBound {
         // image among the centre variables.
         for (i, &j) in c.centre_vars.iter().enumerate() {
             c.centre_shift[i] = match shift.var[j] {
-                TickShift::NONE => TickShift::NONE,
-                t => c.centre_vars.binary_search(&t).unwrap_or(TickShift::NONE),
+                Shift::NONE => Shift::NONE,
+                t => c.centre_vars.binary_search(&t).unwrap_or(Shift::NONE),
             };
         }
-        c.tick_shift = Some(shift);
+        c.shift = Some(shift);
         Ok(())
     }
 
     /// Makes the next [`Self::solve`] start from the regions of the last one, moved one tick
-    /// forward by the [`TickShift`] (tree reuse, see `tree.rs`): regions that agree with the last
+    /// forward by the [`Shift`] (tree reuse, see `tree.rs`): regions that agree with the last
     /// incumbent on the binaries leaving the preview, each first bounded by the Lagrangian bound
     /// of its carried multipliers on the new data, then, if that bound does not close it, solved
     /// as a node (from its carried working set, centred at its carried values of the variables
@@ -916,7 +943,7 @@ impl BranchAndBound {
     pub fn shift_tree(&mut self) -> bool {
         self.reuse_next = false;
         let c = &mut self.core;
-        let Some(shift) = &c.tick_shift else {
+        let Some(shift) = &c.shift else {
             return false;
         };
         let tree = self
@@ -1135,7 +1162,7 @@ impl BranchAndBound {
         let w = &mut self.workers[0];
         let mut tried: heapless::Vec<Bits, MAX_TRIED_CANDIDATES> = heapless::Vec::new();
         for cand in candidates {
-            if Core::expired(deadline) {
+            if core.expired(deadline) {
                 return Stop::Time;
             }
             if cand.len() != core.n {
@@ -1281,8 +1308,9 @@ impl Core {
         }
     }
 
-    fn expired(deadline: Option<Instant>) -> bool {
-        super::shutdown_requested() || deadline.is_some_and(|d| Instant::now() >= d)
+    /// Whether the deadline has passed or the search was cancelled.
+    fn expired(&self, deadline: Option<Instant>) -> bool {
+        self.cancel.is_cancelled() || deadline.is_some_and(|d| Instant::now() >= d)
     }
 
     /// One worker's search loop: take a node, evaluate it without the lock, settle it; until
@@ -1467,7 +1495,7 @@ impl Core {
                 t.search.stop = Stop::Nodes;
                 return Take::Done;
             }
-            if Self::expired(deadline) {
+            if self.expired(deadline) {
                 self.hand_back(t, w, node, inherited);
                 t.search.stop = Stop::Time;
                 return Take::Done;
@@ -2255,7 +2283,7 @@ fn finiteness(field: &'static str, index: usize, was: bool, v: f64) -> Result<()
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::miqp::ProblemError;
+    use crate::ProblemError;
 
     const INF: f64 = f64::INFINITY;
 
@@ -2309,15 +2337,15 @@ mod tests {
     }
 
     /// Shift of the 5-binary toy: binary 0 leaves, binaries 1.. move down, `y` stays.
-    fn toy_shift(p: &Problem) -> TickShift {
+    fn toy_shift(p: &Problem) -> Shift {
         let nb = p.binary.len();
         let mut var: Vec<usize> = (0..p.n).map(|j| j.wrapping_sub(1)).collect();
-        var[0] = TickShift::NONE;
+        var[0] = Shift::NONE;
         var[nb] = nb;
         // Row 0 (the sum of the binaries) stays; rows 1 and 2 involve the leaving binary.
-        let mut row = vec![TickShift::NONE; p.m()];
+        let mut row = vec![Shift::NONE; p.m()];
         row[0] = 0;
-        TickShift {
+        Shift {
             var,
             row,
             dropped: 1,
@@ -2331,16 +2359,16 @@ mod tests {
         // Nothing solved yet: no tree to carry.
         assert!(!bnb.shift_tree());
         let good = toy_shift(&p);
-        // Each broken map, with the length field it is refused for (None: `TickShift`).
-        type Breaking = fn(&mut TickShift);
+        // Each broken map, with the length field it is refused for (None: `Shift`).
+        type Breaking = fn(&mut Shift);
         let broken: [(Breaking, Option<&str>); 8] = [
             (
                 |t| {
                     t.var.pop();
                 },
-                Some("tick_shift.var"),
+                Some("shift.var"),
             ),
-            (|t| t.row.push(0), Some("tick_shift.row")),
+            (|t| t.row.push(0), Some("shift.row")),
             (|t| t.row[1] = 0, None),
             (|t| t.row[1] = 7, None),
             (|t| t.var[0] = 0, None),
@@ -2351,21 +2379,21 @@ mod tests {
         for (k, (breaking, length_field)) in broken.into_iter().enumerate() {
             let mut bad = good.clone();
             breaking(&mut bad);
-            let refused = bnb.set_tick_shift(bad);
+            let refused = bnb.set_shift(bad);
             let ok = match (length_field, &refused) {
                 (Some(f), Err(UpdateError::LengthMismatch { field, .. })) => f == *field,
-                (None, Err(UpdateError::TickShift(_))) => true,
+                (None, Err(UpdateError::Shift(_))) => true,
                 _ => false,
             };
             assert!(ok, "case {k}: {refused:?}");
         }
-        bnb.set_tick_shift(good).unwrap();
+        bnb.set_shift(good).unwrap();
         // A solve that found nothing (infeasible) leaves no tree either.
         let mut infeasible = toy(&[0.9, 0.2, 0.7, 0.4, 0.6], 3.0);
         infeasible.lower[0] = 6.0;
         infeasible.upper[0] = 6.0;
         let mut b = BranchAndBound::new(&infeasible, Settings::default()).unwrap();
-        b.set_tick_shift(toy_shift(&infeasible)).unwrap();
+        b.set_shift(toy_shift(&infeasible)).unwrap();
         assert_eq!(b.solve(&[], None).status, Status::Infeasible);
         assert!(!b.shift_tree());
     }
@@ -2411,7 +2439,7 @@ mod tests {
                         None => settings.time_limit(Some(Duration::ZERO)),
                     };
                     let mut bnb = BranchAndBound::new(&p0, first_settings).unwrap();
-                    bnb.set_tick_shift(toy_shift(&p0)).unwrap();
+                    bnb.set_shift(toy_shift(&p0)).unwrap();
                     let zeros = vec![0.0; p0.n];
                     let r0 = bnb.solve(&[&zeros], None);
                     assert_partition(&bnb.tree().regions, 5, "first tick");

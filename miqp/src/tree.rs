@@ -29,7 +29,7 @@
 //! All storage is allocated by [`Regions::new`]; a search that closes more regions than fit
 //! marks its store incomplete, and the next tick starts from the root.
 
-use super::{Bits, TickShift};
+use super::{Bits, Shift};
 
 /// `Region::hint` of a region without a hint.
 const NO_HINT: u32 = u32::MAX;
@@ -205,7 +205,7 @@ impl Regions {
     /// decisions on the leaving binaries (positions `< shift.dropped`) differ from `applied` is
     /// left out; the other decisions move down by `shift.dropped` positions; hint rows follow
     /// `shift` (`m` rows of `A`; rows without a counterpart leave the hint); centre value `c`
-    /// becomes value `centre_shift[c]` (`TickShift::NONE`: it leaves), a value without a
+    /// becomes value `centre_shift[c]` (`Shift::NONE`: it leaves), a value without a
     /// predecessor is 0. Measured on
     /// `walk_forward`: also giving the rows at the end of the new preview (that nothing maps to)
     /// the multipliers their index had in the old tick closed 373 instead of 1181 of 2800
@@ -213,7 +213,7 @@ impl Regions {
     pub(crate) fn shift_from(
         &mut self,
         old: &Regions,
-        shift: &TickShift,
+        shift: &Shift,
         m: usize,
         binaries: usize,
         applied: &Bits,
@@ -251,7 +251,7 @@ impl Regions {
                             shift.row[row]
                         } else {
                             match shift.var[row - m] {
-                                TickShift::NONE => TickShift::NONE,
+                                Shift::NONE => Shift::NONE,
                                 j => m + j,
                             }
                         };
@@ -271,7 +271,7 @@ impl Regions {
                 Some(old_centre) => {
                     self.centres.extend(std::iter::repeat_n(0.0, l));
                     for (&v, &to) in old_centre.iter().zip(centre_shift) {
-                        if to != TickShift::NONE {
+                        if to != Shift::NONE {
                             self.centres[at + to] = v;
                         }
                     }
@@ -313,15 +313,15 @@ mod tests {
         old.push(b2, v2, Some((&[0], &[3.0])), None);
         assert_eq!(old.centre(0), Some(&[9.0f32, 7.0][..]));
         assert_eq!(old.centre(2), None);
-        let shift = TickShift {
-            var: vec![TickShift::NONE, 0, 1],
-            row: vec![TickShift::NONE, 0],
+        let shift = Shift {
+            var: vec![Shift::NONE, 0, 1],
+            row: vec![Shift::NONE, 0],
             dropped: 1,
         };
         let (_, applied) = bits(&[(0, true)]);
         let mut r = Regions::new(8, 32, 2);
         // Centre value 0 moves to position 1, value 1 leaves (position 0 has no predecessor).
-        let centre_shift = [1, TickShift::NONE];
+        let centre_shift = [1, Shift::NONE];
         r.shift_from(&old, &shift, 2, 3, &applied, &centre_shift);
         // Region 1 fixed binary 0 to the other value: gone.
         assert_eq!(r.len(), 2);

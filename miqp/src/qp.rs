@@ -26,7 +26,7 @@ use clarabel::solver::{
 };
 
 use super::problem::{binary_bounds, Problem, SparseMatrix};
-use super::SetupError;
+use super::{CancelToken, SetupError};
 
 /// Marker for "no clarabel row".
 pub(crate) const NO_ROW: u32 = u32::MAX;
@@ -235,14 +235,8 @@ impl QpWorkspace {
             .map_err(|e| SetupError::Clarabel(format!("clarabel set-up: {e}")))?;
         let deadline_ns = Arc::new(AtomicU64::new(u64::MAX));
         let epoch = Instant::now();
-        {
-            let deadline_ns = Arc::clone(&deadline_ns);
-            solver.set_termination_callback(move |_info| {
-                let d = deadline_ns.load(Ordering::Relaxed);
-                super::shutdown_requested()
-                    || (d != u64::MAX && epoch.elapsed().as_nanos() >= u128::from(d))
-            });
-        }
+        let cancel = CancelToken::new();
+        Self::install_stop(&mut solver, &deadline_ns, epoch, &cancel);
         let n_bin = is_binary.iter().filter(|&&b| b).count();
         Ok(QpWorkspace {
             solver,
@@ -255,6 +249,27 @@ impl QpWorkspace {
             deadline_ns,
             epoch,
         })
+    }
+
+    /// Makes clarabel stop at its next iteration once the deadline has passed or `cancel` is
+    /// cancelled (its termination callback; installing one allocates, checking it does not).
+    fn install_stop(
+        solver: &mut DefaultSolver<f64>,
+        deadline_ns: &Arc<AtomicU64>,
+        epoch: Instant,
+        cancel: &CancelToken,
+    ) {
+        let deadline_ns = Arc::clone(deadline_ns);
+        let cancel = cancel.clone();
+        solver.set_termination_callback(move |_info| {
+            let d = deadline_ns.load(Ordering::Relaxed);
+            cancel.is_cancelled() || (d != u64::MAX && epoch.elapsed().as_nanos() >= u128::from(d))
+        });
+    }
+
+    /// Replaces the cancel token the termination callback checks (allocates: between solves).
+    pub(crate) fn set_cancel(&mut self, cancel: &CancelToken) {
+        Self::install_stop(&mut self.solver, &self.deadline_ns, self.epoch, cancel);
     }
 
     fn fill_row_b(rows: &[RowSlots], lower: &[f64], upper: &[f64], b: &mut [f64]) {

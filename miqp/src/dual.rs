@@ -72,7 +72,7 @@
 use nalgebra::DMatrix;
 
 use super::problem::Problem;
-use super::DifferenceBox;
+use super::{CancelToken, DifferenceBox};
 
 /// Proximal weights `ε_j`: the proximal term is `½(x − x̄)ᵀE(x − x̄)`, `E = diag(ε_j)`, with
 /// [`EPS_BOXED`] on the variables with a finite box (binaries, support-box corners, swing-foot
@@ -212,6 +212,8 @@ pub(crate) struct DualActiveSet {
     eps: Vec<f64>,
     /// Deadline of the current branch-and-bound solve.
     deadline: Option<std::time::Instant>,
+    /// The search's cancel token, checked with the deadline.
+    cancel: CancelToken,
     dep_tol: f64,
     /// The binary variables (for the early stop).
     binaries: Vec<usize>,
@@ -522,6 +524,7 @@ impl DualActiveSet {
             is_binary,
             eps,
             deadline: None,
+            cancel: CancelToken::new(),
             dep_tol: DEP_TOL,
             w: Vec::with_capacity(n),
             side: Vec::with_capacity(n),
@@ -1431,13 +1434,13 @@ impl DualActiveSet {
         self.bw.remove(p);
     }
 
-    /// The iteration limit, and every 32 iterations the deadline and the shutdown flag.
+    /// The iteration limit, and every 32 iterations the deadline and the cancel token.
     fn stop(&self, iterations: u32) -> Option<DualStatus> {
         if iterations > self.max_iter {
             return Some(DualStatus::Failed);
         }
         if iterations.is_multiple_of(32)
-            && (super::shutdown_requested()
+            && (self.cancel.is_cancelled()
                 || self
                     .deadline
                     .is_some_and(|d| std::time::Instant::now() >= d))
@@ -1480,6 +1483,11 @@ impl DualActiveSet {
 
     pub(crate) fn set_deadline(&mut self, deadline: Option<std::time::Instant>) {
         self.deadline = deadline;
+    }
+
+    /// Sets the cancel token checked with the deadline.
+    pub(crate) fn set_cancel(&mut self, cancel: CancelToken) {
+        self.cancel = cancel;
     }
 
     /// Solves `M_W M_Wᵀ y = rhs` (both of length |W|) into `out`.
@@ -2251,8 +2259,8 @@ fn backward(l: &[f64], n: usize, rhs: &[f64], out: &mut [f64]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::miqp::problem::SparseMatrix;
-    use crate::miqp::qp::{QpResult, QpStatus, QpWorkspace};
+    use crate::problem::SparseMatrix;
+    use crate::qp::{QpResult, QpStatus, QpWorkspace};
 
     struct Rng(u64);
     impl Rng {

@@ -29,7 +29,7 @@
 //! branches on only once all others are integral ([`super::BranchAndBound::set_branch_last`]).
 //! [`Instance::apply_hints`] gives a solver all three. `tick_shift` says that the controller
 //! started this tick's search from the previous tick's tree, moved one tick forward by this map
-//! ([`super::TickShift`]: per variable and per row of the previous tick its index in this one,
+//! ([`super::Shift`]: per variable and per row of the previous tick its index in this one,
 //! `null` for none); a warm replay of consecutive files does the same
 //! ([`super::BranchAndBound::shift_tree`]), a cold solve ignores it.
 //!
@@ -43,7 +43,7 @@ use std::path::Path;
 use serde_json::{json, Map, Value};
 
 use super::problem::{Axis, Problem, ProblemError, SparseError, SparseMatrix};
-use super::{BranchAndBound, DifferenceBox, Report, Status, TickShift, UpdateError};
+use super::{BranchAndBound, DifferenceBox, Report, Shift, Status, UpdateError};
 
 /// The `format` string of instance files.
 pub const FORMAT: &str = "miqp-instance/1";
@@ -79,7 +79,7 @@ pub struct Instance {
     pub branch_last: Vec<usize>,
     /// The `tick_shift` field, if present: the controller started this tick's search from the
     /// previous tick's tree moved by this map.
-    pub tick_shift: Option<TickShift>,
+    pub shift: Option<Shift>,
 }
 
 impl Instance {
@@ -104,11 +104,11 @@ impl Instance {
         if !self.branch_last.is_empty() {
             v["branch_last"] = json!(self.branch_last);
         }
-        if let Some(t) = &self.tick_shift {
+        if let Some(t) = &self.shift {
             let list = |m: &[usize]| -> Vec<Value> {
                 m.iter()
                     .map(|&i| {
-                        if i == TickShift::NONE {
+                        if i == Shift::NONE {
                             Value::Null
                         } else {
                             json!(i)
@@ -536,7 +536,7 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
             list
         }
     };
-    let tick_shift = match obj.get("tick_shift") {
+    let shift = match obj.get("tick_shift") {
         None | Some(Value::Null) => None,
         Some(v) => {
             let t = v
@@ -549,7 +549,7 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
                 list.iter()
                     .enumerate()
                     .map(|(i, e)| match e {
-                        Value::Null => Ok(TickShift::NONE),
+                        Value::Null => Ok(Shift::NONE),
                         e => match rd.usize(e, format!("`{field}`[{i}]"))? {
                             k if k < len => Ok(k),
                             _ => Err(rd.wrong(
@@ -560,7 +560,7 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
                     })
                     .collect()
             };
-            Some(TickShift {
+            Some(Shift {
                 var: map("var", n)?,
                 row: map("row", m)?,
                 dropped: rd.usize(rd.get(t, "dropped")?, "`tick_shift.dropped`".to_string())?,
@@ -590,7 +590,7 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, InstanceError> {
         objective_floor,
         difference_boxes,
         branch_last,
-        tick_shift,
+        shift,
     })
 }
 
@@ -733,7 +733,7 @@ pub fn result_json(report: &Report, x: &[f64]) -> Value {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::miqp::{BranchAndBound, Settings};
+    use crate::{BranchAndBound, Settings};
 
     fn sample() -> Problem {
         Problem {
@@ -805,8 +805,8 @@ mod tests {
                 upper: 0.5,
             }],
             branch_last: vec![0],
-            tick_shift: Some(TickShift {
-                var: vec![TickShift::NONE, 0, 1],
+            shift: Some(Shift {
+                var: vec![Shift::NONE, 0, 1],
                 row: (0..sample().m()).rev().collect(),
                 dropped: 1,
             }),

@@ -5,8 +5,8 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use controller::miqp::instance::{self, result_json};
-use controller::miqp::{BranchAndBound, NodeSolver, Settings, Status};
+use miqp::instance::{self, result_json};
+use miqp::{BranchAndBound, NodeSolver, Settings, Status};
 
 /// Counts the allocations of the current thread (tests run on several threads).
 struct Counting;

@@ -35,13 +35,16 @@
 //! the node counts, then depend on timing.
 //!
 //! Tree reuse across ticks (`tree.rs`, [`BranchAndBound::shift_tree`]): the regions a search
-//! closes partition the binaries; moved one tick forward by a [`TickShift`] (from the model) they
+//! closes partition the binaries; moved one tick forward by a [`Shift`] (from the model) they
 //! partition the next tick's binaries, and the next search starts from them instead of the root.
 //! Each region first gets the Lagrangian bound of the multipliers carried with it, evaluated on
 //! the new data (valid for any multipliers), which closes it without a QP when it reaches the
 //! incumbent; otherwise it is solved and branched on as a node.
 
+#![deny(missing_docs)]
+
 mod bnb;
+mod cancel;
 mod dual;
 pub mod instance;
 mod problem;
@@ -51,26 +54,11 @@ mod threads;
 mod tree;
 
 pub use bnb::{BranchAndBound, ThreadSetup};
+pub use cancel::CancelToken;
 pub use problem::{Axis, Problem, ProblemError, SparseError, SparseMatrix};
 
 use std::fmt;
 use std::time::Duration;
-
-/// Set once the process is shutting down: every solve stops at its next interior-point iteration
-/// or node, as if its deadline had passed.
-static SHUTDOWN: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-/// Stops every branch-and-bound solve in this process, now and from now on (for SIGINT/SIGTERM:
-/// a solve without a deadline can otherwise run for seconds). Safe to call from a signal
-/// handler thread; there is no way back.
-pub fn request_shutdown() {
-    SHUTDOWN.store(true, std::sync::atomic::Ordering::Relaxed);
-}
-
-/// Whether [`request_shutdown`] was called.
-pub fn shutdown_requested() -> bool {
-    SHUTDOWN.load(std::sync::atomic::Ordering::Relaxed)
-}
 
 /// Largest number of binary variables a [`BranchAndBound`] accepts (node bitsets are `[u64; 4]`).
 pub const MAX_BINARIES: usize = 256;
@@ -282,22 +270,22 @@ pub struct DifferenceBox {
 }
 
 /// How the variables and rows of one tick's MIQP reappear in the next tick's, one control period
-/// later ([`BranchAndBound::set_tick_shift`]): the map the previous tick's tree is carried over
+/// later ([`BranchAndBound::set_shift`]): the map the previous tick's tree is carried over
 /// by ([`BranchAndBound::shift_tree`]). The map only decides how good the carried bounds and warm
 /// starts are, never whether a solve is correct: every carried bound is re-evaluated on the new
 /// data, and the carried regions partition the binaries whatever the map.
 #[derive(Clone, Debug, PartialEq, Eq)]
-pub struct TickShift {
-    /// Per variable of the old tick: its index in the new tick, or [`TickShift::NONE`].
+pub struct Shift {
+    /// Per variable of the old tick: its index in the new tick, or [`Shift::NONE`].
     pub var: Vec<usize>,
-    /// Per constraint row of the old tick: its row in the new tick, or [`TickShift::NONE`].
+    /// Per constraint row of the old tick: its row in the new tick, or [`Shift::NONE`].
     pub row: Vec<usize>,
     /// Binaries (in ascending variable order) of the old tick that leave the preview: binary
     /// `k ≥ dropped` of the old tick becomes binary `k − dropped` of the new one.
     pub dropped: usize,
 }
 
-impl TickShift {
+impl Shift {
     /// No counterpart in the new tick.
     pub const NONE: usize = usize::MAX;
 }
@@ -434,9 +422,9 @@ pub enum UpdateError {
     FloorWithCurvedBinaries,
     /// The difference boxes are invalid, or leave the dense solver's bound without curvature.
     DifferenceBoxes,
-    /// A [`TickShift`] of the wrong lengths, with an index out of range or used twice, or whose
+    /// A [`Shift`] of the wrong lengths, with an index out of range or used twice, or whose
     /// binaries do not move by `dropped` positions.
-    TickShift(&'static str),
+    Shift(&'static str),
     /// A variable named as branched on last ([`BranchAndBound::set_branch_last`]) is not a
     /// binary.
     BranchLastNotBinary(usize),
@@ -484,7 +472,7 @@ impl fmt::Display for UpdateError {
                 f,
                 "an objective floor needs a cost without quadratic terms on the binaries"
             ),
-            UpdateError::TickShift(what) => write!(f, "invalid tick shift: {what}"),
+            UpdateError::Shift(what) => write!(f, "invalid tick shift: {what}"),
             UpdateError::BranchLastNotBinary(j) => write!(
                 f,
                 "variable {j} is not a binary, so it cannot be branched on last"

@@ -12,7 +12,7 @@ use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
     SupportedConeT, ZeroConeT,
 };
-use controller::miqp::{BranchAndBound, Problem, Settings, SparseMatrix, Status};
+use miqp::{BranchAndBound, Problem, Settings, SparseMatrix, Status};
 use rand::rngs::SmallRng;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
