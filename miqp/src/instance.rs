@@ -17,21 +17,21 @@
 //!
 //! `warm_start` holds the candidate incumbents the controller offered the solver at that tick
 //! (full-length `x` vectors, `n` numbers each, in the order given to
-//! [`super::BranchAndBound::solve`]): with them a file replays exactly the warm-started solve of
+//! [`crate::BranchAndBound::solve`]): with them a file replays exactly the warm-started solve of
 //! the tick, without them only the cold one. `--dump-miqp` writes it; files without it load with
 //! no candidates.
 //!
 //! `objective_floor` is what the model knows about its cost: `f(x) ≥ c₀ + Σ_j q_j x_j` over the
-//! binaries `j`, for every `x` ([`super::BranchAndBound::update_objective_floor`]). Other solvers
+//! binaries `j`, for every `x` ([`crate::BranchAndBound::update_objective_floor`]). Other solvers
 //! may ignore it; ours prunes with it, as the controller does. `difference_boxes` are implied
 //! bounds `lower ≤ x_i − x_j ≤ upper` that tighten our node solver's certified bound
-//! ([`super::BranchAndBound::set_difference_boxes`]). `branch_last` names binaries our solver
-//! branches on only once all others are integral ([`super::BranchAndBound::set_branch_last`]).
+//! ([`crate::BranchAndBound::set_difference_boxes`]). `branch_last` names binaries our solver
+//! branches on only once all others are integral ([`crate::BranchAndBound::set_branch_last`]).
 //! [`Instance::apply_hints`] gives a solver all three. `tick_shift` says that the controller
 //! started this tick's search from the previous tick's tree, moved one tick forward by this map
-//! ([`super::Shift`]: per variable and per row of the previous tick its index in this one,
+//! ([`crate::Shift`]: per variable and per row of the previous tick its index in this one,
 //! `null` for none); a warm replay of consecutive files does the same
-//! ([`super::BranchAndBound::shift_tree`]), a cold solve ignores it.
+//! ([`crate::BranchAndBound::shift_tree`]), a cold solve ignores it.
 //!
 //! Loading checks every field and reports the file and the field, e.g.
 //! `instance.json: field `A.rows`[17] = 40 is out of range (m = 30)`. This is set-up code: it
@@ -42,8 +42,8 @@ use std::path::Path;
 
 use serde_json::{json, Map, Value};
 
-use super::problem::{Axis, Problem, ProblemError, SparseError, SparseMatrix};
-use super::{BranchAndBound, DifferenceBox, Report, Shift, Status, UpdateError};
+use crate::problem::{Axis, Problem, ProblemError, SparseError, SparseMatrix};
+use crate::{BranchAndBound, DifferenceBox, Report, Shift, Status, UpdateError};
 
 /// The `format` string of instance files.
 pub const FORMAT: &str = "miqp-instance/1";
@@ -690,7 +690,7 @@ pub fn status_name(status: Status) -> &'static str {
 /// The result JSON of `controller solve` (DESIGN.md §5): `status`, `objective`, `x`, `nodes`,
 /// `qp_solves`, `solve_time_us`, `gap`, plus `bound`, `limit`, `qp_iterations`,
 /// `propagated_prunes`, `qp_failures`. Non-finite numbers and a missing solution are `null`;
-/// `x` is the solver's solution (pass [`super::BranchAndBound::solution`]).
+/// `x` is the solver's solution (pass [`crate::BranchAndBound::solution`]).
 pub fn result_json(report: &Report, x: &[f64]) -> Value {
     let num = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
     let x = if report.status.has_solution() {

@@ -43,19 +43,16 @@
 
 #![deny(missing_docs)]
 
-mod bnb;
 mod cancel;
-mod dual;
 pub mod instance;
 mod problem;
 mod propagate;
-mod qp;
-mod threads;
-mod tree;
+mod relax;
+mod search;
 
-pub use bnb::{BranchAndBound, ThreadSetup};
 pub use cancel::CancelToken;
 pub use problem::{Axis, Problem, ProblemError, SparseError, SparseMatrix};
+pub use search::{BranchAndBound, ThreadSetup};
 
 use std::fmt;
 use std::time::Duration;

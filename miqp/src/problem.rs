@@ -9,7 +9,7 @@ use std::fmt;
 ///
 /// Row indices are strictly increasing inside each column (duplicates are summed by the
 /// constructors). Explicit zeros are kept: they are part of the sparsity pattern, which the solver
-/// keeps fixed for the lifetime of a [`super::BranchAndBound`].
+/// keeps fixed for the lifetime of a [`crate::BranchAndBound`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct SparseMatrix {
     /// Number of rows.

@@ -21,8 +21,8 @@
 
 use std::collections::VecDeque;
 
-use super::problem::SparseMatrix;
-use super::Bits;
+use crate::problem::SparseMatrix;
+use crate::Bits;
 
 /// Marker in `bin_pos` for a continuous variable.
 const CONTINUOUS: u32 = u32::MAX;

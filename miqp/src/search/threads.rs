@@ -1,4 +1,4 @@
-//! The helper threads of a parallel branch-and-bound search ([`super::Settings::threads`]).
+//! The helper threads of a parallel branch-and-bound search ([`crate::Settings::threads`]).
 //!
 //! Each [`Helper`] is one long-lived thread, started at set-up and joined on drop. A solve lends
 //! it a job, a closure that borrows the solve's state ([`Helper::lend`]), and starts that job

@@ -25,8 +25,8 @@ use clarabel::solver::{
     SupportedConeT, ZeroConeT,
 };
 
-use super::problem::{binary_bounds, Problem, SparseMatrix};
-use super::{CancelToken, SetupError};
+use crate::problem::{binary_bounds, Problem, SparseMatrix};
+use crate::{CancelToken, SetupError};
 
 /// Marker for "no clarabel row".
 pub(crate) const NO_ROW: u32 = u32::MAX;

@@ -29,7 +29,7 @@
 //! All storage is allocated by [`Regions::new`]; a search that closes more regions than fit
 //! marks its store incomplete, and the next tick starts from the root.
 
-use super::{Bits, Shift};
+use crate::{Bits, Shift};
 
 /// `Region::hint` of a region without a hint.
 const NO_HINT: u32 = u32::MAX;
