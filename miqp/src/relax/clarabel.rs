@@ -100,8 +100,58 @@ impl QpWorkspace {
     /// bound rows start at the problem's (rounded) binary bounds.
     pub(crate) fn new(problem: &Problem, is_binary: &[bool]) -> Result<Self, SetupError> {
         let n = problem.n;
-        let m = problem.m();
-        // Assign clarabel rows: equalities first (zero cone), then the inequalities.
+        let (rows, vars, n_eq, total) = Self::assign_rows(problem, is_binary);
+        let a = Self::clarabel_a(problem, &rows, &vars, total)?;
+        let p = CscMatrix::new(
+            n,
+            n,
+            problem.p.colptr.clone(),
+            problem.p.rowval.clone(),
+            problem.p.nzval.clone(),
+        );
+        let ws_b = Self::initial_b(problem, is_binary, &rows, &vars, total);
+
+        let mut cones: Vec<SupportedConeT<f64>> = Vec::new();
+        if n_eq > 0 {
+            cones.push(ZeroConeT(n_eq));
+        }
+        if total > n_eq {
+            cones.push(NonnegativeConeT(total - n_eq));
+        }
+        let settings = DefaultSettingsBuilder::default()
+            .presolve_enable(false)
+            .input_sparse_dropzeros(false)
+            .verbose(false)
+            .build()
+            .map_err(|e| SetupError::Clarabel(format!("clarabel settings: {e}")))?;
+        let mut solver = DefaultSolver::new(&p, &problem.q, &a, &ws_b, &cones, settings)
+            .map_err(|e| SetupError::Clarabel(format!("clarabel set-up: {e}")))?;
+        let deadline_ns = Arc::new(AtomicU64::new(u64::MAX));
+        let epoch = Instant::now();
+        let cancel = CancelToken::new();
+        Self::install_stop(&mut solver, &deadline_ns, epoch, &cancel);
+        let n_bin = is_binary.iter().filter(|&&b| b).count();
+        Ok(QpWorkspace {
+            solver,
+            b: ws_b,
+            q: problem.q.clone(),
+            rows,
+            vars,
+            idx: Vec::with_capacity(2 * n_bin),
+            val: Vec::with_capacity(2 * n_bin),
+            deadline_ns,
+            epoch,
+        })
+    }
+
+    /// Assigns clarabel rows: equalities first (zero cone), then the inequalities, then the
+    /// variable bounds. Returns the slots of every row and variable, the number of equalities
+    /// and the number of clarabel rows.
+    fn assign_rows(
+        problem: &Problem,
+        is_binary: &[bool],
+    ) -> (Vec<RowSlots>, Vec<VarSlots>, usize, usize) {
+        let (n, m) = (problem.n, problem.m());
         let mut rows = Vec::with_capacity(m);
         let mut n_eq = 0usize;
         for i in 0..m {
@@ -152,8 +202,18 @@ impl QpWorkspace {
             vars.push(VarSlots { upper, lower });
         }
         let total = next;
+        (rows, vars, n_eq, total)
+    }
 
-        // Triplets of clarabel's A and its b.
+    /// clarabel's `A` (rows as [`Self::assign_rows`] numbered them).
+    fn clarabel_a(
+        problem: &Problem,
+        rows: &[RowSlots],
+        vars: &[VarSlots],
+        total: usize,
+    ) -> Result<CscMatrix<f64>, SetupError> {
+        let n = problem.n;
+        // Triplets of clarabel's A.
         let mut ti = Vec::new();
         let mut tj = Vec::new();
         let mut tv = Vec::new();
@@ -192,18 +252,20 @@ impl QpWorkspace {
         }
         let a = SparseMatrix::from_triplets(total, n, &ti, &tj, &tv)
             .map_err(|e| SetupError::Clarabel(format!("building clarabel's A: {e}")))?;
-        let a = CscMatrix::new(total, n, a.colptr, a.rowval, a.nzval);
-        let p = CscMatrix::new(
-            n,
-            n,
-            problem.p.colptr.clone(),
-            problem.p.rowval.clone(),
-            problem.p.nzval.clone(),
-        );
+        Ok(CscMatrix::new(total, n, a.colptr, a.rowval, a.nzval))
+    }
 
+    /// clarabel's `b` for the problem's own bounds (a binary's rounded into {0, 1}).
+    fn initial_b(
+        problem: &Problem,
+        is_binary: &[bool],
+        rows: &[RowSlots],
+        vars: &[VarSlots],
+        total: usize,
+    ) -> Vec<f64> {
         let mut ws_b = vec![0.0; total];
-        Self::fill_row_b(&rows, &problem.lower, &problem.upper, &mut ws_b);
-        for j in 0..n {
+        Self::fill_row_b(rows, &problem.lower, &problem.upper, &mut ws_b);
+        for j in 0..problem.n {
             let (l, u) = if is_binary[j] {
                 let (lo, hi) = binary_bounds(problem.var_lower[j], problem.var_upper[j]);
                 (f64::from(lo), f64::from(hi))
@@ -217,38 +279,7 @@ impl QpWorkspace {
                 ws_b[vars[j].lower as usize] = -l;
             }
         }
-
-        let mut cones: Vec<SupportedConeT<f64>> = Vec::new();
-        if n_eq > 0 {
-            cones.push(ZeroConeT(n_eq));
-        }
-        if total > n_eq {
-            cones.push(NonnegativeConeT(total - n_eq));
-        }
-        let settings = DefaultSettingsBuilder::default()
-            .presolve_enable(false)
-            .input_sparse_dropzeros(false)
-            .verbose(false)
-            .build()
-            .map_err(|e| SetupError::Clarabel(format!("clarabel settings: {e}")))?;
-        let mut solver = DefaultSolver::new(&p, &problem.q, &a, &ws_b, &cones, settings)
-            .map_err(|e| SetupError::Clarabel(format!("clarabel set-up: {e}")))?;
-        let deadline_ns = Arc::new(AtomicU64::new(u64::MAX));
-        let epoch = Instant::now();
-        let cancel = CancelToken::new();
-        Self::install_stop(&mut solver, &deadline_ns, epoch, &cancel);
-        let n_bin = is_binary.iter().filter(|&&b| b).count();
-        Ok(QpWorkspace {
-            solver,
-            b: ws_b,
-            q: problem.q.clone(),
-            rows,
-            vars,
-            idx: Vec::with_capacity(2 * n_bin),
-            val: Vec::with_capacity(2 * n_bin),
-            deadline_ns,
-            epoch,
-        })
+        ws_b
     }
 
     /// Makes clarabel stop at its next iteration once the deadline has passed or `cancel` is

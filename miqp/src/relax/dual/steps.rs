@@ -278,44 +278,8 @@ impl DualActiveSet {
     /// violation measured in `x`, so tiny violations are resolved exactly instead of being lost
     /// in the rounding of the least-distance targets.
     pub(super) fn inner(&mut self, iterations: &mut u32) -> DualStatus {
-        let n = self.n;
-        loop {
-            *iterations += 1;
-            if let Some(s) = self.stop(*iterations) {
-                return s;
-            }
-            let nw = self.w.len();
-            Self::gram_solve(&self.g, &self.ginv, n, nw, &self.bw, &mut self.mu_star);
-            if !self.mu_star[..nw].iter().all(|v| v.is_finite()) {
-                return DualStatus::Failed;
-            }
-            let mut block: Option<usize> = None;
-            let mut t_min = f64::INFINITY;
-            for p in 0..nw {
-                let s = f64::from(self.side[p]);
-                if self.side[p] != EQUAL && s * self.mu_star[p] < 0.0 {
-                    let den = self.mu[p] - self.mu_star[p];
-                    let t = if den != 0.0 { self.mu[p] / den } else { 0.0 };
-                    if t < t_min {
-                        t_min = t;
-                        block = Some(p);
-                    }
-                }
-            }
-            match block {
-                None => {
-                    self.mu[..nw].copy_from_slice(&self.mu_star[..nw]);
-                    break;
-                }
-                Some(b) => {
-                    let t = t_min.clamp(0.0, 1.0);
-                    for p in 0..nw {
-                        self.mu[p] += t * (self.mu_star[p] - self.mu[p]);
-                    }
-                    self.mu[b] = 0.0;
-                    self.remove(b);
-                }
-            }
+        if let Some(s) = self.fit_multipliers(iterations) {
+            return s;
         }
         // With the working rows at their bounds, the dual objective of the least-distance
         // problem is ½|u|² = ½ μ·b.
@@ -336,24 +300,12 @@ impl DualActiveSet {
                     return DualStatus::Solved;
                 }
             }
-            let Some((k, side, sigma, mut viol)) = self.next_violated() else {
+            let Some((k, side, sigma, viol)) = self.next_violated() else {
                 // The steps are exact up to rounding relative to their size; clean the working
                 // rows once and check again.
                 self.correct_x();
                 if self.most_violated().is_none() {
-                    // The bound needs a dual-feasible working set: the ratio test ignores
-                    // rounding-level coefficients and `correct_x` moves μ, so check the signs.
-                    // Multipliers this large come from nearly dependent working rows, where the
-                    // rounding of x is no longer negligible against the bound: clarabel answers.
-                    let big = self.mu.iter().fold(1.0f64, |a, m| a.max(m.abs()));
-                    let wrong = (0..self.w.len()).any(|p| {
-                        self.side[p] != EQUAL && -f64::from(self.side[p]) * self.mu[p] > 1e-9 * big
-                    });
-                    return if wrong || big > MAX_MULTIPLIER {
-                        DualStatus::Failed
-                    } else {
-                        DualStatus::Solved
-                    };
+                    return self.final_status();
                 }
                 continue;
             };
@@ -362,123 +314,213 @@ impl DualActiveSet {
             if self.mnorm2(k) == 0.0 {
                 return DualStatus::Infeasible;
             }
-            let mut mu_k = 0.0;
-            loop {
-                *iterations += 1;
-                if let Some(s) = self.stop(*iterations) {
-                    return s;
-                }
-                let nw = self.w.len();
-                let s2 = self.schur(k);
-                // r = G⁻¹ M_W M_k: M_k's coordinates on the working rows (tmp holds L_G⁻¹ g).
-                self.tmp2[..nw].copy_from_slice(&self.tmp[..nw]);
-                for r in (0..nw).rev() {
-                    let row = &self.g[r * n..r * n + r];
-                    let y = self.tmp2[r] * self.ginv[r];
-                    self.tmp2[r] = y;
-                    for (o, l) in self.tmp2[..r].iter_mut().zip(&row[..r]) {
-                        *o -= l * y;
-                    }
-                }
-                let independent = nw < n && s2 > self.dependence_threshold(k);
-                let t_full = if independent {
-                    viol / s2
-                } else {
-                    f64::INFINITY
-                };
-                // Ratio test on μ_W − tσr, ignoring coefficients at rounding level; ties go to
-                // the largest coefficient (best-conditioned exchange).
-                let pmax = self.tmp2[..nw].iter().fold(0.0f64, |a, v| a.max(v.abs()));
-                let noise = 1e-9 * pmax;
-                let mut block: Option<usize> = None;
-                let mut t_part = f64::INFINITY;
-                let mut p_best = 0.0;
-                for p in 0..nw {
-                    if self.side[p] == EQUAL {
-                        continue;
-                    }
-                    let dp = sigma * self.tmp2[p];
-                    if f64::from(self.side[p]) * dp > noise {
-                        let t = (self.mu[p] / dp).max(0.0);
-                        let tie = (t - t_part).abs() <= 1e-12 * t_part.abs().max(1e-12);
-                        if (t < t_part && !tie) || (tie && dp.abs() > p_best) {
-                            t_part = t.min(t_part);
-                            p_best = dp.abs();
-                            block = Some(p);
-                        }
-                    }
-                }
-                if !independent && block.is_none() {
-                    // Farkas certificate — unless the violation is only the drift of the working
-                    // rows: with them at their bounds, row k would be at Σ r_j bound_j.
-                    let mut implied = 0.0;
-                    for p in 0..nw {
-                        let r = self.w[p];
-                        let b = if self.side[p] == UPPER {
-                            self.hi[r]
-                        } else {
-                            self.lo[r]
-                        };
-                        implied += self.tmp2[p] * (b - self.fixed_part(r));
-                    }
-                    implied += self.fixed_part(k);
-                    let bound_k = if sigma > 0.0 { self.lo[k] } else { self.hi[k] };
-                    let margin = sigma * (bound_k - implied);
-                    if margin > 10.0 * PRIMAL_TOL * (1.0 + pmax) {
-                        return DualStatus::Infeasible;
-                    }
-                    if drift_fixes >= 2 {
-                        return DualStatus::Failed;
-                    }
-                    drift_fixes += 1;
-                    self.correct_x();
-                    break;
-                }
-                let full = t_full <= t_part;
-                let t = if full { t_full } else { t_part };
-                if !t.is_finite() {
-                    return DualStatus::Failed;
-                }
-                if independent && t > 0.0 {
-                    // Primal step x += tσ (D_k − Σ r_p D_p), D_i = L⁻ᵀ M_i.
-                    self.dx.copy_from_slice(self.d_rows.row(k));
-                    for p in 0..nw {
-                        let c = self.tmp2[p];
-                        let r = self.w[p];
-                        self.d_rows.add_scaled(r, -c, &mut self.dx);
-                    }
-                    let step = t * sigma;
-                    for j in 0..n {
-                        self.x[j] += step * self.dx[j];
-                    }
-                    self.pin_eliminated();
-                    // The dual objective rises by ∫ (violation) dt along the step.
-                    self.dual_value += t * viol - 0.5 * t * t * s2;
-                    viol -= t * s2;
-                } else {
-                    self.dual_value += t * viol;
-                }
-                for p in 0..nw {
-                    self.mu[p] -= t * sigma * self.tmp2[p];
-                }
-                mu_k += t * sigma;
-                if full {
-                    let side = if side == EQUAL {
-                        EQUAL
-                    } else if sigma > 0.0 {
-                        LOWER
-                    } else {
-                        UPPER
-                    };
-                    // `tmp` still holds this iteration's L_G⁻¹ M_W M_k, as `append` needs.
-                    self.append(k, side, mu_k);
-                    joined = true;
-                    break;
-                }
-                let b = block.expect("a partial step has a blocking row");
-                self.mu[b] = 0.0;
-                self.remove(b);
+            match self.move_row(k, side, sigma, viol, iterations, &mut drift_fixes) {
+                Ok(j) => joined = j,
+                Err(s) => return s,
             }
         }
+    }
+
+    /// Phase 1 of [`Self::inner`]: the multipliers of the working set on the current data,
+    /// dropping the rows whose multiplier would change sign. `Some` when the solve ends here.
+    fn fit_multipliers(&mut self, iterations: &mut u32) -> Option<DualStatus> {
+        let n = self.n;
+        loop {
+            *iterations += 1;
+            if let Some(s) = self.stop(*iterations) {
+                return Some(s);
+            }
+            let nw = self.w.len();
+            Self::gram_solve(&self.g, &self.ginv, n, nw, &self.bw, &mut self.mu_star);
+            if !self.mu_star[..nw].iter().all(|v| v.is_finite()) {
+                return Some(DualStatus::Failed);
+            }
+            let mut block: Option<usize> = None;
+            let mut t_min = f64::INFINITY;
+            for p in 0..nw {
+                let s = f64::from(self.side[p]);
+                if self.side[p] != EQUAL && s * self.mu_star[p] < 0.0 {
+                    let den = self.mu[p] - self.mu_star[p];
+                    let t = if den != 0.0 { self.mu[p] / den } else { 0.0 };
+                    if t < t_min {
+                        t_min = t;
+                        block = Some(p);
+                    }
+                }
+            }
+            match block {
+                None => {
+                    self.mu[..nw].copy_from_slice(&self.mu_star[..nw]);
+                    return None;
+                }
+                Some(b) => {
+                    let t = t_min.clamp(0.0, 1.0);
+                    for p in 0..nw {
+                        self.mu[p] += t * (self.mu_star[p] - self.mu[p]);
+                    }
+                    self.mu[b] = 0.0;
+                    self.remove(b);
+                }
+            }
+        }
+    }
+
+    /// The status once no row is violated. The bound needs a dual-feasible working set: the
+    /// ratio test ignores rounding-level coefficients and `correct_x` moves μ, so check the
+    /// signs. Multipliers this large come from nearly dependent working rows, where the rounding
+    /// of x is no longer negligible against the bound: clarabel answers.
+    fn final_status(&self) -> DualStatus {
+        let big = self.mu.iter().fold(1.0f64, |a, m| a.max(m.abs()));
+        let wrong = (0..self.w.len())
+            .any(|p| self.side[p] != EQUAL && -f64::from(self.side[p]) * self.mu[p] > 1e-9 * big);
+        if wrong || big > MAX_MULTIPLIER {
+            DualStatus::Failed
+        } else {
+            DualStatus::Solved
+        }
+    }
+
+    /// Phase 2 of [`Self::inner`] for the violated row `k` (violation `viol`, direction
+    /// `sigma`): steps until `k` joins the working set (`Ok(true)`), or the violation turns out
+    /// to be the working rows' drift, corrected (`Ok(false)`); `Err` when the solve ends.
+    fn move_row(
+        &mut self,
+        k: usize,
+        side: i8,
+        sigma: f64,
+        mut viol: f64,
+        iterations: &mut u32,
+        drift_fixes: &mut u32,
+    ) -> Result<bool, DualStatus> {
+        let n = self.n;
+        let mut mu_k = 0.0;
+        loop {
+            *iterations += 1;
+            if let Some(s) = self.stop(*iterations) {
+                return Err(s);
+            }
+            let nw = self.w.len();
+            let s2 = self.schur(k);
+            // r = G⁻¹ M_W M_k: M_k's coordinates on the working rows (tmp holds L_G⁻¹ g).
+            self.tmp2[..nw].copy_from_slice(&self.tmp[..nw]);
+            for r in (0..nw).rev() {
+                let row = &self.g[r * n..r * n + r];
+                let y = self.tmp2[r] * self.ginv[r];
+                self.tmp2[r] = y;
+                for (o, l) in self.tmp2[..r].iter_mut().zip(&row[..r]) {
+                    *o -= l * y;
+                }
+            }
+            let independent = nw < n && s2 > self.dependence_threshold(k);
+            let t_full = if independent {
+                viol / s2
+            } else {
+                f64::INFINITY
+            };
+            let (block, t_part, pmax) = self.ratio_test(sigma);
+            if !independent && block.is_none() {
+                // Farkas certificate — unless the violation is only the drift of the working
+                // rows.
+                if self.farkas_margin(k, sigma) > 10.0 * PRIMAL_TOL * (1.0 + pmax) {
+                    return Err(DualStatus::Infeasible);
+                }
+                if *drift_fixes >= 2 {
+                    return Err(DualStatus::Failed);
+                }
+                *drift_fixes += 1;
+                self.correct_x();
+                return Ok(false);
+            }
+            let full = t_full <= t_part;
+            let t = if full { t_full } else { t_part };
+            if !t.is_finite() {
+                return Err(DualStatus::Failed);
+            }
+            if independent && t > 0.0 {
+                // Primal step x += tσ (D_k − Σ r_p D_p), D_i = L⁻ᵀ M_i.
+                self.dx.copy_from_slice(self.d_rows.row(k));
+                for p in 0..nw {
+                    let c = self.tmp2[p];
+                    let r = self.w[p];
+                    self.d_rows.add_scaled(r, -c, &mut self.dx);
+                }
+                let step = t * sigma;
+                for j in 0..n {
+                    self.x[j] += step * self.dx[j];
+                }
+                self.pin_eliminated();
+                // The dual objective rises by ∫ (violation) dt along the step.
+                self.dual_value += t * viol - 0.5 * t * t * s2;
+                viol -= t * s2;
+            } else {
+                self.dual_value += t * viol;
+            }
+            for p in 0..nw {
+                self.mu[p] -= t * sigma * self.tmp2[p];
+            }
+            mu_k += t * sigma;
+            if full {
+                let side = if side == EQUAL {
+                    EQUAL
+                } else if sigma > 0.0 {
+                    LOWER
+                } else {
+                    UPPER
+                };
+                // `tmp` still holds this iteration's L_G⁻¹ M_W M_k, as `append` needs.
+                self.append(k, side, mu_k);
+                return Ok(true);
+            }
+            let b = block.expect("a partial step has a blocking row");
+            self.mu[b] = 0.0;
+            self.remove(b);
+        }
+    }
+
+    /// Ratio test on `μ_W − tσr` (`r` in `tmp2`), ignoring coefficients at rounding level; ties
+    /// go to the largest coefficient (best-conditioned exchange). Returns the blocking position,
+    /// the step to it and the largest coefficient.
+    fn ratio_test(&self, sigma: f64) -> (Option<usize>, f64, f64) {
+        let nw = self.w.len();
+        let pmax = self.tmp2[..nw].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let noise = 1e-9 * pmax;
+        let mut block: Option<usize> = None;
+        let mut t_part = f64::INFINITY;
+        let mut p_best = 0.0;
+        for p in 0..nw {
+            if self.side[p] == EQUAL {
+                continue;
+            }
+            let dp = sigma * self.tmp2[p];
+            if f64::from(self.side[p]) * dp > noise {
+                let t = (self.mu[p] / dp).max(0.0);
+                let tie = (t - t_part).abs() <= 1e-12 * t_part.abs().max(1e-12);
+                if (t < t_part && !tie) || (tie && dp.abs() > p_best) {
+                    t_part = t.min(t_part);
+                    p_best = dp.abs();
+                    block = Some(p);
+                }
+            }
+        }
+        (block, t_part, pmax)
+    }
+
+    /// How far row `k`'s bound (on side `sigma`) lies beyond the value the working rows imply
+    /// for it with them at their bounds (`Σ r_j bound_j`, `r` in `tmp2`): positive, a Farkas
+    /// certificate of infeasibility; else the violation is the working rows' drift.
+    fn farkas_margin(&self, k: usize, sigma: f64) -> f64 {
+        let mut implied = 0.0;
+        for p in 0..self.w.len() {
+            let r = self.w[p];
+            let b = if self.side[p] == UPPER {
+                self.hi[r]
+            } else {
+                self.lo[r]
+            };
+            implied += self.tmp2[p] * (b - self.fixed_part(r));
+        }
+        implied += self.fixed_part(k);
+        let bound_k = if sigma > 0.0 { self.lo[k] } else { self.hi[k] };
+        sigma * (bound_k - implied)
     }
 }
