@@ -53,11 +53,7 @@ use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::time::Instant;
 
 use crate::problem::{Problem, SparseMatrix};
-use crate::relax::dual::DualActiveSet;
-use crate::{
-    Bits, CancelToken, NodeSolver, Report, Settings, SetupError, Shift, MAX_BINARIES,
-    NODE_STACK_CAPACITY,
-};
+use crate::{Bits, CancelToken, NodeSolver, Report, Settings, SetupError, Shift, MAX_BINARIES};
 use nodes::{Search, Shared, Stop, Tree};
 use regions::Regions;
 use threads::Helper;
@@ -214,30 +210,7 @@ impl BranchAndBound {
         }
         let live = Arc::new(AtomicU64::new(f64::INFINITY.to_bits()));
         let cancel = CancelToken::new();
-        let mut workers: Vec<Worker> = Vec::with_capacity(settings.threads);
-        for i in 0..settings.threads {
-            // The helpers' dense solvers are clones of the first: they share its constant
-            // matrices (the Gram matrix of all rows, 5 MB on the shipped problem).
-            let dual = match workers.first() {
-                None => DualActiveSet::new(problem).ok(),
-                Some(w) => w.dual.clone(),
-            };
-            let mut w = Worker::new(problem, &binaries, &is_binary, &settings, dual)?;
-            w.helper = i > 0;
-            if w.helper {
-                // clarabel's first solve allocates once more than the later ones (its timer
-                // map grows): done here, so that a helper's first clarabel node in the steady
-                // state allocates only what every clarabel solve does. The controller's own
-                // worker does it on its first tick, which is not steady state.
-                let _ = w.qp.solve();
-            }
-            if let Some(d) = &mut w.dual {
-                d.set_live_threshold(Arc::clone(&live));
-                d.set_cancel(cancel.clone());
-            }
-            w.qp.set_cancel(&cancel);
-            workers.push(w);
-        }
+        let workers = Worker::all(problem, &binaries, &is_binary, &settings, &live, &cancel)?;
         if workers[0].dual.is_none() && settings.node_solver == NodeSolver::DualActiveSet {
             tracing::warn!(
                 "the dense node solver cannot certify this problem (P not positive definite on \
@@ -283,27 +256,7 @@ impl BranchAndBound {
             #[cfg(test)]
             panic_in_helper: std::sync::atomic::AtomicBool::new(false),
         };
-        let nb = core.binaries.len();
-        let cap = if settings.threads == 1 {
-            NODE_STACK_CAPACITY
-        } else {
-            NODE_STACK_CAPACITY.max((settings.threads + 1) * (nb + 2))
-        };
-        let tree = Tree {
-            stack: Vec::with_capacity(cap),
-            cap,
-            ws_pool: vec![0; cap * n],
-            side_pool: vec![0; cap * n],
-            mu_pool: vec![0.0; cap * n],
-            ws_len: vec![0; cap],
-            x_pool: vec![0.0; cap * n],
-            regions: Regions::new(MAX_REGIONS, MAX_HINT_ENTRIES, nc),
-            best_x: vec![f64::NAN; n],
-            root_ws: Vec::with_capacity(n),
-            root_x: vec![0.0; n],
-            seq: 0,
-            search: Search::new(false),
-        };
+        let tree = Tree::new(settings.threads, core.binaries.len(), n, nc);
         let mut bnb = BranchAndBound {
             core,
             workers,

@@ -43,8 +43,18 @@ impl Core {
         seq: u32,
     ) -> NodeQp {
         w.seq = seq;
-        // The dense solver's early stop compares bounds without the constant `r`.
-        let threshold = self.threshold(incumbent) - self.r;
+        if self.settings.node_solver == NodeSolver::DualActiveSet && w.dual.is_some() {
+            self.start_dense(w, node, warm, incumbent);
+            if let Some(qp) = self.solve_dense(w, node, incumbent, seq) {
+                return qp;
+            }
+        }
+        self.clarabel_node(w)
+    }
+
+    /// Loads the dense solver's warm start for `node` (see [`Self::solve_node`]) and its
+    /// proximal centre into `work_x`.
+    fn start_dense(&self, w: &mut Worker, node: &Node, warm: Warm, incumbent: f64) {
         // A bound tighter than a small part of the gap tolerance changes nothing.
         let reference = if incumbent.is_finite() {
             incumbent
@@ -52,125 +62,126 @@ impl Core {
             0.0
         };
         let slack_tol = SLACK_FRACTION * self.gap_tolerance(reference);
-        if self.settings.node_solver == NodeSolver::DualActiveSet {
-            if let Some(d) = &mut w.dual {
-                // A region of the previous tick starts from its own hint, the working set and
-                // multipliers it closed with. It continues from the state the solver holds
-                // instead (when valid) if it has no hint, or if the node solved last lies in
-                // the region (its binaries agree with the region's decisions: typically the
-                // candidate, the shifted previous solution, solved just before). Measured on
-                // the 460 benchmark ticks, warm, once the solves were cut short at the
-                // threshold: continuing from the neighbour whenever possible, 346 k
-                // active-set iterations (65 per region QP on walk_forward), 17.6 nodes and 12.5
-                // QPs per tick; from the hint, 263 k (44), 17.4 and 12.1 (before that cut the
-                // hint gave fewer iterations per region QP but larger trees); continuing also
-                // when the last node lies in the region, 250 k (push_forward_020N: 49 → 33 per
-                // QP).
-                let continues = match warm {
-                    Warm::Taken => node.parent == w.dual_seq,
-                    Warm::Region(_) => {
-                        w.dual_seq != u32::MAX
-                            && (w.hint_rows.is_empty()
-                                || node
-                                    .branched
-                                    .agrees(&node.value, &w.last_fixed, &w.last_value))
-                    }
-                    Warm::Root => false,
-                };
-                let x0: &[f64] = match warm {
-                    _ if continues => &[],
-                    Warm::Taken => {
-                        let len = w.ws_len;
-                        d.load_working_set(&w.ws[..len], &w.side[..len], &w.mu[..len]);
-                        &w.x
-                    }
-                    // `hint_*` hold the region's hint (converted when its bound was taken).
-                    // Centred at the region's carried centre on the variables without a box,
-                    // at the origin elsewhere. Measured on the 460 benchmark ticks, warm:
-                    // 250 k active-set iterations centred at the origin, 240 k at the region's
-                    // whole carried point (but 19.4 instead of 16.8 nodes: iterates centred
-                    // near the minimiser stop fractional more often), 260 k at the
-                    // incumbent's values on the variables without a box, 210 k at the
-                    // region's own (and 16.5 nodes). Before the cut, measured on walk_forward:
-                    // 48 nodes per tick at the origin, 56 at the last root's minimiser.
-                    Warm::Region(i) => {
-                        d.load_working_set_by_sign(&w.hint_rows, &w.hint_mus);
-                        match self.prev_regions.centre(i) {
-                            Some(c) => {
-                                w.region_x.fill(0.0);
-                                for (&j, &v) in self.centre_vars.iter().zip(c) {
-                                    w.region_x[j] = f64::from(v);
-                                }
-                                &w.region_x
-                            }
-                            None => &self.zero_x,
+        let Some(d) = &mut w.dual else {
+            return;
+        };
+        // A region of the previous tick starts from its own hint, the working set and
+        // multipliers it closed with. It continues from the state the solver holds
+        // instead (when valid) if it has no hint, or if the node solved last lies in
+        // the region (its binaries agree with the region's decisions: typically the
+        // candidate, the shifted previous solution, solved just before). On the benchmark
+        // ticks (warm), this rule needed fewer active-set iterations than either always
+        // continuing from the neighbour or always starting from the hint, with the same trees
+        // (docs/solver.md).
+        let continues = match warm {
+            Warm::Taken => node.parent == w.dual_seq,
+            Warm::Region(_) => {
+                w.dual_seq != u32::MAX
+                    && (w.hint_rows.is_empty()
+                        || node
+                            .branched
+                            .agrees(&node.value, &w.last_fixed, &w.last_value))
+            }
+            Warm::Root => false,
+        };
+        let x0: &[f64] = match warm {
+            _ if continues => &[],
+            Warm::Taken => {
+                let len = w.ws_len;
+                d.load_working_set(&w.ws[..len], &w.side[..len], &w.mu[..len]);
+                &w.x
+            }
+            // `hint_*` hold the region's hint (converted when its bound was taken).
+            // Centred at the region's carried centre on the variables without a box,
+            // at the origin elsewhere: of the centres tried on the benchmark ticks (the
+            // origin, the region's whole carried point, the incumbent's values, the last
+            // root's minimiser) the fewest iterations without larger trees (iterates
+            // centred near the minimiser stop fractional more often).
+            Warm::Region(i) => {
+                d.load_working_set_by_sign(&w.hint_rows, &w.hint_mus);
+                match self.prev_regions.centre(i) {
+                    Some(c) => {
+                        w.region_x.fill(0.0);
+                        for (&j, &v) in self.centre_vars.iter().zip(c) {
+                            w.region_x[j] = f64::from(v);
                         }
+                        &w.region_x
                     }
-                    Warm::Root => {
-                        d.load_working_set(&w.ws[..w.ws_len], &[], &[]);
-                        &w.x
-                    }
-                };
-                // Continuing from the parent: the proximal centre is the parent's minimiser,
-                // which the solver holds.
-                d.set_slack_tolerance(slack_tol);
-                if continues {
-                    w.work_x.copy_from_slice(d.x());
-                } else {
-                    w.work_x.copy_from_slice(x0);
-                }
-                let warm = !d.working_set().is_empty();
-                let mut r = d.solve(&w.work_x, threshold, self.settings.int_tol);
-                w.counts.qp_solves += 1;
-                w.counts.qp_iterations += r.iterations;
-                w.counts.prox_iterations += r.outer;
-                // A warm working set can hold rows that are dependent in all but rounding, which
-                // makes the solver give up or "prove" infeasibility; from an empty working set
-                // it usually solves the node (measured: nearly every such report was false).
-                if warm && matches!(r.status, DualStatus::Infeasible | DualStatus::Failed) {
-                    d.clear_working_set();
-                    r = d.solve(&w.work_x, threshold, self.settings.int_tol);
-                    w.counts.qp_solves += 1;
-                    w.counts.dual_retries += 1;
-                    w.counts.qp_iterations += r.iterations;
-                    w.counts.prox_iterations += r.outer;
-                }
-                w.dual_seq = seq;
-                w.last_fixed = node.fixed;
-                w.last_value = node.value;
-                match r.status {
-                    DualStatus::Solved => {
-                        w.x_from_dual = true;
-                        // The cut compared its bound without `r`: added back, it can fall short of
-                        // the threshold by rounding, and then clarabel decides the node.
-                        if r.cut && r.bound + self.r >= self.live_threshold(incumbent) {
-                            w.counts.dual_cuts += 1;
-                            return NodeQp::Cut(r.bound);
-                        }
-                        if !r.cut {
-                            return NodeQp::Solved(r.bound);
-                        }
-                        w.dual_seq = u32::MAX;
-                    }
-                    // Not trusted as a proof: on ill-conditioned working sets the exchange
-                    // test meets "certificates" that are rounding (measured: all of them on
-                    // some walking ticks). clarabel decides.
-                    DualStatus::Infeasible => {
-                        w.counts.dual_infeasible += 1;
-                        w.dual_seq = u32::MAX;
-                    }
-                    DualStatus::Failed => {
-                        w.counts.dual_failures += 1;
-                        w.dual_seq = u32::MAX;
-                    }
-                    DualStatus::Interrupted => {
-                        w.dual_seq = u32::MAX;
-                        return NodeQp::Interrupted;
-                    }
+                    None => &self.zero_x,
                 }
             }
+            Warm::Root => {
+                d.load_working_set(&w.ws[..w.ws_len], &[], &[]);
+                &w.x
+            }
+        };
+        // Continuing from the parent: the proximal centre is the parent's minimiser,
+        // which the solver holds.
+        d.set_slack_tolerance(slack_tol);
+        if continues {
+            w.work_x.copy_from_slice(d.x());
+        } else {
+            w.work_x.copy_from_slice(x0);
         }
-        self.clarabel_node(w)
+    }
+
+    /// Solves the node with the dense solver from the warm start [`Self::start_dense`] loaded,
+    /// once more from an empty working set if a warm one fails. `None` when clarabel must
+    /// decide the node.
+    fn solve_dense(&self, w: &mut Worker, node: &Node, incumbent: f64, seq: u32) -> Option<NodeQp> {
+        // The dense solver's early stop compares bounds without the constant `r`.
+        let threshold = self.threshold(incumbent) - self.r;
+        let d = w.dual.as_mut()?;
+        let warm = !d.working_set().is_empty();
+        let mut r = d.solve(&w.work_x, threshold, self.settings.int_tol);
+        w.counts.qp_solves += 1;
+        w.counts.qp_iterations += r.iterations;
+        w.counts.prox_iterations += r.outer;
+        // A warm working set can hold rows that are dependent in all but rounding, which
+        // makes the solver give up or "prove" infeasibility; from an empty working set
+        // it usually solves the node (measured: nearly every such report was false).
+        if warm && matches!(r.status, DualStatus::Infeasible | DualStatus::Failed) {
+            d.clear_working_set();
+            r = d.solve(&w.work_x, threshold, self.settings.int_tol);
+            w.counts.qp_solves += 1;
+            w.counts.dual_retries += 1;
+            w.counts.qp_iterations += r.iterations;
+            w.counts.prox_iterations += r.outer;
+        }
+        w.dual_seq = seq;
+        w.last_fixed = node.fixed;
+        w.last_value = node.value;
+        match r.status {
+            DualStatus::Solved => {
+                w.x_from_dual = true;
+                // The cut compared its bound without `r`: added back, it can fall short of
+                // the threshold by rounding, and then clarabel decides the node.
+                if r.cut && r.bound + self.r >= self.live_threshold(incumbent) {
+                    w.counts.dual_cuts += 1;
+                    return Some(NodeQp::Cut(r.bound));
+                }
+                if !r.cut {
+                    return Some(NodeQp::Solved(r.bound));
+                }
+                w.dual_seq = u32::MAX;
+            }
+            // Not trusted as a proof: on ill-conditioned working sets the exchange
+            // test meets "certificates" that are rounding (measured: all of them on
+            // some walking ticks). clarabel decides.
+            DualStatus::Infeasible => {
+                w.counts.dual_infeasible += 1;
+                w.dual_seq = u32::MAX;
+            }
+            DualStatus::Failed => {
+                w.counts.dual_failures += 1;
+                w.dual_seq = u32::MAX;
+            }
+            DualStatus::Interrupted => {
+                w.dual_seq = u32::MAX;
+                return Some(NodeQp::Interrupted);
+            }
+        }
+        None
     }
 
     /// Solves the worker's current node relaxation (binaries already applied) with clarabel.

@@ -4,8 +4,8 @@
 use std::sync::{Condvar, Mutex, MutexGuard, PoisonError};
 use std::time::Duration;
 
-use super::{Regions, NO_INDEX};
-use crate::{Bits, Report, Status};
+use super::{Regions, MAX_HINT_ENTRIES, MAX_REGIONS, NO_INDEX};
+use crate::{Bits, Report, Status, NODE_STACK_CAPACITY};
 
 /// One open node: which binaries are fixed, to what, and the bound inherited from its parent.
 #[derive(Clone, Copy, Debug)]
@@ -158,6 +158,32 @@ pub(super) struct Tree {
 }
 
 impl Tree {
+    /// An empty tree for a search on `threads` threads over `nb` binaries and `n` variables,
+    /// its carried regions keeping `nc` centre values: the stack's capacity is reserved here
+    /// ([`NODE_STACK_CAPACITY`] on one thread, room for one dive per thread plus one on more).
+    pub(super) fn new(threads: usize, nb: usize, n: usize, nc: usize) -> Self {
+        let cap = if threads == 1 {
+            NODE_STACK_CAPACITY
+        } else {
+            NODE_STACK_CAPACITY.max((threads + 1) * (nb + 2))
+        };
+        Tree {
+            stack: Vec::with_capacity(cap),
+            cap,
+            ws_pool: vec![0; cap * n],
+            side_pool: vec![0; cap * n],
+            mu_pool: vec![0.0; cap * n],
+            ws_len: vec![0; cap],
+            x_pool: vec![0.0; cap * n],
+            regions: Regions::new(MAX_REGIONS, MAX_HINT_ENTRIES, nc),
+            best_x: vec![f64::NAN; n],
+            root_ws: Vec::with_capacity(n),
+            root_x: vec![0.0; n],
+            seq: 0,
+            search: Search::new(false),
+        }
+    }
+
     /// Pushes an open node unless the stack is full (false).
     pub(super) fn push(&mut self, node: Node) -> bool {
         if self.stack.len() < self.cap {

@@ -43,12 +43,10 @@ impl Core {
     /// solved last) and an incumbent exists, the next dive starts from the open node with the
     /// lowest bound (the most recent of equal ones) instead of the deepest open sibling.
     /// Depth-first search finds the incumbents from which the proof prunes late when the first
-    /// dive ends far from the optimum (walk_forward tick 0, cold: incumbents 0.257, 0.209,
-    /// 0.202, 0.173, the optimum 0.167 at node 122 of 148, from the second child of a depth-1
-    /// node). Measured on the 460 benchmark ticks (one thread): cold 39.6 → 36.7 nodes and
-    /// 615 k → 586 k active-set iterations per tick, warm 17.4 → 16.8 nodes and 12.1 → 11.6
-    /// QPs; the largest trees: walk_forward tick 0 148 → 70 nodes, push_recovery tick 11
-    /// 125 → 74 (cold).
+    /// dive ends far from the optimum (the optimum can come from the second child of a node
+    /// near the root, after several worse incumbents); on the benchmark ticks best-bound
+    /// backtracking gives fewer nodes and active-set iterations, cold and warm, and halves the
+    /// largest trees.
     pub(super) fn take(&self, t: &mut Tree, w: &mut Worker, deadline: Option<Instant>) -> Take {
         let nb = self.binaries.len();
         loop {
@@ -57,31 +55,8 @@ impl Core {
             }
             let len = t.stack.len();
             let (node, slot) = if len > 0 {
-                // Its own dive first: the children of the node it solved last.
-                let own = (0..len).rev().find(|&i| t.stack[i].parent == w.seq);
-                let i = match own {
-                    Some(i) => i,
-                    None => {
-                        // A new dive from the open node with the lowest bound (the most recent
-                        // of equal ones), while one more dive per busy worker fits in the stack
-                        // (each keeps at most one open node per depth plus the two children
-                        // just made); else depth-first, or wait for the busy ones.
-                        let room = len + (t.search.busy + 1) * (nb + 2) <= t.cap;
-                        if !room && t.search.busy > 0 {
-                            return Take::Wait;
-                        }
-                        if t.search.incumbent.is_finite() && room {
-                            let mut best = len - 1;
-                            for i in (0..len - 1).rev() {
-                                if t.stack[i].bound < t.stack[best].bound {
-                                    best = i;
-                                }
-                            }
-                            best
-                        } else {
-                            len - 1
-                        }
-                    }
+                let Some(i) = self.pick_open(t, w) else {
+                    return Take::Wait;
                 };
                 Self::move_to_top(t, i, self.n);
                 let node = t.stack.pop().expect("a node was found");
@@ -89,40 +64,10 @@ impl Core {
             } else if t.search.regions_left(self.prev_regions.len())
                 && (t.search.busy == 0 || len + (t.search.busy + 1) * (nb + 2) <= t.cap)
             {
-                let i = if t.search.first_region != NO_INDEX {
-                    let i = std::mem::replace(&mut t.search.first_region, NO_INDEX);
-                    t.search.skip_region = i;
-                    i
-                } else {
-                    let i = t.search.cursor();
-                    t.search.next_region = i + 1;
-                    i
-                };
-                t.search.report.reused_leaves += 1;
-                let r = *self.prev_regions.get(i);
-                let mut node = Node {
-                    branched: r.branched,
-                    region: i as u32,
-                    seed: NO_SEED,
-                    ..self.root()
-                };
-                let mut conflict = false;
-                for k in 0..nb {
-                    if r.branched.get(k) {
-                        if node.fixed.get(k) && node.value.get(k) != r.value.get(k) {
-                            conflict = true;
-                        }
-                        node.fixed.set(k, true);
-                        node.value.set(k, r.value.get(k));
-                    }
+                match self.take_region(t, w) {
+                    Some(node) => (node, NO_INDEX),
+                    None => continue,
                 }
-                if conflict {
-                    // Empty under this tick's variable bounds.
-                    t.search.report.propagated_prunes += 1;
-                    self.close(t, w, &node, HintFrom::Region(i));
-                    continue;
-                }
-                (node, NO_INDEX)
             } else if t.search.busy > 0 {
                 return Take::Wait;
             } else {
@@ -135,21 +80,7 @@ impl Core {
             } else {
                 t.search.report.nodes == 0
             };
-            // What this node can hand on as a hint without a QP of its own.
-            let inherited = if node.region != NO_REGION {
-                HintFrom::Region(node.region as usize)
-            } else if slot != NO_INDEX && !is_root {
-                let n = self.n;
-                let len = t.ws_len[slot];
-                w.ws_len = len;
-                w.ws[..len].copy_from_slice(&t.ws_pool[slot * n..slot * n + len]);
-                w.side[..len].copy_from_slice(&t.side_pool[slot * n..slot * n + len]);
-                w.mu[..len].copy_from_slice(&t.mu_pool[slot * n..slot * n + len]);
-                w.x.copy_from_slice(&t.x_pool[slot * n..(slot + 1) * n]);
-                HintFrom::Taken
-            } else {
-                HintFrom::Nothing
-            };
+            let inherited = self.inherit(t, w, &node, slot, is_root);
             if node.bound >= self.threshold(t.search.incumbent) {
                 t.search.closed_bound = t.search.closed_bound.min(node.bound);
                 self.close(t, w, &node, inherited);
@@ -182,6 +113,104 @@ impl Core {
                 seq: t.seq,
                 save_root: false,
             });
+        }
+    }
+
+    /// The stack position of the open node `w` takes (the stack is not empty): a child of the
+    /// node it solved last, else the start of a new dive; `None` when it must wait for the busy
+    /// workers.
+    fn pick_open(&self, t: &Tree, w: &Worker) -> Option<usize> {
+        let nb = self.binaries.len();
+        let len = t.stack.len();
+        // Its own dive first: the children of the node it solved last.
+        if let Some(i) = (0..len).rev().find(|&i| t.stack[i].parent == w.seq) {
+            return Some(i);
+        }
+        // A new dive from the open node with the lowest bound (the most recent of equal ones),
+        // while one more dive per busy worker fits in the stack (each keeps at most one open
+        // node per depth plus the two children just made); else depth-first, or wait for the
+        // busy ones.
+        let room = len + (t.search.busy + 1) * (nb + 2) <= t.cap;
+        if !room && t.search.busy > 0 {
+            return None;
+        }
+        if t.search.incumbent.is_finite() && room {
+            let mut best = len - 1;
+            for i in (0..len - 1).rev() {
+                if t.stack[i].bound < t.stack[best].bound {
+                    best = i;
+                }
+            }
+            Some(best)
+        } else {
+            Some(len - 1)
+        }
+    }
+
+    /// The next region of the previous search as a node; `None` when it is empty under this
+    /// solve's variable bounds (then closed here).
+    fn take_region(&self, t: &mut Tree, w: &Worker) -> Option<Node> {
+        let nb = self.binaries.len();
+        let i = if t.search.first_region != NO_INDEX {
+            let i = std::mem::replace(&mut t.search.first_region, NO_INDEX);
+            t.search.skip_region = i;
+            i
+        } else {
+            let i = t.search.cursor();
+            t.search.next_region = i + 1;
+            i
+        };
+        t.search.report.reused_leaves += 1;
+        let r = *self.prev_regions.get(i);
+        let mut node = Node {
+            branched: r.branched,
+            region: i as u32,
+            seed: NO_SEED,
+            ..self.root()
+        };
+        let mut conflict = false;
+        for k in 0..nb {
+            if r.branched.get(k) {
+                if node.fixed.get(k) && node.value.get(k) != r.value.get(k) {
+                    conflict = true;
+                }
+                node.fixed.set(k, true);
+                node.value.set(k, r.value.get(k));
+            }
+        }
+        if conflict {
+            // Empty under this tick's variable bounds.
+            t.search.report.propagated_prunes += 1;
+            self.close(t, w, &node, HintFrom::Region(i));
+            return None;
+        }
+        Some(node)
+    }
+
+    /// What the node taken from stack position `slot` (or a region: [`NO_INDEX`]) can hand on
+    /// as a hint without a QP of its own; the warm start kept with a stack node is copied into
+    /// `w`.
+    fn inherit(
+        &self,
+        t: &Tree,
+        w: &mut Worker,
+        node: &Node,
+        slot: usize,
+        is_root: bool,
+    ) -> HintFrom {
+        if node.region != NO_REGION {
+            HintFrom::Region(node.region as usize)
+        } else if slot != NO_INDEX && !is_root {
+            let n = self.n;
+            let len = t.ws_len[slot];
+            w.ws_len = len;
+            w.ws[..len].copy_from_slice(&t.ws_pool[slot * n..slot * n + len]);
+            w.side[..len].copy_from_slice(&t.side_pool[slot * n..slot * n + len]);
+            w.mu[..len].copy_from_slice(&t.mu_pool[slot * n..slot * n + len]);
+            w.x.copy_from_slice(&t.x_pool[slot * n..(slot + 1) * n]);
+            HintFrom::Taken
+        } else {
+            HintFrom::Nothing
         }
     }
 

@@ -5,7 +5,7 @@ use std::time::Duration;
 use super::nodes::{Node, NO_SEED};
 use super::take::Take;
 use super::*;
-use crate::{ProblemError, Status, UpdateError};
+use crate::{ProblemError, Status, UpdateError, NODE_STACK_CAPACITY};
 
 const INF: f64 = f64::INFINITY;
 

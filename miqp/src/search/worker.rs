@@ -1,10 +1,14 @@
 //! A worker: one thread's node solvers (the dense dual active-set solver, clarabel, the
 //! propagation) with their state, and the counters it adds up outside the lock.
 
-use super::{Core, DualActiveSet};
+use std::sync::atomic::AtomicU64;
+use std::sync::Arc;
+
+use super::Core;
 use crate::propagate::Propagator;
 use crate::relax::clarabel::QpWorkspace;
-use crate::{Bits, Problem, Report, Settings, SetupError};
+use crate::relax::dual::DualActiveSet;
+use crate::{Bits, CancelToken, Problem, Report, Settings, SetupError};
 
 /// One node solver with its state (see the module docs); one per thread.
 pub(super) struct Worker {
@@ -82,6 +86,43 @@ impl Counts {
 }
 
 impl Worker {
+    /// The workers of a search on [`Settings::threads`] threads: the first one's dense solver
+    /// set up from `problem`, the helpers' cloned from it; all read `live` and `cancel`.
+    pub(super) fn all(
+        problem: &Problem,
+        binaries: &[usize],
+        is_binary: &[bool],
+        settings: &Settings,
+        live: &Arc<AtomicU64>,
+        cancel: &CancelToken,
+    ) -> Result<Vec<Worker>, SetupError> {
+        let mut workers: Vec<Worker> = Vec::with_capacity(settings.threads);
+        for i in 0..settings.threads {
+            // The helpers' dense solvers are clones of the first: they share its constant
+            // matrices (the Gram matrix of all rows, 5 MB on the shipped problem).
+            let dual = match workers.first() {
+                None => DualActiveSet::new(problem).ok(),
+                Some(w) => w.dual.clone(),
+            };
+            let mut w = Worker::new(problem, binaries, is_binary, settings, dual)?;
+            w.helper = i > 0;
+            if w.helper {
+                // clarabel's first solve allocates once more than the later ones (its timer
+                // map grows): done here, so that a helper's first clarabel node in the steady
+                // state allocates only what every clarabel solve does. The controller's own
+                // worker does it on its first tick, which is not steady state.
+                let _ = w.qp.solve();
+            }
+            if let Some(d) = &mut w.dual {
+                d.set_live_threshold(Arc::clone(live));
+                d.set_cancel(cancel.clone());
+            }
+            w.qp.set_cancel(cancel);
+            workers.push(w);
+        }
+        Ok(workers)
+    }
+
     pub(super) fn new(
         problem: &Problem,
         binaries: &[usize],
