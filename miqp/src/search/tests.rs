@@ -811,7 +811,7 @@ fn failed_root_relaxation_is_an_error() {
 }
 
 #[test]
-fn updates_are_checked_and_applied() {
+fn refused_updates_leave_the_solver_unchanged() {
     let p = toy(&[0.9, 0.8, 0.9, 0.1], 2.0);
     let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
     let (m, n) = (p.m(), p.n);
@@ -886,7 +886,7 @@ fn updates_are_checked_and_applied() {
         bnb.update_row_bounds(&lo[..m - 1], &up),
         Err(UpdateError::LengthMismatch { field: "lower", .. })
     ));
-    let mut vl = p.var_lower.clone();
+    let vl = p.var_lower.clone();
     let mut vu = p.var_upper.clone();
     vu[4] = INF;
     assert_eq!(
@@ -911,8 +911,16 @@ fn updates_are_checked_and_applied() {
     let rep = bnb.solve(&[], None);
     assert_eq!(rep.status, Status::Optimal);
     assert!((rep.objective - 0.87).abs() < 1e-6);
+}
 
-    // Valid updates: fix x0 = 1 through its bounds → x = (1, 0, 0, 0), y = 0.5, cost 1.72.
+#[test]
+fn valid_updates_change_the_optimum() {
+    let p = toy(&[0.9, 0.8, 0.9, 0.1], 2.0);
+    let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
+    let mut vl = p.var_lower.clone();
+    let mut vu = p.var_upper.clone();
+    vu[4] = 10.0;
+    // Fix x0 = 1 through its bounds → x = (1, 0, 0, 0), y = 0.5, cost 1.72.
     vu[0] = 1.0;
     vl[0] = 1.0;
     bnb.update_var_bounds(&vl, &vu).unwrap();
