@@ -1,6 +1,6 @@
 //! Instance files end to end: a hand-written `miqp-instance/1` file is loaded, solved, and compared
 //! with its known optimum; the same solve path is checked to allocate only clarabel's one
-//! allocation per QP (DESIGN.md §3).
+//! allocation per QP (docs/design.md).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;

@@ -28,8 +28,8 @@
 //! ([`crate::BranchAndBound::set_difference_boxes`]). `branch_last` names binaries our solver
 //! branches on only once all others are integral ([`crate::BranchAndBound::set_branch_last`]).
 //! [`Instance::apply_hints`] gives a solver all three. `tick_shift` says that the controller
-//! started this tick's search from the previous tick's tree, moved one tick forward by this map
-//! ([`crate::Shift`]: per variable and per row of the previous tick its index in this one,
+//! started this solve's search from the previous search's tree, moved forward by this map
+//! ([`crate::Shift`]: per variable and per row of the previous problem its index in this one,
 //! `null` for none); a warm replay of consecutive files does the same
 //! ([`crate::BranchAndBound::shift_tree`]), a cold solve ignores it.
 //!
@@ -86,8 +86,8 @@ pub struct Instance {
     pub difference_boxes: Vec<DifferenceBox>,
     /// The `branch_last` field (binary variable indices), empty if absent.
     pub branch_last: Vec<usize>,
-    /// The `tick_shift` field, if present: the controller started this tick's search from the
-    /// previous tick's tree moved by this map.
+    /// The `tick_shift` field, if present: the controller started this solve's search from the
+    /// previous search's tree moved by this map.
     pub shift: Option<Shift>,
 }
 

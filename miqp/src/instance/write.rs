@@ -131,7 +131,7 @@ pub fn status_name(status: Status) -> &'static str {
     }
 }
 
-/// The result JSON of `controller solve` (DESIGN.md §5): `status`, `objective`, `x`, `nodes`,
+/// The result JSON of `controller solve` (docs/outputs.md): `status`, `objective`, `x`, `nodes`,
 /// `qp_solves`, `solve_time_us`, `gap`, plus `bound`, `limit`, `qp_iterations`,
 /// `propagated_prunes`, `qp_failures`. Non-finite numbers and a missing solution are `null`;
 /// `x` is the solver's solution (pass [`crate::BranchAndBound::solution`]).

@@ -184,7 +184,7 @@ impl Core {
         }
     }
 
-    /// After a stop: the open nodes and the regions of the previous tick not taken yet are
+    /// After a stop: the open nodes and the regions of the previous search not taken yet are
     /// regions of this search too (open ones).
     pub(super) fn close_open(&self, t: &mut Tree) {
         for i in 0..t.stack.len() {

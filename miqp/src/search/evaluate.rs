@@ -20,7 +20,7 @@ pub(super) enum Warm {
     /// The parent's working set and multipliers taken with the node (or the parent itself,
     /// when the worker's dense solver still holds it).
     Taken,
-    /// The hint of this region of the previous tick.
+    /// The hint of this region of the previous search.
     Region(usize),
 }
 
@@ -80,7 +80,7 @@ impl Core {
         match qp {
             NodeQp::Infeasible => close(None, HintFrom::Nothing, false),
             // The working set and multipliers that gave the bound are the hint (measured:
-            // the region's carried hint instead gives more QPs on the next ticks).
+            // the region's carried hint instead gives more QPs on the next solves).
             NodeQp::Cut(qp_bound) => close(
                 Some(node.bound.max(qp_bound + self.r)),
                 HintFrom::Solved,
@@ -121,8 +121,8 @@ impl Core {
             return Err(close(Some(floor), inherited, false));
         }
         self.apply_node(w, &node.fixed, &node.value);
-        // A region of the previous tick: the Lagrangian bound of its carried multipliers on
-        // this tick's data first (no QP).
+        // A region of the previous search: the Lagrangian bound of its carried multipliers on
+        // this solve's data first (no QP).
         let mut warm = match inherited {
             _ if task.is_root => Warm::Root,
             HintFrom::Region(i) => {

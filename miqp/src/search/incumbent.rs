@@ -86,7 +86,7 @@ impl Core {
             .iter()
             .fold(f64::INFINITY, |acc, node| acc.min(node.bound));
         if s.region_handed_back || s.regions_left(self.prev_regions.len()) {
-            // Regions of the previous tick not looked at: nothing is known about them.
+            // Regions of the previous search not looked at: nothing is known about them.
             open = f64::NEG_INFINITY;
         }
         t.stack.clear();

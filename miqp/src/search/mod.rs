@@ -7,7 +7,7 @@
 //!
 //! # Parts
 //!
-//! - `Core`: the problem data, settings and the previous tick's regions; every thread reads it
+//! - `Core`: the problem data, settings and the previous search's regions; every thread reads it
 //!   during a solve, only `&mut self` methods (between solves) write it.
 //! - `Worker`: one node solver (the dense dual active-set solver, clarabel, the propagation)
 //!   with its state; one per thread.
@@ -59,17 +59,17 @@ use regions::Regions;
 use threads::Helper;
 use worker::Worker;
 
-/// Regions of one search kept for the next tick (`tree.rs`); more make the store incomplete and
-/// the next tick starts from the root. Walking ticks of the shipped 1.0 s horizon close up to
-/// ~300; the two stores (this search's and the previous one's) take 1.4 MB (1.1 MB of hints
-/// and region records, 0.3 MB of centres for the shipped problem's 20 jerks).
+/// Regions of one search kept for the next solve (`regions.rs`); more make the store incomplete
+/// and the next solve starts from the root. Sized with a wide margin over what the walking
+/// problems close; the two stores (this search's and the previous one's) are allocated at
+/// set-up (docs/performance.md lists the memory).
 const MAX_REGIONS: usize = 2048;
 
 /// Working-set entries of all hints of a store together (6 bytes each; a hint has ~100 on the
 /// shipped problem, so ~650 regions keep theirs; the others are solved without one).
 const MAX_HINT_ENTRIES: usize = 65536;
 
-/// `Node::region` of a node that is not a region of the previous tick.
+/// `Node::region` of a node that is not a region of the previous search.
 const NO_REGION: u32 = u32::MAX;
 
 /// `Search::first_region` and `Search::skip_region` when there is none.
@@ -84,7 +84,7 @@ struct Core {
     binaries: Vec<usize>,
     /// Positions (in `binaries`) branched on only once every other binary is integral.
     branch_last: Bits,
-    /// Positions of the binaries without cost in `q` or `P` (this tick's `q`): the node fixes
+    /// Positions of the binaries without cost in `q` or `P` (this solve's `q`): the node fixes
     /// those whose rows hold either way ([`Propagator::fix_indifferent`]; with
     /// [`Settings::propagation`] only).
     indifferent: Bits,
@@ -104,15 +104,15 @@ struct Core {
     root_fixed: Bits,
     root_value: Bits,
     root_conflict: bool,
-    /// Tree reuse (`tree.rs`): how one tick maps onto the next, and the regions of the previous
+    /// Tree reuse (`regions.rs`): how one problem maps onto the next, and the regions of the previous
     /// search (shifted) that the next one starts from.
     shift: Option<Shift>,
     prev_regions: Regions,
-    /// The origin a hint's bound is taken around (clipped into the node's box; `tree.rs`).
+    /// The origin a hint's bound is taken around (clipped into the node's box; `regions.rs`).
     zero_x: Vec<f64>,
     /// The variables without a finite box at set-up (the jerks of the walking MIQP), whose
-    /// values each region keeps as its centre (`tree.rs`), and where centre value `c` goes one
-    /// tick later.
+    /// values each region keeps as its centre (`regions.rs`), and where centre value `c` goes in the
+    /// next problem.
     centre_vars: Vec<usize>,
     centre_shift: Vec<usize>,
     /// The pruning threshold of the current incumbent without `r` (`f64` bits), which every
@@ -160,7 +160,7 @@ pub struct BranchAndBound {
     shared: Shared,
     /// The incumbent of the last solve (copied from the tree when it ends).
     best_x: Vec<f64>,
-    /// The next solve starts from the previous tick's regions ([`Self::shift_tree`]).
+    /// The next solve starts from the previous search's regions ([`Self::shift_tree`]).
     reuse_next: bool,
 }
 
@@ -350,12 +350,12 @@ impl BranchAndBound {
     ///    and fixed; after propagation its QP is solved and, if feasible, it becomes the incumbent
     ///    when better. Duplicate candidates are skipped.
     /// 2. Depth-first branch-and-bound from the root, or, after [`Self::shift_tree`], below each
-    ///    region of the previous tick in turn (each first bounded by its carried multipliers);
+    ///    region of the previous search in turn (each first bounded by its carried multipliers);
     ///    once a dive ends and an incumbent exists, the next dive starts from the open node with
-    ///    the lowest bound. With [`Settings::threads`] > 1 the helper threads dive too (see the
-    ///    module docs of `bnb.rs`).
+    ///    the lowest bound. With [`Settings::threads`] > 1 the helper threads dive too (see
+    ///    `search/mod.rs`).
     ///    Every closed node (and every open one at a stop) is recorded as a region for the next
-    ///    tick. A node is pruned when its bound ≥ incumbent
+    ///    solve. A node is pruned when its bound ≥ incumbent
     ///    − max(abs_gap, rel_gap · |incumbent|), when propagation proves it infeasible, or when
     ///    its QP is (almost) primal infeasible. After its propagation, a node fixes to 0 the
     ///    binaries without cost whose rows hold for either value (`propagate.rs`).
@@ -377,7 +377,7 @@ impl BranchAndBound {
             if let Some(d) = &mut w.dual {
                 d.set_deadline(deadline);
             }
-            // The last tick's binaries are numbered differently: no node of it lies in a region.
+            // The last solve's binaries are numbered differently: no node of it lies in a region.
             w.last_fixed = Bits::ZERO;
             w.last_value = Bits::ZERO;
         }
@@ -397,7 +397,7 @@ impl BranchAndBound {
             t.search = Search::new(reusing);
         }
         let stop = if self.core.root_conflict {
-            // No region was searched: the next tick must not start from an empty partition.
+            // No region was searched: the next solve must not start from an empty partition.
             self.tree().regions.lose();
             Stop::None
         } else {

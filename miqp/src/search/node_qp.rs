@@ -65,7 +65,7 @@ impl Core {
         let Some(d) = &mut w.dual else {
             return;
         };
-        // A region of the previous tick starts from its own hint, the working set and
+        // A region of the previous search starts from its own hint, the working set and
         // multipliers it closed with. It continues from the state the solver holds
         // instead (when valid) if it has no hint, or if the node solved last lies in
         // the region (its binaries agree with the region's decisions: typically the
@@ -93,7 +93,7 @@ impl Core {
             }
             // `hint_*` hold the region's hint (converted when its bound was taken).
             // Centred at the region's carried centre on the variables without a box,
-            // at the origin elsewhere: of the centres tried on the benchmark ticks (the
+            // at the origin elsewhere: of the centres tried on the benchmark problems (the
             // origin, the region's whole carried point, the incumbent's values, the last
             // root's minimiser) the fewest iterations without larger trees (iterates
             // centred near the minimiser stop fractional more often).
@@ -167,7 +167,7 @@ impl Core {
             }
             // Not trusted as a proof: on ill-conditioned working sets the exchange
             // test meets "certificates" that are rounding (measured: all of them on
-            // some walking ticks). clarabel decides.
+            // some walking problems). clarabel decides.
             DualStatus::Infeasible => {
                 w.counts.dual_infeasible += 1;
                 w.dual_seq = u32::MAX;

@@ -12,12 +12,12 @@ use crate::{Bits, Report, Status, NODE_STACK_CAPACITY};
 pub(super) struct Node {
     pub(super) fixed: Bits,
     pub(super) value: Bits,
-    /// The binaries fixed by branching (a subset of `fixed`: the region of the node, `tree.rs`).
+    /// The binaries fixed by branching (a subset of `fixed`: the region of the node, `regions.rs`).
     pub(super) branched: Bits,
     pub(super) bound: f64,
     /// Sequence number of the node solve that created this node (its parent).
     pub(super) parent: u32,
-    /// Index of the previous tick's region this node is, or [`NO_REGION`].
+    /// Index of the previous search's region this node is, or [`NO_REGION`].
     pub(super) region: u32,
     /// The binary branched on to make this node, when its parent's propagation was complete
     /// (`propagate.rs`: the node is then propagated from that binary only), else [`NO_SEED`].
@@ -27,13 +27,13 @@ pub(super) struct Node {
 /// `Node::seed` of a node that needs a full propagation.
 pub(super) const NO_SEED: u16 = u16::MAX;
 
-/// What a closed region keeps as its hint for the next tick.
+/// What a closed region keeps as its hint for the next solve.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) enum HintFrom {
     Nothing,
     /// The copy the worker took with the node (the parent's working set and multipliers).
     Taken,
-    /// The hint of this region of the previous tick, carried on.
+    /// The hint of this region of the previous search, carried on.
     Region(usize),
     /// The node QP the worker just solved (if its dense solver solved it).
     Solved,
@@ -58,7 +58,7 @@ pub(super) struct Search {
     pub(super) closed_bound: f64,
     /// Some leaf failed numerically (or a node could not be stored).
     pub(super) uncertain: bool,
-    /// The search started from the previous tick's regions; the next one not yet taken.
+    /// The search started from the previous search's regions; the next one not yet taken.
     pub(super) reusing: bool,
     pub(super) next_region: usize,
     /// The region taken before the others (the one holding the last candidate, which the
@@ -66,7 +66,7 @@ pub(super) struct Search {
     /// index `next_region` skips.
     pub(super) first_region: usize,
     pub(super) skip_region: usize,
-    /// A region of the previous tick was taken and handed back unexplored at a stop (recorded
+    /// A region of the previous search was taken and handed back unexplored at a stop (recorded
     /// as an open region of this search; its bound is unknown).
     pub(super) region_handed_back: bool,
     pub(super) stop: Stop,
@@ -77,7 +77,7 @@ pub(super) struct Search {
 }
 
 impl Search {
-    /// Whether some region of the previous tick (of `count`) has not been taken yet.
+    /// Whether some region of the previous search (of `count`) has not been taken yet.
     pub(super) fn regions_left(&self, count: usize) -> bool {
         self.reusing && (self.first_region != NO_INDEX || self.cursor() < count)
     }
@@ -146,7 +146,7 @@ pub(super) struct Tree {
     pub(super) mu_pool: Vec<f64>,
     pub(super) ws_len: Vec<usize>,
     pub(super) x_pool: Vec<f64>,
-    /// The regions this search closes (the next tick's `Core::prev_regions`).
+    /// The regions this search closes (the next solve's `Core::prev_regions`).
     pub(super) regions: Regions,
     pub(super) best_x: Vec<f64>,
     /// The root's working set and minimiser of the last solve (warm start of the next one).

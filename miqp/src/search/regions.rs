@@ -1,20 +1,20 @@
-//! The closed regions of one branch-and-bound search, kept to start the next tick's search from
+//! The closed regions of one branch-and-bound search, kept to start the next solve's search from
 //! (the tree reuse of Marcucci & Tedrake, 2021, "Warm start of mixed-integer programs for model
 //! predictive control of hybrid systems").
 //!
 //! Every node a search closes (pruned by its bound, by propagation or by the objective floor,
 //! infeasible, integral) and every node still open when it stops is a *region* of the binaries:
 //! the values its branching decisions fixed. Propagated fixings are not part of it (they hold
-//! only under that tick's data). Because branching splits a region into two that cover it, the
-//! regions of a search partition `{0,1}^p` whatever the data. One tick later the binaries of the
+//! only under that solve's data). Because branching splits a region into two that cover it, the
+//! regions of a search partition `{0,1}^p` whatever the data. One solve later the binaries of the
 //! first slot have left the preview and the others have moved forward by one slot: the regions
 //! that agree on the leaving binaries with the plan that was applied (any fixed values would do),
-//! with the rest of their decisions shifted, again partition the new tick's binaries, so a search
+//! with the rest of their decisions shifted, again partition the new problem's binaries, so a search
 //! that starts from them instead of the root is complete ([`Regions::shift_from`]).
 //!
 //! A region also keeps a *hint*: the working set and multipliers of the last QP solved in it
 //! (multipliers in `f32`: a hint decides how tight a bound is, never whether it is valid). The
-//! new tick first evaluates the Lagrangian bound of the shifted multipliers on the new data
+//! new problem first evaluates the Lagrangian bound of the shifted multipliers on the new data
 //! (valid for any multipliers, `dual.rs`), which closes about 40 % of the regions of a steady
 //! gait without a QP. Measured on `walk_forward` (80 ticks): keeping each region's minimiser
 //! too, as the point the bound is taken around, closed no more regions (1165 against 1002 of
@@ -22,12 +22,12 @@
 //! origin clipped into the node's box instead.
 //!
 //! What a region does keep of its last point is its *centre*: the values of the variables
-//! without a finite box (the walking MIQP's jerks), in `f32`, moved one tick forward like the
+//! without a finite box (the walking MIQP's jerks), in `f32`, moved forward like the
 //! hint. The region's QP takes them (and zero elsewhere) as its first proximal centre
 //! (`bnb.rs`, [`Regions::centre`]).
 //!
 //! All storage is allocated by [`Regions::new`]; a search that closes more regions than fit
-//! marks its store incomplete, and the next tick starts from the root.
+//! marks its store incomplete, and the next solve starts from the root.
 
 use crate::{Bits, Shift};
 
@@ -87,7 +87,7 @@ impl Regions {
         self.complete = true;
     }
 
-    /// Marks the store as missing a region (the next tick must start from the root).
+    /// Marks the store as missing a region (the next solve must start from the root).
     pub(crate) fn lose(&mut self) {
         self.complete = false;
     }
@@ -201,14 +201,14 @@ impl Regions {
         self.regions.push(region);
     }
 
-    /// Replaces this store by the regions of `old` moved one tick forward: a region whose
+    /// Replaces this store by the regions of `old` moved forward: a region whose
     /// decisions on the leaving binaries (positions `< shift.dropped`) differ from `applied` is
     /// left out; the other decisions move down by `shift.dropped` positions; hint rows follow
     /// `shift` (`m` rows of `A`; rows without a counterpart leave the hint); centre value `c`
     /// becomes value `centre_shift[c]` (`Shift::NONE`: it leaves), a value without a
     /// predecessor is 0. Measured on
     /// `walk_forward`: also giving the rows at the end of the new preview (that nothing maps to)
-    /// the multipliers their index had in the old tick closed 373 instead of 1181 of 2800
+    /// the multipliers their index had in the old problem closed 373 instead of 1181 of 2800
     /// regions by their bound.
     pub(crate) fn shift_from(
         &mut self,
@@ -296,7 +296,7 @@ mod tests {
 
     #[test]
     fn shift_keeps_the_agreeing_regions_and_moves_their_decisions() {
-        // 3 variables, all binary; 2 rows. One binary leaves per tick.
+        // 3 variables, all binary; 2 rows. One binary leaves per solve.
         // Centres of two values, taken from variables 2 and 0 of a point.
         let mut old = Regions::new(8, 32, 2);
         let (b0, v0) = bits(&[(0, true), (1, false)]);

@@ -83,7 +83,7 @@ impl BranchAndBound {
 
         // With helpers, the region holding the last candidate first: the calling thread's dense
         // solver holds that candidate's solution and continues from it, where a helper would
-        // start from the region's hint (measured on the 460 benchmark ticks with 2 threads:
+        // start from the region's hint (measured on the 460 benchmark problems with 2 threads:
         // ticks of 7–12 nodes 1.23 → 0.92 ms; alone it costs the serial search 2.6 % more
         // active-set iterations, so the serial order is kept).
         if !self.helpers.is_empty() && t.search.reusing && w.last_fixed != Bits::ZERO {

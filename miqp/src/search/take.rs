@@ -44,7 +44,7 @@ impl Core {
     /// lowest bound (the most recent of equal ones) instead of the deepest open sibling.
     /// Depth-first search finds the incumbents from which the proof prunes late when the first
     /// dive ends far from the optimum (the optimum can come from the second child of a node
-    /// near the root, after several worse incumbents); on the benchmark ticks best-bound
+    /// near the root, after several worse incumbents); on the benchmark problems best-bound
     /// backtracking gives fewer nodes and active-set iterations, cold and warm, and halves the
     /// largest trees.
     pub(super) fn take(&self, t: &mut Tree, w: &mut Worker, deadline: Option<Instant>) -> Take {
@@ -179,7 +179,7 @@ impl Core {
             }
         }
         if conflict {
-            // Empty under this tick's variable bounds.
+            // Empty under this solve's variable bounds.
             t.search.report.propagated_prunes += 1;
             self.close(t, w, &node, HintFrom::Region(i));
             return None;
@@ -232,7 +232,7 @@ impl Core {
     }
 
     /// Puts a node taken but not explored back when the search stops: a region of the previous
-    /// tick is recorded as an open region of this search (its bound unknown), any other node
+    /// search is recorded as an open region of this search (its bound unknown), any other node
     /// goes back on the stack with the warm start taken with it.
     pub(super) fn hand_back(&self, t: &mut Tree, w: &Worker, node: Node, taken: HintFrom) {
         if node.region != NO_REGION {

@@ -747,7 +747,7 @@ fn pure_qp_and_problem_without_rows() {
     // What the solve certifies is the objective (here the squared distance to the minimiser
     // (1, −2)), not the point: the dense solver stops its proximal iterations once the bound
     // is within its slack, 1.1e-5 from the minimiser after one proximal step with the
-    // jerk-sized weight 1e-5 on these free variables (`dual.rs`, `EPS_FREE`: the step stops
+    // jerk-sized weight 1e-5 on these free variables (`relax/dual`, `EPS_FREE`: the step stops
     // `ε/(2 + ε)` of the way short).
     let x = bnb.solution();
     let dist2 = (x[0] - 1.0).powi(2) + (x[1] + 2.0).powi(2);

@@ -123,8 +123,8 @@ impl BranchAndBound {
     /// Names binaries (variable indices) to branch on only once every other binary is integral
     /// in a node's relaxation; among each group, the first fractional one in variable order is
     /// branched on. The branching order changes how many nodes a proof takes, not the answer.
-    /// On the walking MIQP the foot-configuration binaries δ go last (`WalkingModel::branch_last`:
-    /// push_forward_080N tick 11, cold, 617 → 83 nodes). An index that is not a binary is an
+    /// (The walking controller puts its foot-configuration binaries last: far fewer nodes on its
+    /// hardest problems.) An index that is not a binary is an
     /// error and changes nothing. Replaces any earlier list.
     pub fn set_branch_last(&mut self, vars: &[usize]) -> Result<(), UpdateError> {
         let mut last = Bits::ZERO;
@@ -140,7 +140,7 @@ impl BranchAndBound {
         Ok(())
     }
 
-    /// Declares how this problem's variables and rows reappear one tick later ([`Shift`]),
+    /// Declares how this problem's variables and rows reappear in the next one ([`Shift`]),
     /// which [`Self::shift_tree`] needs. Checked: `var` has length `n` and `row` length `m`,
     /// every target is in range and used once, a variable keeps its kind (binary or not), and
     /// binary `k ≥ dropped` (ascending variable order) maps to binary `k − dropped`.
@@ -208,16 +208,15 @@ impl BranchAndBound {
         Ok(())
     }
 
-    /// Makes the next [`Self::solve`] start from the regions of the last one, moved one tick
-    /// forward by the [`Shift`] (tree reuse, see `tree.rs`): regions that agree with the last
+    /// Makes the next [`Self::solve`] start from the regions of the last one, moved forward by
+    /// the [`Shift`] (tree reuse, see `search/regions.rs`): regions that agree with the last
     /// incumbent on the binaries leaving the preview, each first bounded by the Lagrangian bound
     /// of its carried multipliers on the new data, then, if that bound does not close it, solved
     /// as a node (from its carried working set, centred at its carried values of the variables
     /// without a box, see `solve_node`; a region without decisions is solved as the root).
-    /// Returns false (the next solve starts
-    /// from the root) without a tick shift, without an incumbent, or when the last search did
-    /// not record all its regions. Call it after the `update_*` calls of the new tick or before: only the next
-    /// `solve` uses it.
+    /// Returns false (the next solve starts from the root) without a shift, without an
+    /// incumbent, or when the last search did not record all its regions. Call it before or
+    /// after the `update_*` calls of the new problem: only the next `solve` uses it.
     pub fn shift_tree(&mut self) -> bool {
         self.reuse_next = false;
         let c = &mut self.core;

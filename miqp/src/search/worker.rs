@@ -110,7 +110,7 @@ impl Worker {
                 // clarabel's first solve allocates once more than the later ones (its timer
                 // map grows): done here, so that a helper's first clarabel node in the steady
                 // state allocates only what every clarabel solve does. The controller's own
-                // worker does it on its first tick, which is not steady state.
+                // worker does it on its first solve, which is not steady state.
                 let _ = w.qp.solve();
             }
             if let Some(d) = &mut w.dual {

@@ -62,7 +62,7 @@ impl DualActiveSet {
     /// quarter of the working rows were their bounds. Recomputes the set from the current
     /// bounds; when it changed, the working set's factor follows it by rank-1 changes
     /// ([`Self::update_factor`]; walk_forward, callgrind: `refresh_elimination` 2.4 → 1.3 G
-    /// instructions, `BranchAndBound::solve` 23.2 → 21.9 G; on the 460 benchmark ticks the same
+    /// instructions, `BranchAndBound::solve` 23.2 → 21.9 G; on the 460 benchmark problems the same
     /// warm nodes, 7 more cold of 13 416, iterations +0.3 %: rounding), or is
     /// factorised again without those rows ([`Self::rebuild_working_set`]). Only the
     /// rows with an entry on a variable whose elimination or value changed are split again

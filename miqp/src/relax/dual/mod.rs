@@ -1,8 +1,8 @@
 //! A dense dual active-set QP solver for the branch-and-bound nodes, warm-started from the
-//! parent's working set (DESIGN.md §4).
+//! parent's working set (docs/solver.md).
 //!
 //! Every node QP of one branch-and-bound solve has the same Hessian `P` and constraint matrix `A`;
-//! only `q` (per tick) and the bounds (per tick, and the binaries' bounds per node) change. So all
+//! only `q` (per solve) and the bounds (per solve, and the binaries' bounds per node) change. So all
 //! the linear algebra that depends on `P` and `A` is done once, at set-up:
 //!
 //! - `P` may be singular (the walking cost has no curvature in the support-box widths, the
@@ -23,8 +23,8 @@
 //!   new bounds, a new proximal centre), dropping rows whose multiplier would change sign. Phase 2
 //!   moves a violated row (the most violated, or a runner-up of the last scan that still is:
 //!   [`DualActiveSet::next_violated`]) to its bound along the direction that keeps `W` fixed, taken on
-//!   `x` directly from the violation measured in `x` (the least-distance targets are ~1e6 on our
-//!   ticks, so tiny violations would be lost in their rounding), limited by the first multiplier
+//!   `x` directly from the violation measured in `x` (the least-distance targets are large on the
+//!   walking problems, so tiny violations would be lost in their rounding), limited by the first multiplier
 //!   that reaches zero (that row leaves). A dependent row is exchanged for the first row whose
 //!   multiplier reaches zero; if none does, the node is reported infeasible.
 //! - A fixed variable that `P` couples to no other (the binaries of the walking MIQP, once
@@ -90,11 +90,11 @@ use setup::DRows;
 /// fast the slack shrinks and how well the least-distance problem is conditioned.
 ///
 /// The slack's free part is `½ e_Fᵀ P_FF⁻¹ e_F` with `e_F = ε_F d_F`, and the jerks' curvature
-/// (their regulariser, through the condensed CoM) is ~1e-5 along the faces of our ticks: with one
+/// (their regulariser, through the condensed CoM) is ~1e-5 along the faces of the walking problems: with one
 /// weight 1e-4 for all, successive proximal steps shrank only by `ε/(ε + λ)` ≈ 0.85, a region
 /// QP far above the threshold ran whole proximal iterations before its bound could cut it, and a
 /// smaller single weight conditioned the boxed coordinates worse (false infeasibility reports,
-/// clarabel fallbacks). Measured on the 460 benchmark ticks (`controller bench`, warm / cold
+/// clarabel fallbacks). Measured on the 460 benchmark problems (`controller bench`, warm / cold
 /// active-set iterations, clarabel solves):
 ///
 /// | `EPS_BOXED` | `EPS_FREE` | iterations | clarabel |
@@ -110,7 +110,7 @@ use setup::DRows;
 /// | 4e-4 | 1e-7 | 157 k / 489 k | 0 / 0 |
 /// | **4e-4** | **1e-5** | **152 k / 474 k** | **0 / 6** |
 ///
-/// Proximal iterations per warm tick went from 26.8 to about 14. 1e-5 rather than 1e-6 on the
+/// Proximal iterations per warm solve went from 26.8 to about 14. 1e-5 rather than 1e-6 on the
 /// jerks for the longer horizons: the 2.0 s horizon with 0.2 s slots (`bench/scaling.sh`), walk
 /// in closed loop, has 80/80 ticks certified and a 0.55 s maximum at 1e-5 (one weight 1e-4:
 /// 80/80, 0.71 s), but 79/80 and 1.24 s at 1e-6 (a leaf where clarabel failed too). Earlier,

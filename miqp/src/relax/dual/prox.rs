@@ -26,7 +26,7 @@ impl DualActiveSet {
     /// objective minus `½(x − x̄)ᵀE(x − x̄)` and minus the gap of the last check reaches the threshold.
     /// Measured on walk_forward and push_forward_080N (`valgrind --tool=callgrind`, the
     /// branch-and-bound solves of `controller bench`, cold and warm): 81.1 → 73.8 G
-    /// instructions, active-set iterations on the 460 benchmark ticks 411 k → 346 k warm,
+    /// instructions, active-set iterations on the 460 benchmark problems 411 k → 346 k warm,
     /// 691 k → 615 k cold.
     pub(crate) fn solve(&mut self, x0: &[f64], threshold: f64, int_tol: f64) -> DualResult {
         let mut res = DualResult {
@@ -99,7 +99,7 @@ impl DualActiveSet {
 
     /// The next proximal centre. With the working set settled, the proximal iterates converge
     /// linearly, `d_{k+1} ≈ ρ d_k`, `ρ = ε/(ε + λ)` for the direction of smallest curvature `λ`
-    /// along the face relative to its weight `ε` (≈ 0.85 on walking ticks with one weight 1e-4
+    /// along the face relative to its weight `ε` (≈ 0.85 on walking problems with one weight 1e-4
     /// for all variables: the jerk regulariser is tiny; see [`EPS_BOXED`]), so after a plain step the
     /// centre is extrapolated to the limit of that geometric sequence, `x + ρ/(1 − ρ)·d`
     /// (Aitken). Any centre gives a valid bound, so this only changes how fast the slack

@@ -27,7 +27,7 @@ impl DualActiveSet {
         let (mt, m_norm2) = row_images(&lt, n, m, &row_ptr, &col, &val);
         // Scores by the least-distance metric rather than by `|a_i|` (Euclidean in `x`): the
         // jerks' rows are far longer there, and the order picks fewer rows that leave again
-        // (fewer active-set iterations, and nodes, on the benchmark ticks).
+        // (fewer active-set iterations, and nodes, on the benchmark problems).
         let inv_mnorm: Vec<f64> = m_norm2
             .iter()
             .map(|&s| if s > 0.0 { 1.0 / s.sqrt() } else { 0.0 })

@@ -80,7 +80,7 @@ impl DualActiveSet {
 
     /// Makes the working rows hold exactly in `x`: `x += L⁻ᵀ M_Wᵀ G⁻¹ r` with `r` their residual
     /// in `x`, and `μ += G⁻¹ r`. In the directions where `P` is flat, `x` comes out of
-    /// `L⁻ᵀ (u − v)` with an error of about `|u| · 1e-16 / √ε_j` (1e-8 on our ticks, as large as the
+    /// `L⁻ᵀ (u − v)` with an error of about `|u| · 1e-16 / √ε_j` (1e-8 on the walking problems, as large as the
     /// feasibility tolerance); the correction is computed from the small residual directly, so its
     /// own error is relative to it.
     pub(super) fn correct_x(&mut self) {
@@ -132,7 +132,7 @@ impl DualActiveSet {
     /// them), else the result of a new scan ([`Self::most_violated`]), which keeps its
     /// [`PRICING_CANDIDATES`] runners-up. Any violated row is a valid next row for the dual
     /// method; re-evaluating a few rows costs a fraction of a scan over all of them. Measured on
-    /// the 460 benchmark ticks and with `valgrind --tool=callgrind` (`BranchAndBound::solve`,
+    /// the 460 benchmark problems and with `valgrind --tool=callgrind` (`BranchAndBound::solve`,
     /// `controller bench` over walk_forward and push_forward_080N):
     ///
     /// | runners-up, floor | iterations warm / cold | instructions walk / push | clarabel solves warm / cold |
