@@ -4,12 +4,12 @@ use std::fmt;
 
 use crate::ProblemError;
 
-/// Why [`BranchAndBound::new`] failed.
+/// Why [`BranchAndBound::new`](crate::BranchAndBound::new) failed.
 #[derive(Clone, Debug, PartialEq)]
 pub enum SetupError {
     /// The problem is invalid.
     Problem(ProblemError),
-    /// More binaries than [`MAX_BINARIES`].
+    /// More binaries than [`MAX_BINARIES`](crate::MAX_BINARIES).
     TooManyBinaries {
         /// Binaries in the problem.
         count: usize,
@@ -74,10 +74,10 @@ pub enum UpdateError {
     FloorWithCurvedBinaries,
     /// The difference boxes are invalid, or leave the dense solver's bound without curvature.
     DifferenceBoxes,
-    /// A [`Shift`] of the wrong lengths, with an index out of range or used twice, or whose
+    /// A [`Shift`](crate::Shift) of the wrong lengths, with an index out of range or used twice, or whose
     /// binaries do not move by `dropped` positions.
     Shift(&'static str),
-    /// A variable named as branched on last ([`BranchAndBound::set_branch_last`]) is not a
+    /// A variable named as branched on last ([`BranchAndBound::set_branch_last`](crate::BranchAndBound::set_branch_last)) is not a
     /// binary.
     BranchLastNotBinary(usize),
     /// A row that was an equality at set-up (`lower == upper`) is given different bounds.

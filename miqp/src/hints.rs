@@ -3,7 +3,7 @@
 //! ([`Shift`]).
 
 /// An implied bound on the difference of two continuous variables, `lower ≤ x_i − x_j ≤ upper`
-/// on the whole feasible set ([`BranchAndBound::set_difference_boxes`]).
+/// on the whole feasible set ([`BranchAndBound::set_difference_boxes`](crate::BranchAndBound::set_difference_boxes)).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct DifferenceBox {
     /// The first variable.
@@ -18,8 +18,8 @@ pub struct DifferenceBox {
 
 /// How the variables and rows of one problem reappear in the next one of a sequence of
 /// successive solves (in model predictive control: one control period later, the preview moved
-/// by one step) ([`BranchAndBound::set_shift`]): the map the previous search's tree is carried
-/// over by ([`BranchAndBound::shift_tree`]). The map only decides how good the carried bounds and warm
+/// by one step) ([`BranchAndBound::set_shift`](crate::BranchAndBound::set_shift)): the map the previous search's tree is carried
+/// over by ([`BranchAndBound::shift_tree`](crate::BranchAndBound::shift_tree)). The map only decides how good the carried bounds and warm
 /// starts are, never whether a solve is correct: every carried bound is re-evaluated on the new
 /// data, and the carried regions partition the binaries whatever the map.
 #[derive(Clone, Debug, PartialEq, Eq)]

@@ -24,13 +24,13 @@ pub enum Status {
 }
 
 impl Status {
-    /// True if [`BranchAndBound::solution`] holds a usable point (Optimal or Feasible).
+    /// True if [`BranchAndBound::solution`](crate::BranchAndBound::solution) holds a usable point (Optimal or Feasible).
     pub fn has_solution(self) -> bool {
         matches!(self, Status::Optimal | Status::Feasible)
     }
 }
 
-/// Summary of one [`BranchAndBound::solve`].
+/// Summary of one [`BranchAndBound::solve`](crate::BranchAndBound::solve).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Report {
     /// How the solve ended.
@@ -74,9 +74,9 @@ pub struct Report {
     /// Nodes pruned by propagation alone (no QP solved for them).
     pub propagated_prunes: u32,
     /// Nodes pruned by the objective floor alone (no QP solved for them; see
-    /// [`BranchAndBound::update_objective_floor`]).
+    /// [`BranchAndBound::update_objective_floor`](crate::BranchAndBound::update_objective_floor)).
     pub floor_prunes: u32,
-    /// Regions of the previous search's tree this one started from ([`BranchAndBound::shift_tree`];
+    /// Regions of the previous search's tree this one started from ([`BranchAndBound::shift_tree`](crate::BranchAndBound::shift_tree);
     /// 0 when it started from the root).
     pub reused_leaves: u32,
     /// Of those, the ones closed by the Lagrangian bound of their carried multipliers, without a
@@ -86,7 +86,7 @@ pub struct Report {
     pub qp_failures: u32,
     /// Candidates that became an incumbent.
     pub candidates_accepted: u32,
-    /// Of [`Self::nodes`], those the helper threads explored ([`Settings::threads`] > 1).
+    /// Of [`Self::nodes`], those the helper threads explored ([`Settings::threads`](crate::Settings::threads) > 1).
     pub helper_nodes: u32,
     /// Wall time of the solve.
     pub solve_time: Duration,

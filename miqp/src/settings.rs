@@ -17,7 +17,7 @@ pub struct Settings {
     /// Largest number of branch-and-bound nodes per solve (candidates do not count). Default
     /// 100 000.
     pub max_nodes: u32,
-    /// Time limit per solve, measured from the start of [`BranchAndBound::solve`]; combined with
+    /// Time limit per solve, measured from the start of [`BranchAndBound::solve`](crate::BranchAndBound::solve); combined with
     /// the `deadline` argument (the earlier wins). Default none.
     pub time_limit: Option<Duration>,
     /// Run bound propagation before each node's QP. Default on.
