@@ -4,7 +4,7 @@
 //!   [--dump-miqp DIR]`: the control process, talking to the robot (or `sim-bridge`) over
 //!   iceoryx2 until SIGINT/SIGTERM (exit code 0), see `controller::runtime`.
 //! - `controller solve FILE.json [--time-limit-ms T] [--rel-gap G] [--abs-gap G]`: solves one
-//!   `miqp-instance/1` file with our branch-and-bound and prints the result JSON (DESIGN.md §5).
+//!   `miqp-instance/1` file with our branch-and-bound and prints the result JSON (docs/outputs.md).
 //! - `controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE] [--threads N]`:
 //!   solves every
 //!   tick of `--dump-miqp` directories cold and warm-started and prints time and node

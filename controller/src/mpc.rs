@@ -3,7 +3,7 @@
 //! [`Mpc`] owns the walking model, the branch-and-bound solver, the contact history, the warm
 //! start and a handle on the [`LastValidPlan`] (shared with the watchdog thread of `controller
 //! run`). Everything is allocated in [`Mpc::new`]; [`Mpc::tick`] allocates nothing of its own
-//! (clarabel allocates once per QP solve, DESIGN.md §3), except when MIQP dumping is switched on.
+//! (clarabel allocates once per QP solve, docs/design.md), except when MIQP dumping is switched on.
 //! It does not log, and it knows nothing of processes or threads.
 //!
 //! When a solve fails (no incumbent within the node limit or the deadline, or a numerical error),

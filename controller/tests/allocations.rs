@@ -2,7 +2,7 @@
 //! velocity changes, counted by the controller's own global allocator.
 //!
 //! Per tick the controller must allocate exactly once per clarabel QP solve (clarabel's timer
-//! `HashMap`, DESIGN.md §3), on whichever thread of the search solved it: our own code, the
+//! `HashMap`, docs/design.md), on whichever thread of the search solved it: our own code, the
 //! dense node solver and the hand-over to the helper thread included, allocates nothing. With
 //! the pool switched on, none of those allocations may reach the system allocator, and the pool
 //! must not grow (no leak).

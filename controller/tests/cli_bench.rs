@@ -38,7 +38,7 @@ fn bench(args: &[&Path]) -> (i32, String, String) {
     )
 }
 
-/// Pick one level of three (see `instance_files.rs`): optimum b1 = 1, y = 2, objective 0.26;
+/// Pick one level of three (see `miqp/tests/instance_files.rs`): optimum b1 = 1, y = 2, objective 0.26;
 /// the warm start offers the worst level first, then the best.
 const TOY: &str = r#"{
   "format": "miqp-instance/1", "name": "pick-a-level", "n": 4, "m": 3,

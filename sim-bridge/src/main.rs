@@ -1,6 +1,6 @@
 //! `sim-bridge --scenario FILE.toml --out DIR [options]`
 //!
-//! Runs a scenario and writes its outputs (DESIGN.md §5). By default the controller runs as a
+//! Runs a scenario and writes its outputs (docs/outputs.md). By default the controller runs as a
 //! second process over iceoryx2: the bridge starts `controller run` as a child (the `controller`
 //! file next to this executable unless `--controller-bin`), with the scenario's robot and
 //! controller files and a fresh `--ipc-prefix`, and ends it at the end of the run. `--attach`
