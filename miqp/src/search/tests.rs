@@ -689,6 +689,43 @@ fn deadline_returns_feasible_or_time_limit() {
     }
 }
 
+/// A cancel token stops a solve without a deadline from another thread, on every thread of the
+/// search and in either node solver; once cancelled, every later solve stops at once.
+#[test]
+fn a_cancelled_token_stops_every_solve() {
+    let p = endless();
+    for node_solver in [NodeSolver::DualActiveSet, NodeSolver::Clarabel] {
+        for threads in [1, 2] {
+            let settings = Settings::default()
+                .threads(threads)
+                .node_solver(node_solver);
+            let mut bnb = BranchAndBound::new(&p, settings).unwrap();
+            let token = CancelToken::new();
+            bnb.set_cancel_token(token.clone());
+            assert!(!bnb.cancel_token().is_cancelled());
+            let canceller = std::thread::spawn(move || {
+                std::thread::sleep(Duration::from_millis(30));
+                token.cancel();
+            });
+            let rep = bnb.solve(&[], None);
+            canceller.join().unwrap();
+            let ctx = format!("{node_solver:?}, {threads} threads: {rep:?}");
+            assert!(bnb.cancel_token().is_cancelled(), "{ctx}");
+            assert!(
+                matches!(rep.status, Status::Feasible | Status::TimeLimit),
+                "{ctx}"
+            );
+            assert!(rep.solve_time < Duration::from_secs(5), "{ctx}");
+            let rep = bnb.solve(&[], None);
+            assert_eq!(
+                (rep.status, rep.nodes, rep.qp_solves),
+                (Status::TimeLimit, 0, 0),
+                "{ctx}"
+            );
+        }
+    }
+}
+
 /// A panic while a helper evaluates a node ends the search and reaches the caller (it used
 /// to leave the calling thread waiting for the helper forever).
 #[test]
