@@ -74,7 +74,7 @@ fn toy_shift(p: &Problem) -> Shift {
 }
 
 #[test]
-fn tick_shifts_are_checked() {
+fn shifts_are_checked() {
     let p = toy(&[0.9, 0.2, 0.7, 0.4, 0.6], 3.0);
     let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
     // Nothing solved yet: no tree to carry.
@@ -134,13 +134,13 @@ fn assert_partition(r: &Regions, nb: usize, what: &str) {
 
 /// Starting from the carried regions solves the *new* data exactly, whatever it is: the
 /// regions partition the binaries (here the costs, a row bound and a binary's bounds change
-/// between the ticks), also when the search that recorded them stopped early (a node limit,
+/// between the problems), also when the search that recorded them stopped early (a node limit,
 /// a time limit during the candidates).
 #[test]
-fn a_carried_tree_solves_the_new_tick_exactly() {
+fn a_carried_tree_solves_the_next_problem_exactly() {
     // A preview sliding along a sequence of targets, as the controller's does.
     let targets = [0.9, 0.2, 0.7, 0.4, 0.6, 0.3, 0.8, 0.45, 0.55, 0.1];
-    let ticks: Vec<&[f64]> = (0..5).map(|t| &targets[t..t + 5]).collect();
+    let problems: Vec<&[f64]> = (0..5).map(|t| &targets[t..t + 5]).collect();
     let (mut reused, mut prunes) = (0, 0);
     for k in [1.5, 2.5, 3.0] {
         for (node_solver, threads) in [
@@ -148,13 +148,13 @@ fn a_carried_tree_solves_the_new_tick_exactly() {
             (NodeSolver::Clarabel, 1),
             (NodeSolver::DualActiveSet, 2),
         ] {
-            // How the first tick ends: node limits (open nodes are regions too), a time limit
+            // How the first solve ends: node limits (open nodes are regions too), a time limit
             // that expires before the first candidate, or a full search.
             for first in [Some(1), Some(3), None, Some(100)] {
                 let settings = Settings::default()
                     .node_solver(node_solver)
                     .threads(threads);
-                let p0 = toy(ticks[0], k);
+                let p0 = toy(problems[0], k);
                 let first_settings = match first {
                     Some(limit) => settings.max_nodes(limit),
                     None => settings.time_limit(Some(Duration::ZERO)),
@@ -163,19 +163,19 @@ fn a_carried_tree_solves_the_new_tick_exactly() {
                 bnb.set_shift(toy_shift(&p0)).unwrap();
                 let zeros = vec![0.0; p0.n];
                 let r0 = bnb.solve(&[&zeros], None);
-                assert_partition(&bnb.tree().regions, 5, "first tick");
+                assert_partition(&bnb.tree().regions, 5, "first problem");
                 bnb.set_settings(settings).unwrap();
                 if !r0.status.has_solution() {
                     // Nothing to carry over without an incumbent.
                     assert!(!bnb.shift_tree());
                     continue;
                 }
-                for (tick, t) in ticks[1..].iter().enumerate() {
+                for (step, t) in problems[1..].iter().enumerate() {
                     let mut p = toy(t, k);
-                    // The row bound moves; on one tick binary 3 is fixed to 1 by its
+                    // The row bound moves; on one problem binary 3 is fixed to 1 by its
                     // bounds (which some carried regions contradict).
-                    p.upper[0] = k + 0.5 * (tick % 2) as f64;
-                    if tick == 2 {
+                    p.upper[0] = k + 0.5 * (step % 2) as f64;
+                    if step == 2 {
                         p.var_lower[3] = 1.0;
                     }
                     bnb.update_q(&p.q).unwrap();
@@ -185,7 +185,7 @@ fn a_carried_tree_solves_the_new_tick_exactly() {
                     assert!(bnb.shift_tree());
                     assert_partition(&bnb.core.prev_regions, 5, "shifted");
                     let r = bnb.solve(&[], None);
-                    assert_partition(&bnb.tree().regions, 5, "reused tick");
+                    assert_partition(&bnb.tree().regions, 5, "reused problem");
                     reused += r.reused_leaves;
                     prunes += r.reuse_prunes;
                     let fresh = BranchAndBound::new(&p, settings).unwrap().solve(&[], None);
