@@ -4,7 +4,7 @@
 //!   [--dump-miqp DIR]`: the control process, talking to the robot (or `sim-bridge`) over
 //!   iceoryx2 until SIGINT/SIGTERM (exit code 0), see `controller::runtime`.
 //! - `controller solve FILE.json [--time-limit-ms T] [--rel-gap G] [--abs-gap G]`: solves one
-//!   `miqp-instance/1` file with our branch-and-bound and prints the result JSON (DESIGN.md §5).
+//!   `miqp-instance/1` file with our branch-and-bound and prints the result JSON (docs/outputs.md).
 //! - `controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE] [--threads N]`:
 //!   solves every
 //!   tick of `--dump-miqp` directories cold and warm-started and prints time and node
@@ -22,8 +22,8 @@ use bench::BenchOptions;
 
 use controller::alloc::CountingAllocator;
 use controller::ipc::Endpoint;
-use controller::miqp::{self, BranchAndBound, Settings};
 use controller::runtime::{self, RunOptions};
+use miqp::{BranchAndBound, Settings};
 
 mod bench;
 
@@ -132,14 +132,16 @@ fn run_options(args: &[String]) -> Result<RunOptions, String> {
 /// `controller run`: logging, the signal handler, then the control loop.
 fn run(opts: &RunOptions) -> ExitCode {
     let log = controller::logging::init();
-    if let Err(e) = ctrlc::set_handler(|| {
+    let cancel = miqp::CancelToken::new();
+    let solver_cancel = cancel.clone();
+    if let Err(e) = ctrlc::set_handler(move || {
         STOP.store(true, Ordering::Relaxed);
-        controller::miqp::request_shutdown();
+        cancel.cancel();
     }) {
         eprintln!("controller run: cannot install the SIGINT/SIGTERM handler: {e}");
         return ExitCode::from(1);
     }
-    let code = match runtime::run(opts, &STOP) {
+    let code = match runtime::run(opts, &STOP, &solver_cancel) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("controller run: {e}");

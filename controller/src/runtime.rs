@@ -108,7 +108,7 @@ fn watchdog_thread_setup(priority: i32, cpus: CpuList) -> Box<dyn FnOnce() + Sen
 }
 
 /// The solver's helper threads search the control thread's tree: its priority, its CPUs.
-fn solver_thread_setup(rtc: &RuntimeConfig) -> crate::miqp::ThreadSetup {
+fn solver_thread_setup(rtc: &RuntimeConfig) -> miqp::ThreadSetup {
     let (priority, cpus) = (rtc.sched_fifo_priority, rtc.cpu_affinity);
     Arc::new(move || {
         log_outcome("solver helper thread", &rt::set_fifo_priority(priority));
@@ -147,10 +147,15 @@ impl Counters {
     }
 }
 
-/// Runs the controller until `stop` is set (by the SIGINT/SIGTERM handler). Returns the final
-/// counters, or the start-up error.
-pub fn run(opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, RunError> {
-    let mut runtime = Runtime::start(opts)?;
+/// Runs the controller until `stop` is set (by the SIGINT/SIGTERM handler, which also cancels
+/// `cancel`, the token that stops a solve in progress). Returns the final counters, or the
+/// start-up error.
+pub fn run(
+    opts: &RunOptions,
+    stop: &AtomicBool,
+    cancel: &miqp::CancelToken,
+) -> Result<RunSummary, RunError> {
+    let mut runtime = Runtime::start(opts, cancel)?;
     alloc::enter_steady_state();
     runtime.publish_idle();
     while !stop.load(Ordering::Relaxed) {
@@ -180,7 +185,7 @@ impl Runtime {
     /// Start-up: loads the files, reserves the allocation pool, builds the MPC, opens the ports,
     /// starts the watchdog, applies the real-time settings and logs "ready". Everything that
     /// allocates happens here.
-    fn start(opts: &RunOptions) -> Result<Runtime, RunError> {
+    fn start(opts: &RunOptions, cancel: &miqp::CancelToken) -> Result<Runtime, RunError> {
         let robot = RobotConfig::load(&opts.robot).map_err(err)?;
         let cfg = ControllerConfig::load(&opts.controller).map_err(err)?;
         let rtc = cfg.runtime;
@@ -193,6 +198,7 @@ impl Runtime {
         );
         let mut mpc =
             Mpc::with_thread_setup(&robot, &cfg, Some(solver_thread_setup(&rtc))).map_err(err)?;
+        mpc.set_cancel_token(cancel.clone());
         mpc.set_dump_dir(opts.dump_miqp.as_deref()).map_err(err)?;
         if let Some(d) = &opts.dump_miqp {
             warn!(

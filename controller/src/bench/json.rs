@@ -5,7 +5,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use controller::miqp::{Report, Status};
+use miqp::{Report, Status};
 
 use super::meta::Meta;
 use super::BenchError;
@@ -43,7 +43,7 @@ pub struct SolverSettings {
     /// recorded, which all used clarabel).
     #[serde(default)]
     pub node_solver: String,
-    /// Threads per solve ([`controller::miqp::Settings::threads`]; 1 in files from before it was
+    /// Threads per solve ([`miqp::Settings::threads`]; 1 in files from before it was
     /// recorded).
     #[serde(default = "one")]
     pub threads: usize,

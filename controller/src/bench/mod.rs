@@ -14,8 +14,8 @@
 //! `max_nodes`, `node_solver`, and no deadline.
 //!
 //! Every instance is solved twice (set-up not timed; the time of a solve is
-//! [`Report::solve_time`](controller::miqp::Report::solve_time)): *cold*, by a fresh
-//! [`BranchAndBound`](controller::miqp::BranchAndBound) without candidate incumbents, and *warm*,
+//! [`Report::solve_time`](miqp::Report::solve_time)): *cold*, by a fresh
+//! [`BranchAndBound`](miqp::BranchAndBound) without candidate incumbents, and *warm*,
 //! as the controller does it: one solver for the whole directory, given each tick's data through
 //! its `update_*` methods (so it keeps what it learnt on the previous tick, such as the dense node
 //! solver's root working set) and the file's `warm_start` candidates in their order. The node
@@ -57,8 +57,8 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use controller::config::ConfigError;
-use controller::miqp::instance::InstanceError;
-use controller::miqp::{SetupError, UpdateError};
+use miqp::instance::InstanceError;
+use miqp::{SetupError, UpdateError};
 
 /// The `format` string of the `--json` output.
 pub const FORMAT: &str = "miqp-bench/2";
@@ -85,7 +85,7 @@ pub struct BenchOptions {
     /// A previous [`json::BenchReport`] to compare with (`--baseline`).
     pub baseline: Option<PathBuf>,
     /// Threads per solve instead of the config's `[solver] threads` (`--threads`, 1 to
-    /// [`controller::miqp::MAX_THREADS`]; 1 gives deterministic node counts).
+    /// [`miqp::MAX_THREADS`]; 1 gives deterministic node counts).
     pub threads: Option<usize>,
 }
 
@@ -113,7 +113,7 @@ impl BenchOptions {
                 "--threads" => {
                     let v = value()?;
                     let v = v.to_string_lossy();
-                    let max = controller::miqp::MAX_THREADS;
+                    let max = miqp::MAX_THREADS;
                     match v.parse::<usize>() {
                         Ok(t) if (1..=max).contains(&t) => opts.threads = Some(t),
                         _ => return Err(format!("--threads must be 1 to {max}, got `{v}`")),

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use controller::config::ControllerConfig;
-use controller::miqp::instance::{self, Instance};
-use controller::miqp::{BranchAndBound, NodeSolver, Settings, UpdateError};
+use miqp::instance::{self, Instance};
+use miqp::{BranchAndBound, NodeSolver, Settings, UpdateError};
 
 use super::json::{BenchReport, ScenarioRecord, SolveRecord, SolverSettings, TickRecord};
 use super::meta::Meta;
@@ -165,9 +165,9 @@ fn solve_warm(
     let bnb = warm.as_mut().expect("set up above");
     // The controller started this tick from its previous tree: so does the replay (from the
     // previous file's solve, which is the previous tick's).
-    if let Some(shift) = &inst.tick_shift {
+    if let Some(shift) = &inst.shift {
         if reused {
-            bnb.set_tick_shift(shift.clone())
+            bnb.set_shift(shift.clone())
                 .map_err(|error| BenchError::Hints {
                     file: file.to_path_buf(),
                     error,

@@ -36,7 +36,7 @@ pub fn agree(cold: &SolveRecord, warm: &SolveRecord, s: &SolverSettings) -> bool
 /// The gap of a solve on the scale of its certificate: `(objective − bound) / max(|objective|,
 /// abs_gap / rel_gap)`, which is at most `rel_gap` exactly when the solve met
 /// `objective − bound ≤ max(abs_gap, rel_gap · |objective|)`. Unlike
-/// [`Report::gap`](controller::miqp::Report::gap) it stays small on a tick whose optimum is 0
+/// [`Report::gap`](miqp::Report::gap) it stays small on a tick whose optimum is 0
 /// (standing still), certified by `abs_gap` alone. With `rel_gap = 0` it is that gap. `None`
 /// without an incumbent or a finite bound.
 pub fn certified_gap(s: &SolveRecord, settings: &SolverSettings) -> Option<f64> {

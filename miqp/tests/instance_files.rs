@@ -1,12 +1,12 @@
 //! Instance files end to end: a hand-written `miqp-instance/1` file is loaded, solved, and compared
 //! with its known optimum; the same solve path is checked to allocate only clarabel's one
-//! allocation per QP (DESIGN.md §3).
+//! allocation per QP (docs/design.md).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use controller::miqp::instance::{self, result_json};
-use controller::miqp::{BranchAndBound, NodeSolver, Settings, Status};
+use miqp::instance::{self, result_json};
+use miqp::{BranchAndBound, NodeSolver, Settings, Status};
 
 /// Counts the allocations of the current thread (tests run on several threads).
 struct Counting;

@@ -1,20 +1,20 @@
-//! The closed regions of one branch-and-bound search, kept to start the next tick's search from
+//! The closed regions of one branch-and-bound search, kept to start the next solve's search from
 //! (the tree reuse of Marcucci & Tedrake, 2021, "Warm start of mixed-integer programs for model
 //! predictive control of hybrid systems").
 //!
 //! Every node a search closes (pruned by its bound, by propagation or by the objective floor,
 //! infeasible, integral) and every node still open when it stops is a *region* of the binaries:
 //! the values its branching decisions fixed. Propagated fixings are not part of it (they hold
-//! only under that tick's data). Because branching splits a region into two that cover it, the
-//! regions of a search partition `{0,1}^p` whatever the data. One tick later the binaries of the
+//! only under that solve's data). Because branching splits a region into two that cover it, the
+//! regions of a search partition `{0,1}^p` whatever the data. One solve later the binaries of the
 //! first slot have left the preview and the others have moved forward by one slot: the regions
 //! that agree on the leaving binaries with the plan that was applied (any fixed values would do),
-//! with the rest of their decisions shifted, again partition the new tick's binaries, so a search
+//! with the rest of their decisions shifted, again partition the new problem's binaries, so a search
 //! that starts from them instead of the root is complete ([`Regions::shift_from`]).
 //!
 //! A region also keeps a *hint*: the working set and multipliers of the last QP solved in it
 //! (multipliers in `f32`: a hint decides how tight a bound is, never whether it is valid). The
-//! new tick first evaluates the Lagrangian bound of the shifted multipliers on the new data
+//! new problem first evaluates the Lagrangian bound of the shifted multipliers on the new data
 //! (valid for any multipliers, `dual.rs`), which closes about 40 % of the regions of a steady
 //! gait without a QP. Measured on `walk_forward` (80 ticks): keeping each region's minimiser
 //! too, as the point the bound is taken around, closed no more regions (1165 against 1002 of
@@ -22,14 +22,14 @@
 //! origin clipped into the node's box instead.
 //!
 //! What a region does keep of its last point is its *centre*: the values of the variables
-//! without a finite box (the walking MIQP's jerks), in `f32`, moved one tick forward like the
+//! without a finite box (the walking MIQP's jerks), in `f32`, moved forward like the
 //! hint. The region's QP takes them (and zero elsewhere) as its first proximal centre
 //! (`bnb.rs`, [`Regions::centre`]).
 //!
 //! All storage is allocated by [`Regions::new`]; a search that closes more regions than fit
-//! marks its store incomplete, and the next tick starts from the root.
+//! marks its store incomplete, and the next solve starts from the root.
 
-use super::{Bits, TickShift};
+use crate::{Bits, Shift};
 
 /// `Region::hint` of a region without a hint.
 const NO_HINT: u32 = u32::MAX;
@@ -87,7 +87,7 @@ impl Regions {
         self.complete = true;
     }
 
-    /// Marks the store as missing a region (the next tick must start from the root).
+    /// Marks the store as missing a region (the next solve must start from the root).
     pub(crate) fn lose(&mut self) {
         self.complete = false;
     }
@@ -201,19 +201,19 @@ impl Regions {
         self.regions.push(region);
     }
 
-    /// Replaces this store by the regions of `old` moved one tick forward: a region whose
+    /// Replaces this store by the regions of `old` moved forward: a region whose
     /// decisions on the leaving binaries (positions `< shift.dropped`) differ from `applied` is
     /// left out; the other decisions move down by `shift.dropped` positions; hint rows follow
     /// `shift` (`m` rows of `A`; rows without a counterpart leave the hint); centre value `c`
-    /// becomes value `centre_shift[c]` (`TickShift::NONE`: it leaves), a value without a
+    /// becomes value `centre_shift[c]` (`Shift::NONE`: it leaves), a value without a
     /// predecessor is 0. Measured on
     /// `walk_forward`: also giving the rows at the end of the new preview (that nothing maps to)
-    /// the multipliers their index had in the old tick closed 373 instead of 1181 of 2800
+    /// the multipliers their index had in the old problem closed 373 instead of 1181 of 2800
     /// regions by their bound.
     pub(crate) fn shift_from(
         &mut self,
         old: &Regions,
-        shift: &TickShift,
+        shift: &Shift,
         m: usize,
         binaries: usize,
         applied: &Bits,
@@ -251,7 +251,7 @@ impl Regions {
                             shift.row[row]
                         } else {
                             match shift.var[row - m] {
-                                TickShift::NONE => TickShift::NONE,
+                                Shift::NONE => Shift::NONE,
                                 j => m + j,
                             }
                         };
@@ -271,7 +271,7 @@ impl Regions {
                 Some(old_centre) => {
                     self.centres.extend(std::iter::repeat_n(0.0, l));
                     for (&v, &to) in old_centre.iter().zip(centre_shift) {
-                        if to != TickShift::NONE {
+                        if to != Shift::NONE {
                             self.centres[at + to] = v;
                         }
                     }
@@ -296,7 +296,7 @@ mod tests {
 
     #[test]
     fn shift_keeps_the_agreeing_regions_and_moves_their_decisions() {
-        // 3 variables, all binary; 2 rows. One binary leaves per tick.
+        // 3 variables, all binary; 2 rows. One binary leaves per solve.
         // Centres of two values, taken from variables 2 and 0 of a point.
         let mut old = Regions::new(8, 32, 2);
         let (b0, v0) = bits(&[(0, true), (1, false)]);
@@ -313,15 +313,15 @@ mod tests {
         old.push(b2, v2, Some((&[0], &[3.0])), None);
         assert_eq!(old.centre(0), Some(&[9.0f32, 7.0][..]));
         assert_eq!(old.centre(2), None);
-        let shift = TickShift {
-            var: vec![TickShift::NONE, 0, 1],
-            row: vec![TickShift::NONE, 0],
+        let shift = Shift {
+            var: vec![Shift::NONE, 0, 1],
+            row: vec![Shift::NONE, 0],
             dropped: 1,
         };
         let (_, applied) = bits(&[(0, true)]);
         let mut r = Regions::new(8, 32, 2);
         // Centre value 0 moves to position 1, value 1 leaves (position 0 has no predecessor).
-        let centre_shift = [1, TickShift::NONE];
+        let centre_shift = [1, Shift::NONE];
         r.shift_from(&old, &shift, 2, 3, &applied, &centre_shift);
         // Region 1 fixed binary 0 to the other value: gone.
         assert_eq!(r.len(), 2);
