@@ -1,14 +1,12 @@
 //! `controller bench`: times the branch-and-bound on the MIQPs of whole runs, cold and warm.
 //!
-//! ```text
-//! controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE] [--threads N]
-//! ```
+//! The options are those of `controller bench --help`.
 //!
 //! Each `DIR` is one scenario's `--dump-miqp` directory: its `tick_*.json` files
 //! (`miqp-instance/1`, sorted by name) are the ticks, its file name is the scenario's name. The
 //! solver settings are the `[solver]` section of `--config` (default `config/controller.toml`,
-//! found relative to the working directory, else to the repository root): `rel_gap`, `abs_gap`,
-//! `max_nodes`, `node_solver`, and no deadline.
+//! relative to the working directory) with the `--set controller.…` overrides: `rel_gap`,
+//! `abs_gap`, `max_nodes`, `node_solver`, `threads`, and no deadline.
 //!
 //! Every instance is solved twice (set-up not timed; the time of a solve is
 //! [`Report::solve_time`]): *cold*, by a fresh [`BranchAndBound`] without candidate incumbents,
@@ -63,47 +61,8 @@ pub struct BenchOptions {
     /// Threads per solve instead of the config's `[solver] threads` (`--threads`, 1 to
     /// [`crate::miqp::MAX_THREADS`]; 1 gives deterministic node counts).
     pub threads: Option<usize>,
-}
-
-impl BenchOptions {
-    /// Parses the arguments after `bench`.
-    pub fn parse(args: &[String]) -> Result<Self, String> {
-        let mut opts = BenchOptions {
-            dirs: Vec::new(),
-            config: PathBuf::from(DEFAULT_CONFIG),
-            json: None,
-            baseline: None,
-            threads: None,
-        };
-        let mut it = args.iter();
-        while let Some(a) = it.next() {
-            let mut value = || {
-                it.next()
-                    .map(PathBuf::from)
-                    .ok_or_else(|| format!("{a} needs a value"))
-            };
-            match a.as_str() {
-                "--config" => opts.config = value()?,
-                "--json" => opts.json = Some(value()?),
-                "--baseline" => opts.baseline = Some(value()?),
-                "--threads" => {
-                    let v = value()?;
-                    let v = v.to_string_lossy();
-                    let max = crate::miqp::MAX_THREADS;
-                    match v.parse::<usize>() {
-                        Ok(t) if (1..=max).contains(&t) => opts.threads = Some(t),
-                        _ => return Err(format!("--threads must be 1 to {max}, got `{v}`")),
-                    }
-                }
-                s if s.starts_with('-') => return Err(format!("unknown option `{s}`")),
-                s => opts.dirs.push(PathBuf::from(s)),
-            }
-        }
-        if opts.dirs.is_empty() {
-            return Err("give at least one dump directory".to_string());
-        }
-        Ok(opts)
-    }
+    /// `--set controller.…` overrides of the `--config` file.
+    pub overrides: Vec<crate::config::Override>,
 }
 
 /// Why `controller bench` could not run; every variant names the file or directory.
@@ -126,13 +85,6 @@ pub enum BenchError {
         first: PathBuf,
         /// The second directory.
         second: PathBuf,
-    },
-    /// `--config` was not found.
-    ConfigNotFound {
-        /// The path as given.
-        given: PathBuf,
-        /// Where it was also looked for.
-        from_root: PathBuf,
     },
     /// `--config` is not a valid controller file.
     Config(ConfigError),
@@ -184,12 +136,6 @@ impl fmt::Display for BenchError {
                 first.display(),
                 second.display()
             ),
-            BenchError::ConfigNotFound { given, from_root } => write!(
-                f,
-                "--config: no file {} (looked relative to the current directory and at {})",
-                given.display(),
-                from_root.display()
-            ),
             BenchError::Config(e) => write!(f, "{e}"),
             BenchError::Instance(e) => write!(f, "{e}"),
             BenchError::Setup { file, error } => write!(f, "{}: {error}", file.display()),
@@ -216,24 +162,6 @@ pub fn percentile<T: Copy>(sorted: &[T], p: f64) -> Option<T> {
     // The small guard keeps an exact rank (p · n / 100 integral) from rounding up.
     let rank = (p * n as f64 / 100.0 - 1e-9).ceil().clamp(1.0, n as f64) as usize;
     Some(sorted[rank - 1])
-}
-
-/// Finds a file given on the command line: as given if absolute or present relative to the
-/// working directory, else relative to the repository root (the workspace this binary was built
-/// from); `None` with the path looked at in the root.
-pub fn resolve(path: &Path) -> Result<PathBuf, PathBuf> {
-    if path.is_absolute() || path.exists() {
-        return Ok(path.to_path_buf());
-    }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap_or(Path::new(""));
-    let from_root = root.join(path);
-    if from_root.exists() {
-        Ok(from_root)
-    } else {
-        Err(from_root)
-    }
 }
 
 /// Solve mode.
@@ -647,11 +575,9 @@ fn update(bnb: &mut BranchAndBound, inst: &Instance) -> Result<(), UpdateError> 
 /// Reads the config and every instance, then solves each instance cold and warm. Progress goes
 /// to stderr (one line per scenario).
 pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
-    let config = resolve(&opts.config).map_err(|from_root| BenchError::ConfigNotFound {
-        given: opts.config.clone(),
-        from_root,
-    })?;
-    let mut cfg = ControllerConfig::load(&config).map_err(BenchError::Config)?;
+    let config = &opts.config;
+    let mut cfg =
+        ControllerConfig::load_with(config, &opts.overrides).map_err(BenchError::Config)?;
     if let Some(t) = opts.threads {
         cfg.solver.threads = t;
     }
@@ -1245,36 +1171,5 @@ mod tests {
             "{e}"
         );
         let _ = std::fs::remove_file(&path);
-    }
-
-    #[test]
-    fn options() {
-        let args = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
-        let o =
-            BenchOptions::parse(&args(&["a", "b", "--json", "o.json", "--config", "c"])).unwrap();
-        assert_eq!(o.dirs, [PathBuf::from("a"), PathBuf::from("b")]);
-        assert_eq!(o.config, PathBuf::from("c"));
-        assert_eq!(o.json, Some(PathBuf::from("o.json")));
-        assert_eq!(o.baseline, None);
-        assert!(BenchOptions::parse(&args(&[])).is_err());
-        assert!(BenchOptions::parse(&args(&["a", "--json"]))
-            .unwrap_err()
-            .contains("--json"));
-        assert!(BenchOptions::parse(&args(&["a", "--fast"]))
-            .unwrap_err()
-            .contains("--fast"));
-        assert_eq!(
-            BenchOptions::parse(&args(&["a", "--threads", "2"]))
-                .unwrap()
-                .threads,
-            Some(2)
-        );
-        for bad in ["0", "9", "two"] {
-            let e = BenchOptions::parse(&args(&["a", "--threads", bad])).unwrap_err();
-            assert!(e.contains("--threads") && e.contains(bad), "{e}");
-        }
-        let d = BenchOptions::parse(&args(&["a"])).unwrap();
-        assert_eq!(d.config, PathBuf::from(DEFAULT_CONFIG));
-        assert!(resolve(&d.config).is_ok());
     }
 }

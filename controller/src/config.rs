@@ -2,11 +2,49 @@
 //!
 //! Parsing rejects unknown keys and checks every value; an error names the file and the field.
 //! Nothing here is used on the control tick: configuration is read once at start-up.
+//!
+//! # Overlays and overrides
+//!
+//! Every configuration file (robot, controller, scenario) may start with
+//! `extends = "other.toml"` and then give only what differs: tables merge key by key, the
+//! extending file wins, and any other value (arrays and arrays of tables included) replaces the
+//! base's as a whole ([`layers`]). On the command line, `--set role.key=value` (repeatable)
+//! replaces one value of the file of that role after the merge: `controller.solver.threads=1`,
+//! `robot.limits.max_step_length_m=0.25`, `scenario.duration_s=3` ([`Override`]). An error about
+//! a value names the file it came from, or the `--set` argument that gave it.
+//!
+//! # Paths
+//!
+//! One rule, the same for every file and command:
+//!
+//! - a path given on the command line (`--config`, `--robot`, `--scenario`, a `--set` of a path)
+//!   is relative to the working directory;
+//! - a path written inside a file (`extends`, a scenario's `robot` and `controller`) is relative
+//!   to the directory of that file (of the base file when the value comes from a base);
+//! - absolute paths are used as they are.
+//!
+//! No path is ever looked up in the source tree the programs were built from.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
+
+pub mod layers;
+
+pub use layers::{check_roles, Document, Origin, Override, OverrideError, Role};
+
+/// The path rule, as the command lines' `--help` states it (see the module docs).
+pub const PATH_RULE_HELP: &str = "Paths given on the command line are relative to the working \
+directory; paths written inside a file (extends, a scenario's robot and controller) are relative \
+to the directory of that file. A file may start with extends = \"other.toml\" and give only what \
+differs from it.";
+
+/// What `--set` does, as the command lines' `--help` states it.
+pub const SET_HELP: &str = "Override one value of the file of a role, after its extends are \
+merged (repeatable): e.g. controller.solver.threads=1, robot.limits.max_step_length_m=0.25, \
+scenario.duration_s=3. The value is a TOML value (3, 0.25, true, \"text\", [0.1, 0.0]); a bare \
+word is taken as a string.";
 
 /// A configuration file that could not be used.
 #[derive(Debug, Clone, PartialEq)]
@@ -77,20 +115,34 @@ fn field_from_message(msg: &str) -> String {
 /// workspace reads: robot, controller, scenario).
 pub struct Checker<'a> {
     file: &'a Path,
+    /// When the values come from a [`Document`]: it tells which file each field came from.
+    doc: Option<&'a Document>,
 }
 
 impl<'a> Checker<'a> {
     /// A checker for values read from `file`.
     pub fn new(file: &'a Path) -> Self {
-        Checker { file }
+        Checker { file, doc: None }
+    }
+
+    /// A checker for the values of `doc`: an error names the file (or `--set` argument) the
+    /// field came from.
+    pub fn for_document(doc: &'a Document) -> Self {
+        Checker {
+            file: doc.path(),
+            doc: Some(doc),
+        }
     }
 
     /// The error for `field` of this file.
     pub fn err(&self, field: &str, message: String) -> ConfigError {
-        ConfigError {
-            file: self.file.to_path_buf(),
-            field: field.to_string(),
-            message,
+        match self.doc {
+            Some(doc) => doc.error(field, message),
+            None => ConfigError {
+                file: self.file.to_path_buf(),
+                field: field.to_string(),
+                message,
+            },
         }
     }
 
@@ -193,16 +245,28 @@ fn default_gravity() -> f64 {
 }
 
 impl RobotConfig {
-    /// Loads and checks a robot file.
+    /// Loads and checks a robot file (and the files it extends).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let cfg: RobotConfig = load_toml(path)?;
-        cfg.validate(path)?;
+        Self::load_with(path, &[])
+    }
+
+    /// Loads a robot file, applies the `robot.` overrides (the others are ignored) and checks
+    /// the result.
+    pub fn load_with(path: &Path, overrides: &[Override]) -> Result<Self, ConfigError> {
+        let mut doc = Document::load(path)?;
+        doc.apply(overrides, Role::Robot)?;
+        let cfg: RobotConfig = doc.deserialize()?;
+        cfg.check(&doc.checker())?;
         Ok(cfg)
     }
 
     /// Checks every value; `path` is only used to name the file in errors.
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
-        let c = Checker::new(path);
+        self.check(&Checker::new(path))
+    }
+
+    /// Checks every value, naming errors through `c`.
+    pub fn check(&self, c: &Checker<'_>) -> Result<(), ConfigError> {
         c.positive("mass_kg", self.mass_kg)?;
         c.positive("com_height_m", self.com_height_m)?;
         c.positive("gravity_mps2", self.gravity_mps2)?;
@@ -486,10 +550,18 @@ pub struct ControllerConfig {
 }
 
 impl ControllerConfig {
-    /// Loads and checks a controller file.
+    /// Loads and checks a controller file (and the files it extends).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let cfg: ControllerConfig = load_toml(path)?;
-        cfg.validate(path)?;
+        Self::load_with(path, &[])
+    }
+
+    /// Loads a controller file, applies the `controller.` overrides (the others are ignored)
+    /// and checks the result.
+    pub fn load_with(path: &Path, overrides: &[Override]) -> Result<Self, ConfigError> {
+        let mut doc = Document::load(path)?;
+        doc.apply(overrides, Role::Controller)?;
+        let cfg: ControllerConfig = doc.deserialize()?;
+        cfg.check(&doc.checker())?;
         Ok(cfg)
     }
 
@@ -500,7 +572,11 @@ impl ControllerConfig {
 
     /// Checks every value; `path` is only used to name the file in errors.
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
-        let c = Checker::new(path);
+        self.check(&Checker::new(path))
+    }
+
+    /// Checks every value, naming errors through `c`.
+    pub fn check(&self, c: &Checker<'_>) -> Result<(), ConfigError> {
         let h = &self.horizon;
         c.positive("horizon.period_s", h.period_s)?;
         c.positive("horizon.binary_period_s", h.binary_period_s)?;
@@ -568,7 +644,7 @@ impl ControllerConfig {
                 ),
             ));
         }
-        self.validate_runtime(&c)
+        self.validate_runtime(c)
     }
 
     fn validate_runtime(&self, c: &Checker<'_>) -> Result<(), ConfigError> {

@@ -1,14 +1,14 @@
-//! `controller`: the walking controller's command line.
+//! `controller`: the walking controller's command line. `controller --help` and
+//! `controller <command> --help` give the usage; this file is where it is written.
 //!
-//! - `controller run [--config FILE] [--robot FILE] [--ipc-prefix P] [--service-root R]
-//!   [--dump-miqp DIR]`: the control process, talking to the robot (or `sim-bridge`) over
-//!   iceoryx2 until SIGINT/SIGTERM (exit code 0), see `controller::runtime`.
-//! - `controller solve FILE.json [--time-limit-ms T] [--rel-gap G] [--abs-gap G]`: solves one
-//!   `miqp-instance/1` file with our branch-and-bound and prints the result JSON (DESIGN.md §5).
-//! - `controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE] [--threads N]`:
-//!   solves every
-//!   tick of `--dump-miqp` directories cold and warm-started and prints time and node
-//!   statistics per scenario, see `controller::bench`.
+//! - `controller run`: the control process, talking to the robot (or `sim-bridge`) over iceoryx2
+//!   until SIGINT/SIGTERM (exit code 0), see `controller::runtime`.
+//! - `controller solve`: solves one `miqp-instance/1` file (docs/outputs.md) with our
+//!   branch-and-bound and prints the result JSON.
+//! - `controller bench`: solves every tick of `--dump-miqp` directories cold and warm-started
+//!   and prints time and node statistics per scenario, see `controller::bench`.
+//!
+//! Exit codes: 0 success, 1 the command failed, 2 usage errors.
 //!
 //! The process's global allocator is [`CountingAllocator`]: it counts every allocation and, once
 //! `controller run` is in its steady state, serves them from the real-time pool.
@@ -18,8 +18,10 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use clap::{Args, Parser, Subcommand};
 use controller::alloc::CountingAllocator;
 use controller::bench::{self, BenchOptions};
+use controller::config::{Override, Role, PATH_RULE_HELP};
 use controller::ipc::Endpoint;
 use controller::miqp::{self, BranchAndBound, Settings};
 use controller::runtime::{self, RunOptions};
@@ -30,100 +32,173 @@ static ALLOCATOR: CountingAllocator = CountingAllocator;
 /// Set by the SIGINT/SIGTERM handler; the control loop polls it.
 static STOP: AtomicBool = AtomicBool::new(false);
 
-const USAGE: &str = "usage:
-  controller run [--config FILE] [--robot FILE] [--ipc-prefix P] [--service-root R] [--dump-miqp DIR]
-      Run the controller over iceoryx2 until SIGINT/SIGTERM. Defaults: --config
-      config/controller.toml, --robot config/robots/icub.toml, --service-root miqp_walk,
-      iceoryx2's default prefix. RUST_LOG sets the log filter (default info).
-  controller solve FILE.json [--time-limit-ms T] [--rel-gap G] [--abs-gap G] [--max-nodes N]
-      Solve a miqp-instance/1 file and print the result as JSON.
-  controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE] [--threads N]
-      Solve every tick_*.json of each --dump-miqp directory (one scenario each) cold and
-      warm-started, with the [solver] settings of --config (default config/controller.toml)
-      and no deadline; print time and node statistics per scenario. --json writes every
-      number, --baseline compares with such a file, --threads overrides [solver] threads
-      (1: deterministic node counts). Exit code 1 if cold and warm disagree.";
+/// `--version`: the crate version and the git commit it was built from.
+const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("MIQP_GIT_COMMIT"),
+    ")"
+);
+
+/// The MIQP walking controller.
+#[derive(Parser, Debug)]
+#[command(name = "controller", version = VERSION, after_help = PATH_RULE_HELP)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run the controller over iceoryx2 until SIGINT/SIGTERM.
+    ///
+    /// RUST_LOG sets the log filter (default info).
+    #[command(after_help = PATH_RULE_HELP)]
+    Run(RunArgs),
+    /// Solve a miqp-instance/1 file and print the result as JSON.
+    Solve(SolveArgs),
+    /// Time the branch-and-bound on the MIQPs of whole runs, cold and warm-started.
+    ///
+    /// Solves every tick_*.json of each --dump-miqp directory (one scenario each) cold and
+    /// warm-started, with the [solver] settings of --config and no deadline, and prints time and
+    /// node statistics per scenario. Exit code 1 if cold and warm disagree.
+    #[command(after_help = PATH_RULE_HELP)]
+    Bench(BenchArgs),
+}
+
+/// The options of `controller run`.
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// The controller file.
+    #[arg(long, value_name = "FILE", default_value = "config/controller.toml")]
+    config: PathBuf,
+    /// The robot file.
+    #[arg(long, value_name = "FILE", default_value = "config/robots/icub.toml")]
+    robot: PathBuf,
+    /// iceoryx2 file prefix (default: iceoryx2's own).
+    #[arg(long, value_name = "P")]
+    ipc_prefix: Option<String>,
+    /// Root of the service names.
+    #[arg(long, value_name = "R", default_value = shared_types::services::DEFAULT_ROOT)]
+    service_root: String,
+    /// Write every tick's MIQP there (miqp-instance/1 files; allocates on every tick).
+    #[arg(long, value_name = "DIR")]
+    dump_miqp: Option<PathBuf>,
+    /// Override one value of the controller or robot file (repeatable), e.g.
+    /// controller.solver.threads=1 or robot.limits.max_step_length_m=0.25. The value is a TOML
+    /// value; a bare word is taken as a string.
+    #[arg(long = "set", value_name = "ROLE.KEY=VALUE", value_parser = controller_or_robot)]
+    set: Vec<Override>,
+}
+
+/// The options of `controller solve`.
+#[derive(Args, Debug)]
+struct SolveArgs {
+    /// The miqp-instance/1 file.
+    #[arg(value_name = "FILE.json")]
+    file: PathBuf,
+    /// Time limit of the solve (ms).
+    #[arg(long, value_name = "T", value_parser = positive_ms)]
+    time_limit_ms: Option<f64>,
+    /// Relative optimality gap.
+    #[arg(long, value_name = "G")]
+    rel_gap: Option<f64>,
+    /// Absolute optimality gap.
+    #[arg(long, value_name = "G")]
+    abs_gap: Option<f64>,
+    /// Node limit.
+    #[arg(long, value_name = "N")]
+    max_nodes: Option<u32>,
+}
+
+/// The options of `controller bench` (given to the bench as [`BenchOptions`]).
+#[derive(Args, Debug)]
+struct BenchArgs {
+    /// The dump directories, one per scenario (the directory's name is the scenario's).
+    #[arg(value_name = "DIR", required = true)]
+    dirs: Vec<PathBuf>,
+    /// The controller file whose [solver] section sets the solver.
+    #[arg(long, value_name = "FILE", default_value = bench::DEFAULT_CONFIG)]
+    config: PathBuf,
+    /// Write every number (every solve of every tick, the summary) to this JSON file.
+    #[arg(long, value_name = "OUT")]
+    json: Option<PathBuf>,
+    /// Compare with a previous --json file.
+    #[arg(long, value_name = "FILE")]
+    baseline: Option<PathBuf>,
+    /// Threads per solve instead of the config's [solver] threads (1: deterministic node
+    /// counts).
+    #[arg(long, value_name = "N",
+          value_parser = clap::value_parser!(u16).range(1..=miqp::MAX_THREADS as i64))]
+    threads: Option<u16>,
+    /// Override one value of the controller file (repeatable), e.g.
+    /// controller.solver.rel_gap=1e-3. The value is a TOML value.
+    #[arg(long = "set", value_name = "ROLE.KEY=VALUE", value_parser = controller_only)]
+    set: Vec<Override>,
+}
+
+impl BenchArgs {
+    fn options(self) -> BenchOptions {
+        BenchOptions {
+            dirs: self.dirs,
+            config: self.config,
+            json: self.json,
+            baseline: self.baseline,
+            threads: self.threads.map(usize::from),
+            overrides: self.set,
+        }
+    }
+}
+
+/// Parses a `--set` that addresses one of `roles`.
+fn override_for(text: &str, roles: &[Role]) -> Result<Override, String> {
+    let o: Override = text
+        .parse()
+        .map_err(|e: controller::config::OverrideError| e.message)?;
+    controller::config::check_roles(std::slice::from_ref(&o), roles).map_err(|e| e.message)?;
+    Ok(o)
+}
+
+fn controller_or_robot(text: &str) -> Result<Override, String> {
+    override_for(text, &[Role::Controller, Role::Robot])
+}
+
+fn controller_only(text: &str) -> Result<Override, String> {
+    override_for(text, &[Role::Controller])
+}
+
+fn positive_ms(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(ms) if ms.is_finite() && ms > 0.0 => Ok(ms),
+        _ => Err(format!("must be a positive number of ms, got `{text}`")),
+    }
+}
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    match args.first().map(String::as_str) {
-        Some("run") => match run_options(&args[1..]) {
-            Ok(opts) => run(&opts),
-            Err(msg) => {
-                eprintln!("controller run: {msg}\n{USAGE}");
-                ExitCode::from(2)
-            }
-        },
-        Some("bench") => match BenchOptions::parse(&args[1..]) {
-            Ok(opts) => match bench::main(&opts) {
-                Ok(0) => ExitCode::SUCCESS,
-                Ok(n) => {
-                    eprintln!("controller bench: cold and warm disagree on {n} instance(s)");
-                    ExitCode::from(1)
-                }
-                Err(e) => {
-                    eprintln!("controller bench: {e}");
-                    ExitCode::from(1)
-                }
+    match Cli::parse().command {
+        Command::Run(a) => run(&RunOptions {
+            controller: a.config,
+            robot: a.robot,
+            endpoint: Endpoint {
+                prefix: a.ipc_prefix,
+                service_root: a.service_root,
             },
-            Err(msg) => {
-                eprintln!("controller bench: {msg}\n{USAGE}");
-                ExitCode::from(2)
+            dump_miqp: a.dump_miqp,
+            overrides: a.set,
+        }),
+        Command::Solve(a) => solve(&a),
+        Command::Bench(a) => match bench::main(&a.options()) {
+            Ok(0) => ExitCode::SUCCESS,
+            Ok(n) => {
+                eprintln!("controller bench: cold and warm disagree on {n} instance(s)");
+                ExitCode::from(1)
+            }
+            Err(e) => {
+                eprintln!("controller bench: {e}");
+                ExitCode::from(1)
             }
         },
-        Some("solve") => match solve(&args[1..]) {
-            Ok(code) => code,
-            Err(msg) => {
-                eprintln!("controller solve: {msg}\n{USAGE}");
-                ExitCode::from(2)
-            }
-        },
-        Some("-h") | Some("--help") => {
-            println!("{USAGE}");
-            ExitCode::SUCCESS
-        }
-        Some(other) => {
-            eprintln!("controller: unknown command `{other}`\n{USAGE}");
-            ExitCode::from(2)
-        }
-        None => {
-            eprintln!("controller: missing command\n{USAGE}");
-            ExitCode::from(2)
-        }
     }
-}
-
-fn parse_value<T: std::str::FromStr>(flag: &str, v: Option<&String>) -> Result<T, String> {
-    let v = v.ok_or_else(|| format!("{flag} needs a value"))?;
-    v.parse()
-        .map_err(|_| format!("{flag}: `{v}` is not a valid value"))
-}
-
-/// Parses the options of `controller run`.
-fn run_options(args: &[String]) -> Result<RunOptions, String> {
-    let mut opts = RunOptions {
-        controller: PathBuf::from("config/controller.toml"),
-        robot: PathBuf::from("config/robots/icub.toml"),
-        endpoint: Endpoint::default(),
-        dump_miqp: None,
-    };
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        let mut value = || {
-            it.next()
-                .cloned()
-                .ok_or_else(|| format!("{a} needs a value"))
-        };
-        match a.as_str() {
-            "--config" => opts.controller = PathBuf::from(value()?),
-            "--robot" => opts.robot = PathBuf::from(value()?),
-            "--ipc-prefix" => opts.endpoint.prefix = Some(value()?),
-            "--service-root" => opts.endpoint.service_root = value()?,
-            "--dump-miqp" => opts.dump_miqp = Some(PathBuf::from(value()?)),
-            s => return Err(format!("unknown argument `{s}`")),
-        }
-    }
-    Ok(opts)
 }
 
 /// `controller run`: logging, the signal handler, then the control loop.
@@ -147,56 +222,100 @@ fn run(opts: &RunOptions) -> ExitCode {
     code
 }
 
-/// `controller solve`: returns the exit code, or a usage error.
-fn solve(args: &[String]) -> Result<ExitCode, String> {
-    let mut file: Option<PathBuf> = None;
+/// `controller solve`: solves the file and prints the result; exit code 1 if it cannot.
+fn solve(a: &SolveArgs) -> ExitCode {
     let mut settings = Settings::default();
-    let mut time_limit: Option<Duration> = None;
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        match a.as_str() {
-            "--time-limit-ms" => {
-                let ms: f64 = parse_value(a, it.next())?;
-                if !(ms.is_finite() && ms > 0.0) {
-                    return Err(format!("--time-limit-ms must be positive, got {ms}"));
-                }
-                time_limit = Some(Duration::from_secs_f64(ms * 1e-3));
-            }
-            "--rel-gap" => settings = settings.rel_gap(parse_value(a, it.next())?),
-            "--abs-gap" => settings = settings.abs_gap(parse_value(a, it.next())?),
-            "--max-nodes" => settings = settings.max_nodes(parse_value(a, it.next())?),
-            s if s.starts_with('-') => return Err(format!("unknown option `{s}`")),
-            s => {
-                if file.replace(PathBuf::from(s)).is_some() {
-                    return Err("give exactly one instance file".to_string());
-                }
-            }
-        }
+    if let Some(g) = a.rel_gap {
+        settings = settings.rel_gap(g);
     }
-    let file = file.ok_or("missing instance file")?;
-    let instance = match miqp::instance::read(&file) {
-        Ok(i) => i,
-        Err(e) => {
-            eprintln!("controller solve: {e}");
-            return Ok(ExitCode::from(1));
-        }
+    if let Some(g) = a.abs_gap {
+        settings = settings.abs_gap(g);
+    }
+    if let Some(n) = a.max_nodes {
+        settings = settings.max_nodes(n);
+    }
+    let fail = |e: &dyn std::fmt::Display| {
+        eprintln!("controller solve: {e}");
+        ExitCode::from(1)
     };
+    let instance = match miqp::instance::read(&a.file) {
+        Ok(i) => i,
+        Err(e) => return fail(&e),
+    };
+    let file = a.file.display();
     let mut solver = match BranchAndBound::new(&instance.problem, settings) {
         Ok(s) => s,
-        Err(e) => {
-            eprintln!("controller solve: {}: {e}", file.display());
-            return Ok(ExitCode::from(1));
-        }
+        Err(e) => return fail(&format!("{file}: {e}")),
     };
     if let Err(e) = instance.apply_hints(&mut solver) {
-        eprintln!("controller solve: {}: {e}", file.display());
-        return Ok(ExitCode::from(1));
+        return fail(&format!("{file}: {e}"));
     }
-    let deadline = time_limit.map(|d| Instant::now() + d);
+    let deadline = a
+        .time_limit_ms
+        .map(|ms| Instant::now() + Duration::from_secs_f64(ms * 1e-3));
     let report = solver.solve(&[], deadline);
     println!(
         "{}",
         miqp::instance::result_json(&report, solver.solution())
     );
-    Ok(ExitCode::SUCCESS)
+    ExitCode::SUCCESS
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn bench_arguments_become_bench_options() {
+        let cli = Cli::try_parse_from([
+            "controller",
+            "bench",
+            "a",
+            "b",
+            "--json",
+            "o.json",
+            "--config",
+            "c",
+            "--threads",
+            "2",
+            "--set",
+            "controller.solver.rel_gap=1e-3",
+        ])
+        .unwrap();
+        let Command::Bench(b) = cli.command else {
+            panic!("not bench")
+        };
+        let o = b.options();
+        assert_eq!(o.dirs, [PathBuf::from("a"), PathBuf::from("b")]);
+        assert_eq!(o.config, PathBuf::from("c"));
+        assert_eq!(o.json, Some(PathBuf::from("o.json")));
+        assert_eq!((o.baseline, o.threads), (None, Some(2)));
+        assert_eq!(o.overrides[0].key, "solver.rel_gap");
+        let parse = |v: &[&str]| Cli::try_parse_from([&["controller", "bench"], v].concat());
+        assert_eq!(
+            parse(&["a"])
+                .map(|c| match c.command {
+                    Command::Bench(b) => b.config,
+                    _ => PathBuf::new(),
+                })
+                .unwrap(),
+            PathBuf::from(bench::DEFAULT_CONFIG)
+        );
+        for bad in [
+            &["--threads", "1"][..],
+            &["a", "--json"],
+            &["a", "--threads", "0"],
+            &["a", "--threads", "9"],
+            &["a", "--threads", "two"],
+            &["a", "--set", "robot.mass_kg=1"],
+        ] {
+            assert!(parse(bad).is_err(), "{bad:?}");
+        }
+    }
 }

@@ -57,6 +57,8 @@ pub struct RunOptions {
     pub endpoint: Endpoint,
     /// Write every tick's MIQP there (`--dump-miqp`; allocates on every tick).
     pub dump_miqp: Option<PathBuf>,
+    /// `--set controller.…` and `robot.…` overrides, applied to the two files.
+    pub overrides: Vec<crate::config::Override>,
 }
 
 /// Why `controller run` stopped with an error (start-up only: the loop keeps running through
@@ -141,8 +143,8 @@ struct TickOutcome {
 /// Runs the controller until `stop` is set (by the SIGINT/SIGTERM handler). Returns the final
 /// counters, or the start-up error.
 pub fn run(opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, RunError> {
-    let robot = RobotConfig::load(&opts.robot).map_err(err)?;
-    let cfg = ControllerConfig::load(&opts.controller).map_err(err)?;
+    let robot = RobotConfig::load_with(&opts.robot, &opts.overrides).map_err(err)?;
+    let cfg = ControllerConfig::load_with(&opts.controller, &opts.overrides).map_err(err)?;
     let rtc = cfg.runtime;
 
     let pool = alloc::reserve_pool(rtc.alloc_pool_kib * 1024).map_err(err)?;

@@ -433,6 +433,9 @@ pub struct ControllerCommand {
     pub names: IpcNames,
     /// `--dump-miqp`, if any.
     pub dump_miqp: Option<PathBuf>,
+    /// `--set` arguments for the child (the bridge's `controller.…` and `robot.…` overrides,
+    /// as given), so that both processes use the same configuration.
+    pub overrides: Vec<String>,
 }
 
 impl ControllerCommand {
@@ -452,6 +455,10 @@ impl ControllerCommand {
         if let Some(d) = &self.dump_miqp {
             a.push("--dump-miqp".into());
             a.push(d.display().to_string());
+        }
+        for o in &self.overrides {
+            a.push("--set".into());
+            a.push(o.clone());
         }
         a
     }
@@ -957,11 +964,12 @@ mod tests {
                 root: "root".into(),
             },
             dump_miqp: Some("d".into()),
+            overrides: vec!["controller.solver.threads=1".into()],
         };
         assert_eq!(
             cmd.args().join(" "),
             "run --config c.toml --robot r.toml --ipc-prefix p_ --service-root root \
-             --dump-miqp d"
+             --dump-miqp d --set controller.solver.threads=1"
         );
     }
 
@@ -973,6 +981,7 @@ mod tests {
             robot: "r.toml".into(),
             names: IpcNames::fresh(),
             dump_miqp: None,
+            overrides: Vec::new(),
         };
         let e = ControllerProcess::spawn(&cmd, DEFAULT_GRACE)
             .err()
@@ -1025,6 +1034,7 @@ mod tests {
             robot: "r".into(),
             names: IpcNames::fresh(),
             dump_miqp: None,
+            overrides: Vec::new(),
         };
         let mut p = ControllerProcess::spawn(&cmd, Duration::from_millis(200)).unwrap();
         std::thread::sleep(Duration::from_millis(100));
@@ -1045,6 +1055,7 @@ mod tests {
             robot: "r".into(),
             names: IpcNames::fresh(),
             dump_miqp: None,
+            overrides: Vec::new(),
         };
         // `sleep run --config ...` fails at once: its exit is reported, not waited for.
         let mut p = ControllerProcess::spawn(&cmd, DEFAULT_GRACE).unwrap();

@@ -1,11 +1,13 @@
-//! `sim-bridge --scenario FILE.toml --out DIR [options]`
+//! `sim-bridge`: runs a scenario and writes its outputs (docs/outputs.md). `sim-bridge --help`
+//! gives the usage; this file is where it is written.
 //!
-//! Runs a scenario and writes its outputs (DESIGN.md §5). By default the controller runs as a
-//! second process over iceoryx2: the bridge starts `controller run` as a child (the `controller`
-//! file next to this executable unless `--controller-bin`), with the scenario's robot and
-//! controller files and a fresh `--ipc-prefix`, and ends it at the end of the run. `--attach`
-//! talks to a controller started separately with the same `--ipc-prefix`/`--service-root`;
-//! `--in-process` runs the controller in this process (lockstep only, deterministic).
+//! By default the controller runs as a second process over iceoryx2: the bridge starts
+//! `controller run` as a child (the `controller` file next to this executable unless
+//! `--controller-bin`), with the scenario's robot and controller files, the `--set controller.…`
+//! and `robot.…` overrides and a fresh `--ipc-prefix`, and ends it at the end of the run.
+//! `--attach` talks to a controller started separately with the same
+//! `--ipc-prefix`/`--service-root`; `--in-process` runs the controller in this process (lockstep
+//! only, deterministic).
 //!
 //! SIGINT/SIGTERM stop the run: the outputs of what was simulated are written (flagged
 //! `interrupted` in the summary), the child is ended with SIGTERM and reaped, and the exit code is
@@ -18,6 +20,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
+use clap::{CommandFactory, Parser, ValueEnum};
+use controller::config::{Override, OverrideError, Role, PATH_RULE_HELP};
 use sim_bridge::coprocess::{
     default_controller_bin, unique_prefix, ControllerCommand, Coprocess, CoprocessOptions, IpcNames,
 };
@@ -25,24 +29,15 @@ use sim_bridge::report::{self, Summary};
 use sim_bridge::runner::{self, RunLog};
 use sim_bridge::scenario::{Backend, Clock, Scenario};
 
-const USAGE: &str = "usage: sim-bridge --scenario FILE.toml --out DIR
-    [--in-process | --attach] [--clock lockstep|realtime]
-    [--controller-bin PATH] [--ipc-prefix P] [--service-root R]
-    [--plan-timeout-ms MS] [--ready-timeout-ms MS] [--rt-priority N]
-    [--dump-miqp DIR] [--simulator reduced|mujoco]
+/// `--version`: the crate version and the git commit it was built from.
+const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("MIQP_GIT_COMMIT"),
+    ")"
+);
 
-  (default)          start `controller run` as a child process over iceoryx2
-  --in-process       run the controller in this process (lockstep only)
-  --attach           connect to a `controller run` started with the same prefix and root
-  --clock            override the scenario's clock
-  --controller-bin   the controller executable (default: `controller` next to sim-bridge)
-  --ipc-prefix       iceoryx2 file prefix (default: a fresh unique one)
-  --service-root     root of the service names (default: miqp_walk)
-  --plan-timeout-ms  lockstep: longest wait for one plan (default 30000)
-  --ready-timeout-ms longest wait for the controller to be ready (default 30000)
-  --rt-priority      realtime: run the bridge's loop under SCHED_FIFO at N (1-99; default off)
-  --dump-miqp        the controller writes every tick's MIQP there";
-
+/// How the controller runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 enum Mode {
     #[default]
@@ -61,138 +56,137 @@ impl Mode {
     }
 }
 
-#[derive(Debug, Default)]
+/// `--clock`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum ClockArg {
+    /// Simulated time waits for every plan (deterministic).
+    Lockstep,
+    /// The wall clock; the bridge never waits (co-process mode only).
+    Realtime,
+}
+
+/// `--simulator`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum SimulatorArg {
+    /// The cart-table model with real feet.
+    Reduced,
+    /// MuJoCo (not built in).
+    Mujoco,
+}
+
+/// Run a scenario against the walking controller and write its outputs (summary.json, log.csv,
+/// plans.csv, plots).
+///
+/// By default the bridge starts `controller run` as a child process and talks to it over
+/// iceoryx2, giving it the scenario's robot and controller files and the --set controller.… and
+/// robot.… overrides. Exit codes: 0 success (a fall is a result, reported in the summary), 1 the
+/// scenario or the run failed, 2 usage errors.
+#[derive(Parser, Debug)]
+#[command(name = "sim-bridge", version = VERSION, after_help = PATH_RULE_HELP)]
 struct Args {
-    scenario: Option<PathBuf>,
-    out: Option<PathBuf>,
-    mode: Mode,
-    clock: Option<Clock>,
+    /// The scenario file.
+    #[arg(long, value_name = "FILE.toml")]
+    scenario: PathBuf,
+    /// Where the outputs go.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Run the controller in this process (lockstep only, deterministic).
+    #[arg(long, conflicts_with = "attach")]
+    in_process: bool,
+    /// Connect to a `controller run` started with the same --ipc-prefix and --service-root.
+    #[arg(long)]
+    attach: bool,
+    /// Override the scenario's clock.
+    #[arg(long, value_enum)]
+    clock: Option<ClockArg>,
+    /// The controller executable [default: `controller` next to sim-bridge].
+    #[arg(long, value_name = "PATH")]
     controller_bin: Option<PathBuf>,
+    /// iceoryx2 file prefix [default: a fresh unique one].
+    #[arg(long, value_name = "P")]
     ipc_prefix: Option<String>,
+    /// Root of the service names [default: miqp_walk].
+    #[arg(long, value_name = "R")]
     service_root: Option<String>,
+    /// Lockstep: longest wait for one plan (ms) [default: 30000].
+    #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(1..))]
     plan_timeout_ms: Option<u64>,
+    /// Longest wait for the controller to be ready (ms) [default: 30000].
+    #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(1..))]
     ready_timeout_ms: Option<u64>,
+    /// Realtime: run the bridge's loop under SCHED_FIFO at this priority (1-99) [default: off].
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99))]
     rt_priority: Option<i32>,
+    /// The controller writes every tick's MIQP there (miqp-instance/1 files).
+    #[arg(long, value_name = "DIR")]
     dump_miqp: Option<PathBuf>,
-    simulator: Option<Backend>,
-    help: bool,
+    /// Override the scenario's simulator backend.
+    #[arg(long, value_enum)]
+    simulator: Option<SimulatorArg>,
+    /// Override one value of the scenario, controller or robot file (repeatable), e.g.
+    /// scenario.duration_s=3, controller.solver.threads=1, robot.limits.max_step_length_m=0.25.
+    /// The value is a TOML value; a bare word is taken as a string.
+    #[arg(long = "set", value_name = "ROLE.KEY=VALUE", value_parser = any_role)]
+    set: Vec<Override>,
 }
 
-fn parse_ms(name: &str, v: &str) -> Result<u64, String> {
-    match v.parse::<u64>() {
-        Ok(n) if n > 0 => Ok(n),
-        _ => Err(format!(
-            "{name} must be a positive whole number of ms, got \"{v}\""
-        )),
-    }
+fn any_role(text: &str) -> Result<Override, String> {
+    text.parse().map_err(|e: OverrideError| e.message)
 }
 
-fn parse_args(mut it: impl Iterator<Item = String>) -> Result<Args, String> {
-    let mut args = Args::default();
-    let mut modes = Vec::new();
-    while let Some(arg) = it.next() {
-        let (flag, inline) = match arg.split_once('=') {
-            Some((f, v)) if f.starts_with("--") => (f.to_string(), Some(v.to_string())),
-            _ => (arg.clone(), None),
-        };
-        let mut value = |name: &str| -> Result<String, String> {
-            // A following flag is not a value (`--out --in-process`); `--out=--x` is.
-            let v = inline.clone().or_else(|| it.next()).unwrap_or_default();
-            let is_flag = inline.is_none() && v.starts_with("--");
-            if v.is_empty() || is_flag {
-                Err(format!("{name} needs a value"))
-            } else {
-                Ok(v)
-            }
-        };
-        match flag.as_str() {
-            "--scenario" => args.scenario = Some(value("--scenario")?.into()),
-            "--out" => args.out = Some(value("--out")?.into()),
-            "--dump-miqp" => args.dump_miqp = Some(value("--dump-miqp")?.into()),
-            "--controller-bin" => args.controller_bin = Some(value("--controller-bin")?.into()),
-            "--ipc-prefix" => args.ipc_prefix = Some(value("--ipc-prefix")?),
-            "--service-root" => args.service_root = Some(value("--service-root")?),
-            "--plan-timeout-ms" => {
-                let v = value("--plan-timeout-ms")?;
-                args.plan_timeout_ms = Some(parse_ms("--plan-timeout-ms", &v)?);
-            }
-            "--ready-timeout-ms" => {
-                let v = value("--ready-timeout-ms")?;
-                args.ready_timeout_ms = Some(parse_ms("--ready-timeout-ms", &v)?);
-            }
-            "--rt-priority" => {
-                let v = value("--rt-priority")?;
-                args.rt_priority = Some(match v.parse::<i32>() {
-                    Ok(n) if (1..=99).contains(&n) => n,
-                    _ => return Err(format!("--rt-priority must be 1..=99, got \"{v}\"")),
-                });
-            }
-            "--clock" => {
-                let v = value("--clock")?;
-                args.clock = Some(match v.as_str() {
-                    "lockstep" => Clock::Lockstep,
-                    "realtime" => Clock::Realtime,
-                    _ => {
-                        return Err(format!(
-                            "--clock must be \"lockstep\" or \"realtime\", got \"{v}\""
-                        ))
-                    }
-                });
-            }
-            "--simulator" => {
-                let v = value("--simulator")?;
-                args.simulator = Some(Backend::from_name(&v).ok_or_else(|| {
-                    format!("--simulator must be \"reduced\" or \"mujoco\", got \"{v}\"")
-                })?);
-            }
-            "--in-process" if inline.is_none() => modes.push(Mode::InProcess),
-            "--attach" if inline.is_none() => modes.push(Mode::Attach),
-            "--help" | "-h" if inline.is_none() => args.help = true,
-            _ => return Err(format!("unknown argument \"{arg}\"")),
+impl Args {
+    fn mode(&self) -> Mode {
+        match (self.in_process, self.attach) {
+            (true, _) => Mode::InProcess,
+            (_, true) => Mode::Attach,
+            _ => Mode::Child,
         }
     }
-    if args.help {
-        return Ok(args);
+
+    /// The overrides the controller process needs (its own files).
+    fn controller_overrides(&self) -> impl Iterator<Item = &Override> {
+        self.set
+            .iter()
+            .filter(|o| matches!(o.role, Role::Controller | Role::Robot))
     }
-    if args.scenario.is_none() {
-        return Err("missing --scenario FILE.toml".into());
-    }
-    if args.out.is_none() {
-        return Err("missing --out DIR".into());
-    }
-    match modes.as_slice() {
-        [] => {}
-        [m] => args.mode = *m,
-        _ => return Err("--in-process and --attach exclude each other".into()),
-    }
-    if args.mode == Mode::InProcess {
-        for (set, flag) in [
-            (args.controller_bin.is_some(), "--controller-bin"),
-            (args.ipc_prefix.is_some(), "--ipc-prefix"),
-            (args.service_root.is_some(), "--service-root"),
-            (args.plan_timeout_ms.is_some(), "--plan-timeout-ms"),
-            (args.ready_timeout_ms.is_some(), "--ready-timeout-ms"),
-            (args.rt_priority.is_some(), "--rt-priority"),
-        ] {
-            if set {
+
+    /// The combinations clap's declarations do not express.
+    fn check(&self) -> Result<(), String> {
+        if self.mode() == Mode::InProcess {
+            for (set, flag) in [
+                (self.controller_bin.is_some(), "--controller-bin"),
+                (self.ipc_prefix.is_some(), "--ipc-prefix"),
+                (self.service_root.is_some(), "--service-root"),
+                (self.plan_timeout_ms.is_some(), "--plan-timeout-ms"),
+                (self.ready_timeout_ms.is_some(), "--ready-timeout-ms"),
+                (self.rt_priority.is_some(), "--rt-priority"),
+            ] {
+                if set {
+                    return Err(format!(
+                        "{flag} needs the co-process mode (not --in-process)"
+                    ));
+                }
+            }
+        }
+        if self.mode() == Mode::Attach {
+            if self.controller_bin.is_some() {
+                return Err("--controller-bin starts a child: not with --attach".into());
+            }
+            if self.dump_miqp.is_some() {
+                return Err(
+                    "--dump-miqp is passed to a child: with --attach give it to `controller run`"
+                        .into(),
+                );
+            }
+            if let Some(o) = self.controller_overrides().next() {
                 return Err(format!(
-                    "{flag} needs the co-process mode (not --in-process)"
+                    "--set {} is passed to a child: with --attach give it to `controller run`",
+                    o.given
                 ));
             }
         }
+        Ok(())
     }
-    if args.mode == Mode::Attach {
-        if args.controller_bin.is_some() {
-            return Err("--controller-bin starts a child: not with --attach".into());
-        }
-        if args.dump_miqp.is_some() {
-            return Err(
-                "--dump-miqp is passed to a child: with --attach give it to `controller run`"
-                    .into(),
-            );
-        }
-    }
-    Ok(args)
 }
 
 fn main() -> ExitCode {
@@ -204,16 +198,11 @@ fn main() -> ExitCode {
         )
         .init();
 
-    let args = match parse_args(std::env::args().skip(1)) {
-        Ok(a) => a,
-        Err(e) => {
-            eprintln!("sim-bridge: {e}\n{USAGE}");
-            return ExitCode::from(2);
-        }
-    };
-    if args.help {
-        println!("{USAGE}");
-        return ExitCode::SUCCESS;
+    let args = Args::parse();
+    if let Err(e) = args.check() {
+        Args::command()
+            .error(clap::error::ErrorKind::ArgumentConflict, e)
+            .exit();
     }
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -230,10 +219,7 @@ fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     }
-    let Some(scenario_path) = args.scenario.clone() else {
-        unreachable!("checked by parse_args");
-    };
-    let mut scenario = match Scenario::load(&scenario_path) {
+    let mut scenario = match Scenario::load_with(&args.scenario, &args.set) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("sim-bridge: {e}");
@@ -241,12 +227,18 @@ fn main() -> ExitCode {
         }
     };
     if let Some(b) = args.simulator {
-        scenario.simulator = b;
+        scenario.simulator = match b {
+            SimulatorArg::Reduced => Backend::Reduced,
+            SimulatorArg::Mujoco => Backend::Mujoco,
+        };
     }
     if let Some(c) = args.clock {
-        scenario.clock = c;
+        scenario.clock = match c {
+            ClockArg::Lockstep => Clock::Lockstep,
+            ClockArg::Realtime => Clock::Realtime,
+        };
     }
-    if args.mode == Mode::InProcess && scenario.clock == Clock::Realtime {
+    if args.mode() == Mode::InProcess && scenario.clock == Clock::Realtime {
         eprintln!(
             "sim-bridge: clock = \"realtime\" needs the controller in another process; drop \
              --in-process (or use --clock lockstep)"
@@ -258,8 +250,8 @@ fn main() -> ExitCode {
 
 /// Runs the scenario in the chosen mode, writes the outputs and prints the summary.
 fn run(args: &Args, scenario: &Scenario, stop: &Arc<AtomicBool>) -> ExitCode {
-    let out = args.out.clone().expect("checked by parse_args");
-    let (log, exit) = match args.mode {
+    let out = args.out.clone();
+    let (log, exit) = match args.mode() {
         Mode::InProcess => {
             let mut source = match sim_bridge::in_process::InProcess::new(
                 &scenario.robot,
@@ -292,7 +284,7 @@ fn run(args: &Args, scenario: &Scenario, stop: &Arc<AtomicBool>) -> ExitCode {
             if let Some(ms) = args.ready_timeout_ms {
                 opts.ready_timeout = Duration::from_millis(ms);
             }
-            let started = if args.mode == Mode::Attach {
+            let started = if args.mode() == Mode::Attach {
                 Coprocess::attach(&opts, stop.clone())
             } else {
                 let program = match args.controller_bin.clone() {
@@ -307,6 +299,10 @@ fn run(args: &Args, scenario: &Scenario, stop: &Arc<AtomicBool>) -> ExitCode {
                         robot: abs(&scenario.robot_path),
                         names,
                         dump_miqp: args.dump_miqp.clone(),
+                        overrides: args
+                            .controller_overrides()
+                            .map(|o| o.given.clone())
+                            .collect(),
                     };
                     Coprocess::start(&cmd, &opts, stop.clone())
                 })
@@ -349,7 +345,7 @@ fn run(args: &Args, scenario: &Scenario, stop: &Arc<AtomicBool>) -> ExitCode {
         }
     };
     let mut s = report::summarize(&scenario.name, &log);
-    s.mode = args.mode.name().to_string();
+    s.mode = args.mode().name().to_string();
     s.controller_exit = exit;
     if let Err(e) = report::write_all(&out, &log, &s) {
         eprintln!("sim-bridge: {e}");
@@ -440,7 +436,15 @@ mod tests {
     use super::*;
 
     fn parse(args: &[&str]) -> Result<Args, String> {
-        parse_args(args.iter().map(|s| s.to_string()))
+        let a = Args::try_parse_from(std::iter::once("sim-bridge").chain(args.iter().copied()))
+            .map_err(|e| e.to_string())?;
+        a.check()?;
+        Ok(a)
+    }
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        Args::command().debug_assert();
     }
 
     #[test]
@@ -452,12 +456,16 @@ mod tests {
             "--in-process",
             "--simulator",
             "reduced",
+            "--set",
+            "scenario.duration_s=3",
         ])
         .unwrap();
-        assert_eq!(a.scenario, Some("s.toml".into()));
-        assert_eq!(a.out, Some("o".into()));
-        assert_eq!(a.mode, Mode::InProcess);
-        assert_eq!(a.simulator, Some(Backend::Reduced));
+        assert_eq!(a.scenario, PathBuf::from("s.toml"));
+        assert_eq!(a.out, PathBuf::from("o"));
+        assert_eq!(a.mode(), Mode::InProcess);
+        assert_eq!(a.simulator, Some(SimulatorArg::Reduced));
+        assert_eq!(a.set[0].role, Role::Scenario);
+        assert_eq!(a.controller_overrides().count(), 0);
         assert!(parse(&["--scenario", "s.toml"])
             .unwrap_err()
             .contains("--out"));
@@ -467,16 +475,17 @@ mod tests {
             .contains("--fast"));
         assert!(parse(&["--scenario", "--out", "o"])
             .unwrap_err()
-            .contains("needs a value"));
+            .contains("--scenario"));
         assert!(parse(&["--scenario", "s", "--out"])
             .unwrap_err()
-            .contains("needs a value"));
+            .contains("--out"));
         assert!(
             parse(&["--scenario", "s", "--out", "o", "--simulator", "gazebo"])
                 .unwrap_err()
                 .contains("gazebo")
         );
-        assert!(parse(&["--help"]).unwrap().help);
+        let e = parse(&["--scenario", "s", "--out", "o", "--set", "solver.threads=1"]);
+        assert!(e.unwrap_err().contains("unknown role `solver`"));
     }
 
     #[test]
@@ -501,10 +510,14 @@ mod tests {
             "30",
             "--dump-miqp",
             "d",
+            "--set",
+            "controller.solver.threads=1",
+            "--set",
+            "robot.mass_kg=30.0",
         ])
         .unwrap();
-        assert_eq!(a.mode, Mode::Child);
-        assert_eq!(a.clock, Some(Clock::Realtime));
+        assert_eq!(a.mode(), Mode::Child);
+        assert_eq!(a.clock, Some(ClockArg::Realtime));
         assert_eq!(a.controller_bin, Some("/bin/c".into()));
         assert_eq!(a.ipc_prefix.as_deref(), Some("p_"));
         assert_eq!(a.service_root.as_deref(), Some("r"));
@@ -512,25 +525,33 @@ mod tests {
             (a.plan_timeout_ms, a.ready_timeout_ms),
             (Some(500), Some(700))
         );
+        let forwarded: Vec<&str> = a.controller_overrides().map(|o| o.given.as_str()).collect();
+        assert_eq!(
+            forwarded,
+            ["controller.solver.threads=1", "robot.mass_kg=30.0"]
+        );
         let base = ["--scenario", "s", "--out", "o"];
         let with = |extra: &[&str]| {
             let mut v = base.to_vec();
             v.extend_from_slice(extra);
             parse(&v)
         };
-        assert_eq!(with(&["--attach"]).unwrap().mode, Mode::Attach);
+        assert_eq!(with(&["--attach"]).unwrap().mode(), Mode::Attach);
         assert!(with(&["--attach", "--in-process"])
             .unwrap_err()
-            .contains("exclude"));
+            .contains("cannot be used with"));
         assert!(with(&["--in-process", "--ipc-prefix", "p"])
             .unwrap_err()
             .contains("--ipc-prefix"));
         assert!(with(&["--attach", "--dump-miqp", "d"])
             .unwrap_err()
             .contains("--dump-miqp"));
+        assert!(with(&["--attach", "--set", "controller.solver.threads=1"])
+            .unwrap_err()
+            .contains("controller run"));
         assert!(with(&["--plan-timeout-ms", "0"])
             .unwrap_err()
-            .contains("positive"));
+            .contains("--plan-timeout-ms"));
         assert!(with(&["--clock", "fast"]).unwrap_err().contains("fast"));
         assert!(with(&["--rt-priority", "0"])
             .unwrap_err()

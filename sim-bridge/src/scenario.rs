@@ -1,4 +1,5 @@
-//! Scenario files (DESIGN.md §5): what to run, on which robot, with which references and pushes.
+//! Scenario files (docs/outputs.md): what to run, on which robot, with which references and
+//! pushes.
 //!
 //! This module owns reading and checking a scenario TOML. Unknown keys are rejected and every value
 //! is checked; an error ([`ConfigError`]) names the file and the field. Example:
@@ -7,8 +8,8 @@
 //! name = "push_recovery"
 //! duration_s = 6.0
 //! clock = "lockstep"                  # or "realtime" (parsed; needs the co-process mode)
-//! robot = "config/robots/icub.toml"
-//! controller = "config/controller.toml"
+//! robot = "../robots/icub.toml"      # relative to this file's directory
+//! controller = "../controller.toml"
 //! simulator = "reduced"               # or "mujoco" (not built in); default "reduced"
 //! [[velocity]]                        # piecewise-constant CoM velocity reference from start_s on
 //! start_s = 0.0                       # (zero before the first entry; entries sorted by start_s)
@@ -34,14 +35,18 @@
 //! fall_distance_m = 0.15              # CoM this far outside the support = fallen (default 0.15)
 //! ```
 //!
-//! Paths of the robot and controller files are taken relative to the current working directory; if
-//! no file is there, relative to the repository root, taken as the scenario file's directory's
-//! `../..` (scenarios live in `config/scenarios/`). Absolute paths are used as they are.
+//! A scenario may extend another (`extends = "push_recovery.toml"`) and give only what differs,
+//! and `--set scenario.key=value` overrides one value (see `controller::config`). The robot and
+//! controller paths follow the workspace's path rule (`controller::config`): relative to the
+//! directory of the file that names them, or to the working directory when given by `--set`;
+//! absolute paths as they are.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use controller::config::{load_toml, Checker, ConfigError, ControllerConfig, RobotConfig};
+use controller::config::{
+    Checker, ConfigError, ControllerConfig, Document, Override, RobotConfig, Role,
+};
 use serde::de::{self, MapAccess, Visitor};
 use serde::Deserialize;
 
@@ -160,15 +165,25 @@ const T_TOL: f64 = 1e-9;
 impl Scenario {
     /// Reads and checks a scenario file, and the robot and controller files it names.
     pub fn load(path: &Path) -> Result<Scenario, ConfigError> {
-        let file: ScenarioFile = load_toml(path)?;
-        Self::from_file(path, file)
+        Self::load_with(path, &[])
+    }
+
+    /// Reads a scenario file, the robot and controller files it names, applies the overrides
+    /// of each role to its file, and checks them all.
+    pub fn load_with(path: &Path, overrides: &[Override]) -> Result<Scenario, ConfigError> {
+        Self::from_document(Document::load(path)?, overrides)
     }
 
     /// Parses scenario text as if read from `path` (used to name the file in errors and to find
-    /// the robot and controller files).
+    /// the files it names).
     pub fn parse(path: &Path, text: &str) -> Result<Scenario, ConfigError> {
-        let file: ScenarioFile = controller::config::parse_toml(path, text)?;
-        Self::from_file(path, file)
+        Self::from_document(Document::parse(path, text)?, &[])
+    }
+
+    fn from_document(mut doc: Document, overrides: &[Override]) -> Result<Scenario, ConfigError> {
+        doc.apply(overrides, Role::Scenario)?;
+        let file: ScenarioFile = doc.deserialize()?;
+        Self::from_file(&doc, file, overrides)
     }
 
     /// The CoM velocity reference at time `t` (m/s).
@@ -192,8 +207,12 @@ impl Scenario {
         f
     }
 
-    fn from_file(path: &Path, file: ScenarioFile) -> Result<Scenario, ConfigError> {
-        let c = Checker::new(path);
+    fn from_file(
+        doc: &Document,
+        file: ScenarioFile,
+        overrides: &[Override],
+    ) -> Result<Scenario, ConfigError> {
+        let c = doc.checker();
         if file.name.trim().is_empty() {
             return Err(c.err("name", "must not be empty".into()));
         }
@@ -244,10 +263,10 @@ impl Scenario {
             c.finite2(&f("force_n"), p.force_n)?;
         }
 
-        let robot_path = resolve(path, &file.robot, "robot", &c)?;
-        let controller_path = resolve(path, &file.controller, "controller", &c)?;
-        let robot = RobotConfig::load(&robot_path)?;
-        let controller = ControllerConfig::load(&controller_path)?;
+        let robot_path = resolve(doc, &file.robot, "robot", &c)?;
+        let controller_path = resolve(doc, &file.controller, "controller", &c)?;
+        let robot = RobotConfig::load_with(&robot_path, overrides)?;
+        let controller = ControllerConfig::load_with(&controller_path, overrides)?;
 
         let mut initial = InitialState::standing(&robot);
         if let Some(ini) = &file.initial {
@@ -281,7 +300,7 @@ impl Scenario {
         }
 
         Ok(Scenario {
-            path: path.to_path_buf(),
+            path: doc.path().to_path_buf(),
             name: file.name,
             duration_s: file.duration_s,
             clock,
@@ -299,22 +318,18 @@ impl Scenario {
     }
 }
 
-/// Finds a file named in a scenario: relative to the CWD, else to the scenario's `../..`.
-fn resolve(scenario: &Path, p: &Path, field: &str, c: &Checker) -> Result<PathBuf, ConfigError> {
-    if p.is_absolute() || p.exists() {
-        return Ok(p.to_path_buf());
-    }
-    let dir = scenario.parent().unwrap_or(Path::new(""));
-    let from_root = dir.join("../..").join(p);
-    if from_root.exists() {
-        return Ok(from_root);
+/// The file a scenario names at `field`, by the path rule (see the module docs).
+fn resolve(doc: &Document, p: &Path, field: &str, c: &Checker) -> Result<PathBuf, ConfigError> {
+    let path = doc.resolve_path(field, p);
+    if path.is_file() {
+        return Ok(path);
     }
     Err(c.err(
         field,
         format!(
-            "no file {} (looked relative to the current directory and at {})",
-            p.display(),
-            from_root.display()
+            "no file {} (paths in a file are relative to its directory, paths given by --set to \
+             the working directory)",
+            path.display()
         ),
     ))
 }
@@ -527,7 +542,7 @@ mod tests {
         );
         assert_err(&unsorted, "velocity[2].start_s", "sorted");
         assert_err(
-            &good.replace("config/robots/icub.toml", "config/robots/none.toml"),
+            &good.replace("../robots/icub.toml", "../robots/none.toml"),
             "robot",
             "none.toml",
         );

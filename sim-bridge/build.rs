@@ -1,0 +1,3 @@
+//! Build script: the git commit for `--version` (the same script as the controller's).
+
+include!("../controller/build.rs");
