@@ -870,6 +870,144 @@ mod tests {
         }
     }
 
+    fn config_dir() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../config")
+    }
+
+    fn sets(v: &[&str]) -> Vec<Override> {
+        v.iter().map(|s| s.parse().unwrap()).collect()
+    }
+
+    #[test]
+    fn the_realtime_config_is_the_base_with_its_overrides() {
+        let base = ControllerConfig::load(&config_dir().join("controller.toml")).unwrap();
+        let rt = ControllerConfig::load(&config_dir().join("controller_realtime.toml")).unwrap();
+        let mut expected = base;
+        expected.horizon.binary_period_s = 0.2;
+        expected.solver.deadline_ms = 60.0;
+        expected.runtime.hard_deadline_ms = 90.0;
+        assert_eq!(rt, expected);
+    }
+
+    #[test]
+    fn set_overrides_the_controller_and_robot_files() {
+        let dir = config_dir();
+        let s = sets(&[
+            "controller.solver.threads=1",
+            "controller.runtime.cpu_affinity=[0, 1]",
+            "robot.limits.max_step_length_m=0.25",
+        ]);
+        let c = ControllerConfig::load_with(&dir.join("controller.toml"), &s).unwrap();
+        assert_eq!(c.solver.threads, 1);
+        assert_eq!(c.runtime.cpu_affinity.as_slice(), &[0, 1]);
+        let r = RobotConfig::load_with(&dir.join("robots/icub.toml"), &s).unwrap();
+        assert_eq!(r.limits.max_step_length_m, 0.25);
+        assert_eq!(r.mass_kg, 33.0, "the other values stay");
+    }
+
+    #[test]
+    fn bad_sets_are_named() {
+        let path = config_dir().join("controller.toml");
+        let cases = [
+            (
+                "controller.solver.thread=1",
+                "solver.thread",
+                "unknown field",
+            ),
+            (
+                "controller.solver.threads=\"two\"",
+                "solver.threads",
+                "invalid type",
+            ),
+            (
+                "controller.solver.threads=0",
+                "solver.threads",
+                "must be 1 to",
+            ),
+            ("controller.horizon=3", "horizon", "invalid type"),
+            (
+                "controller.solver.threads.x=1",
+                "solver.threads",
+                "not a table",
+            ),
+        ];
+        for (set, field, needle) in cases {
+            let err = ControllerConfig::load_with(&path, &sets(&[set])).unwrap_err();
+            let shown = err.to_string();
+            assert_eq!(err.field, field, "{set}: {shown}");
+            assert!(
+                shown.contains(needle) && shown.contains(set),
+                "{set}: {shown}"
+            );
+            assert!(shown.contains("controller.toml"), "{shown}");
+        }
+    }
+
+    #[test]
+    fn errors_name_the_file_the_value_came_from() {
+        let dir = std::env::temp_dir().join(format!("miqp-config-origin-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let base = config_dir().join("controller.toml");
+        let over = dir.join("over.toml");
+        let write = |body: &str| {
+            let text = format!("extends = {:?}\n{body}", base.display().to_string());
+            std::fs::write(&over, text).unwrap();
+        };
+        write("[solver]\nthreads = 0\n");
+        let err = ControllerConfig::load(&over).unwrap_err();
+        assert_eq!(
+            (err.file.as_path(), err.field.as_str()),
+            (over.as_path(), "solver.threads")
+        );
+        write("[solver]\nthread = 1\n");
+        let err = ControllerConfig::load(&over).unwrap_err();
+        assert_eq!(
+            (err.file.as_path(), err.field.as_str()),
+            (over.as_path(), "solver.thread")
+        );
+        // A check across two values names the field it reports.
+        write("[runtime]\nhard_deadline_ms = 5.0\n");
+        let s = sets(&["controller.solver.deadline_ms=10.0"]);
+        let err = ControllerConfig::load_with(&over, &s).unwrap_err();
+        assert_eq!(
+            (err.file.as_path(), err.field.as_str()),
+            (over.as_path(), "runtime.hard_deadline_ms")
+        );
+        write("[solver]\nthreads = \"two\"\n");
+        let err = ControllerConfig::load(&over).unwrap_err();
+        assert_eq!(
+            (err.file.as_path(), err.field.as_str()),
+            (over.as_path(), "solver.threads")
+        );
+        // A bad value of a base is the base's, even when read through a file extending it.
+        let bad_base = dir.join("bad_base.toml");
+        let text = format!(
+            "extends = {:?}\n[weights]\njerk = 0.0\n",
+            base.display().to_string()
+        );
+        std::fs::write(&bad_base, text).unwrap();
+        let top = dir.join("top.toml");
+        std::fs::write(&top, "extends = \"bad_base.toml\"\n[solver]\nthreads = 1\n").unwrap();
+        let err = ControllerConfig::load(&top).unwrap_err();
+        assert_eq!(
+            (err.file.as_path(), err.field.as_str()),
+            (bad_base.as_path(), "weights.jerk")
+        );
+        write("[solver]\nrel_gap = -1.0\n");
+        let err = ControllerConfig::load(&over).unwrap_err();
+        assert_eq!(err.file, over);
+        write("");
+        let err = ControllerConfig::load_with(&over, &sets(&["controller.weights.jerk=0.0"]))
+            .unwrap_err();
+        assert_eq!(err.file, over, "a --set value names the file it was set in");
+        assert!(
+            err.to_string()
+                .contains("--set controller.weights.jerk=0.0"),
+            "{err}"
+        );
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
     #[test]
     fn binary_period_must_divide_horizon() {
         let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../config"));

@@ -481,6 +481,110 @@ mod tests {
     }
 
     #[test]
+    fn the_realtime_push_extends_the_push() {
+        let push = Scenario::load(&scenarios_dir().join("push_recovery.toml")).unwrap();
+        let rt = Scenario::load(&scenarios_dir().join("push_recovery_realtime.toml")).unwrap();
+        assert_eq!(rt.name, "push_recovery_realtime");
+        assert_eq!(rt.clock, Clock::Realtime);
+        assert_eq!(
+            (rt.pushes.clone(), rt.velocity.clone()),
+            (push.pushes, push.velocity)
+        );
+        assert_eq!(rt.controller.solver.deadline_ms, 60.0);
+        assert_eq!(
+            rt.controller_path,
+            scenarios_dir().join("../controller_realtime.toml")
+        );
+        assert_eq!(rt.robot, push.robot);
+    }
+
+    #[test]
+    fn set_overrides_each_role_and_paths_follow_the_rule() {
+        let sets: Vec<Override> = [
+            "scenario.duration_s=3",
+            "scenario.clock=realtime",
+            "scenario.initial.com_vel=[0.1, 0.0]",
+            "controller.solver.threads=1",
+            "robot.limits.max_step_length_m=0.25",
+        ]
+        .iter()
+        .map(|s| s.parse().unwrap())
+        .collect();
+        let sc = Scenario::load_with(&scenarios_dir().join("push_recovery.toml"), &sets).unwrap();
+        assert_eq!((sc.duration_s, sc.clock), (3.0, Clock::Realtime));
+        assert_eq!(sc.initial.com_vel, [0.1, 0.0]);
+        assert_eq!(sc.controller.solver.threads, 1);
+        assert_eq!(sc.robot.limits.max_step_length_m, 0.25);
+        // In a file: relative to its directory, whatever the working directory.
+        assert_eq!(
+            sc.robot_path,
+            scenarios_dir().join("../robots/icub.toml"),
+            "relative to config/scenarios/"
+        );
+        // Given by --set: relative to the working directory (the package's, under cargo).
+        let here = "scenario.robot=../config/robots/icub.toml".parse().unwrap();
+        let sc = Scenario::load_with(&scenarios_dir().join("walk_forward.toml"), &[here]).unwrap();
+        assert_eq!(sc.robot_path, Path::new("../config/robots/icub.toml"));
+        let bad = "scenario.duration_s=\"long\"".parse().unwrap();
+        let err = Scenario::load_with(&scenarios_dir().join("walk_forward.toml"), &[bad])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("duration_s") && err.contains("--set"), "{err}");
+    }
+
+    #[test]
+    fn paths_in_an_overlay_are_relative_to_the_file_that_wrote_them() {
+        let dir = std::env::temp_dir().join(format!("sb-scenario-paths-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("robots")).unwrap();
+        let icub = scenarios_dir().join("../robots/icub.toml");
+        std::fs::write(
+            dir.join("robots/light.toml"),
+            format!(
+                "extends = {:?}\nmass_kg = 20.0\n",
+                icub.display().to_string()
+            ),
+        )
+        .unwrap();
+        let base = scenarios_dir().join("push_recovery.toml");
+        let top = dir.join("light_push.toml");
+        std::fs::write(
+            &top,
+            format!(
+                "extends = {:?}\nrobot = \"robots/light.toml\"\n",
+                base.display().to_string()
+            ),
+        )
+        .unwrap();
+        let sc = Scenario::load(&top).unwrap();
+        assert_eq!(sc.robot_path, dir.join("robots/light.toml"));
+        assert_eq!(sc.robot.mass_kg, 20.0);
+        // The controller path still comes from the base, relative to the base's directory.
+        assert_eq!(
+            sc.controller_path,
+            scenarios_dir().join("../controller.toml")
+        );
+        std::fs::write(
+            &top,
+            format!(
+                "extends = {:?}\nrobot = \"none.toml\"\n",
+                base.display().to_string()
+            ),
+        )
+        .unwrap();
+        let err = Scenario::load(&top).unwrap_err();
+        assert_eq!(
+            (err.file.as_path(), err.field.as_str()),
+            (top.as_path(), "robot")
+        );
+        assert!(
+            err.to_string()
+                .contains(&dir.join("none.toml").display().to_string()),
+            "{err}"
+        );
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
     fn simulator_table_and_initial_state() {
         let t = text("push_recovery.toml").replace(
             "simulator = \"reduced\"",
