@@ -25,8 +25,10 @@ fn scratch(name: &str) -> PathBuf {
     d
 }
 
+/// `controller bench ARGS` from the repository root (where the default `--config` is).
 fn bench(args: &[&Path]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_controller"))
+        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
         .arg("bench")
         .args(args)
         .output()
@@ -149,16 +151,18 @@ fn bench_prints_a_row_per_scenario_and_writes_json() {
     assert!(summary[0]["time_ms"]["p50"].as_f64().unwrap() > 0.0);
     assert_eq!(v["warm_cold_node_ratio"].as_array().unwrap().len(), 3);
 
-    // Against itself as the baseline: on one thread the node counts are deterministic.
+    // Against itself as the baseline: on one thread the node counts are deterministic (one
+    // thread asked for by --set this time).
     let (code, stdout, stderr) = bench(&[
         &walk,
         &toy,
         Path::new("--baseline"),
         &json,
-        Path::new("--threads"),
-        Path::new("1"),
+        Path::new("--set"),
+        Path::new("controller.solver.threads=1"),
     ]);
     assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains(", 1 thread, no deadline"), "{stdout}");
     assert!(stdout.contains("vs baseline"), "{stdout}");
     let compared = stdout.lines().filter(|l| l.ends_with(", 1.00x")).count();
     assert_eq!(compared, 6, "{stdout}");
@@ -220,6 +224,16 @@ fn bad_inputs_are_reported_with_the_file() {
     assert!(err.contains("nowhere.toml"), "{err}");
     let (code, _out, err) = bench(&[Path::new("--json")]);
     assert_eq!(code, 2);
-    assert!(err.contains("--json needs a value"), "{err}");
+    assert!(err.contains("--json <OUT>"), "{err}");
+    let (code, _out, err) = bench(&[
+        &good,
+        Path::new("--set"),
+        Path::new("controller.solver.gap=1"),
+    ]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("controller.toml") && err.contains("solver.gap") && err.contains("--set"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(root);
 }

@@ -104,3 +104,48 @@ fn bad_instance_files_are_reported_with_the_field() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--time-limit-ms"));
     let _ = std::fs::remove_dir_all(dir);
 }
+
+fn controller(args: &[&str]) -> (Option<i32>, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_controller"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn version_help_and_suggestions() {
+    let (code, out, _) = controller(&["--version"]);
+    assert_eq!(code, Some(0));
+    assert!(
+        out.starts_with("controller ") && out.contains("(commit "),
+        "{out}"
+    );
+    let (code, out, _) = controller(&["solve", "--help"]);
+    assert_eq!(code, Some(0));
+    for flag in ["--time-limit-ms", "--rel-gap", "--abs-gap", "--max-nodes"] {
+        assert!(
+            out.contains(flag),
+            "solve --help does not mention {flag}:\n{out}"
+        );
+    }
+    let (code, out, _) = controller(&["run", "--help"]);
+    assert_eq!(code, Some(0));
+    assert!(
+        out.contains("--set") && out.contains("working directory"),
+        "{out}"
+    );
+    let (code, _, err) = controller(&["solve", "x.json", "--rel-gpa", "1e-3"]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("'--rel-gap'"), "no suggestion: {err}");
+    let (code, _, err) = controller(&["bnch"]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("'bench'"), "no suggestion: {err}");
+    let (code, _, err) = controller(&["run", "--set", "scenario.duration_s=3"]);
+    assert_eq!(code, Some(2));
+    assert!(err.contains("no scenario file"), "{err}");
+}

@@ -55,6 +55,36 @@ fn help_and_usage_errors() {
 }
 
 #[test]
+fn version_suggestions_and_bad_sets() {
+    let o = bridge(&["--version"]);
+    assert!(o.status.success());
+    let v = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        v.starts_with("sim-bridge ") && v.contains("(commit "),
+        "{v}"
+    );
+    let s = scenario();
+    let s = s.to_str().unwrap();
+    let o = bridge(&["--scenario", s, "--out", "o", "--in-proces"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("'--in-process'"), "{}", stderr(&o));
+    let out = std::env::temp_dir().join(format!("sb-cli-set-{}", std::process::id()));
+    let out = out.to_str().unwrap();
+    for (set, code, needle) in [
+        ("duration_s=3", 2, "`duration_s` names no role"),
+        ("scenario.duraton_s=3", 1, "unknown field `duraton_s`"),
+        ("controller.solver.threads=\"two\"", 1, "solver.threads"),
+        ("robot.limits.max_step_length_m=-1.0", 1, "icub.toml"),
+    ] {
+        let o = bridge(&["--scenario", s, "--out", out, "--in-process", "--set", set]);
+        assert_eq!(o.status.code(), Some(code), "{set}: {}", stderr(&o));
+        let e = stderr(&o);
+        assert!(e.contains(needle) && e.contains(set), "{set}: {e}");
+    }
+    assert!(!Path::new(out).exists(), "no outputs without a run");
+}
+
+#[test]
 fn a_missing_controller_binary_is_named() {
     let out = std::env::temp_dir().join(format!("sb-cli-{}", std::process::id()));
     let child = Command::new(env!("CARGO_BIN_EXE_sim-bridge"))

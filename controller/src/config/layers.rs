@@ -98,9 +98,15 @@ impl FromStr for Override {
             .split_once('=')
             .ok_or_else(|| fail("expected role.key=value".into()))?;
         let path = path.trim();
-        let (role, key) = path
-            .split_once('.')
-            .ok_or_else(|| fail(format!("`{path}` names no key: expected role.key=value")))?;
+        let (role, key) = path.split_once('.').ok_or_else(|| {
+            fail(match Role::from_name(path) {
+                Some(_) => format!("`{path}` names no key: expected role.key=value"),
+                None => format!(
+                    "`{path}` names no role: expected role.key=value, the role controller, \
+                     robot or scenario"
+                ),
+            })
+        })?;
         let role = Role::from_name(role).ok_or_else(|| {
             fail(format!(
                 "unknown role `{role}`: expected controller, robot or scenario"
@@ -540,6 +546,7 @@ mod tests {
         for (bad, needle) in [
             ("solver.threads=1", "unknown role `solver`"),
             ("controller=1", "names no key"),
+            ("threads=1", "names no role"),
             ("controller.solver.threads", "role.key=value"),
             ("controller.solver..threads=1", "dotted key"),
             ("controller.solver.threads=[1,", "not a TOML value"),
