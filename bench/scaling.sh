@@ -2,12 +2,12 @@
 # bench/scaling.sh: solve time and nodes against the horizon and the binary grid.
 #
 # For every horizon (1.0, 1.5, 2.0 s: `steps` = 10, 15, 20 at period_s = 0.1) and binary grid
-# (`binary_period_s` = 0.1, 0.2), a copy of config/controller.toml with those values runs
-# push_recovery and walk_forward in-process (lockstep, warm-started as in the controller, no
-# deadline). From each run's summary.json and plans.csv: certified ticks, solve time
-# p50/p90/p99/max, nodes p50/max/mean, and what the robot did (fall, steps, mean velocity over
-# the last 2 s). One table row per configuration and scenario goes to OUT/scaling.txt. For cold
-# solves as well, run `bench/run_bench.sh --quick --config OUT/NAME.toml` on a configuration.
+# (`binary_period_s` = 0.1, 0.2), a controller file extending config/controller.toml with those
+# values runs push_recovery and walk_forward in-process (lockstep, warm-started, no deadline).
+# From each run's summary.json and plans.csv: certified ticks, solve time p50/p90/p99/max, nodes
+# p50/max/mean, and what the robot did (fall, steps, mean velocity over the last 2 s). One table
+# row per configuration and scenario goes to OUT/scaling.txt. For cold solves as well, run
+# `bench/run_bench.sh --quick --config OUT/NAME.toml` on a configuration.
 #
 #   bench/scaling.sh [--out DIR] [--timeout S]
 #
@@ -22,7 +22,7 @@ while [ $# -gt 0 ]; do
     case "$1" in
         --out) out=${2:?--out needs a value}; shift 2 ;;
         --timeout) limit=${2:?--timeout needs a value}; shift 2 ;;
-        -h|--help) sed -n '2,17p' "${BASH_SOURCE[0]}"; exit 0 ;;
+        -h|--help) sed -n '2,/^set -euo/{/^set -euo/d;p}' "${BASH_SOURCE[0]}"; exit 0 ;;
         *) echo "scaling.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -41,18 +41,16 @@ for steps in 10 15 20; do
         horizon=$(awk -v s="$steps" 'BEGIN { printf "%.1f", s * 0.1 }')
         name="h${horizon}_g${grid}"
         cfg="$out/$name.toml"
-        sed -e "s/^steps = .*/steps = $steps/" -e "s/^binary_period_s = .*/binary_period_s = $grid/" \
-            config/controller.toml >"$cfg"
+        printf 'extends = "%s"\n[horizon]\nsteps = %s\nbinary_period_s = %s\n' \
+            "$root/config/controller.toml" "$steps" "$grid" >"$cfg"
         for sc in push_recovery walk_forward; do
-            copy="$out/$name.$sc.toml"
-            sed -e "s|^controller = .*|controller = \"$cfg\"|" \
-                -e "s|^robot = \"\(.*\)\"|robot = \"$root/\1\"|" "config/scenarios/$sc.toml" >"$copy"
             run="$out/$name/$sc"
             mkdir -p "$out/$name"
             echo "== $name $sc"
             status=0
-            timeout "$limit" ./target/release/sim-bridge --scenario "$copy" --out "$run" \
-                --in-process >"$run.log" 2>&1 || status=$?
+            timeout "$limit" ./target/release/sim-bridge --scenario "config/scenarios/$sc.toml" \
+                --set "scenario.controller=\"$cfg\"" --out "$run" --in-process >"$run.log" 2>&1 \
+                || status=$?
             if [ "$status" -eq 0 ]; then
                 python3 - "$run" "$horizon" "$grid" "$sc" >>"$table" <<'PY'
 import csv, json, sys

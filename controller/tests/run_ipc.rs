@@ -34,21 +34,15 @@ fn config_dir() -> PathBuf {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../config")).to_path_buf()
 }
 
-/// The shipped controller file with `solver.deadline_ms` and the `[runtime]` section replaced.
-fn controller_file(prefix: &str, deadline_ms: f64, runtime: &str) -> PathBuf {
-    let text = std::fs::read_to_string(config_dir().join("controller.toml")).unwrap();
-    let text = &text[..text.find("[runtime]").unwrap_or(text.len())];
-    let text = text.replace(
-        "deadline_ms = 0.0",
-        &format!("deadline_ms = {deadline_ms:?}"),
-    );
-    let path = std::env::temp_dir().join(format!("{prefix}controller.toml"));
-    std::fs::write(
-        &path,
-        format!("{text}\n[runtime]\nmlockall = false\n{runtime}\n"),
-    )
-    .unwrap();
-    path
+/// `--set` arguments over the shipped controller file: `solver.deadline_ms`, memory not
+/// locked, and the given `[runtime]` values (`key=value`).
+fn controller_sets(deadline_ms: f64, runtime: &[&str]) -> Vec<String> {
+    let mut sets = vec![
+        format!("controller.solver.deadline_ms={deadline_ms:?}"),
+        "controller.runtime.mlockall=false".to_string(),
+    ];
+    sets.extend(runtime.iter().map(|kv| format!("controller.runtime.{kv}")));
+    sets
 }
 
 /// The robot side: the contract's services and the bridge's ports.
@@ -206,12 +200,14 @@ struct Controller {
 }
 
 impl Controller {
-    fn start(prefix: &str, controller: &Path) -> Controller {
+    /// `controller run` on the shipped files with the `--set` arguments `sets`.
+    fn start(prefix: &str, sets: &[String]) -> Controller {
         let log = std::env::temp_dir().join(format!("{prefix}controller.log"));
         let child = Command::new(env!("CARGO_BIN_EXE_controller"))
             .arg("run")
             .arg("--config")
-            .arg(controller)
+            .arg(config_dir().join("controller.toml"))
+            .args(sets.iter().flat_map(|s| ["--set", s.as_str()]))
             .arg("--robot")
             .arg(config_dir().join("robots/icub.toml"))
             .arg("--ipc-prefix")
@@ -310,8 +306,7 @@ fn close(peer: Peer, prefix: &str) {
 #[test]
 fn run_answers_every_state_and_exits_cleanly_on_sigterm() {
     let prefix = unique_prefix("smoke");
-    let cfg = controller_file(&prefix, 0.0, "");
-    let mut ctl = Controller::start(&prefix, &cfg);
+    let mut ctl = Controller::start(&prefix, &controller_sets(0.0, &[]));
     let peer = Peer::open(&prefix);
     let ready = peer.telemetry_until(|_| true);
     assert_eq!(ready.ticks, 0, "the ready telemetry comes before any tick");
@@ -366,14 +361,13 @@ fn run_answers_every_state_and_exits_cleanly_on_sigterm() {
     println!("SIGTERM -> exit 0 in {took:?}");
     close(peer, &prefix);
     assert_eq!(leftovers(&prefix), Vec::<PathBuf>::new(), "{log}");
-    let _ = std::fs::remove_file(cfg);
 }
 
 #[test]
 fn injected_delays_miss_the_deadline_and_fall_back() {
     let prefix = unique_prefix("delay");
-    let cfg = controller_file(&prefix, 5.0, "debug_delay_every = 2\ndebug_delay_ms = 20.0");
-    let mut ctl = Controller::start(&prefix, &cfg);
+    let sets = controller_sets(5.0, &["debug_delay_every=2", "debug_delay_ms=20.0"]);
+    let mut ctl = Controller::start(&prefix, &sets);
     let peer = Peer::open(&prefix);
     peer.telemetry_until(|_| true);
     let mut statuses = Vec::new();
@@ -394,7 +388,6 @@ fn injected_delays_miss_the_deadline_and_fall_back() {
     let (status, _) = ctl.terminate(Duration::from_secs(5));
     assert_eq!(status.and_then(|s| s.code()), Some(0), "{}", ctl.log());
     close(peer, &prefix);
-    let _ = std::fs::remove_file(cfg);
 }
 
 #[test]
@@ -402,14 +395,15 @@ fn watchdog_answers_a_stalled_tick_first() {
     let prefix = unique_prefix("watchdog");
     let hard_ms = 100.0;
     let stall_ms = 800.0;
-    let cfg = controller_file(
-        &prefix,
+    let sets = controller_sets(
         5.0,
-        &format!(
-            "hard_deadline_ms = {hard_ms:?}\ndebug_delay_every = 3\ndebug_delay_ms = {stall_ms:?}"
-        ),
+        &[
+            &format!("hard_deadline_ms={hard_ms:?}"),
+            "debug_delay_every=3",
+            &format!("debug_delay_ms={stall_ms:?}"),
+        ],
     );
-    let mut ctl = Controller::start(&prefix, &cfg);
+    let mut ctl = Controller::start(&prefix, &sets);
     let peer = Peer::open(&prefix);
     peer.telemetry_until(|_| true);
     for seq in 1..=2 {
@@ -449,7 +443,6 @@ fn watchdog_answers_a_stalled_tick_first() {
     let (status, _) = ctl.terminate(Duration::from_secs(5));
     assert_eq!(status.and_then(|s| s.code()), Some(0), "{}", ctl.log());
     close(peer, &prefix);
-    let _ = std::fs::remove_file(cfg);
 }
 
 /// `VmRSS` and `VmHWM` of process `pid` (KiB).
@@ -477,9 +470,7 @@ fn memory_of_the_controller_process_over_many_ticks() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(100_000);
     let prefix = unique_prefix("memory");
-    let cfg = std::env::temp_dir().join(format!("{prefix}controller.toml"));
-    std::fs::copy(config_dir().join("controller.toml"), &cfg).unwrap();
-    let mut ctl = Controller::start(&prefix, &cfg);
+    let mut ctl = Controller::start(&prefix, &[]);
     let peer = Peer::open(&prefix);
     peer.telemetry_until(|_| true);
     let pid = ctl.child.id();

@@ -132,72 +132,14 @@ fn realtime_lock() -> RealtimeLock {
     RealtimeLock(f)
 }
 
-/// A copy of a shipped scenario in `dir`, with absolute robot/controller paths, the controller
-/// file `controller` (default: the shipped one), and the given replacements of whole lines
-/// (`key = ...` → `replacement`) or appended lines.
-fn scenario_copy(
-    dir: &Path,
-    base: &str,
-    name: &str,
-    controller: Option<&Path>,
-    lines: &[(&str, &str)],
-) -> PathBuf {
-    let text = std::fs::read_to_string(repo().join("config/scenarios").join(base)).unwrap();
-    let robot = repo().join("config/robots/icub.toml");
-    let ctrl = controller.map_or(repo().join("config/controller.toml"), Path::to_path_buf);
-    let mut out = Vec::new();
-    let mut used = vec![false; lines.len()];
-    for line in text.lines() {
-        let key = line.split('=').next().unwrap_or("").trim();
-        let line = match key {
-            "robot" => format!("robot = {:?}", robot.display().to_string()),
-            "controller" => format!("controller = {:?}", ctrl.display().to_string()),
-            _ => match lines.iter().position(|(k, _)| *k == key) {
-                Some(i) => {
-                    used[i] = true;
-                    lines[i].1.to_string()
-                }
-                None => line.to_string(),
-            },
-        };
-        out.push(line);
-    }
-    for (i, (k, v)) in lines.iter().enumerate() {
-        assert!(
-            used[i],
-            "{base} has no line `{k} = ...` to replace with `{v}`"
-        );
-    }
-    let path = dir.join(name);
-    std::fs::write(&path, out.join("\n") + "\n").unwrap();
-    path
+/// A shipped scenario file.
+fn scenario(name: &str) -> PathBuf {
+    repo().join("config/scenarios").join(name)
 }
 
-/// A copy of the shipped controller file with some `key = value` lines replaced (each key must
-/// be there once).
-fn controller_copy(dir: &Path, values: &[(&str, &str)]) -> PathBuf {
-    let text = std::fs::read_to_string(repo().join("config/controller.toml")).unwrap();
-    let mut out = Vec::new();
-    let mut used = vec![0; values.len()];
-    for line in text.lines() {
-        let key = line.split('=').next().unwrap_or("").trim();
-        match values.iter().position(|(k, _)| *k == key) {
-            Some(i) if !line.trim_start().starts_with('#') => {
-                used[i] += 1;
-                out.push(format!("{key} = {}", values[i].1));
-            }
-            _ => out.push(line.to_string()),
-        }
-    }
-    for (i, (k, _)) in values.iter().enumerate() {
-        assert_eq!(
-            used[i], 1,
-            "config/controller.toml must set `{k}` exactly once"
-        );
-    }
-    let path = dir.join("controller.toml");
-    std::fs::write(&path, out.join("\n") + "\n").unwrap();
-    path
+/// `["--set", a, "--set", b, …]` for the overrides `sets`.
+fn set_args<'a>(sets: &[&'a str]) -> Vec<&'a str> {
+    sets.iter().flat_map(|s| ["--set", *s]).collect()
 }
 
 fn read_summary(out: &Path) -> Value {
@@ -258,8 +200,9 @@ fn run_bridge(args: &[&str], limit: Duration) -> ExitStatus {
     p.finish(limit)
 }
 
-/// Runs `scenario` in process and as a co-process (lockstep), and compares what the robot did.
-fn lockstep_matches_in_process(test: &str, scenario: &Path, limit: Duration) {
+/// Runs `scenario` with the overrides `sets` in process and as a co-process (lockstep), and
+/// compares what the robot did.
+fn lockstep_matches_in_process(test: &str, scenario: &Path, sets: &[&str], limit: Duration) {
     let dir = temp_dir(test);
     let pre = prefix(test);
     let (inp, cop) = (dir.join("in_process"), dir.join("coprocess"));
@@ -267,12 +210,16 @@ fn lockstep_matches_in_process(test: &str, scenario: &Path, limit: Duration) {
     let t0 = Instant::now();
     let st = run_bridge(
         &[
-            "--scenario",
-            s,
-            "--out",
-            inp.to_str().unwrap(),
-            "--in-process",
-        ],
+            &[
+                "--scenario",
+                s,
+                "--out",
+                inp.to_str().unwrap(),
+                "--in-process",
+            ],
+            &set_args(sets)[..],
+        ]
+        .concat(),
         limit,
     );
     assert!(st.success(), "in-process run: {st}");
@@ -280,15 +227,19 @@ fn lockstep_matches_in_process(test: &str, scenario: &Path, limit: Duration) {
     let controller = bin("controller");
     let st = run_bridge(
         &[
-            "--scenario",
-            s,
-            "--out",
-            cop.to_str().unwrap(),
-            "--controller-bin",
-            controller.to_str().unwrap(),
-            "--ipc-prefix",
-            &pre,
-        ],
+            &[
+                "--scenario",
+                s,
+                "--out",
+                cop.to_str().unwrap(),
+                "--controller-bin",
+                controller.to_str().unwrap(),
+                "--ipc-prefix",
+                &pre,
+            ],
+            &set_args(sets)[..],
+        ]
+        .concat(),
         limit,
     );
     assert!(st.success(), "co-process run: {st}");
@@ -356,14 +307,15 @@ fn lockstep_matches_in_process(test: &str, scenario: &Path, limit: Duration) {
 
 #[test]
 fn lockstep_push_recovery_coprocess_gives_the_in_process_footsteps() {
-    let dir = temp_dir("push-scenario");
-    // The shipped scenario, with absolute paths (the bridge may run from anywhere), searched on
-    // one thread: the parallel search is not deterministic (which of two optima within the gap
-    // it returns depends on timing), and this test compares the runs to the last bit.
-    let ctrl = controller_copy(&dir, &[("threads", "1")]);
-    let sc = scenario_copy(&dir, "push_recovery.toml", "push.toml", Some(&ctrl), &[]);
-    lockstep_matches_in_process("pushls", &sc, Duration::from_secs(300));
-    let _ = std::fs::remove_dir_all(dir);
+    // The shipped scenario searched on one thread: the parallel search is not deterministic
+    // (which of two optima within the gap it returns depends on timing), and this test compares
+    // the runs to the last bit. The bridge forwards the override to its controller child.
+    lockstep_matches_in_process(
+        "pushls",
+        &scenario("push_recovery.toml"),
+        &["controller.solver.threads=1"],
+        Duration::from_secs(300),
+    );
 }
 
 /// The walk on a shortened copy (the first 3 s: start-up and the first three steps, at 0.5, 1.7 and 2.9 s): the whole 8 s
@@ -371,26 +323,27 @@ fn lockstep_push_recovery_coprocess_gives_the_in_process_footsteps() {
 /// already runs it in full.
 #[test]
 fn lockstep_walk_coprocess_gives_the_in_process_footsteps() {
-    let dir = temp_dir("walk-scenario");
     // One search thread, as above.
-    let ctrl = controller_copy(&dir, &[("threads", "1")]);
-    let sc = scenario_copy(
-        &dir,
-        "walk_forward.toml",
-        "walk.toml",
-        Some(&ctrl),
-        &[("duration_s", "duration_s = 3.0")],
+    lockstep_matches_in_process(
+        "walkls",
+        &scenario("walk_forward.toml"),
+        &["controller.solver.threads=1", "scenario.duration_s=3.0"],
+        Duration::from_secs(600),
     );
-    lockstep_matches_in_process("walkls", &sc, Duration::from_secs(600));
-    let _ = std::fs::remove_dir_all(dir);
 }
 
-/// The controller settings of the realtime tests: a solve budget of 60 ms (the B&B stops there
-/// and returns its incumbent, or the last valid plan when it has none), the watchdog at 90 ms,
-/// and the contact binaries every 0.2 s as in `config/controller_realtime.toml` (every tick of
-/// the push is then certified well within the budget: solve p99 15 ms measured).
-const DEADLINE_MS: f64 = 60.0;
-const BINARY_PERIOD_S: &str = "0.2";
+/// The realtime tests run `config/scenarios/push_recovery_realtime.toml` (the paper's push on
+/// the wall clock, the robot's low-level DCM stabiliser off) with the controller settings they
+/// rely on written out: a solve budget of 60 ms (the B&B stops there and returns its incumbent,
+/// or the last valid plan when it has none), the watchdog at 90 ms, and the contact binaries
+/// every 0.2 s, as in `config/controller_realtime.toml` (every tick of the push is then
+/// certified within the budget).
+const REALTIME_SCENARIO: &str = "push_recovery_realtime.toml";
+const REALTIME_SETS: [&str; 3] = [
+    "controller.solver.deadline_ms=60.0",
+    "controller.runtime.hard_deadline_ms=90.0",
+    "controller.horizon.binary_period_s=0.2",
+];
 
 /// Realtime push recovery with every 5th tick delayed by 70 ms before its solve: more than the
 /// 60 ms budget, less than the 100 ms period. Each such tick misses its deadline and must be
@@ -403,44 +356,31 @@ fn realtime_push_with_injected_delays_answers_every_miss_with_a_fallback_in_its_
     let test = "rtdelay";
     let dir = temp_dir(test);
     let pre = prefix(test);
-    let ctrl = controller_copy(
-        &dir,
-        &[
-            ("deadline_ms", &format!("{DEADLINE_MS:.1}")),
-            ("hard_deadline_ms", "90.0"),
-            ("binary_period_s", BINARY_PERIOD_S),
-            ("debug_delay_every", "5"),
-            ("debug_delay_ms", "70.0"),
-        ],
-    );
-    let sc = scenario_copy(
-        &dir,
-        "push_recovery.toml",
-        "push_rt.toml",
-        Some(&ctrl),
-        &[
-            ("clock", "clock = \"realtime\""),
-            (
-                "simulator",
-                "[simulator]\nbackend = \"reduced\"\ndcm_gain = 0.0",
-            ),
-        ],
-    );
+    let sc = scenario(REALTIME_SCENARIO);
+    let delays = [
+        "controller.runtime.debug_delay_every=5",
+        "controller.runtime.debug_delay_ms=70.0",
+    ];
+    let sets = set_args(&[&REALTIME_SETS[..], &delays[..]].concat());
     let out = dir.join("out");
     let _lock = realtime_lock();
     let t0 = Instant::now();
     let st = run_bridge(
         &[
-            "--scenario",
-            sc.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--ipc-prefix",
-            &pre,
-            // Less jitter on a loaded machine (only a warning where not permitted).
-            "--rt-priority",
-            "20",
-        ],
+            &[
+                "--scenario",
+                sc.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--ipc-prefix",
+                &pre,
+                // Less jitter on a loaded machine (only a warning where not permitted).
+                "--rt-priority",
+                "20",
+            ],
+            &sets[..],
+        ]
+        .concat(),
         Duration::from_secs(60),
     );
     let wall = t0.elapsed().as_secs_f64();
@@ -509,41 +449,23 @@ fn sigterm_to_the_bridge_stops_both_processes_cleanly() {
     let test = "sigterm";
     let dir = temp_dir(test);
     let pre = prefix(test);
-    let ctrl = controller_copy(
-        &dir,
-        &[
-            ("deadline_ms", &format!("{DEADLINE_MS:.1}")),
-            ("hard_deadline_ms", "90.0"),
-            ("binary_period_s", BINARY_PERIOD_S),
-        ],
-    );
     // The realtime push of the test above without the delays (it does not fall, so the run is
     // still going when the signal comes).
-    let sc = scenario_copy(
-        &dir,
-        "push_recovery.toml",
-        "push_rt.toml",
-        Some(&ctrl),
-        &[
-            ("clock", "clock = \"realtime\""),
-            (
-                "simulator",
-                "[simulator]\nbackend = \"reduced\"\ndcm_gain = 0.0",
-            ),
-        ],
-    );
+    let sc = scenario(REALTIME_SCENARIO);
     let out = dir.join("out");
     let _lock = realtime_lock();
     let mut bridge = Proc::spawn(
         "sim-bridge",
-        Command::new(bin("sim-bridge")).args([
-            "--scenario",
-            sc.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--ipc-prefix",
-            &pre,
-        ]),
+        Command::new(bin("sim-bridge"))
+            .args([
+                "--scenario",
+                sc.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--ipc-prefix",
+                &pre,
+            ])
+            .args(set_args(&REALTIME_SETS)),
     );
     std::thread::sleep(Duration::from_millis(2500));
     assert!(
@@ -591,13 +513,7 @@ fn attach_to_a_separately_started_controller() {
     let dir = temp_dir(test);
     let pre = prefix(test);
     let root = "attach_test";
-    let sc = scenario_copy(
-        &dir,
-        "push_recovery.toml",
-        "stand.toml",
-        None,
-        &[("duration_s", "duration_s = 1.05")],
-    );
+    let sc = scenario("push_recovery.toml");
     let mut controller = Proc::spawn(
         "controller",
         Command::new(bin("controller")).args([
@@ -627,6 +543,8 @@ fn attach_to_a_separately_started_controller() {
             &pre,
             "--service-root",
             root,
+            "--set",
+            "scenario.duration_s=1.05",
         ],
         Duration::from_secs(120),
     );

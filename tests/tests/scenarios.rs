@@ -117,55 +117,39 @@ fn a_push_far_beyond_recovery_makes_the_robot_fall() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// Bad values in files that extend the shipped ones are reported with the file that holds
+/// them and the field.
 #[test]
 fn bad_scenario_files_name_the_file_and_field() {
     let dir = out_dir("bad-files");
     std::fs::create_dir_all(&dir).unwrap();
-    let good = std::fs::read_to_string(repo().join("config/scenarios/push_recovery.toml")).unwrap();
-    let robot = repo().join("config/robots/icub.toml");
-    let good = good.replace(
-        "robot = \"config/robots/icub.toml\"",
-        &format!("robot = {:?}", robot.display().to_string()),
-    );
-    let good = good.replace(
-        "controller = \"config/controller.toml\"",
-        &format!(
-            "controller = {:?}",
-            repo().join("config/controller.toml").display().to_string()
-        ),
-    );
+    let extends = |path: &Path| format!("extends = {:?}\n", path.display().to_string());
+    let push = repo().join("config/scenarios/push_recovery.toml");
     let cases = [
-        ("duration_s = 6.0", "duration_s = -1.0", "duration_s"),
-        ("name = ", "nmae = \"x\"\nname = ", "nmae"),
-        ("clock = \"lockstep\"", "clock = \"sometimes\"", "clock"),
+        ("duration_s = -1.0", "duration_s"),
+        ("nmae = \"x\"", "nmae"),
+        ("clock = \"sometimes\"", "clock"),
     ];
-    for (from, to, field) in cases {
+    for (line, field) in cases {
         let path = dir.join(format!("{field}.toml"));
-        std::fs::write(&path, good.replacen(from, to, 1)).unwrap();
+        std::fs::write(&path, format!("{}{line}\n", extends(&push))).unwrap();
         let err = Scenario::load(&path).expect_err(field).to_string();
         assert!(err.contains(&path.display().to_string()), "{err}");
         assert!(err.contains(field), "{err}");
     }
-    // A bad robot file is reported with the robot file's name and field.
-    let bad_robot = dir.join("robot.toml");
-    let text = std::fs::read_to_string(&robot).unwrap();
+    // A bad robot file is reported with the robot file's name and field; the scenario names it
+    // relative to its own directory.
+    let robot = repo().join("config/robots/icub.toml");
     std::fs::write(
-        &bad_robot,
-        text.replace("mass_kg = 33.0", "mass_kg = -33.0"),
+        dir.join("robot.toml"),
+        format!("{}mass_kg = -33.0\n", extends(&robot)),
     )
     .unwrap();
     let path = dir.join("scenario.toml");
-    std::fs::write(
-        &path,
-        good.replace(
-            &format!("robot = {:?}", robot.display().to_string()),
-            &format!("robot = {:?}", bad_robot.display().to_string()),
-        ),
-    )
-    .unwrap();
+    std::fs::write(&path, format!("{}robot = \"robot.toml\"\n", extends(&push))).unwrap();
     let err = Scenario::load(&path).expect_err("bad robot").to_string();
     assert!(
-        err.contains("robot.toml") && err.contains("mass_kg"),
+        err.contains(&dir.join("robot.toml").display().to_string()) && err.contains("mass_kg"),
         "{err}"
     );
     let _ = std::fs::remove_dir_all(dir);
