@@ -6,7 +6,7 @@
 //! plan publisher; then the real-time settings (`[runtime]`: mlockall, SCHED_FIFO, affinity),
 //! [`crate::alloc::enter_steady_state`], and one `Telemetry` sample with `ticks = 0` ("ready").
 //!
-//! The loop, per state sample (DESIGN.md §2 and the co-process contract):
+//! The loop, per state sample (docs/design.md and the co-process contract):
 //! 1. wait on `STATE_EVENT` with a timeout (`runtime.wait_timeout_ms`: no busy spin, and the stop
 //!    flag set by SIGINT/SIGTERM is seen within that time);
 //! 2. drain the subscriber, keep the newest sample (the skipped ones count as received), note

@@ -1,6 +1,6 @@
 //! The controller as a separate process, over iceoryx2 shared memory (the default mode).
 //!
-//! This module owns the bridge's side of the co-process contract (DESIGN.md §2, issue 3):
+//! This module owns the bridge's side of the co-process contract (docs/design.md, issue 3):
 //!
 //! - [`Link`]: the iceoryx2 node and ports. Both sides `open_or_create` the same five services
 //!   with identical settings ([`pubsub_settings`]): `STATE` (the bridge publishes
