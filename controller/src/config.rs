@@ -40,12 +40,6 @@ directory; paths written inside a file (extends, a scenario's robot and controll
 to the directory of that file. A file may start with extends = \"other.toml\" and give only what \
 differs from it.";
 
-/// What `--set` does, as the command lines' `--help` states it.
-pub const SET_HELP: &str = "Override one value of the file of a role, after its extends are \
-merged (repeatable): e.g. controller.solver.threads=1, robot.limits.max_step_length_m=0.25, \
-scenario.duration_s=3. The value is a TOML value (3, 0.25, true, \"text\", [0.1, 0.0]); a bare \
-word is taken as a string.";
-
 /// A configuration file that could not be used.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConfigError {
