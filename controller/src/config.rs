@@ -2,11 +2,43 @@
 //!
 //! Parsing rejects unknown keys and checks every value; an error names the file and the field.
 //! Nothing here is used on the control tick: configuration is read once at start-up.
+//!
+//! # Overlays and overrides
+//!
+//! Every configuration file (robot, controller, scenario) may start with
+//! `extends = "other.toml"` and then give only what differs: tables merge key by key, the
+//! extending file wins, and any other value (arrays and arrays of tables included) replaces the
+//! base's as a whole ([`layers`]). On the command line, `--set role.key=value` (repeatable)
+//! replaces one value of the file of that role after the merge: `controller.solver.threads=1`,
+//! `robot.limits.max_step_length_m=0.25`, `scenario.duration_s=3` ([`Override`]). An error about
+//! a value names the file it came from, or the `--set` argument that gave it.
+//!
+//! # Paths
+//!
+//! One rule, the same for every file and command:
+//!
+//! - a path given on the command line (`--config`, `--robot`, `--scenario`, a `--set` of a path)
+//!   is relative to the working directory;
+//! - a path written inside a file (`extends`, a scenario's `robot` and `controller`) is relative
+//!   to the directory of that file (of the base file when the value comes from a base);
+//! - absolute paths are used as they are.
+//!
+//! No path is ever looked up in the source tree the programs were built from.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
+
+pub mod layers;
+
+pub use layers::{check_roles, Document, Origin, Override, OverrideError, Role};
+
+/// The path rule, as the command lines' `--help` states it (see the module docs).
+pub const PATH_RULE_HELP: &str = "Paths given on the command line are relative to the working \
+directory; paths written inside a file (extends, a scenario's robot and controller) are relative \
+to the directory of that file. A file may start with extends = \"other.toml\" and give only what \
+differs from it.";
 
 /// A configuration file that could not be used.
 #[derive(Debug, Clone, PartialEq)]
@@ -77,20 +109,34 @@ fn field_from_message(msg: &str) -> String {
 /// workspace reads: robot, controller, scenario).
 pub struct Checker<'a> {
     file: &'a Path,
+    /// When the values come from a [`Document`]: it tells which file each field came from.
+    doc: Option<&'a Document>,
 }
 
 impl<'a> Checker<'a> {
     /// A checker for values read from `file`.
     pub fn new(file: &'a Path) -> Self {
-        Checker { file }
+        Checker { file, doc: None }
+    }
+
+    /// A checker for the values of `doc`: an error names the file (or `--set` argument) the
+    /// field came from.
+    pub fn for_document(doc: &'a Document) -> Self {
+        Checker {
+            file: doc.path(),
+            doc: Some(doc),
+        }
     }
 
     /// The error for `field` of this file.
     pub fn err(&self, field: &str, message: String) -> ConfigError {
-        ConfigError {
-            file: self.file.to_path_buf(),
-            field: field.to_string(),
-            message,
+        match self.doc {
+            Some(doc) => doc.error(field, message),
+            None => ConfigError {
+                file: self.file.to_path_buf(),
+                field: field.to_string(),
+                message,
+            },
         }
     }
 
@@ -193,16 +239,28 @@ fn default_gravity() -> f64 {
 }
 
 impl RobotConfig {
-    /// Loads and checks a robot file.
+    /// Loads and checks a robot file (and the files it extends).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let cfg: RobotConfig = load_toml(path)?;
-        cfg.validate(path)?;
+        Self::load_with(path, &[])
+    }
+
+    /// Loads a robot file, applies the `robot.` overrides (the others are ignored) and checks
+    /// the result.
+    pub fn load_with(path: &Path, overrides: &[Override]) -> Result<Self, ConfigError> {
+        let mut doc = Document::load(path)?;
+        doc.apply(overrides, Role::Robot)?;
+        let cfg: RobotConfig = doc.deserialize()?;
+        cfg.check(&doc.checker())?;
         Ok(cfg)
     }
 
     /// Checks every value; `path` is only used to name the file in errors.
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
-        let c = Checker::new(path);
+        self.check(&Checker::new(path))
+    }
+
+    /// Checks every value, naming errors through `c`.
+    pub fn check(&self, c: &Checker<'_>) -> Result<(), ConfigError> {
         c.positive("mass_kg", self.mass_kg)?;
         c.positive("com_height_m", self.com_height_m)?;
         c.positive("gravity_mps2", self.gravity_mps2)?;
@@ -486,10 +544,18 @@ pub struct ControllerConfig {
 }
 
 impl ControllerConfig {
-    /// Loads and checks a controller file.
+    /// Loads and checks a controller file (and the files it extends).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let cfg: ControllerConfig = load_toml(path)?;
-        cfg.validate(path)?;
+        Self::load_with(path, &[])
+    }
+
+    /// Loads a controller file, applies the `controller.` overrides (the others are ignored)
+    /// and checks the result.
+    pub fn load_with(path: &Path, overrides: &[Override]) -> Result<Self, ConfigError> {
+        let mut doc = Document::load(path)?;
+        doc.apply(overrides, Role::Controller)?;
+        let cfg: ControllerConfig = doc.deserialize()?;
+        cfg.check(&doc.checker())?;
         Ok(cfg)
     }
 
@@ -500,7 +566,11 @@ impl ControllerConfig {
 
     /// Checks every value; `path` is only used to name the file in errors.
     pub fn validate(&self, path: &Path) -> Result<(), ConfigError> {
-        let c = Checker::new(path);
+        self.check(&Checker::new(path))
+    }
+
+    /// Checks every value, naming errors through `c`.
+    pub fn check(&self, c: &Checker<'_>) -> Result<(), ConfigError> {
         let h = &self.horizon;
         c.positive("horizon.period_s", h.period_s)?;
         c.positive("horizon.binary_period_s", h.binary_period_s)?;
@@ -564,7 +634,7 @@ impl ControllerConfig {
                 format!("must be 1 to {}, got {}", miqp::MAX_THREADS, s.threads),
             ));
         }
-        self.validate_runtime(&c)
+        self.validate_runtime(c)
     }
 
     fn validate_runtime(&self, c: &Checker<'_>) -> Result<(), ConfigError> {
@@ -644,162 +714,4 @@ impl ControllerConfig {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn robot_text() -> String {
-        std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../config/robots/icub.toml"
-        ))
-        .unwrap()
-    }
-
-    #[test]
-    fn shipped_files_parse() {
-        let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../config"));
-        RobotConfig::load(&dir.join("robots/icub.toml")).unwrap();
-        ControllerConfig::load(&dir.join("controller.toml")).unwrap();
-    }
-
-    #[test]
-    fn unknown_key_names_the_key() {
-        let text = robot_text().replace("mass_kg", "mass_kgs");
-        let err = parse_toml::<RobotConfig>(Path::new("r.toml"), &text).unwrap_err();
-        assert!(err.to_string().contains("mass_kgs"), "{err}");
-        assert!(err.to_string().contains("r.toml"), "{err}");
-    }
-
-    #[test]
-    fn bad_value_names_the_field() {
-        let text = robot_text().replace("com_height_m = 0.53", "com_height_m = -0.53");
-        let cfg: RobotConfig = parse_toml(Path::new("r.toml"), &text).unwrap();
-        let err = cfg.validate(Path::new("r.toml")).unwrap_err();
-        assert_eq!(err.field, "com_height_m");
-        assert!(err.to_string().contains("r.toml"));
-    }
-
-    #[test]
-    fn wrong_type_is_reported() {
-        let text = robot_text().replace("mass_kg = 33.0", "mass_kg = \"heavy\"");
-        let err = parse_toml::<RobotConfig>(Path::new("r.toml"), &text).unwrap_err();
-        assert!(err.message.contains("line"), "{err}");
-    }
-
-    fn controller_text() -> String {
-        std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../config/controller.toml"
-        ))
-        .unwrap()
-    }
-
-    fn runtime_section(fields: &str) -> String {
-        let text = controller_text();
-        let start = text.find("[runtime]").unwrap_or(text.len());
-        format!("{}\n[runtime]\n{fields}\n", &text[..start])
-    }
-
-    #[test]
-    fn runtime_section_is_optional() {
-        let text = runtime_section("");
-        let no_section = &text[..text.find("[runtime]").unwrap()];
-        let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), no_section).unwrap();
-        assert_eq!(cfg.runtime, RuntimeConfig::default());
-        cfg.validate(Path::new("c.toml")).unwrap();
-    }
-
-    #[test]
-    fn runtime_fields_parse() {
-        let text = runtime_section(
-            "mlockall = false\nsched_fifo_priority = 40\ncpu_affinity = [1, 0]\n\
-             hard_deadline_ms = 25.0\nreset_warm_start_after = 5\ndebug_delay_every = 2\n\
-             debug_delay_ms = 20.0",
-        );
-        let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), &text).unwrap();
-        cfg.validate(Path::new("c.toml")).unwrap();
-        let r = cfg.runtime;
-        assert!(!r.mlockall);
-        assert_eq!(r.sched_fifo_priority, 40);
-        assert_eq!(r.cpu_affinity.as_slice(), &[1, 0]);
-        assert_eq!(r.reset_warm_start_after, 5);
-        assert_eq!((r.debug_delay_every, r.debug_delay_ms), (2, 20.0));
-        assert_eq!(r.wait_timeout_ms, RuntimeConfig::default().wait_timeout_ms);
-    }
-
-    #[test]
-    fn solver_threads_are_checked_and_default_to_one() {
-        let text = controller_text();
-        let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), &text).unwrap();
-        assert_eq!(cfg.solver.settings().threads, cfg.solver.threads);
-        let without = text
-            .lines()
-            .filter(|l| !l.starts_with("threads"))
-            .collect::<Vec<_>>()
-            .join("\n");
-        let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), &without).unwrap();
-        assert_eq!(cfg.solver.threads, 1);
-        for bad in [0, 9] {
-            let text = without.replace("[solver]", &format!("[solver]\nthreads = {bad}"));
-            let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), &text).unwrap();
-            let err = cfg.validate(Path::new("c.toml")).unwrap_err();
-            assert_eq!(err.field, "solver.threads", "{err}");
-            assert!(err.to_string().contains(&format!("got {bad}")), "{err}");
-        }
-    }
-
-    #[test]
-    fn bad_runtime_values_name_the_field() {
-        let cases = [
-            ("sched_fifo_priority = 99", "runtime.sched_fifo_priority"),
-            ("sched_fifo_priority = -1", "runtime.sched_fifo_priority"),
-            ("cpu_affinity = [-1]", "runtime.cpu_affinity"),
-            ("cpu_affinity = [4096]", "runtime.cpu_affinity"),
-            (
-                "cpu_affinity = [0,1,2,3,4,5,6,7,8,9,10,11,12,13,14,15,16]",
-                "runtime.cpu_affinity",
-            ),
-            ("hard_deadline_ms = -1.0", "runtime.hard_deadline_ms"),
-            (
-                "reset_warm_start_after = 0",
-                "runtime.reset_warm_start_after",
-            ),
-            ("wait_timeout_ms = 0.0", "runtime.wait_timeout_ms"),
-            ("wait_timeout_ms = 2000.0", "runtime.wait_timeout_ms"),
-            ("alloc_pool_kib = 1", "runtime.alloc_pool_kib"),
-            ("debug_delay_ms = nan", "runtime.debug_delay_ms"),
-        ];
-        for (line, field) in cases {
-            let text = runtime_section(line);
-            let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), &text).unwrap();
-            let err = cfg.validate(Path::new("c.toml")).unwrap_err();
-            assert_eq!(err.field, field, "{line}: {err}");
-            assert!(err.to_string().contains("c.toml"), "{err}");
-        }
-        // The hard deadline must exceed the solve budget.
-        let text = runtime_section("hard_deadline_ms = 5.0")
-            .replace("deadline_ms = 0.0", "deadline_ms = 10.0");
-        let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), &text).unwrap();
-        let err = cfg.validate(Path::new("c.toml")).unwrap_err();
-        assert_eq!(err.field, "runtime.hard_deadline_ms", "{err}");
-        // Unknown keys and wrong types are parse errors naming the file.
-        for line in ["mlock_all = true", "cpu_affinity = 3"] {
-            let err = parse_toml::<ControllerConfig>(Path::new("c.toml"), &runtime_section(line))
-                .unwrap_err();
-            assert!(err.to_string().contains("c.toml"), "{err}");
-        }
-    }
-
-    #[test]
-    fn binary_period_must_divide_horizon() {
-        let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../config"));
-        let mut cfg = ControllerConfig::load(&dir.join("controller.toml")).unwrap();
-        cfg.horizon.binary_period_s = 0.3;
-        let err = cfg.validate(Path::new("c.toml")).unwrap_err();
-        assert_eq!(err.field, "horizon.binary_period_s");
-        cfg.horizon.binary_period_s = 0.15;
-        assert!(cfg.validate(Path::new("c.toml")).is_err());
-        cfg.horizon.binary_period_s = 0.2;
-        cfg.validate(Path::new("c.toml")).unwrap();
-    }
-}
+mod tests;

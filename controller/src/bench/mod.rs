@@ -3,15 +3,13 @@
 //! This is the `controller` binary's own analysis code, not part of the control library: it
 //! uses the library (config, solver, instance files) like any other client and allocates freely.
 //!
-//! ```text
-//! controller bench DIR [DIR...] [--config FILE] [--json OUT] [--baseline FILE] [--threads N]
-//! ```
+//! The options are those of `controller bench --help`.
 //!
 //! Each `DIR` is one scenario's `--dump-miqp` directory: its `tick_*.json` files
 //! (`miqp-instance/1`, sorted by name) are the ticks, its file name is the scenario's name. The
 //! solver settings are the `[solver]` section of `--config` (default `config/controller.toml`,
-//! found relative to the working directory, else to the repository root): `rel_gap`, `abs_gap`,
-//! `max_nodes`, `node_solver`, and no deadline.
+//! relative to the working directory) with the `--set controller.…` overrides: `rel_gap`,
+//! `abs_gap`, `max_nodes`, `node_solver`, `threads`, and no deadline.
 //!
 //! Every instance is solved twice (set-up not timed; the time of a solve is
 //! [`Report::solve_time`](miqp::Report::solve_time)): *cold*, by a fresh
@@ -87,47 +85,8 @@ pub struct BenchOptions {
     /// Threads per solve instead of the config's `[solver] threads` (`--threads`, 1 to
     /// [`miqp::MAX_THREADS`]; 1 gives deterministic node counts).
     pub threads: Option<usize>,
-}
-
-impl BenchOptions {
-    /// Parses the arguments after `bench`.
-    pub fn parse(args: &[String]) -> Result<Self, String> {
-        let mut opts = BenchOptions {
-            dirs: Vec::new(),
-            config: PathBuf::from(DEFAULT_CONFIG),
-            json: None,
-            baseline: None,
-            threads: None,
-        };
-        let mut it = args.iter();
-        while let Some(a) = it.next() {
-            let mut value = || {
-                it.next()
-                    .map(PathBuf::from)
-                    .ok_or_else(|| format!("{a} needs a value"))
-            };
-            match a.as_str() {
-                "--config" => opts.config = value()?,
-                "--json" => opts.json = Some(value()?),
-                "--baseline" => opts.baseline = Some(value()?),
-                "--threads" => {
-                    let v = value()?;
-                    let v = v.to_string_lossy();
-                    let max = miqp::MAX_THREADS;
-                    match v.parse::<usize>() {
-                        Ok(t) if (1..=max).contains(&t) => opts.threads = Some(t),
-                        _ => return Err(format!("--threads must be 1 to {max}, got `{v}`")),
-                    }
-                }
-                s if s.starts_with('-') => return Err(format!("unknown option `{s}`")),
-                s => opts.dirs.push(PathBuf::from(s)),
-            }
-        }
-        if opts.dirs.is_empty() {
-            return Err("give at least one dump directory".to_string());
-        }
-        Ok(opts)
-    }
+    /// `--set controller.…` overrides of the `--config` file.
+    pub overrides: Vec<controller::config::Override>,
 }
 
 /// Why `controller bench` could not run; every variant names the file or directory.
@@ -150,13 +109,6 @@ pub enum BenchError {
         first: PathBuf,
         /// The second directory.
         second: PathBuf,
-    },
-    /// `--config` was not found.
-    ConfigNotFound {
-        /// The path as given.
-        given: PathBuf,
-        /// Where it was also looked for.
-        from_root: PathBuf,
     },
     /// `--config` is not a valid controller file.
     Config(ConfigError),
@@ -207,12 +159,6 @@ impl fmt::Display for BenchError {
                 "{} and {} are both scenario `{name}` (directory names must differ)",
                 first.display(),
                 second.display()
-            ),
-            BenchError::ConfigNotFound { given, from_root } => write!(
-                f,
-                "--config: no file {} (looked relative to the current directory and at {})",
-                given.display(),
-                from_root.display()
             ),
             BenchError::Config(e) => write!(f, "{e}"),
             BenchError::Instance(e) => write!(f, "{e}"),

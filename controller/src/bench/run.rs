@@ -13,24 +13,6 @@ use super::meta::Meta;
 use super::stats::{agree, report};
 use super::{BenchError, BenchOptions};
 
-/// Finds a file given on the command line: as given if absolute or present relative to the
-/// working directory, else relative to the repository root (the workspace this binary was built
-/// from); `None` with the path looked at in the root.
-pub fn resolve(path: &Path) -> Result<PathBuf, PathBuf> {
-    if path.is_absolute() || path.exists() {
-        return Ok(path.to_path_buf());
-    }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap_or(Path::new(""));
-    let from_root = root.join(path);
-    if from_root.exists() {
-        Ok(from_root)
-    } else {
-        Err(from_root)
-    }
-}
-
 /// How the report names the config: the path as given when relative (it says where in the
 /// repository it is), else its file name only (an absolute path is a machine's, not the run's).
 pub fn config_label(given: &Path) -> String {
@@ -226,11 +208,9 @@ fn solve_scenario(
 /// Reads the config and every instance, then solves each instance cold and warm. Progress goes
 /// to stderr (one line per scenario).
 pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
-    let config = resolve(&opts.config).map_err(|from_root| BenchError::ConfigNotFound {
-        given: opts.config.clone(),
-        from_root,
-    })?;
-    let mut cfg = ControllerConfig::load(&config).map_err(BenchError::Config)?;
+    let config = &opts.config;
+    let mut cfg =
+        ControllerConfig::load_with(config, &opts.overrides).map_err(BenchError::Config)?;
     if let Some(t) = opts.threads {
         cfg.solver.threads = t;
     }

@@ -1,14 +1,14 @@
 //! Unit tests of the bench: options, percentiles, agreement, gaps, the summary rows, the table and
 //! the JSON round trip.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use super::compare::read_baseline;
 use super::json::{
     write_json, Mode, ScenarioRecord, SolveRecord, SolverSettings, TickRecord, TimeStats,
 };
 use super::meta::Meta;
-use super::run::{config_label, resolve};
+use super::run::config_label;
 use super::stats::{agree, certified_gap, report};
 use super::table::table;
 use super::*;
@@ -190,36 +190,6 @@ fn summary_rows_and_ratios() {
         "{e}"
     );
     let _ = std::fs::remove_file(&path);
-}
-
-#[test]
-fn options() {
-    let args = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
-    let o = BenchOptions::parse(&args(&["a", "b", "--json", "o.json", "--config", "c"])).unwrap();
-    assert_eq!(o.dirs, [PathBuf::from("a"), PathBuf::from("b")]);
-    assert_eq!(o.config, PathBuf::from("c"));
-    assert_eq!(o.json, Some(PathBuf::from("o.json")));
-    assert_eq!(o.baseline, None);
-    assert!(BenchOptions::parse(&args(&[])).is_err());
-    assert!(BenchOptions::parse(&args(&["a", "--json"]))
-        .unwrap_err()
-        .contains("--json"));
-    assert!(BenchOptions::parse(&args(&["a", "--fast"]))
-        .unwrap_err()
-        .contains("--fast"));
-    assert_eq!(
-        BenchOptions::parse(&args(&["a", "--threads", "2"]))
-            .unwrap()
-            .threads,
-        Some(2)
-    );
-    for bad in ["0", "9", "two"] {
-        let e = BenchOptions::parse(&args(&["a", "--threads", bad])).unwrap_err();
-        assert!(e.contains("--threads") && e.contains(bad), "{e}");
-    }
-    let d = BenchOptions::parse(&args(&["a"])).unwrap();
-    assert_eq!(d.config, PathBuf::from(DEFAULT_CONFIG));
-    assert!(resolve(&d.config).is_ok());
 }
 
 #[test]

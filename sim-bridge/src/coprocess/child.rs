@@ -25,6 +25,9 @@ pub struct ControllerCommand {
     pub names: IpcNames,
     /// `--dump-miqp`, if any.
     pub dump_miqp: Option<PathBuf>,
+    /// `--set` arguments for the child (the bridge's `controller.…` and `robot.…` overrides,
+    /// as given), so that both processes use the same configuration.
+    pub overrides: Vec<String>,
 }
 
 impl ControllerCommand {
@@ -44,6 +47,10 @@ impl ControllerCommand {
         if let Some(d) = &self.dump_miqp {
             a.push("--dump-miqp".into());
             a.push(d.display().to_string());
+        }
+        for o in &self.overrides {
+            a.push("--set".into());
+            a.push(o.clone());
         }
         a
     }

@@ -31,11 +31,12 @@ fn child_arguments() {
             root: "root".into(),
         },
         dump_miqp: Some("d".into()),
+        overrides: vec!["controller.solver.threads=1".into()],
     };
     assert_eq!(
         cmd.args().join(" "),
         "run --config c.toml --robot r.toml --ipc-prefix p_ --service-root root \
-         --dump-miqp d"
+         --dump-miqp d --set controller.solver.threads=1"
     );
 }
 
@@ -47,6 +48,7 @@ fn missing_controller_binary_is_a_clear_error() {
         robot: "r.toml".into(),
         names: IpcNames::fresh(),
         dump_miqp: None,
+        overrides: Vec::new(),
     };
     let e = ControllerProcess::spawn(&cmd, DEFAULT_GRACE)
         .err()
@@ -98,6 +100,7 @@ fn stubborn_child_is_killed_after_the_grace_period() {
         robot: "r".into(),
         names: IpcNames::fresh(),
         dump_miqp: None,
+        overrides: Vec::new(),
     };
     let mut p = ControllerProcess::spawn(&cmd, Duration::from_millis(200)).unwrap();
     std::thread::sleep(Duration::from_millis(100));
@@ -118,6 +121,7 @@ fn child_ended_by_sigterm() {
         robot: "r".into(),
         names: IpcNames::fresh(),
         dump_miqp: None,
+        overrides: Vec::new(),
     };
     // `sleep run --config ...` fails at once: its exit is reported, not waited for.
     let mut p = ControllerProcess::spawn(&cmd, DEFAULT_GRACE).unwrap();
