@@ -7,11 +7,10 @@
 //! (`target/<profile>/deps/coprocess-…` → `target/<profile>/{controller,sim-bridge}`);
 //! `cargo nextest run --workspace --release` builds both.
 //!
-//! The tests that run in realtime take one lock file between them, so two realtime runs never
-//! compete for the two cores (their timing is what they check).
+//! The tests that run in realtime are in the nextest test group `realtime` (`.config/nextest.toml`,
+//! one at a time), so two realtime runs never compete for the cores (their timing is what they
+//! check). Plain `cargo test` does not know the group: give it `--test-threads=1` for this file.
 
-use std::fs::File;
-use std::os::unix::io::AsRawFd;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -118,18 +117,6 @@ impl Drop for Proc {
             }
         }
     }
-}
-
-/// Holds an exclusive lock on a file shared by the realtime tests while alive.
-struct RealtimeLock(#[allow(dead_code)] File);
-
-fn realtime_lock() -> RealtimeLock {
-    let path = std::env::temp_dir().join("miqp-walk-coprocess-realtime.lock");
-    let f = File::create(&path).expect("lock file");
-    // SAFETY: flock on a descriptor we own; blocks until the lock is ours.
-    let r = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX) };
-    assert_eq!(r, 0, "flock {}", path.display());
-    RealtimeLock(f)
 }
 
 /// A copy of a shipped scenario in `dir`, with absolute robot/controller paths, the controller
@@ -392,6 +379,33 @@ fn lockstep_walk_coprocess_gives_the_in_process_footsteps() {
 const DEADLINE_MS: f64 = 60.0;
 const BINARY_PERIOD_S: &str = "0.2";
 
+/// The push-recovery scenario in realtime, with the robot's low-level DCM stabiliser off
+/// (`dcm_gain = 0`) and the realtime tests' controller settings plus `extra` (lines of the
+/// controller file replaced), written into `dir`.
+fn realtime_push_copy(dir: &Path, extra: &[(&str, &str)]) -> PathBuf {
+    let deadline = format!("{DEADLINE_MS:.1}");
+    let mut values = vec![
+        ("deadline_ms", deadline.as_str()),
+        ("hard_deadline_ms", "90.0"),
+        ("binary_period_s", BINARY_PERIOD_S),
+    ];
+    values.extend_from_slice(extra);
+    let ctrl = controller_copy(dir, &values);
+    scenario_copy(
+        dir,
+        "push_recovery.toml",
+        "push_rt.toml",
+        Some(&ctrl),
+        &[
+            ("clock", "clock = \"realtime\""),
+            (
+                "simulator",
+                "[simulator]\nbackend = \"reduced\"\ndcm_gain = 0.0",
+            ),
+        ],
+    )
+}
+
 /// Realtime push recovery with every 5th tick delayed by 70 ms before its solve: more than the
 /// 60 ms budget, less than the 100 ms period. Each such tick misses its deadline and must be
 /// answered with a fallback plan in the same tick; the robot must not fall.
@@ -403,31 +417,11 @@ fn realtime_push_with_injected_delays_answers_every_miss_with_a_fallback_in_its_
     let test = "rtdelay";
     let dir = temp_dir(test);
     let pre = prefix(test);
-    let ctrl = controller_copy(
+    let sc = realtime_push_copy(
         &dir,
-        &[
-            ("deadline_ms", &format!("{DEADLINE_MS:.1}")),
-            ("hard_deadline_ms", "90.0"),
-            ("binary_period_s", BINARY_PERIOD_S),
-            ("debug_delay_every", "5"),
-            ("debug_delay_ms", "70.0"),
-        ],
-    );
-    let sc = scenario_copy(
-        &dir,
-        "push_recovery.toml",
-        "push_rt.toml",
-        Some(&ctrl),
-        &[
-            ("clock", "clock = \"realtime\""),
-            (
-                "simulator",
-                "[simulator]\nbackend = \"reduced\"\ndcm_gain = 0.0",
-            ),
-        ],
+        &[("debug_delay_every", "5"), ("debug_delay_ms", "70.0")],
     );
     let out = dir.join("out");
-    let _lock = realtime_lock();
     let t0 = Instant::now();
     let st = run_bridge(
         &[
@@ -509,31 +503,10 @@ fn sigterm_to_the_bridge_stops_both_processes_cleanly() {
     let test = "sigterm";
     let dir = temp_dir(test);
     let pre = prefix(test);
-    let ctrl = controller_copy(
-        &dir,
-        &[
-            ("deadline_ms", &format!("{DEADLINE_MS:.1}")),
-            ("hard_deadline_ms", "90.0"),
-            ("binary_period_s", BINARY_PERIOD_S),
-        ],
-    );
     // The realtime push of the test above without the delays (it does not fall, so the run is
     // still going when the signal comes).
-    let sc = scenario_copy(
-        &dir,
-        "push_recovery.toml",
-        "push_rt.toml",
-        Some(&ctrl),
-        &[
-            ("clock", "clock = \"realtime\""),
-            (
-                "simulator",
-                "[simulator]\nbackend = \"reduced\"\ndcm_gain = 0.0",
-            ),
-        ],
-    );
+    let sc = realtime_push_copy(&dir, &[]);
     let out = dir.join("out");
-    let _lock = realtime_lock();
     let mut bridge = Proc::spawn(
         "sim-bridge",
         Command::new(bin("sim-bridge")).args([

@@ -35,6 +35,56 @@ fn dump(file: &str, duration_s: f64) -> PathBuf {
     dumps
 }
 
+/// Solves the tick in `f` cold and with its warm-start candidates, every node by clarabel and by
+/// the dense solver: both must certify it, each one's bound must hold for the other's solution,
+/// and the optima must agree within the gap. Returns clarabel's optimum and the node QPs the dense
+/// solver answered.
+fn cold_and_warm_agree(f: &Path, inst: &instance::Instance) -> (f64, u32) {
+    let mut reference = f64::NAN;
+    let mut dense_qps = 0;
+    let candidates: Vec<&[f64]> = inst.warm_start.iter().map(Vec::as_slice).collect();
+    for cands in [&[][..], &candidates[..]] {
+        let mut out = Vec::new();
+        let mut bounds = Vec::new();
+        for ns in [NodeSolver::Clarabel, NodeSolver::DualActiveSet] {
+            let settings = Settings::default().node_solver(ns);
+            let mut bnb = BranchAndBound::new(&inst.problem, settings).unwrap();
+            // The dense path runs as the controller does (objective floor, difference boxes);
+            // the clarabel path without them is the independent reference.
+            if ns == NodeSolver::DualActiveSet {
+                inst.apply_hints(&mut bnb).unwrap();
+            }
+            let r = bnb.solve(cands, None);
+            assert_eq!(r.status, Status::Optimal, "{}: {ns:?} {r:?}", f.display());
+            let viol = inst.problem.max_violation(bnb.solution());
+            assert!(viol < 1e-6, "{}: {ns:?} violates by {viol:e}", f.display());
+            if ns == NodeSolver::DualActiveSet {
+                dense_qps += r.qp_solves - r.clarabel_solves;
+            }
+            out.push(r.objective);
+            bounds.push(r.bound);
+        }
+        let tol = 2.0 * 1e-6f64.max(1e-4 * out[0].abs());
+        // Each solver's proven bound must hold for the other's solution.
+        for (b, o) in [(bounds[0], out[1]), (bounds[1], out[0])] {
+            assert!(
+                b <= o + 1e-9 * (1.0 + o.abs()),
+                "{}: bound {b} above the other solver's objective {o}",
+                f.display()
+            );
+        }
+        assert!(
+            (out[0] - out[1]).abs() <= tol,
+            "{}: clarabel {} vs dual active set {}",
+            f.display(),
+            out[0],
+            out[1]
+        );
+        reference = out[0];
+    }
+    (reference, dense_qps)
+}
+
 fn compare(dir: &Path) {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .unwrap()
@@ -48,47 +98,8 @@ fn compare(dir: &Path) {
     let (mut reused, mut reuse_prunes, mut helper_nodes) = (0, 0, 0);
     for f in &files {
         let inst = instance::read(f).unwrap();
-        let mut reference = f64::NAN;
-        let candidates: Vec<&[f64]> = inst.warm_start.iter().map(Vec::as_slice).collect();
-        for cands in [&[][..], &candidates[..]] {
-            let mut out = Vec::new();
-            let mut bounds = Vec::new();
-            for ns in [NodeSolver::Clarabel, NodeSolver::DualActiveSet] {
-                let settings = Settings::default().node_solver(ns);
-                let mut bnb = BranchAndBound::new(&inst.problem, settings).unwrap();
-                // The dense path runs as the controller does (objective floor, difference boxes);
-                // the clarabel path without them is the independent reference.
-                if ns == NodeSolver::DualActiveSet {
-                    inst.apply_hints(&mut bnb).unwrap();
-                }
-                let r = bnb.solve(cands, None);
-                assert_eq!(r.status, Status::Optimal, "{}: {ns:?} {r:?}", f.display());
-                let viol = inst.problem.max_violation(bnb.solution());
-                assert!(viol < 1e-6, "{}: {ns:?} violates by {viol:e}", f.display());
-                if ns == NodeSolver::DualActiveSet {
-                    dense_qps += r.qp_solves - r.clarabel_solves;
-                }
-                out.push(r.objective);
-                bounds.push(r.bound);
-            }
-            let tol = 2.0 * 1e-6f64.max(1e-4 * out[0].abs());
-            // Each solver's proven bound must hold for the other's solution.
-            for (b, o) in [(bounds[0], out[1]), (bounds[1], out[0])] {
-                assert!(
-                    b <= o + 1e-9 * (1.0 + o.abs()),
-                    "{}: bound {b} above the other solver's objective {o}",
-                    f.display()
-                );
-            }
-            assert!(
-                (out[0] - out[1]).abs() <= tol,
-                "{}: clarabel {} vs dual active set {}",
-                f.display(),
-                out[0],
-                out[1]
-            );
-            reference = out[0];
-        }
+        let (reference, qps) = cold_and_warm_agree(f, &inst);
+        dense_qps += qps;
         // The controller's way: one solver across the ticks, the tree carried over; on one
         // thread and on two.
         for (replay, threads) in replays.iter_mut().zip([1, 2]) {
