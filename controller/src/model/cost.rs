@@ -1,0 +1,81 @@
+//! The CoP rows (paper, (2)) and the cost (13): balance, tracking and the regularisers, and the
+//! cost's floor over the binaries.
+
+use super::expr::Emitter;
+use super::terms::prev;
+use super::{Expr, Family, TickParams, WalkingModel};
+
+impl WalkingModel {
+    /// CoP (2) at continuous step `j`: inside the box of the support that holds on the interval
+    /// it closes and on the one it opens, so the support never changes under a CoP outside it.
+    pub(super) fn emit_cop(&self, p: &TickParams, j: usize, em: &mut Emitter<'_>) {
+        let lay = self.layout;
+        let s = lay.slot_of(j);
+        let before = if j == lay.slot_start(s) {
+            prev(s)
+        } else {
+            Some(s)
+        };
+        for axis in 0..2 {
+            let cop = self.cop_expr(p, j, axis);
+            let fh = self.k.foot_half[axis];
+            let mut boxes = [Some(Some(s)), None];
+            if before != Some(s) {
+                boxes[1] = Some(before);
+            }
+            for slot in boxes.into_iter().flatten() {
+                em.le(Family::Cop, &cop.plus(&self.a_at(p, slot, axis), -1.0), fh);
+                em.ge(Family::Cop, &cop.plus(&self.b_at(p, slot, axis), -1.0), -fh);
+            }
+        }
+    }
+
+    /// Cost (13): `ω_b J_b + ω_w J_w + q`.
+    pub(super) fn emit_cost(&self, p: &TickParams, em: &mut Emitter<'_>) {
+        let lay = self.layout;
+        let k = self.k;
+        for j in 1..=lay.steps {
+            let s = lay.slot_of(j);
+            for axis in 0..2 {
+                // J_b (11): CoP to the centre (a + b)/2 of the support.
+                let mut e = self.cop_expr(p, j, axis);
+                e.add(lay.a(s, axis), -0.5).add(lay.b(s, axis), -0.5);
+                em.square(k.w_balance, &e);
+                // J_w (12): S(ĥ − ĥ_ref); the position reference moves with the velocity one.
+                let t = j as f64 * k.period;
+                let refs = [p.com[axis][0] + p.vel_ref[axis] * t, p.vel_ref[axis], 0.0];
+                let weights = [k.s_pos[axis], k.s_vel[axis], k.s_acc[axis]];
+                for c in 0..3 {
+                    if weights[c] > 0.0 {
+                        let e = self
+                            .com_expr(p, j, axis, c)
+                            .plus(&Expr::konst(refs[c]), -1.0);
+                        em.square(k.w_track * weights[c], &e);
+                    }
+                }
+                // q: jerk regulariser.
+                em.square(k.w_jerk, &Expr::var(lay.u(j, axis), 1.0));
+            }
+            // q: preference for double support, per step in single support.
+            em.linear(&Expr::konst(k.w_ss).plus(&self.gamma_at(p, Some(s)), -k.w_ss));
+        }
+        // q: a cost per contact change (no micro-steps).
+        for s in 0..lay.slots {
+            em.linear(&Expr::new().plus(&self.event(s), k.w_step));
+        }
+    }
+
+    /// A constant `c₀` with `f(x) ≥ c₀ + Σ_j q_j x_j` over the binaries `j`, for every `x`: the
+    /// cost is a sum of weighted squares (≥ 0) free of binaries plus terms linear in the
+    /// binaries, so `c₀` is the constant of those linear terms. `-∞` if the cost is not of that
+    /// shape (checked at set-up: no negative weight, no binary in a square, nothing but binaries
+    /// in a linear term). The branch-and-bound prunes nodes with it before any QP
+    /// ([`crate::miqp::BranchAndBound::update_objective_floor`]).
+    pub fn objective_floor(&self) -> f64 {
+        if self.floor_valid {
+            self.r_linear
+        } else {
+            f64::NEG_INFINITY
+        }
+    }
+}

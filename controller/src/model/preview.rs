@@ -1,0 +1,62 @@
+//! The CoM preview (paper, eq. 9): the triple integrator's transition matrices and the CoM
+//! state and CoP at each preview step as affine expressions of the jerks.
+
+use super::{Expr, TickParams, WalkingModel};
+
+impl WalkingModel {
+    /// Component `c` (0 position, 1 velocity, 2 acceleration) of the CoM state of axis `axis` at
+    /// continuous step `j` (0 = now).
+    pub fn com_expr(&self, params: &TickParams, j: usize, axis: usize, c: usize) -> Expr {
+        let x0 = &params.com[axis];
+        let phi = &self.phi[j];
+        let mut e = Expr::konst(phi[c][0] * x0[0] + phi[c][1] * x0[1] + phi[c][2] * x0[2]);
+        let n = self.layout.steps;
+        for l in 1..=j {
+            e.add(self.layout.u(l, axis), self.gam[(j - 1) * n + (l - 1)][c]);
+        }
+        e
+    }
+
+    /// CoP `p = h − ḧ/ω²` of axis `axis` at continuous step `j`.
+    pub fn cop_expr(&self, params: &TickParams, j: usize, axis: usize) -> Expr {
+        let mut e = self.com_expr(params, j, axis, 0);
+        e.add_expr(&self.com_expr(params, j, axis, 2), -1.0 / self.k.omega2);
+        e
+    }
+}
+
+/// `A^j` for j = 0..=N and `A^(j−l) B` for 1 ≤ l ≤ j ≤ N (at `(j−1)·N + (l−1)`) of the triple
+/// integrator with period `t`, eq. (6).
+pub(super) fn transition(t: f64, steps: usize) -> (Vec<[[f64; 3]; 3]>, Vec<[f64; 3]>) {
+    let a_h = [[1.0, t, t * t / 2.0], [0.0, 1.0, t], [0.0, 0.0, 1.0]];
+    let b_h = [t * t * t / 6.0, t * t / 2.0, t];
+    let mut phi = vec![[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]];
+    for j in 1..=steps {
+        phi.push(mat_mul(&a_h, &phi[j - 1]));
+    }
+    let mut gam = vec![[0.0; 3]; steps * steps];
+    for j in 1..=steps {
+        for l in 1..=j {
+            gam[(j - 1) * steps + (l - 1)] = mat_vec(&phi[j - l], &b_h);
+        }
+    }
+    (phi, gam)
+}
+
+fn mat_mul(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let mut c = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            c[i][j] = (0..3).map(|k| a[i][k] * b[k][j]).sum();
+        }
+    }
+    c
+}
+
+fn mat_vec(a: &[[f64; 3]; 3], v: &[f64; 3]) -> [f64; 3] {
+    let mut out = [0.0; 3];
+    for i in 0..3 {
+        out[i] = (0..3).map(|k| a[i][k] * v[k]).sum();
+    }
+    out
+}
