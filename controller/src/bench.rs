@@ -35,6 +35,7 @@ use std::fmt::{self, Write as _};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
+use shared_types::stats::percentile;
 
 use crate::config::{ConfigError, ControllerConfig};
 use crate::miqp::instance::{self, Instance, InstanceError};
@@ -205,18 +206,6 @@ impl fmt::Display for BenchError {
 }
 
 impl std::error::Error for BenchError {}
-
-/// Nearest-rank percentile `p` (0 < p ≤ 100) of `sorted` (ascending): the smallest value with at
-/// least `p` % of the values at or below it; `None` when empty.
-pub fn percentile<T: Copy>(sorted: &[T], p: f64) -> Option<T> {
-    let n = sorted.len();
-    if n == 0 {
-        return None;
-    }
-    // The small guard keeps an exact rank (p · n / 100 integral) from rounding up.
-    let rank = (p * n as f64 / 100.0 - 1e-9).ceil().clamp(1.0, n as f64) as usize;
-    Some(sorted[rank - 1])
-}
 
 /// Finds a file given on the command line: as given if absolute or present relative to the
 /// working directory, else relative to the repository root (the workspace this binary was built

@@ -8,6 +8,8 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
+pub mod stats;
+
 /// Largest number of preview steps a [`Plan`] can carry (the default horizon uses 10).
 pub const MAX_PREVIEW: usize = 40;
 /// Largest number of touchdowns listed in a [`Plan`].
