@@ -82,4 +82,3 @@ pub fn write_plans_csv(path: &Path, log: &RunLog) -> Result<(), RunError> {
     };
     write().map_err(io_err(path))
 }
-

@@ -28,13 +28,11 @@ pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '
     }
 }
 
-
 /// Writes `summary.json`.
 pub fn write_summary(path: &Path, summary: &Summary) -> Result<(), RunError> {
     let text = serde_json::to_string_pretty(summary).expect("a summary always serialises");
     std::fs::write(path, text + "\n").map_err(io_err(path))
 }
-
 
 /// Writes all outputs of a run into `dir` (created if needed).
 pub fn write_all(dir: &Path, log: &RunLog, summary: &Summary) -> Result<(), RunError> {

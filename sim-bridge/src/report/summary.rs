@@ -219,7 +219,6 @@ pub struct Summary {
     pub controller_exit: Option<ControllerExit>,
 }
 
-
 fn mean(v: impl Iterator<Item = f64>) -> f64 {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     if n == 0 {
@@ -228,7 +227,6 @@ fn mean(v: impl Iterator<Item = f64>) -> f64 {
         s / n as f64
     }
 }
-
 
 /// Computes the summary of a run.
 pub fn summarize(scenario: &str, log: &RunLog) -> Summary {
@@ -379,4 +377,3 @@ fn realtime_summary(log: &RunLog, rt: &RealtimeLog) -> RealtimeSummary {
             .count(),
     }
 }
-

@@ -184,8 +184,7 @@ fn files_of_a_synthetic_run() {
     let dir = std::env::temp_dir().join(format!("sim-bridge-report-{}", std::process::id()));
     write_all(&dir, &log, &s).unwrap();
     let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     for key in [
         "scenario",
         "fell",
