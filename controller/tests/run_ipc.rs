@@ -2,7 +2,8 @@
 //! contract's settings (the test plays the robot side): one plan per state, rejected states,
 //! injected solve delays, the watchdog, SIGTERM and clean-up.
 //!
-//! Every test starts its own controller with its own `--ipc-prefix` and reaps it.
+//! Every test starts its own controller with its own `--ipc-prefix` and reaps it. The
+//! process's resident memory over many ticks is a measurement: `bench/memory.sh`.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -450,63 +451,4 @@ fn watchdog_answers_a_stalled_tick_first() {
     assert_eq!(status.and_then(|s| s.code()), Some(0), "{}", ctl.log());
     close(peer, &prefix);
     let _ = std::fs::remove_file(cfg);
-}
-
-/// `VmRSS` and `VmHWM` of process `pid` (KiB).
-fn rss_kib(pid: u32) -> (u64, u64) {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
-    let field = |name: &str| {
-        status
-            .lines()
-            .find(|l| l.starts_with(name))
-            .and_then(|l| l.split_whitespace().nth(1))
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(0)
-    };
-    (field("VmRSS:"), field("VmHWM:"))
-}
-
-/// Measurement, not a check run by default: the controller process's resident memory over many
-/// ticks with the shipped configuration (pool, mlockall if permitted).
-/// `TICKS=100000 cargo test --release -p controller --test run_ipc -- --ignored --nocapture memory`
-#[test]
-#[ignore]
-fn memory_of_the_controller_process_over_many_ticks() {
-    let ticks: u64 = std::env::var("TICKS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(100_000);
-    let prefix = unique_prefix("memory");
-    let cfg = std::env::temp_dir().join(format!("{prefix}controller.toml"));
-    std::fs::copy(config_dir().join("controller.toml"), &cfg).unwrap();
-    let mut ctl = Controller::start(&prefix, &cfg);
-    let peer = Peer::open(&prefix);
-    peer.telemetry_until(|_| true);
-    let pid = ctl.child.id();
-    let mut marks = vec![1_000, 10_000, 50_000, ticks];
-    marks.retain(|&m| m <= ticks);
-    let mut samples = Vec::new();
-    let start = Instant::now();
-    for seq in 1..=ticks {
-        peer.send(&standing(seq));
-        let plan = peer.plan_for(seq);
-        assert_ne!(plan.status, PlanStatus::Fallback, "state {seq}");
-        if marks.contains(&seq) {
-            let (rss, hwm) = rss_kib(pid);
-            println!(
-                "tick {seq}: VmRSS {:.1} MiB, VmHWM {:.1} MiB ({:.0} s)",
-                rss as f64 / 1024.0,
-                hwm as f64 / 1024.0,
-                start.elapsed().as_secs_f64()
-            );
-            samples.push(rss);
-        }
-    }
-    let (first, last) = (samples[0], *samples.last().unwrap());
-    assert!(
-        last <= first + 1024,
-        "resident memory grew from {first} KiB to {last} KiB"
-    );
-    ctl.terminate(Duration::from_secs(5));
-    close(peer, &prefix);
 }
