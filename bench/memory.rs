@@ -138,7 +138,9 @@ impl Robot {
     }
 
     fn send(&self, s: &RobotState) -> Result<(), String> {
-        self.states.send_copy(*s).map_err(|e| format!("send: {e}"))?;
+        self.states
+            .send_copy(*s)
+            .map_err(|e| format!("send: {e}"))?;
         self.state_event
             .notify()
             .map(|_| ())
@@ -175,7 +177,9 @@ impl Robot {
             }
             std::thread::sleep(Duration::from_millis(2));
         }
-        Err(format!("the controller was not ready within {ANSWER_TIMEOUT:?}"))
+        Err(format!(
+            "the controller was not ready within {ANSWER_TIMEOUT:?}"
+        ))
     }
 }
 

@@ -1,0 +1,484 @@
+//! The closed loops: robot state out, plan in, plan executed at 1 kHz.
+//!
+//! This module owns the two clock modes (docs/design.md) and what they record. Both share the
+//! simulator, the executor and the logging of one 1 ms step ([`LogRow`]: the state at the start of
+//! the step and the inputs applied over it).
+//!
+//! **Lockstep** ([`run_lockstep`]). Every control period (`controller.horizon.period_s`, a
+//! multiple of the 1 ms simulation step):
+//! 1. the state is sampled ([`RobotState`]: seq, t, CoM, measured CoP, feet, the scenario's velocity
+//!    reference at t, CoM height);
+//! 2. the [`PlanSource`] answers with a [`Plan`], which is checked;
+//! 3. the plan is executed for one period at 1 kHz ([`crate::executor`]); the contact event of a
+//!    sample instant is applied right after the step that reaches it, so sample 1's contacts take
+//!    effect at `t + period`, before the next state is sampled.
+//!
+//! Simulated time advances only when the plan has arrived, so the run is deterministic.
+//!
+//! **Realtime** ([`run_realtime`]). Simulated time follows the wall clock: step `i` starts at the
+//! absolute deadline `start + i ms` (the loop sleeps until then, waking early only to take plans
+//! as they arrive, and records how late each step started; a late step is not skipped, the next
+//! ones run back to back until the loop has caught up). Every control period the state is
+//! published through a [`RealtimeLink`]; the loop never waits for a plan: every step it takes the
+//! newest plan received and executes it time-indexed from its `t_start`. With no new plan it
+//! keeps executing the last one, and past its end the executor holds a safe stand (CoP at the
+//! support centre, no contact changes); before the first plan arrives the robot stands the same
+//! way.
+//!
+//! A run stops at the end of the scenario, at the step where the robot falls, or when the stop
+//! flag is raised (SIGINT/SIGTERM in the binary): an interrupted run returns what it simulated,
+//! flagged [`RunLog::interrupted`].
+//!
+//! Files: the shared types and the one 1 ms step here, the lockstep loop in `lockstep`, the
+//! realtime loop (and its thread settings) in `realtime`.
+
+use std::fmt;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use controller::config::ConfigError;
+use shared_types::{Foot, Plan, PlanStatus, RobotState, Telemetry, MAX_FOOTSTEPS, MAX_PREVIEW};
+
+use crate::executor::Executor;
+use crate::scenario::{Backend, Clock, Scenario};
+use crate::simulator::{Simulator, Touchdown, DT_S, STEPS_PER_SECOND};
+
+mod lockstep;
+mod realtime;
+
+pub use lockstep::{run_lockstep, run_lockstep_until};
+pub use realtime::{run_realtime, set_fifo_priority};
+
+/// Where plans come from in lockstep: the in-process controller and the iceoryx2 co-process
+/// client both implement it, and so do the hand-made sources of the tests.
+pub trait PlanSource {
+    /// Fills `plan` with the answer to `state`. `plan` holds the previous answer on entry (it is
+    /// the same buffer every tick), so a source can reuse it.
+    fn plan(&mut self, state: &RobotState, plan: &mut Plan) -> Result<(), PlanSourceError>;
+
+    /// Wall-clock time from sending the last state to receiving its plan, for sources that talk
+    /// to another process (`None`: not measured).
+    fn round_trip(&self) -> Option<Duration> {
+        None
+    }
+
+    /// Called once at the end of a run (also an interrupted one) to add what the source knows
+    /// (the controller's telemetry) to the log.
+    fn finish(&mut self, _log: &mut RunLog) {}
+}
+
+/// The robot's side of a realtime link to a controller: publish states, take plans, never wait
+/// for them. The iceoryx2 co-process client implements it.
+pub trait RealtimeLink {
+    /// Publishes `state` and wakes the controller. Must not block.
+    fn send_state(&mut self, state: &RobotState) -> Result<(), PlanSourceError>;
+
+    /// Moves the oldest plan received and not yet taken into `plan`; `false` when there is none.
+    /// Must not block.
+    fn try_receive(&mut self, plan: &mut Plan) -> Result<bool, PlanSourceError>;
+
+    /// Sleeps for at most `timeout`, returning early when a plan may have arrived.
+    fn wait(&mut self, timeout: Duration) -> Result<(), PlanSourceError>;
+
+    /// Called once at the end of a run (also an interrupted one) to add what the link knows (the
+    /// controller's telemetry) to the log.
+    fn finish(&mut self, _log: &mut RunLog) {}
+}
+
+/// Why a [`PlanSource`] gave no plan.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PlanSourceError {
+    /// The controller produced no plan at all for this state, not even a fallback.
+    NoPlan(String),
+    /// The link to the controller (co-process) is broken.
+    Disconnected(String),
+    /// No answer within the time allowed (ms).
+    Timeout {
+        /// How long the bridge waited (ms).
+        waited_ms: f64,
+    },
+    /// The run was asked to stop (SIGINT/SIGTERM) while waiting: not a failure.
+    Interrupted,
+}
+
+impl fmt::Display for PlanSourceError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            PlanSourceError::NoPlan(m) => write!(f, "the controller gave no plan: {m}"),
+            PlanSourceError::Disconnected(m) => write!(f, "the controller is disconnected: {m}"),
+            PlanSourceError::Timeout { waited_ms } => {
+                write!(
+                    f,
+                    "no plan after waiting {waited_ms} ms (--plan-timeout-ms)"
+                )
+            }
+            PlanSourceError::Interrupted => write!(f, "interrupted"),
+        }
+    }
+}
+
+impl std::error::Error for PlanSourceError {}
+
+/// Why a scenario run failed.
+#[derive(Debug)]
+pub enum RunError {
+    /// A configuration value cannot be used.
+    Config(ConfigError),
+    /// The scenario asks for something this build cannot do.
+    Unsupported(String),
+    /// The plan source failed at a tick.
+    Source {
+        /// Tick (= state sequence number).
+        tick: u64,
+        /// Simulated time (s).
+        t: f64,
+        /// What went wrong.
+        error: PlanSourceError,
+    },
+    /// The plan received at a tick is malformed.
+    InvalidPlan {
+        /// Tick (= state sequence number).
+        tick: u64,
+        /// Simulated time (s).
+        t: f64,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// Writing an output file failed.
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// The error.
+        error: std::io::Error,
+    },
+    /// Drawing a plot failed.
+    Plot {
+        /// The image file.
+        path: PathBuf,
+        /// The error.
+        message: String,
+    },
+}
+
+impl fmt::Display for RunError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RunError::Config(e) => write!(f, "{e}"),
+            RunError::Unsupported(m) => write!(f, "{m}"),
+            RunError::Source { tick, t, error } => write!(f, "tick {tick} (t = {t:.3} s): {error}"),
+            RunError::InvalidPlan { tick, t, reason } => {
+                write!(f, "tick {tick} (t = {t:.3} s): invalid plan: {reason}")
+            }
+            RunError::Io { path, error } => write!(f, "{}: {error}", path.display()),
+            RunError::Plot { path, message } => {
+                write!(f, "{}: cannot draw the plot: {message}", path.display())
+            }
+        }
+    }
+}
+
+impl std::error::Error for RunError {}
+
+impl From<ConfigError> for RunError {
+    fn from(e: ConfigError) -> Self {
+        RunError::Config(e)
+    }
+}
+
+/// One simulation step: the state at time `t` and the inputs applied over `[t, t + 1 ms)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LogRow {
+    /// Time (s).
+    pub t: f64,
+    /// CoM position (m).
+    pub com_pos: [f64; 2],
+    /// CoM velocity (m/s).
+    pub com_vel: [f64; 2],
+    /// Applied CoP (the command projected onto the support) (m).
+    pub cop: [f64; 2],
+    /// Commanded CoP (m).
+    pub cop_cmd: [f64; 2],
+    /// Sole centres, indexed by [`Foot`] (m).
+    pub feet: [[f64; 2]; 2],
+    /// Contact flags, indexed by [`Foot`].
+    pub contact: [bool; 2],
+    /// External force on the CoM (N).
+    pub force: [f64; 2],
+    /// CoM velocity reference (m/s).
+    pub vel_ref: [f64; 2],
+    /// Sequence number of the plan being executed.
+    pub plan_seq: u64,
+    /// Status of the plan being executed.
+    pub plan_status: PlanStatus,
+}
+
+/// One plan received, and what it reported about its solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TickRecord {
+    /// Time of the state sample the plan answers (s).
+    pub t: f64,
+    /// Sequence number of that state sample.
+    pub state_seq: u64,
+    /// Plan sequence number.
+    pub plan_seq: u64,
+    /// How the plan was obtained.
+    pub status: PlanStatus,
+    /// Solver time (µs).
+    pub solve_time_us: u64,
+    /// Branch-and-bound nodes.
+    pub nodes: u32,
+    /// QP relaxations solved.
+    pub qp_solves: u32,
+    /// Certified relative gap.
+    pub gap: f64,
+    /// Simulated time at which the plan was received (s) (= `t` in lockstep).
+    pub received_t: f64,
+    /// Wall-clock time from publishing the state to receiving the plan (µs), when measured
+    /// (co-process modes).
+    pub round_trip_us: Option<f64>,
+}
+
+/// What the controller reported about itself over its telemetry (co-process modes).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControllerReport {
+    /// The last telemetry sample received.
+    pub last: Telemetry,
+    /// Telemetry samples received.
+    pub samples: u64,
+    /// Heap allocations per steady-state tick (largest, mean), from the telemetry; `None` when no
+    /// steady-state tick was reported.
+    pub allocations: Option<(u64, f64)>,
+}
+
+/// What only a realtime run records.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct RealtimeLog {
+    /// How late each 1 ms step started after its deadline (µs), one entry per step.
+    pub step_late_us: Vec<f64>,
+    /// States published.
+    pub states_published: u64,
+}
+
+/// Everything recorded during a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunLog {
+    /// One row per 1 ms step.
+    pub rows: Vec<LogRow>,
+    /// One record per plan received (in lockstep, one per control tick).
+    pub ticks: Vec<TickRecord>,
+    /// Every touchdown, in order.
+    pub touchdowns: Vec<Touchdown>,
+    /// Sole centres at the start, indexed by [`Foot`] (m).
+    pub initial_feet: [[f64; 2]; 2],
+    /// Half-size of the sole along x and y (m).
+    pub foot_half: [f64; 2],
+    /// Time of the fall, if the robot fell (s).
+    pub fall_time_s: Option<f64>,
+    /// Lift-offs refused by the simulator (the other foot was not in contact).
+    pub refused_liftoffs: u32,
+    /// Control period (s).
+    pub control_period_s: f64,
+    /// Solve budget a tick is measured against: `solver.deadline_ms` if set, else the period (s).
+    pub deadline_s: f64,
+    /// How simulated time advanced.
+    pub clock: Clock,
+    /// The run was stopped by the stop flag (SIGINT/SIGTERM) before the end of the scenario.
+    pub interrupted: bool,
+    /// Steps executed with no planned state (before the first plan, or past the end of the plan
+    /// being executed): the executor held a safe stand.
+    pub stand_steps: u64,
+    /// The controller's telemetry (co-process modes).
+    pub controller: Option<ControllerReport>,
+    /// Realtime timing (realtime clock only).
+    pub realtime: Option<RealtimeLog>,
+}
+
+/// The simulator, executor and log shared by both loops, and the one 1 ms step.
+struct Closed<'a> {
+    scenario: &'a Scenario,
+    sim: Simulator,
+    exec: Executor,
+    log: RunLog,
+    steps_per_tick: u64,
+    total_steps: u64,
+}
+
+impl<'a> Closed<'a> {
+    fn new(scenario: &'a Scenario, clock: Clock) -> Result<Self, RunError> {
+        if scenario.simulator != Backend::Reduced {
+            return Err(RunError::Unsupported(format!(
+                "simulator \"{}\" is not built in; use simulator = \"reduced\"",
+                scenario.simulator.name()
+            )));
+        }
+        let period = scenario.controller.horizon.period_s;
+        let steps_f = period * STEPS_PER_SECOND as f64;
+        if (steps_f - steps_f.round()).abs() > 1e-6 || steps_f.round() < 1.0 {
+            return Err(RunError::Config(ConfigError {
+                file: scenario.controller_path.clone(),
+                field: "horizon.period_s".into(),
+                message: format!(
+                    "the control period must be a multiple of the 1 ms simulation step, got {period}"
+                ),
+            }));
+        }
+        let steps_per_tick = steps_f.round() as u64;
+        let total_steps = (scenario.duration_s * STEPS_PER_SECOND as f64).round() as u64;
+        let robot = &scenario.robot;
+        let deadline_ms = scenario.controller.solver.deadline_ms;
+        let deadline_s = if deadline_ms > 0.0 {
+            deadline_ms / 1000.0
+        } else {
+            period
+        };
+        let sim = Simulator::new(robot, &scenario.initial, scenario.fall_distance_m);
+        let log = RunLog {
+            rows: Vec::with_capacity(total_steps as usize),
+            ticks: Vec::with_capacity((total_steps / steps_per_tick + 1) as usize),
+            touchdowns: Vec::new(),
+            initial_feet: scenario.initial.feet,
+            foot_half: robot.foot_half(),
+            fall_time_s: sim.fall_time(),
+            refused_liftoffs: 0,
+            control_period_s: period,
+            deadline_s,
+            clock,
+            interrupted: false,
+            stand_steps: 0,
+            controller: None,
+            realtime: None,
+        };
+        Ok(Closed {
+            scenario,
+            sim,
+            exec: Executor::new(robot, scenario.dcm_gain),
+            log,
+            steps_per_tick,
+            total_steps,
+        })
+    }
+
+    fn running(&self) -> bool {
+        self.sim.step_count() < self.total_steps && self.sim.fall_time().is_none()
+    }
+
+    fn record(&mut self, plan: &Plan, state_t: f64, round_trip: Option<Duration>) {
+        self.log.ticks.push(TickRecord {
+            t: state_t,
+            state_seq: plan.state_seq,
+            plan_seq: plan.seq,
+            status: plan.status,
+            solve_time_us: plan.solve_time_us,
+            nodes: plan.nodes,
+            qp_solves: plan.qp_solves,
+            gap: plan.gap,
+            received_t: self.sim.t(),
+            round_trip_us: round_trip.map(|d| d.as_secs_f64() * 1e6),
+        });
+    }
+
+    fn adopt(&mut self, plan: &Plan) {
+        for foot in [Foot::Left, Foot::Right] {
+            self.sim
+                .set_swing_target(foot, Executor::swing_target(plan, foot));
+        }
+    }
+
+    /// One 1 ms step executing `plan`, logged; applies the plan's contact event at the instant
+    /// the step reaches.
+    fn step(&mut self, plan: &Plan, vel_ref: [f64; 2]) {
+        let sim = &mut self.sim;
+        let t = sim.t();
+        let (com_pos, com_vel) = (sim.com_pos(), sim.com_vel());
+        if Executor::interval(plan, t).is_none() {
+            self.log.stand_steps += 1;
+        }
+        let cop_cmd = self
+            .exec
+            .command(plan, t, com_pos, com_vel, sim.support_centre());
+        let force = self.scenario.force_at(t);
+        let (lf, rf) = (sim.foot(Foot::Left), sim.foot(Foot::Right));
+        let cop = sim.step(cop_cmd, force);
+        self.log.rows.push(LogRow {
+            t,
+            com_pos,
+            com_vel,
+            cop,
+            cop_cmd,
+            feet: [lf.pos, rf.pos],
+            contact: [lf.in_contact != 0, rf.in_contact != 0],
+            force,
+            vel_ref,
+            plan_seq: plan.seq,
+            plan_status: plan.status,
+        });
+        if let Some(contacts) = Executor::contact_event(plan, sim.t()) {
+            sim.set_contacts(contacts);
+        }
+    }
+
+    fn into_log(mut self) -> RunLog {
+        self.log.fall_time_s = self.sim.fall_time();
+        self.log.touchdowns = self.sim.touchdowns().to_vec();
+        self.log.refused_liftoffs = self.sim.refused_liftoffs();
+        self.log
+    }
+}
+
+/// Runs `scenario` in lockstep against `source` until its end, a fall, or `stop` is raised
+/// (checked before every tick; a source waiting for a plan should watch it too and return
+
+fn finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+/// Structural checks on a received plan (it must be executable from `state` on).
+fn check_plan(plan: &Plan, state: &RobotState) -> Result<(), String> {
+    let len = plan.len as usize;
+    // A single sample is the controller's "no valid plan yet" answer: the executor stands.
+    if !(1..=MAX_PREVIEW + 1).contains(&len) {
+        return Err(format!(
+            "len = {len}, must be between 1 and {}",
+            MAX_PREVIEW + 1
+        ));
+    }
+    if plan.footstep_count as usize > MAX_FOOTSTEPS {
+        return Err(format!(
+            "footstep_count = {}, at most {MAX_FOOTSTEPS}",
+            plan.footstep_count
+        ));
+    }
+    if !(plan.period.is_finite() && plan.period >= DT_S) {
+        return Err(format!("period = {}, must be at least 1 ms", plan.period));
+    }
+    if !plan.t_start.is_finite() || plan.t_start > state.t + 1e-9 {
+        return Err(format!(
+            "t_start = {} lies after the state it answers (t = {})",
+            plan.t_start, state.t
+        ));
+    }
+    if (plan.com_height - state.com_height).abs() > 1e-6 {
+        return Err(format!(
+            "com_height = {}, the robot's is {}",
+            plan.com_height, state.com_height
+        ));
+    }
+    for (j, s) in plan.samples().iter().enumerate() {
+        let ok = finite(&s.com_pos)
+            && finite(&s.com_vel)
+            && finite(&s.com_acc)
+            && finite(&s.jerk)
+            && finite(&s.feet[0].pos)
+            && finite(&s.feet[1].pos);
+        if !ok {
+            return Err(format!("sample {j} holds a non-finite value"));
+        }
+    }
+    if let Some(i) = plan.footsteps().iter().position(|f| !finite(&f.pos)) {
+        return Err(format!("footstep {i} has a non-finite position"));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests;
