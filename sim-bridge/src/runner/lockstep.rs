@@ -15,6 +15,8 @@ pub fn run_lockstep(scenario: &Scenario, source: &mut dyn PlanSource) -> Result<
     run_lockstep_until(scenario, source, &NEVER)
 }
 
+/// Runs `scenario` in lockstep against `source` until its end, a fall, or `stop` is raised
+/// (checked before every tick; a source waiting for a plan should watch it too and return
 /// [`PlanSourceError::Interrupted`]).
 pub fn run_lockstep_until(
     scenario: &Scenario,

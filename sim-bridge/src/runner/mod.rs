@@ -425,9 +425,6 @@ impl<'a> Closed<'a> {
     }
 }
 
-/// Runs `scenario` in lockstep against `source` until its end, a fall, or `stop` is raised
-/// (checked before every tick; a source waiting for a plan should watch it too and return
-
 fn finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())
 }

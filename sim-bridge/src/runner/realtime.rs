@@ -11,7 +11,6 @@ use crate::scenario::{Clock, Scenario};
 use crate::simulator::DT_S;
 
 /// Timer slack of the realtime loop's thread (ns): wake-ups land within a few µs of the step
-
 /// deadline (a normal thread's default slack is 50 µs).
 const TIMER_SLACK_NS: u64 = 1_000;
 
