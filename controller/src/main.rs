@@ -18,9 +18,9 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use bench::BenchOptions;
 use clap::{Args, Parser, Subcommand};
 use controller::alloc::CountingAllocator;
-use bench::BenchOptions;
 use controller::config::{Override, Role, PATH_RULE_HELP};
 use controller::ipc::Endpoint;
 use controller::runtime::{self, RunOptions};

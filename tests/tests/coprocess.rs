@@ -7,11 +7,10 @@
 //! (`target/<profile>/deps/coprocess-…` → `target/<profile>/{controller,sim-bridge}`);
 //! `cargo nextest run --workspace --release` builds both.
 //!
-//! The tests that run in realtime take one lock file between them, so two realtime runs never
-//! compete for the two cores (their timing is what they check).
+//! The tests that run in realtime are in the nextest test group `realtime` (`.config/nextest.toml`,
+//! one at a time), so two realtime runs never compete for the cores (their timing is what they
+//! check). Plain `cargo test` does not know the group: give it `--test-threads=1` for this file.
 
-use std::fs::File;
-use std::os::unix::io::AsRawFd;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -118,18 +117,6 @@ impl Drop for Proc {
             }
         }
     }
-}
-
-/// Holds an exclusive lock on a file shared by the realtime tests while alive.
-struct RealtimeLock(#[allow(dead_code)] File);
-
-fn realtime_lock() -> RealtimeLock {
-    let path = std::env::temp_dir().join("miqp-walk-coprocess-realtime.lock");
-    let f = File::create(&path).expect("lock file");
-    // SAFETY: flock on a descriptor we own; blocks until the lock is ours.
-    let r = unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX) };
-    assert_eq!(r, 0, "flock {}", path.display());
-    RealtimeLock(f)
 }
 
 /// A shipped scenario file.
@@ -363,7 +350,6 @@ fn realtime_push_with_injected_delays_answers_every_miss_with_a_fallback_in_its_
     ];
     let sets = set_args(&[&REALTIME_SETS[..], &delays[..]].concat());
     let out = dir.join("out");
-    let _lock = realtime_lock();
     let t0 = Instant::now();
     let st = run_bridge(
         &[
@@ -453,7 +439,6 @@ fn sigterm_to_the_bridge_stops_both_processes_cleanly() {
     // still going when the signal comes).
     let sc = scenario(REALTIME_SCENARIO);
     let out = dir.join("out");
-    let _lock = realtime_lock();
     let mut bridge = Proc::spawn(
         "sim-bridge",
         Command::new(bin("sim-bridge"))
