@@ -74,7 +74,7 @@ if status == "0":
     robot += f", {s['steps']} steps, v [{v[0]:.3f}, {v[1]:.3f}]"
     rec.update(status="ok", optimal_ticks=s["optimal_ticks"], ticks=s["ticks"],
                solve_ms={k: u[k] / 1e3 for k in ("p50", "p90", "p99", "max")},
-               nodes={"p50": nodes[len(nodes) // 2], "max": nodes[-1],
+               nodes={"p50": nodes[(len(nodes) + 1) // 2 - 1], "max": nodes[-1],
                       "mean": sum(nodes) / len(nodes)},
                robot={"fell": s["fell"], "steps": s["steps"], "com_velocity_mean": v})
     print(f"{lead} {s['optimal_ticks']:>3}/{s['ticks']:<5} "
