@@ -43,16 +43,18 @@ struct Options {
     controller_bin: PathBuf,
 }
 
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+/// The working directory: relative paths on the command line are taken from it, and the
+/// report names files relative to it (`bench/memory.sh` runs from the repository root).
+fn work_dir() -> PathBuf {
+    std::env::current_dir().unwrap_or_else(|_| PathBuf::from("."))
 }
 
 fn parse_options() -> Result<Options, String> {
     let mut o = Options {
         ticks: 100_000,
         out: None,
-        config: repo_root().join("config/controller.toml"),
-        robot: repo_root().join("config/robots/icub.toml"),
+        config: PathBuf::from("config/controller.toml"),
+        robot: PathBuf::from("config/robots/icub.toml"),
         // target/<profile>/examples/memory → target/<profile>/controller
         controller_bin: std::env::current_exe()
             .map_err(|e| format!("cannot locate this executable: {e}"))?
@@ -262,25 +264,15 @@ fn measure(o: &Options, endpoint: &Endpoint) -> Result<(Vec<Sample>, u64), Strin
     Ok((samples, fallbacks))
 }
 
-/// The commit of the repository (`git rev-parse HEAD`, with `-dirty` for local changes), or
-/// `unknown`.
-fn commit() -> String {
-    let git = |args: &[&str]| {
-        Command::new("git")
-            .args(args)
-            .current_dir(repo_root())
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-    };
-    match git(&["rev-parse", "HEAD"]) {
-        Some(c) if git(&["status", "--porcelain"]).is_some_and(|s| !s.is_empty()) => {
-            format!("{c}-dirty")
-        }
-        Some(c) => c,
-        None => "unknown".to_string(),
-    }
+/// Runs git in the working directory; its trimmed output, or `None` outside a repository.
+fn git(args: &[&str]) -> Option<String> {
+    Command::new("git")
+        .args(args)
+        .current_dir(work_dir())
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
 }
 
 /// The CPU model from `/proc/cpuinfo`, or `unknown`.
@@ -324,7 +316,7 @@ fn utc_now() -> String {
 /// paths in the result).
 fn shown(path: &Path) -> String {
     let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
-    let (p, root) = (abs(path), abs(&repo_root()));
+    let (p, root) = (abs(path), abs(&work_dir()));
     p.strip_prefix(&root).map_or_else(
         |_| {
             p.file_name()
@@ -348,10 +340,12 @@ fn run() -> Result<bool, String> {
     let json = serde_json::json!({
         "format": "miqp-memory/1",
         "meta": {
-            "commit": commit(),
+            "commit": git(&["rev-parse", "--short", "HEAD"]).unwrap_or_else(|| "unknown".into()),
+            "dirty": git(&["status", "--porcelain"]).is_some_and(|s| !s.is_empty()),
             "date": utc_now(),
-            "cpu": cpu_model(),
-            "solver_threads": cfg.solver.threads,
+            "cpu_model": cpu_model(),
+            "cpus": std::thread::available_parallelism().map_or(1, |n| n.get()),
+            "threads": cfg.solver.threads,
             "config": shown(&o.config),
             "robot": shown(&o.robot),
         },
