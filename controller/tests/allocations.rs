@@ -12,10 +12,8 @@
 //! (it comes first and is short: the test harness allocates for its "running for over 60
 //! seconds" message); the 1 000-tick phase runs on one thread and counts that thread's.
 
-use std::path::Path;
-
 use controller::alloc::{self, CountingAllocator};
-use controller::config::{ControllerConfig, RobotConfig};
+use controller::config::RobotConfig;
 use controller::mpc::Mpc;
 use miqp::NodeSolver;
 use shared_types::{FootState, Plan, PlanStatus, RobotState};
@@ -138,9 +136,7 @@ fn run_ticks(
 
 #[test]
 fn steady_state_ticks_allocate_once_per_clarabel_solve_and_never_reach_the_system() {
-    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../config"));
-    let robot = RobotConfig::load(&dir.join("robots/icub.toml")).unwrap();
-    let mut cfg = ControllerConfig::load(&dir.join("controller.toml")).unwrap();
+    let (robot, mut cfg) = test_support::configs();
     // No deadline: every tick solves to optimality, so the count is deterministic.
     cfg.solver.deadline_ms = 0.0;
     let period = cfg.horizon.period_s;

@@ -2,42 +2,23 @@
 //! dumped by the MPC (with their warm starts) and a hand-written toy instance; and its errors on
 //! bad input.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-use controller::config::{ControllerConfig, RobotConfig};
 use controller::mpc::Mpc;
 use miqp::instance;
-use shared_types::{FootState, Plan, PlanStatus, RobotState};
-
-fn config() -> (RobotConfig, ControllerConfig) {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
-    (
-        RobotConfig::load(&dir.join("robots/icub.toml")).unwrap(),
-        ControllerConfig::load(&dir.join("controller.toml")).unwrap(),
-    )
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("miqp-bench-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use shared_types::{Plan, PlanStatus, RobotState};
+use test_support::{configs, feet_side_by_side, output, repo_root, scratch};
 
 /// `controller bench ARGS` from the repository root (where the default `--config` is).
 fn bench(args: &[&Path]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_controller"))
-        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
-        .arg("bench")
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    let (code, stdout, stderr) = output(
+        Command::new(env!("CARGO_BIN_EXE_controller"))
+            .current_dir(repo_root())
+            .arg("bench")
+            .args(args),
+    );
+    (code.unwrap_or(-1), stdout, stderr)
 }
 
 /// Pick one level of three (see `miqp/tests/instance_files.rs`): optimum b1 = 1, y = 2, objective 0.26;
@@ -56,7 +37,7 @@ const TOY: &str = r#"{
 
 /// Three ticks of a slow forward drift, each dumped with the candidates its solve was given.
 fn dump_walk(dir: &Path) {
-    let (robot, cfg) = config();
+    let (robot, cfg) = configs();
     let mut mpc = Mpc::new(&robot, &cfg).unwrap();
     mpc.set_dump_dir(Some(dir)).unwrap();
     for k in 0..3 {
@@ -67,10 +48,7 @@ fn dump_walk(dir: &Path) {
             com_height: robot.com_height_m,
             com_pos: [0.03 * t, 0.0],
             com_vel: [0.03, 0.0],
-            feet: [
-                FootState::planted([0.0, 0.08]),
-                FootState::planted([0.0, -0.08]),
-            ],
+            feet: feet_side_by_side(),
             ..RobotState::default()
         };
         let mut plan = Plan::default();

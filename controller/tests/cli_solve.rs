@@ -1,57 +1,30 @@
 //! `controller solve FILE.json` on a tick of our own walking MIQP (as `--dump-miqp` writes it),
 //! and its errors on bad input.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-use controller::config::{ControllerConfig, RobotConfig};
 use controller::mpc::Mpc;
-use shared_types::{FootState, Plan, PlanStatus, RobotState};
-
-fn config() -> (RobotConfig, ControllerConfig) {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
-    (
-        RobotConfig::load(&dir.join("robots/icub.toml")).unwrap(),
-        ControllerConfig::load(&dir.join("controller.toml")).unwrap(),
-    )
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("miqp-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use shared_types::{Plan, PlanStatus};
+use test_support::{configs, output, pushed, scratch};
 
 fn solve_cli(file: &Path) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_controller"))
-        .arg("solve")
-        .arg(file)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    let (code, stdout, stderr) = output(
+        Command::new(env!("CARGO_BIN_EXE_controller"))
+            .arg("solve")
+            .arg(file),
+    );
+    (code.unwrap_or(-1), stdout, stderr)
 }
 
 #[test]
 fn a_dumped_tick_solves_to_the_same_optimum() {
-    let (robot, cfg) = config();
+    let (robot, cfg) = configs();
     let mut mpc = Mpc::new(&robot, &cfg).unwrap();
     let dir = scratch("dump");
     mpc.set_dump_dir(Some(&dir)).unwrap();
     // Just after a forward push: the optimum takes a step.
-    let state = RobotState {
-        com_height: robot.com_height_m,
-        com_vel: [0.25, -0.08],
-        feet: [
-            FootState::planted([0.0, 0.08]),
-            FootState::planted([0.0, -0.08]),
-        ],
-        ..RobotState::default()
-    };
+    let state = pushed(robot.com_height_m);
     let mut plan = Plan::default();
     mpc.tick(&state, &mut plan).unwrap();
     assert_eq!(plan.status, PlanStatus::Optimal);
@@ -106,15 +79,7 @@ fn bad_instance_files_are_reported_with_the_field() {
 }
 
 fn controller(args: &[&str]) -> (Option<i32>, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_controller"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    output(Command::new(env!("CARGO_BIN_EXE_controller")).args(args))
 }
 
 #[test]

@@ -3,41 +3,20 @@
 
 use std::path::Path;
 
-use controller::config::{ControllerConfig, RobotConfig};
 use controller::mpc::Mpc;
-use shared_types::{FootState, Plan, PlanStatus, RobotState};
-
-fn config() -> (RobotConfig, ControllerConfig) {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
-    (
-        RobotConfig::load(&dir.join("robots/icub.toml")).unwrap(),
-        ControllerConfig::load(&dir.join("controller.toml")).unwrap(),
-    )
-}
-
-/// Just after a forward push, feet side by side: the optimum steps.
-fn pushed() -> RobotState {
-    RobotState {
-        com_height: 0.53,
-        com_vel: [0.25, -0.08],
-        feet: [
-            FootState::planted([0.0, 0.08]),
-            FootState::planted([0.0, -0.08]),
-        ],
-        ..RobotState::default()
-    }
-}
+use shared_types::{Plan, PlanStatus};
+use test_support::{configs, pushed};
 
 #[test]
 fn events_happen_only_at_the_start_of_a_binary_period() {
-    let (robot, mut cfg) = config();
+    let (robot, mut cfg) = configs();
     cfg.horizon.binary_period_s = 0.2;
     cfg.validate(Path::new("test")).unwrap();
     let mut mpc = Mpc::new(&robot, &cfg).unwrap();
     let lay = *mpc.model().layout();
     assert_eq!((lay.slots, lay.binaries().len()), (5, 30));
     let mut plan = Plan::default();
-    let report = mpc.tick(&pushed(), &mut plan).unwrap();
+    let report = mpc.tick(&pushed(0.53), &mut plan).unwrap();
     assert_eq!(report.status, PlanStatus::Optimal);
     let samples = plan.samples();
     assert_eq!(samples.len(), 11);
@@ -60,17 +39,17 @@ fn events_happen_only_at_the_start_of_a_binary_period() {
 
 #[test]
 fn without_collision_avoidance_the_feet_may_align() {
-    let (robot, mut cfg) = config();
+    let (robot, mut cfg) = configs();
     cfg.constraints.collision_avoidance = false;
     cfg.constraints.alternate_feet = false;
     cfg.validate(Path::new("test")).unwrap();
-    let mut with = Mpc::new(&robot, &config().1).unwrap();
+    let mut with = Mpc::new(&robot, &configs().1).unwrap();
     let mut without = Mpc::new(&robot, &cfg).unwrap();
     // No memory variable without collision avoidance.
     assert!(without.model().layout().n < with.model().layout().n);
     let (mut p1, mut p2) = (Plan::default(), Plan::default());
-    with.tick(&pushed(), &mut p1).unwrap();
-    without.tick(&pushed(), &mut p2).unwrap();
+    with.tick(&pushed(0.53), &mut p1).unwrap();
+    without.tick(&pushed(0.53), &mut p2).unwrap();
     assert_eq!(p2.status, PlanStatus::Optimal);
     // Dropping constraints can only lower the optimum.
     assert!(p2.objective <= p1.objective + 1e-6 * p1.objective.abs().max(1e-9));

@@ -1,37 +1,28 @@
-//! Test helpers: the shipped robot and controller files, a scenario built in code, and a
-//! hand-made plan source that stands still.
+//! Test helpers of this crate's unit tests: a scenario built in code and a hand-made plan source
+//! that stands still. The shipped files and configurations come from the `test-support` crate
+//! (which does not depend on this one, so its types are the ones these tests use).
 
-use std::path::{Path, PathBuf};
-
-use controller::config::{ControllerConfig, RobotConfig};
+pub use ::test_support::robot;
+use ::test_support::{controller, controller_file, robot_file, scenario_file};
 use shared_types::{FootState, Plan, PlanSample, PlanStatus, RobotState};
 
 use crate::runner::{PlanSource, PlanSourceError};
 use crate::scenario::{Backend, Clock, Push, Scenario, VelocityStep, DEFAULT_DCM_GAIN};
 use crate::simulator::{InitialState, DEFAULT_FALL_DISTANCE_M};
 
-fn config_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../config")
-}
-
-/// The shipped iCub robot.
-pub fn robot() -> RobotConfig {
-    RobotConfig::load(&config_dir().join("robots/icub.toml")).unwrap()
-}
-
 /// A standing scenario of `duration_s` with one push of [60, −20] N at 1 s for 0.1 s.
 pub fn scenario(duration_s: f64) -> Scenario {
     let robot = robot();
     Scenario {
-        path: config_dir().join("scenarios/test.toml"),
+        path: scenario_file("test.toml"),
         name: "test".into(),
         duration_s,
         clock: Clock::Lockstep,
-        robot_path: config_dir().join("robots/icub.toml"),
-        controller_path: config_dir().join("controller.toml"),
+        robot_path: robot_file(),
+        controller_path: controller_file(),
         initial: InitialState::standing(&robot),
         robot,
-        controller: ControllerConfig::load(&config_dir().join("controller.toml")).unwrap(),
+        controller: controller(),
         simulator: Backend::Reduced,
         velocity: vec![VelocityStep {
             start_s: 0.0,

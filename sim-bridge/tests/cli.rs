@@ -6,6 +6,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
+use test_support::{assert_no_leftovers, scenario_file, unique_prefix};
+
 fn bridge(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_sim-bridge"))
         .args(args)
@@ -14,7 +16,7 @@ fn bridge(args: &[&str]) -> Output {
 }
 
 fn scenario() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/scenarios/push_recovery.toml")
+    scenario_file("push_recovery.toml")
 }
 
 fn stderr(o: &Output) -> String {
@@ -110,20 +112,13 @@ fn a_missing_controller_binary_is_named() {
         "{e}"
     );
     assert!(!out.exists(), "no outputs without a run");
-    no_leftovers(&prefix);
-}
-
-fn no_leftovers(prefix: &str) {
-    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        let left = sim_bridge::coprocess::leftovers(Path::new(dir), prefix);
-        assert!(left.is_empty(), "left behind: {left:?}");
-    }
+    assert_no_leftovers(&prefix);
 }
 
 #[test]
 fn attach_without_a_controller_times_out_clearly() {
     let out = std::env::temp_dir().join(format!("sb-cli-attach-{}", std::process::id()));
-    let prefix = format!("sbcli{}_", std::process::id());
+    let prefix = unique_prefix("sbcli");
     let o = bridge(&[
         "--scenario",
         scenario().to_str().unwrap(),
@@ -141,5 +136,5 @@ fn attach_without_a_controller_times_out_clearly() {
         e.contains("not ready after 300 ms") && e.contains(&prefix),
         "{e}"
     );
-    no_leftovers(&prefix);
+    assert_no_leftovers(&prefix);
 }

@@ -11,118 +11,15 @@
 //! one at a time), so two realtime runs never compete for the cores (their timing is what they
 //! check). Plain `cargo test` does not know the group: give it `--test-threads=1` for this file.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::path::Path;
+use std::process::{Command, ExitStatus};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// An executable of the workspace, next to this test's build.
-fn bin(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().expect("the test executable");
-    let profile_dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("target/<profile>/deps/<test>");
-    let path = profile_dir.join(name);
-    assert!(
-        path.is_file(),
-        "{} is missing: build it first (`cargo build --release -p controller -p sim-bridge`; \
-         `cargo nextest run --workspace --release` builds both)",
-        path.display()
-    );
-    path
-}
-
-/// A prefix for this test alone (letters, digits, `_`).
-fn prefix(test: &str) -> String {
-    format!("st{}{test}_", std::process::id())
-}
-
-/// A fresh directory for one test's files.
-fn temp_dir(test: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("miqp-coprocess-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// A child process that is ended (SIGTERM, then SIGKILL) and reaped when dropped.
-struct Proc {
-    child: Option<Child>,
-    what: &'static str,
-}
-
-impl Proc {
-    fn spawn(what: &'static str, cmd: &mut Command) -> Proc {
-        let child = cmd
-            .stdin(Stdio::null())
-            .spawn()
-            .unwrap_or_else(|e| panic!("cannot start {what}: {e}"));
-        Proc {
-            child: Some(child),
-            what,
-        }
-    }
-
-    fn pid(&self) -> libc::pid_t {
-        self.child.as_ref().expect("running").id() as libc::pid_t
-    }
-
-    fn signal(&self, sig: libc::c_int) {
-        // SAFETY: kill has no memory-safety preconditions; the pid is our unreaped child.
-        unsafe {
-            libc::kill(self.pid(), sig);
-        }
-    }
-
-    /// Waits at most `limit` for the process to exit; `None` if it is still running.
-    fn wait_for(&mut self, limit: Duration) -> Option<ExitStatus> {
-        let start = Instant::now();
-        loop {
-            let child = self.child.as_mut()?;
-            if let Some(s) = child.try_wait().expect("try_wait") {
-                self.child = None;
-                return Some(s);
-            }
-            if start.elapsed() >= limit {
-                return None;
-            }
-            std::thread::sleep(Duration::from_millis(2));
-        }
-    }
-
-    /// Waits for the process to exit on its own (panics after `limit`).
-    fn finish(&mut self, limit: Duration) -> ExitStatus {
-        match self.wait_for(limit) {
-            Some(s) => s,
-            None => panic!("{} still running after {limit:?}", self.what),
-        }
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if self.child.is_some() {
-            self.signal(libc::SIGTERM);
-            if self.wait_for(Duration::from_secs(3)).is_none() {
-                if let Some(mut c) = self.child.take() {
-                    let _ = c.kill();
-                    let _ = c.wait();
-                }
-            }
-        }
-    }
-}
-
-/// A shipped scenario file.
-fn scenario(name: &str) -> PathBuf {
-    repo().join("config/scenarios").join(name)
-}
+use test_support::{
+    assert_no_leftovers, controller_file, robot_file, scenario_file, scratch, unique_prefix,
+    workspace_bin, Proc,
+};
 
 /// `["--set", a, "--set", b, …]` for the overrides `sets`.
 fn set_args<'a>(sets: &[&'a str]) -> Vec<&'a str> {
@@ -171,27 +68,20 @@ fn read_plans(out: &Path) -> Vec<PlanRow> {
         .collect()
 }
 
-fn assert_no_leftovers(prefix: &str) {
-    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
-        let left = sim_bridge::coprocess::leftovers(Path::new(dir), prefix);
-        assert!(
-            left.is_empty(),
-            "iceoryx2 resources of prefix {prefix} left behind: {left:?}"
-        );
-    }
-}
-
 /// Runs the bridge to its end and returns its exit status.
 fn run_bridge(args: &[&str], limit: Duration) -> ExitStatus {
-    let mut p = Proc::spawn("sim-bridge", Command::new(bin("sim-bridge")).args(args));
+    let mut p = Proc::spawn(
+        "sim-bridge",
+        Command::new(workspace_bin("sim-bridge")).args(args),
+    );
     p.finish(limit)
 }
 
 /// Runs `scenario` with the overrides `sets` in process and as a co-process (lockstep), and
 /// compares what the robot did.
 fn lockstep_matches_in_process(test: &str, scenario: &Path, sets: &[&str], limit: Duration) {
-    let dir = temp_dir(test);
-    let pre = prefix(test);
+    let dir = scratch(test);
+    let pre = unique_prefix(test);
     let (inp, cop) = (dir.join("in_process"), dir.join("coprocess"));
     let s = scenario.to_str().unwrap();
     let t0 = Instant::now();
@@ -211,7 +101,7 @@ fn lockstep_matches_in_process(test: &str, scenario: &Path, sets: &[&str], limit
     );
     assert!(st.success(), "in-process run: {st}");
     let t1 = Instant::now();
-    let controller = bin("controller");
+    let controller = workspace_bin("controller");
     let st = run_bridge(
         &[
             &[
@@ -299,7 +189,7 @@ fn lockstep_push_recovery_coprocess_gives_the_in_process_footsteps() {
     // the runs to the last bit. The bridge forwards the override to its controller child.
     lockstep_matches_in_process(
         "pushls",
-        &scenario("push_recovery.toml"),
+        &scenario_file("push_recovery.toml"),
         &["controller.solver.threads=1"],
         Duration::from_secs(300),
     );
@@ -313,7 +203,7 @@ fn lockstep_walk_coprocess_gives_the_in_process_footsteps() {
     // One search thread, as above.
     lockstep_matches_in_process(
         "walkls",
-        &scenario("walk_forward.toml"),
+        &scenario_file("walk_forward.toml"),
         &["controller.solver.threads=1", "scenario.duration_s=3.0"],
         Duration::from_secs(600),
     );
@@ -341,9 +231,9 @@ const REALTIME_SETS: [&str; 3] = [
 #[test]
 fn realtime_push_with_injected_delays_answers_every_miss_with_a_fallback_in_its_tick() {
     let test = "rtdelay";
-    let dir = temp_dir(test);
-    let pre = prefix(test);
-    let sc = scenario(REALTIME_SCENARIO);
+    let dir = scratch(test);
+    let pre = unique_prefix(test);
+    let sc = scenario_file(REALTIME_SCENARIO);
     let delays = [
         "controller.runtime.debug_delay_every=5",
         "controller.runtime.debug_delay_ms=70.0",
@@ -433,15 +323,15 @@ fn realtime_push_with_injected_delays_answers_every_miss_with_a_fallback_in_its_
 #[test]
 fn sigterm_to_the_bridge_stops_both_processes_cleanly() {
     let test = "sigterm";
-    let dir = temp_dir(test);
-    let pre = prefix(test);
+    let dir = scratch(test);
+    let pre = unique_prefix(test);
     // The realtime push of the test above without the delays (it does not fall, so the run is
     // still going when the signal comes).
-    let sc = scenario(REALTIME_SCENARIO);
+    let sc = scenario_file(REALTIME_SCENARIO);
     let out = dir.join("out");
     let mut bridge = Proc::spawn(
         "sim-bridge",
-        Command::new(bin("sim-bridge"))
+        Command::new(workspace_bin("sim-bridge"))
             .args([
                 "--scenario",
                 sc.to_str().unwrap(),
@@ -495,18 +385,18 @@ fn sigterm_to_the_bridge_stops_both_processes_cleanly() {
 #[test]
 fn attach_to_a_separately_started_controller() {
     let test = "attach";
-    let dir = temp_dir(test);
-    let pre = prefix(test);
+    let dir = scratch(test);
+    let pre = unique_prefix(test);
     let root = "attach_test";
-    let sc = scenario("push_recovery.toml");
+    let sc = scenario_file("push_recovery.toml");
     let mut controller = Proc::spawn(
         "controller",
-        Command::new(bin("controller")).args([
+        Command::new(workspace_bin("controller")).args([
             "run",
             "--config",
-            repo().join("config/controller.toml").to_str().unwrap(),
+            controller_file().to_str().unwrap(),
             "--robot",
-            repo().join("config/robots/icub.toml").to_str().unwrap(),
+            robot_file().to_str().unwrap(),
             "--ipc-prefix",
             &pre,
             "--service-root",

@@ -13,21 +13,13 @@ use miqp::instance;
 use miqp::{BranchAndBound, NodeSolver, Settings, Status};
 use sim_bridge::in_process::InProcess;
 use sim_bridge::{run_scenario, Scenario};
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+use test_support::{scenario_file, scratch};
 
 /// Runs `file` for `duration_s` in process with `--dump-miqp`; returns the dump directory.
 fn dump(file: &str, duration_s: f64) -> PathBuf {
-    let mut sc = Scenario::load(&repo().join("config/scenarios").join(file)).unwrap();
+    let mut sc = Scenario::load(&scenario_file(file)).unwrap();
     sc.duration_s = duration_s;
-    let base = std::env::temp_dir().join(format!(
-        "miqp-node-solvers-{}-{}",
-        std::process::id(),
-        file.trim_end_matches(".toml")
-    ));
-    let _ = std::fs::remove_dir_all(&base);
+    let base = scratch(file.trim_end_matches(".toml"));
     let dumps = base.join("dumps");
     let mut source = InProcess::new(&sc.robot, &sc.controller, Some(&dumps)).unwrap();
     let summary = run_scenario(&sc, &mut source, &base.join("run")).unwrap();

@@ -5,27 +5,18 @@ use std::path::{Path, PathBuf};
 
 use sim_bridge::in_process::InProcess;
 use sim_bridge::{run_scenario, Scenario, Summary};
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn out_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("miqp-walk-tests-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
+use test_support::{robot_file, scenario_file, scratch};
 
 fn run(scenario: &Scenario, name: &str) -> (Summary, Vec<LogRow>, PathBuf) {
     let mut source = InProcess::new(&scenario.robot, &scenario.controller, None).unwrap();
-    let dir = out_dir(name);
+    let dir = scratch(name);
     let summary = run_scenario(scenario, &mut source, &dir).unwrap();
     let log = read_log(&dir.join("log.csv"));
     (summary, log, dir)
 }
 
 fn load(file: &str) -> Scenario {
-    Scenario::load(&repo().join("config/scenarios").join(file)).unwrap()
+    Scenario::load(&scenario_file(file)).unwrap()
 }
 
 /// The columns of log.csv the tests look at.
@@ -121,10 +112,9 @@ fn a_push_far_beyond_recovery_makes_the_robot_fall() {
 /// them and the field.
 #[test]
 fn bad_scenario_files_name_the_file_and_field() {
-    let dir = out_dir("bad-files");
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch("bad-files");
     let extends = |path: &Path| format!("extends = {:?}\n", path.display().to_string());
-    let push = repo().join("config/scenarios/push_recovery.toml");
+    let push = scenario_file("push_recovery.toml");
     let cases = [
         ("duration_s = -1.0", "duration_s"),
         ("nmae = \"x\"", "nmae"),
@@ -139,7 +129,7 @@ fn bad_scenario_files_name_the_file_and_field() {
     }
     // A bad robot file is reported with the robot file's name and field; the scenario names it
     // relative to its own directory.
-    let robot = repo().join("config/robots/icub.toml");
+    let robot = robot_file();
     std::fs::write(
         dir.join("robot.toml"),
         format!("{}mass_kg = -33.0\n", extends(&robot)),
