@@ -8,6 +8,7 @@
 //! - [`process`]: [`Proc`], a child process that is terminated and reaped when dropped, and
 //!   [`output`], a command's exit code and output as text.
 //! - [`states`]: robot states the tests start from.
+//! - [`csv`]: the CSV outputs of a run, read by column name.
 //!
 //! The crate depends on `controller` and `shared-types`: integration tests (`tests/*.rs`) of any
 //! crate may use it, and so may unit tests of crates that `test-support` does not depend on
@@ -17,6 +18,7 @@
 #![deny(missing_docs)]
 
 pub mod config;
+pub mod csv;
 pub mod ipc;
 pub mod paths;
 pub mod process;
@@ -24,6 +26,7 @@ pub mod scratch;
 pub mod states;
 
 pub use config::{configs, controller, robot};
+pub use csv::Csv;
 pub use ipc::{assert_no_leftovers, leftovers, unique_prefix, RobotPeer};
 pub use paths::{config_dir, controller_file, repo_root, robot_file, scenario_file, workspace_bin};
 pub use process::{output, Proc};

@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 use test_support::{
     assert_no_leftovers, controller_file, robot_file, scenario_file, scratch, unique_prefix,
-    workspace_bin, Proc,
+    workspace_bin, Csv, Proc,
 };
 
 /// `["--set", a, "--set", b, …]` for the overrides `sets`.
@@ -43,27 +43,14 @@ struct PlanRow {
 }
 
 fn read_plans(out: &Path) -> Vec<PlanRow> {
-    let text = std::fs::read_to_string(out.join("plans.csv")).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-    let (cs, ct, cst, cn, cr) = (
-        col("state_seq"),
-        col("t_state"),
-        col("status"),
-        col("nodes"),
-        col("received_t"),
-    );
-    lines
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            PlanRow {
-                state_seq: f[cs].parse().unwrap(),
-                t_state: f[ct].parse().unwrap(),
-                status: f[cst].to_string(),
-                nodes: f[cn].parse().unwrap(),
-                received_t: f[cr].parse().unwrap(),
-            }
+    Csv::read(&out.join("plans.csv"))
+        .rows()
+        .map(|r| PlanRow {
+            state_seq: r.get("state_seq"),
+            t_state: r.get("t_state"),
+            status: r.get("status"),
+            nodes: r.get("nodes"),
+            received_t: r.get("received_t"),
         })
         .collect()
 }

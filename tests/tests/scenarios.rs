@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use sim_bridge::in_process::InProcess;
 use sim_bridge::{run_scenario, Scenario, Summary};
-use test_support::{robot_file, scenario_file, scratch};
+use test_support::{robot_file, scenario_file, scratch, Csv};
 
 fn run(scenario: &Scenario, name: &str) -> (Summary, Vec<LogRow>, PathBuf) {
     let mut source = InProcess::new(&scenario.robot, &scenario.controller, None).unwrap();
@@ -26,19 +26,11 @@ struct LogRow {
 }
 
 fn read_log(path: &Path) -> Vec<LogRow> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-    let (ct, cvx, cvy) = (col("t"), col("com_vx"), col("com_vy"));
-    lines
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let v = |i: usize| f[i].parse::<f64>().unwrap();
-            LogRow {
-                t: v(ct),
-                com_v: [v(cvx), v(cvy)],
-            }
+    Csv::read(path)
+        .rows()
+        .map(|r| LogRow {
+            t: r.get("t"),
+            com_v: [r.get("com_vx"), r.get("com_vy")],
         })
         .collect()
 }
