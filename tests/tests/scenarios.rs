@@ -5,27 +5,18 @@ use std::path::{Path, PathBuf};
 
 use sim_bridge::in_process::InProcess;
 use sim_bridge::{run_scenario, Scenario, Summary};
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn out_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("miqp-walk-tests-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
+use test_support::{robot_file, scenario_file, scratch, Csv};
 
 fn run(scenario: &Scenario, name: &str) -> (Summary, Vec<LogRow>, PathBuf) {
     let mut source = InProcess::new(&scenario.robot, &scenario.controller, None).unwrap();
-    let dir = out_dir(name);
+    let dir = scratch(name);
     let summary = run_scenario(scenario, &mut source, &dir).unwrap();
     let log = read_log(&dir.join("log.csv"));
     (summary, log, dir)
 }
 
 fn load(file: &str) -> Scenario {
-    Scenario::load(&repo().join("config/scenarios").join(file)).unwrap()
+    Scenario::load(&scenario_file(file)).unwrap()
 }
 
 /// The columns of log.csv the tests look at.
@@ -35,19 +26,11 @@ struct LogRow {
 }
 
 fn read_log(path: &Path) -> Vec<LogRow> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-    let (ct, cvx, cvy) = (col("t"), col("com_vx"), col("com_vy"));
-    lines
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let v = |i: usize| f[i].parse::<f64>().unwrap();
-            LogRow {
-                t: v(ct),
-                com_v: [v(cvx), v(cvy)],
-            }
+    Csv::read(path)
+        .rows()
+        .map(|r| LogRow {
+            t: r.get("t"),
+            com_v: [r.get("com_vx"), r.get("com_vy")],
         })
         .collect()
 }
@@ -121,10 +104,9 @@ fn a_push_far_beyond_recovery_makes_the_robot_fall() {
 /// them and the field.
 #[test]
 fn bad_scenario_files_name_the_file_and_field() {
-    let dir = out_dir("bad-files");
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch("bad-files");
     let extends = |path: &Path| format!("extends = {:?}\n", path.display().to_string());
-    let push = repo().join("config/scenarios/push_recovery.toml");
+    let push = scenario_file("push_recovery.toml");
     let cases = [
         ("duration_s = -1.0", "duration_s"),
         ("nmae = \"x\"", "nmae"),
@@ -139,7 +121,7 @@ fn bad_scenario_files_name_the_file_and_field() {
     }
     // A bad robot file is reported with the robot file's name and field; the scenario names it
     // relative to its own directory.
-    let robot = repo().join("config/robots/icub.toml");
+    let robot = robot_file();
     std::fs::write(
         dir.join("robot.toml"),
         format!("{}mass_kg = -33.0\n", extends(&robot)),
