@@ -1,3 +1,3 @@
 //! Build script: the git commit for `--version` (the same script as the controller's).
 
-include!("../controller/build.rs");
+include!("../controller/build_git.rs");

@@ -15,7 +15,6 @@
 //! - [`rt`]: mlockall, SCHED_FIFO and CPU affinity, with warnings when not permitted;
 //! - [`logging`]: `tracing` with `RUST_LOG` and a non-blocking writer thread.
 
-#![deny(missing_docs)]
 // Per-axis loops over `[f64; 2]` arrays read best with an index.
 #![allow(clippy::needless_range_loop)]
 

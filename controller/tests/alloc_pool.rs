@@ -28,6 +28,8 @@ fn pool_serves_reuses_and_falls_back() {
     alloc::enter_steady_state();
     let c0 = alloc::counts();
     let t0 = alloc::thread_counts();
+    // SAFETY: every layout has a non-zero size; each pointer is written and read only within the
+    // size it was allocated with, and freed once, with the layout it was allocated (or resized) with.
     unsafe {
         // A block is reused after it is freed, and zeroed when asked for.
         let p = a.alloc(layout(100, 8));
@@ -61,6 +63,8 @@ fn pool_serves_reuses_and_falls_back() {
     assert_eq!(c1.steady_system_allocations, c0.steady_system_allocations);
     assert_eq!(c1.pool_blocks_in_use, c0.pool_blocks_in_use);
 
+    // SAFETY: non-zero layouts; each block is freed once, with the layout it was allocated with,
+    // and never accessed.
     unsafe {
         // The 64 KiB class holds one block: the second request falls back to the system.
         let l = layout(40_000, 8);

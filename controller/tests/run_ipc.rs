@@ -236,8 +236,8 @@ impl Controller {
     /// SIGTERM, then wait up to `limit`; returns the status and how long it took.
     fn terminate(&mut self, limit: Duration) -> (Option<ExitStatus>, Duration) {
         let start = Instant::now();
-        // SAFETY: plain system call on our own child.
         assert_eq!(
+            // SAFETY: kill(2) takes no pointers; the pid is our own child's.
             unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) },
             0
         );

@@ -90,8 +90,6 @@
 //! - `propagate.rs`: bound propagation on the binaries;
 //! - [`instance`]: the `miqp-instance/1` file format and the solve-result JSON.
 
-#![deny(missing_docs)]
-
 mod bits;
 mod cancel;
 mod error;

@@ -9,8 +9,6 @@
 //! feature, the messages except [`Plan`] (its arrays are longer than serde supports) implement
 //! `Serialize` and `Deserialize`.
 
-#![deny(missing_docs)]
-
 use iceoryx2::prelude::ZeroCopySend;
 
 pub mod stats;

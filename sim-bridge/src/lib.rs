@@ -13,8 +13,6 @@
 //!
 //! [`run_scenario`] ties them together for a lockstep source.
 
-#![deny(missing_docs)]
-
 use std::path::Path;
 
 pub mod coprocess;
