@@ -1,5 +1,6 @@
 //! The robot side of the walking controller: a simulator standing in for the robot, the plan
-//! executor, scenarios, and the outputs of a run (DESIGN.md §2, §5).
+//! executor, scenarios, and the outputs of a run (docs/design.md for the processes,
+//! docs/simulator.md for the robot model, docs/outputs.md for the output files).
 //!
 //! - [`simulator`]: cart-table robot at 1 kHz with real feet, contacts, pushes and falls.
 //! - [`executor`]: plan → CoP command (with the low-level DCM feedback), contact events, swing targets.

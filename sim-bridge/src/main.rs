@@ -23,10 +23,11 @@ use std::time::Duration;
 use clap::{CommandFactory, Parser, ValueEnum};
 use controller::config::{Override, OverrideError, Role, PATH_RULE_HELP};
 use sim_bridge::coprocess::{
-    default_controller_bin, unique_prefix, ControllerCommand, Coprocess, CoprocessOptions, IpcNames,
+    default_controller_bin, unique_prefix, ControllerCommand, Coprocess, CoprocessError,
+    CoprocessOptions, IpcNames,
 };
-use sim_bridge::report::{self, Summary};
-use sim_bridge::runner::{self, RunLog};
+use sim_bridge::report::{self, ControllerExit, Summary};
+use sim_bridge::runner::{self, RunError, RunLog};
 use sim_bridge::scenario::{Backend, Clock, Scenario};
 
 /// `--version`: the crate version and the git commit it was built from.
@@ -258,92 +259,13 @@ fn run(
     cancel: &miqp::CancelToken,
 ) -> ExitCode {
     let out = args.out.clone();
-    let (log, exit) = match args.mode() {
-        Mode::InProcess => {
-            let mut source = match sim_bridge::in_process::InProcess::new(
-                &scenario.robot,
-                &scenario.controller,
-                args.dump_miqp.as_deref(),
-            ) {
-                Ok(s) => s,
-                Err(e) => {
-                    eprintln!("sim-bridge: {e}");
-                    return ExitCode::from(1);
-                }
-            };
-            source.set_cancel_token(cancel.clone());
-            (
-                runner::run_lockstep_until(scenario, &mut source, stop),
-                None,
-            )
-        }
-        Mode::Child | Mode::Attach => {
-            let names = IpcNames {
-                prefix: args.ipc_prefix.clone().unwrap_or_else(unique_prefix),
-                root: args
-                    .service_root
-                    .clone()
-                    .unwrap_or_else(|| shared_types::services::DEFAULT_ROOT.to_string()),
-            };
-            let mut opts = CoprocessOptions::new(names.clone());
-            if let Some(ms) = args.plan_timeout_ms {
-                opts.plan_timeout = Duration::from_millis(ms);
-            }
-            if let Some(ms) = args.ready_timeout_ms {
-                opts.ready_timeout = Duration::from_millis(ms);
-            }
-            let started = if args.mode() == Mode::Attach {
-                Coprocess::attach(&opts, stop.clone())
-            } else {
-                let program = match args.controller_bin.clone() {
-                    Some(p) => Ok(p),
-                    None => default_controller_bin(),
-                };
-                program.and_then(|program| {
-                    let abs = |p: &std::path::Path| std::fs::canonicalize(p).unwrap_or(p.into());
-                    let cmd = ControllerCommand {
-                        program,
-                        config: abs(&scenario.controller_path),
-                        robot: abs(&scenario.robot_path),
-                        names,
-                        dump_miqp: args.dump_miqp.clone(),
-                        overrides: args
-                            .controller_overrides()
-                            .map(|o| o.given.clone())
-                            .collect(),
-                    };
-                    Coprocess::start(&cmd, &opts, stop.clone())
-                })
-            };
-            let mut cp = match started {
-                Ok(cp) => cp,
-                Err(e) if stop.load(Ordering::Relaxed) => {
-                    eprintln!("sim-bridge: {e}; nothing was run");
-                    return ExitCode::SUCCESS;
-                }
-                Err(e) => {
-                    eprintln!("sim-bridge: {e}");
-                    return ExitCode::from(1);
-                }
-            };
-            let log = match scenario.clock {
-                Clock::Lockstep => runner::run_lockstep_until(scenario, &mut cp, stop),
-                Clock::Realtime => {
-                    // After the child started: it must not inherit the priority.
-                    if let Some(p) = args.rt_priority {
-                        match runner::set_fifo_priority(p) {
-                            Ok(()) => tracing::info!(priority = p, "bridge loop under SCHED_FIFO"),
-                            Err(e) => eprintln!("sim-bridge: warning: {e}"),
-                        }
-                    }
-                    runner::run_realtime(scenario, &mut cp, stop)
-                }
-            };
-            // End the child before writing (the outputs record how it ended).
-            let exit = cp.shutdown();
-            drop(cp);
-            (log, exit)
-        }
+    let ran = match args.mode() {
+        Mode::InProcess => run_in_process(args, scenario, stop, cancel).map(|log| (log, None)),
+        Mode::Child | Mode::Attach => run_coprocess(args, scenario, stop),
+    };
+    let (log, exit) = match ran {
+        Ok(ran) => ran,
+        Err(code) => return code,
     };
     let log: RunLog = match log {
         Ok(l) => l,
@@ -376,6 +298,109 @@ fn run(
         }
         _ => ExitCode::SUCCESS,
     }
+}
+
+/// The lockstep run with the controller in this process; `Err` is the exit code when the
+/// controller cannot be built.
+fn run_in_process(
+    args: &Args,
+    scenario: &Scenario,
+    stop: &AtomicBool,
+    cancel: &miqp::CancelToken,
+) -> Result<Result<RunLog, RunError>, ExitCode> {
+    let mut source = match sim_bridge::in_process::InProcess::new(
+        &scenario.robot,
+        &scenario.controller,
+        args.dump_miqp.as_deref(),
+    ) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("sim-bridge: {e}");
+            return Err(ExitCode::from(1));
+        }
+    };
+    source.set_cancel_token(cancel.clone());
+    Ok(runner::run_lockstep_until(scenario, &mut source, stop))
+}
+
+/// The run with the controller in another process (started as a child, or attached to), then
+/// its shutdown; `Err` is the exit code when the link or the child cannot be started (success
+/// when a stop request interrupted the start).
+fn run_coprocess(
+    args: &Args,
+    scenario: &Scenario,
+    stop: &Arc<AtomicBool>,
+) -> Result<(Result<RunLog, RunError>, Option<ControllerExit>), ExitCode> {
+    let mut cp = match start_coprocess(args, scenario, stop) {
+        Ok(cp) => cp,
+        Err(e) if stop.load(Ordering::Relaxed) => {
+            eprintln!("sim-bridge: {e}; nothing was run");
+            return Err(ExitCode::SUCCESS);
+        }
+        Err(e) => {
+            eprintln!("sim-bridge: {e}");
+            return Err(ExitCode::from(1));
+        }
+    };
+    let log = match scenario.clock {
+        Clock::Lockstep => runner::run_lockstep_until(scenario, &mut cp, stop),
+        Clock::Realtime => {
+            // After the child started: it must not inherit the priority.
+            if let Some(p) = args.rt_priority {
+                match runner::set_fifo_priority(p) {
+                    Ok(()) => tracing::info!(priority = p, "bridge loop under SCHED_FIFO"),
+                    Err(e) => eprintln!("sim-bridge: warning: {e}"),
+                }
+            }
+            runner::run_realtime(scenario, &mut cp, stop)
+        }
+    };
+    // End the child before writing (the outputs record how it ended).
+    let exit = cp.shutdown();
+    drop(cp);
+    Ok((log, exit))
+}
+
+/// Opens the link and starts the controller as a child, or attaches to a running one.
+fn start_coprocess(
+    args: &Args,
+    scenario: &Scenario,
+    stop: &Arc<AtomicBool>,
+) -> Result<Coprocess, CoprocessError> {
+    let names = IpcNames {
+        prefix: args.ipc_prefix.clone().unwrap_or_else(unique_prefix),
+        root: args
+            .service_root
+            .clone()
+            .unwrap_or_else(|| shared_types::services::DEFAULT_ROOT.to_string()),
+    };
+    let mut opts = CoprocessOptions::new(names.clone());
+    if let Some(ms) = args.plan_timeout_ms {
+        opts.plan_timeout = Duration::from_millis(ms);
+    }
+    if let Some(ms) = args.ready_timeout_ms {
+        opts.ready_timeout = Duration::from_millis(ms);
+    }
+    if args.mode() == Mode::Attach {
+        return Coprocess::attach(&opts, stop.clone());
+    }
+    let program = match args.controller_bin.clone() {
+        Some(p) => p,
+        None => default_controller_bin()?,
+    };
+    let abs = |p: &std::path::Path| std::fs::canonicalize(p).unwrap_or(p.into());
+    let cmd = ControllerCommand {
+        program,
+        config: abs(&scenario.controller_path),
+        robot: abs(&scenario.robot_path),
+        names,
+        dump_miqp: args.dump_miqp.clone(),
+        overrides: args
+            .controller_overrides()
+            .map(|o| o.given.clone())
+            .collect(),
+    };
+    Coprocess::start(&cmd, &opts, stop.clone())
 }
 
 fn print_summary(s: &Summary, out: &std::path::Path) {
