@@ -31,8 +31,8 @@
 //!   64 KiB, alignment above 64 KiB) still succeeds from the system allocator and is counted in
 //!   [`Counts::steady_system_allocations`]: the test asserts it stays zero.
 //!
-//! Figures measured on the control tick (`controller/tests/allocations.rs` in process,
-//! `controller/tests/run_ipc.rs` from `controller run`'s telemetry over iceoryx2):
+//! Allocations per control tick, as the tests assert them (`controller/tests/allocations.rs` in
+//! process, `controller/tests/run_ipc.rs` from `controller run`'s telemetry over iceoryx2):
 //!
 //! | per tick                        | ours | clarabel        | iceoryx2 | system allocator |
 //! |---------------------------------|------|-----------------|----------|------------------|
@@ -40,8 +40,8 @@
 //! | in process, pool (steady state) | 0    | 1 per QP solve  | –        | 0                |
 //! | `controller run`, steady state  | 0    | 1 per QP solve  | 2        | 0                |
 //!
-//! (a standing tick solves 2–16 QPs; iceoryx2's two are the `Rc`s of the plan and telemetry
-//! loans). The first solve of a clarabel solver allocates once more (its timer map grows once),
+//! (the number of QP solves varies from tick to tick; iceoryx2's two are the `Rc`s of the plan
+//! and telemetry loans). The first solve of a clarabel solver allocates once more (its timer map grows once),
 //! which is why the first tick is not counted as steady state.
 //!
 //! Counters use relaxed atomics (process-wide) and const-initialised thread-locals without

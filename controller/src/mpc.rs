@@ -129,7 +129,8 @@ impl ContactHistory {
     }
 }
 
-/// The walking MPC.
+/// The walking MPC: the model and its branch-and-bound solver, kept across ticks so that each
+/// tick's solve is warm-started from the previous one.
 pub struct Mpc {
     model: WalkingModel,
     solver: BranchAndBound,

@@ -333,7 +333,8 @@ impl Watchdog {
         }
     }
 
-    /// The thread's counters.
+    /// The counters the watchdog thread updates (fallback plans published, publish errors, whether it
+    /// has finished), shared with the control loop.
     pub fn counters(&self) -> &Arc<WatchdogCounters> {
         &self.counters
     }

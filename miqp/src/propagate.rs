@@ -55,8 +55,8 @@ pub(crate) struct Propagator {
     var_upper: Vec<f64>,
     /// Per row, the smallest and largest activity of its continuous part over the variable
     /// bounds (±∞ when a needed bound is missing), and its binary entries (position in the
-    /// binary list, coefficient), CSR: a row visit reads only those (walk_forward, callgrind:
-    /// `Propagator::row` 4.0 → 1.8 G instructions against reading every entry of the row).
+    /// binary list, coefficient), CSR: a row visit reads only those, far cheaper than reading
+    /// every entry of the row (`Propagator::row` under `valgrind --tool=callgrind`).
     cont_min: Vec<f64>,
     cont_max: Vec<f64>,
     bin_ptr: Vec<usize>,

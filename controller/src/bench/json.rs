@@ -10,7 +10,7 @@ use miqp::{Report, Status};
 use super::meta::Meta;
 use super::BenchError;
 
-/// Solve mode.
+/// How an instance is solved: from scratch, or given the warm start its dump recorded.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Mode {
@@ -21,7 +21,7 @@ pub enum Mode {
 }
 
 impl Mode {
-    /// `cold` or `warm`.
+    /// The mode's name in the JSON and the tables: `cold` or `warm`.
     pub fn name(self) -> &'static str {
         match self {
             Mode::Cold => "cold",
@@ -249,7 +249,7 @@ pub struct QpStats {
 pub struct SummaryRow {
     /// The scenario, or [`ALL`](super::ALL).
     pub scenario: String,
-    /// The mode.
+    /// Whether the row summarises the cold or the warm solves.
     pub mode: Mode,
     /// Instances solved.
     pub ticks: usize,

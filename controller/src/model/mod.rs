@@ -208,7 +208,7 @@ impl WalkingModel {
         model
     }
 
-    /// The variable layout.
+    /// Where each variable (jerks, support bounds, swing memory, binaries) sits in `x`.
     pub fn layout(&self) -> &Layout {
         &self.layout
     }

@@ -71,9 +71,9 @@ pub struct Reference {
 /// A loaded instance file.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Instance {
-    /// The `name` field.
+    /// The instance's name (its `name` field), e.g. the tick it was dumped from.
     pub name: String,
-    /// The problem.
+    /// The MIQP the file describes.
     pub problem: Problem,
     /// The `optimum` field, if present.
     pub optimum: Option<Reference>,

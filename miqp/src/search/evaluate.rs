@@ -14,8 +14,8 @@ pub(super) enum Warm {
     /// The working set copied into the worker without sides and multipliers: the last root's
     /// (the root and the candidates). A candidate is centred at itself (copied to the worker's
     /// `x`): it is near the node's minimiser (the shifted previous solution), where the last
-    /// root's minimiser is not (measured with `controller bench` on push_forward_040N before
-    /// the sparse `D_i` rows: warm 73 → 47 active-set iterations per QP, p50 3.4 → 1.9 ms).
+    /// root's minimiser is not (with `controller bench`, far fewer active-set iterations per QP
+    /// and shorter warm solves than centring it at the root's minimiser).
     Root,
     /// The parent's working set and multipliers taken with the node (or the parent itself,
     /// when the worker's dense solver still holds it).

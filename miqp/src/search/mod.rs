@@ -65,8 +65,9 @@ use worker::Worker;
 /// set-up (docs/performance.md lists the memory).
 const MAX_REGIONS: usize = 2048;
 
-/// Working-set entries of all hints of a store together (6 bytes each; a hint has ~100 on the
-/// shipped problem, so ~650 regions keep theirs; the others are solved without one).
+/// Working-set entries of all hints of a store together (6 bytes each): room for the hints of
+/// fewer regions than [`MAX_REGIONS`] at the shipped problem's hint sizes (docs/performance.md
+/// lists the memory); the regions beyond it are solved without one.
 const MAX_HINT_ENTRIES: usize = 65536;
 
 /// `Node::region` of a node that is not a region of the previous search.

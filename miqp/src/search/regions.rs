@@ -15,11 +15,11 @@
 //! A region also keeps a *hint*: the working set and multipliers of the last QP solved in it
 //! (multipliers in `f32`: a hint decides how tight a bound is, never whether it is valid). The
 //! new problem first evaluates the Lagrangian bound of the shifted multipliers on the new data
-//! (valid for any multipliers, `dual.rs`), which closes about 40 % of the regions of a steady
-//! gait without a QP. Measured on `walk_forward` (80 ticks): keeping each region's minimiser
-//! too, as the point the bound is taken around, closed no more regions (1165 against 1002 of
-//! 2650 and 2310, 44 % against 43 %) for 1.1 MB more per store; the bound is taken around the
-//! origin clipped into the node's box instead.
+//! (valid for any multipliers, `dual.rs`), which closes a large share of the regions of a steady
+//! gait without a QP. Keeping each region's minimiser too, as the point the bound is taken
+//! around, closed no larger share of the regions on `walk_forward` for much more memory per
+//! store (docs/solver.md); the bound is taken around the origin clipped into the node's box
+//! instead.
 //!
 //! What a region does keep of its last point is its *centre*: the values of the variables
 //! without a finite box (the walking MIQP's jerks), in `f32`, moved forward like the
@@ -206,10 +206,9 @@ impl Regions {
     /// left out; the other decisions move down by `shift.dropped` positions; hint rows follow
     /// `shift` (`m` rows of `A`; rows without a counterpart leave the hint); centre value `c`
     /// becomes value `centre_shift[c]` (`Shift::NONE`: it leaves), a value without a
-    /// predecessor is 0. Measured on
-    /// `walk_forward`: also giving the rows at the end of the new preview (that nothing maps to)
-    /// the multipliers their index had in the old problem closed 373 instead of 1181 of 2800
-    /// regions by their bound.
+    /// predecessor is 0. The rows at the end of the new preview (that nothing maps to) get no
+    /// multipliers: giving them those their index had in the old problem closed far fewer
+    /// regions by their bound on `walk_forward`.
     pub(crate) fn shift_from(
         &mut self,
         old: &Regions,

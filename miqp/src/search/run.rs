@@ -83,9 +83,9 @@ impl BranchAndBound {
 
         // With helpers, the region holding the last candidate first: the calling thread's dense
         // solver holds that candidate's solution and continues from it, where a helper would
-        // start from the region's hint (measured on the 460 benchmark problems with 2 threads:
-        // ticks of 7–12 nodes 1.23 → 0.92 ms; alone it costs the serial search 2.6 % more
-        // active-set iterations, so the serial order is kept).
+        // start from the region's hint (on the benchmark problems with 2 threads, small trees
+        // are solved faster; alone it costs the serial search a few more active-set
+        // iterations, so the serial order is kept).
         if !self.helpers.is_empty() && t.search.reusing && w.last_fixed != Bits::ZERO {
             t.search.first_region = (0..core.prev_regions.len())
                 .find(|&i| {

@@ -99,7 +99,7 @@ impl Worker {
         let mut workers: Vec<Worker> = Vec::with_capacity(settings.threads);
         for i in 0..settings.threads {
             // The helpers' dense solvers are clones of the first: they share its constant
-            // matrices (the Gram matrix of all rows, 5 MB on the shipped problem).
+            // matrices (the Gram matrix of all rows, the largest of them).
             let dual = match workers.first() {
                 None => DualActiveSet::new(problem).ok(),
                 Some(w) => w.dual.clone(),

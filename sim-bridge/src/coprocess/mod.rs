@@ -206,7 +206,7 @@ impl Coprocess {
         }
     }
 
-    /// The link.
+    /// The iceoryx2 node and ports this co-process talks through.
     pub fn link(&self) -> &Link {
         &self.link
     }

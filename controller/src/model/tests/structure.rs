@@ -159,3 +159,20 @@ fn the_longest_horizon_the_config_allows_builds() {
         assert_eq!(model.layout().steps, steps);
     }
 }
+
+/// The problem each tick solves at the shipped configuration (1.0 s horizon, binaries every
+/// 0.1 s, collision avoidance on), as docs/formulation.md states it: a change of the model or of
+/// the defaults that changes the size shows here first.
+#[test]
+fn problem_size_at_the_default_configuration() {
+    let model = default_model();
+    let prob = model.problem();
+    assert_eq!(prob.n, 131, "variables");
+    assert_eq!(prob.binary.len(), 60, "binaries");
+    assert_eq!(model.rows(), 658, "rows");
+    assert_eq!(
+        prob.lower.len(),
+        658,
+        "rows of the problem handed to the solver"
+    );
+}

@@ -58,16 +58,13 @@ impl DualActiveSet {
     /// `M_i = a_ij/√ε_j`, `D_i = a_ij/ε_j` on it, so when its bounds fix it at `c_j` it can leave
     /// the least-distance problem: its row of the working set goes, the Gram matrix loses
     /// `a_ij a_kj/ε_j` ([`Self::schur`]), the targets lose its part ([`Self::target`]) and `x_j`
-    /// is held at `c_j`. The walking MIQP's binaries are such variables: at an average node a
-    /// quarter of the working rows were their bounds. Recomputes the set from the current
+    /// is held at `c_j`. The walking MIQP's binaries are such variables, and their bounds are a
+    /// large share of the working rows at a typical node. Recomputes the set from the current
     /// bounds; when it changed, the working set's factor follows it by rank-1 changes
-    /// ([`Self::update_factor`]; walk_forward, callgrind: `refresh_elimination` 2.4 → 1.3 G
-    /// instructions, `BranchAndBound::solve` 23.2 → 21.9 G; on the 460 benchmark problems the same
-    /// warm nodes, 7 more cold of 13 416, iterations +0.3 %: rounding), or is
-    /// factorised again without those rows ([`Self::rebuild_working_set`]). Only the
-    /// rows with an entry on a variable whose elimination or value changed are split again
-    /// (walk_forward, callgrind: `refresh_elimination` without the refactorisation 1.8 → 0.7 G
-    /// instructions against splitting every row, `BranchAndBound::solve` 44.2 → 41.9 G).
+    /// ([`Self::update_factor`]: cheaper than refactorising, with the same nodes up to rounding),
+    /// or is factorised again without those rows ([`Self::rebuild_working_set`]). Only the rows
+    /// with an entry on a variable whose elimination or value changed are split again (cheaper
+    /// than splitting every row; docs/performance.md says how such changes are measured).
     pub(super) fn refresh_elimination(&mut self) {
         let m = self.m;
         let mut changed = false;

@@ -263,8 +263,8 @@ impl DualActiveSet {
 
 /// `a · b` over `a`'s length, in eight partial sums: independent add chains the compiler keeps
 /// in vector registers, and slices it can see are long enough (no bounds check in the loop).
-/// The triangular solves are made of these (walk_forward and push_forward_080N: 12.0 → 11.3 µs
-/// per active-set iteration warm, 13.3 → 12.2 cold, with the zipped `row_value`).
+/// The triangular solves are made of these, so an active-set iteration is cheaper than with a
+/// plain zipped loop (as `row_value` is).
 pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let b = &b[..a.len()];
     let (ac, ar) = a.split_at(a.len() - a.len() % 8);

@@ -31,9 +31,9 @@
 //!   branching or propagation fixes them) is eliminated instead of being a working row: its
 //!   `M_i`, `D_i` entries are `a_ij/√ε_j`, `a_ij/ε_j`, so the Gram matrix of the others loses
 //!   `a_ij a_kj/ε_j`, the targets lose its part and `x_j` is held at its value
-//!   ([`DualActiveSet::refresh_elimination`]). A quarter of the working rows were such bounds;
-//!   without them the triangular solves are half as long (460 benchmark dumps: warm total 4.9 →
-//!   3.8 s, active-set iterations −11 %, 10.5 → 9.1 µs each).
+//!   ([`DualActiveSet::refresh_elimination`]). Such bounds are a large share of the working rows;
+//!   without them the triangular solves are shorter, and a node QP needs fewer active-set
+//!   iterations, each cheaper (docs/performance.md).
 //! - In the directions where `P` is flat, `x` is `|u| · 1e-16 / √ε_j` away from the working rows;
 //!   before a QP is declared solved those rows are made to hold exactly in `x`
 //!   (`x += (P + E)⁻¹ A_Wᵀ G⁻¹ r` with `r` their residual).
@@ -58,7 +58,7 @@
 //! (regularised) and the centres `(a + b)/2` of the support box (the balance cost), the boxed ones
 //! the widths `a − b ∈ [0, span]`, the binaries and the swing-foot memories; without the
 //! difference boxes, `a` and `b` use the wider boxes their event rows imply (`model`), which
-//! needs 5.8 instead of 2.0 proximal iterations per node QP on the benchmark. The iterations stop
+//! needs several times the proximal iterations per node QP on the benchmark. The iterations stop
 //! once that slack is below a tolerance (at least [`PROX_SLACK`]), or early (see [`DualActiveSet::solve`]) when the exact value cannot change
 //! what branch-and-bound does with the node. The branch-and-bound does not take an infeasibility
 //! report of this solver as a proof (ill-conditioned working sets meet certificates that are
@@ -66,8 +66,8 @@
 //! cross-check it with clarabel.
 //!
 //! After [`DualActiveSet::new`] nothing here allocates. Memory: `(m + n)²` floats for the Gram
-//! matrix (5.0 MB for the shipped 1.0 s horizon), and `(m + n)·n` for the `D_i` (0.8 MB; the
-//! sparse copy of the few-nonzero `D_i` rows is a few kB).
+//! matrix (the largest part: megabytes for the shipped horizon), and `(m + n)·n` for the `D_i`
+//! (the sparse copy of the few-nonzero `D_i` rows is small beside them).
 
 use crate::CancelToken;
 
@@ -94,29 +94,14 @@ use setup::DRows;
 /// weight 1e-4 for all, successive proximal steps shrank only by `ε/(ε + λ)` ≈ 0.85, a region
 /// QP far above the threshold ran whole proximal iterations before its bound could cut it, and a
 /// smaller single weight conditioned the boxed coordinates worse (false infeasibility reports,
-/// clarabel fallbacks). Measured on the 460 benchmark problems (`controller bench`, warm / cold
-/// active-set iterations, clarabel solves):
-///
-/// | `EPS_BOXED` | `EPS_FREE` | iterations | clarabel |
-/// |---|---|---|---|
-/// | 1e-4 | 1e-4 (one weight) | 208 k / 579 k | 1 / 6 |
-/// | 1e-4 | 1e-5 | 155 k / 486 k | 0 / 14 |
-/// | 1e-4 | 1e-6 | 157 k / 498 k | 0 / 4 |
-/// | 1e-4 | 0 | 160 k / 508 k | 1 / 15 |
-/// | 5e-5 | 1e-6 | 157 k / 499 k | 0 / 8 |
-/// | 2e-4 | 1e-6 | 159 k / 482 k | 0 / 1 |
-/// | 4e-4 | 1e-6 | 153 k / 484 k | 0 / 0 |
-/// | 1e-3 | 1e-6 | 161 k / 509 k | 0 / 3 |
-/// | 4e-4 | 1e-7 | 157 k / 489 k | 0 / 0 |
-/// | **4e-4** | **1e-5** | **152 k / 474 k** | **0 / 6** |
-///
-/// Proximal iterations per warm solve went from 26.8 to about 14. 1e-5 rather than 1e-6 on the
-/// jerks for the longer horizons: the 2.0 s horizon with 0.2 s slots (`bench/scaling.sh`), walk
-/// in closed loop, has 80/80 ticks certified and a 0.55 s maximum at 1e-5 (one weight 1e-4:
-/// 80/80, 0.71 s), but 79/80 and 1.24 s at 1e-6 (a leaf where clarabel failed too). Earlier,
-/// with one weight (before the difference boxes, `bench/README.md`): 1e-4: p50 9.6 ms, p99
-/// 453 ms, 8 clarabel solves in all; 3e-5 and below: cold ticks up to 2.8 s (false
-/// infeasibility reports).
+/// clarabel fallbacks). A larger weight on the boxed coordinates and a smaller one on the free
+/// ones fixed both: among the pairs tried on the benchmark problems (`controller bench`, warm and
+/// cold active-set iterations and clarabel solves; docs/performance.md) this one needs about the
+/// fewest iterations and no clarabel solve warm, and roughly halves the proximal iterations of a
+/// warm solve against one weight. `EPS_FREE` is 1e-5 rather than 1e-6 for the longer horizons
+/// (`bench/scaling.sh`): with 1e-6 the 2.0 s horizon with 0.2 s slots leaves a tick uncertified
+/// and its slowest tick is far slower. Earlier, with a single weight and before the difference
+/// boxes, weights well below 1e-4 gave false infeasibility reports and very slow cold ticks.
 const EPS_BOXED: f64 = 4e-4;
 
 /// Proximal weight of the variables without a finite box (see [`EPS_BOXED`]).
@@ -134,8 +119,8 @@ const EXTRAPOLATE_MAX_RHO: f64 = 0.99;
 const MAX_OUTER: u32 = 60;
 
 /// Largest multiplier of a solved node QP (larger: numerical trouble, clarabel answers).
-/// Measured: multipliers of 1e10–1e11 on nearly dependent working sets let the bound exceed the
-/// node's optimum by 1e-6 relative (2 of 16 000 node QPs of `tests/tests/node_solvers.rs`).
+/// Multipliers orders of magnitude above it, on nearly dependent working sets, let the bound
+/// exceed the node's optimum (rarely, in the cross-check of `tests/tests/node_solvers.rs`).
 const MAX_MULTIPLIER: f64 = 1e8;
 
 /// Largest multiplier [`DualActiveSet::lagrangian_bound`] takes into account.
@@ -210,7 +195,7 @@ pub(crate) struct DualActiveSet {
     /// Upper triangle of `P`, dense column-major, for objective values (constant, shared).
     p: std::sync::Arc<[f64]>,
     /// `M_i · M_j`, row-major `total × total` (constant after set-up: shared by the clones of
-    /// a parallel search, [`Self::clone`]; 5 MB on the shipped problem).
+    /// a parallel search, [`Self::clone`]; the largest allocation of the solver).
     gram: std::sync::Arc<[f64]>,
     /// `D_i = L⁻ᵀ M_i` for every row (constant, shared like `gram`).
     d_rows: std::sync::Arc<DRows>,
@@ -223,8 +208,8 @@ pub(crate) struct DualActiveSet {
     /// `1/|M_i|` (the full row, before any elimination): a row's violation in `x` times this is
     /// the distance to it in the metric of the least-distance problem without eliminated
     /// variables, the score of the violation scans (0: an empty row). A row on eliminated
-    /// binaries is scored lower than its reduced norm would give (measured: scoring by the
-    /// reduced norm saves 2 % more iterations, for a per-row cost in every scan).
+    /// binaries is scored lower than its reduced norm would give (scoring by the reduced norm
+    /// saves few iterations, within noise, for a per-row cost in every scan: docs/solver.md).
     inv_mnorm: Vec<f64>,
     /// The runners-up of the last violation scan, and the scaled violation they need.
     runners_up: Vec<usize>,
@@ -259,7 +244,7 @@ pub(crate) struct DualActiveSet {
     /// [`Self::schur`]), lower, row-major with stride `n`.
     g: Vec<f64>,
     /// `1 / g[p][p]`: the triangular solves multiply instead of dividing on their dependency
-    /// chain (walk_forward cold: 14.9 → 14.2 s).
+    /// chain, which shortens it.
     ginv: Vec<f64>,
     /// Scratch.
     tmp: Vec<f64>,

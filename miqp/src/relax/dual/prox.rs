@@ -24,10 +24,9 @@ impl DualActiveSet {
     /// least-distance problem, which the steps keep up to date at O(1) cost; the bound
     /// ([`Self::lagrangian_bound`] of the working set at `x`, O(n²)) is computed only when that
     /// objective minus `½(x − x̄)ᵀE(x − x̄)` and minus the gap of the last check reaches the threshold.
-    /// Measured on walk_forward and push_forward_080N (`valgrind --tool=callgrind`, the
-    /// branch-and-bound solves of `controller bench`, cold and warm): 81.1 → 73.8 G
-    /// instructions, active-set iterations on the 460 benchmark problems 411 k → 346 k warm,
-    /// 691 k → 615 k cold.
+    /// The cut saves both instructions and active-set iterations, warm and cold, on the benchmark
+    /// problems (measured with `valgrind --tool=callgrind` on `controller bench`, as
+    /// docs/performance.md describes).
     pub(crate) fn solve(&mut self, x0: &[f64], threshold: f64, int_tol: f64) -> DualResult {
         let mut res = DualResult {
             status: DualStatus::Failed,
@@ -99,7 +98,7 @@ impl DualActiveSet {
 
     /// The next proximal centre. With the working set settled, the proximal iterates converge
     /// linearly, `d_{k+1} ≈ ρ d_k`, `ρ = ε/(ε + λ)` for the direction of smallest curvature `λ`
-    /// along the face relative to its weight `ε` (≈ 0.85 on walking problems with one weight 1e-4
+    /// along the face relative to its weight `ε` (close to 1 on walking problems with one weight
     /// for all variables: the jerk regulariser is tiny; see [`EPS_BOXED`]), so after a plain step the
     /// centre is extrapolated to the limit of that geometric sequence, `x + ρ/(1 − ρ)·d`
     /// (Aitken). Any centre gives a valid bound, so this only changes how fast the slack

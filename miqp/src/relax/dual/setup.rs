@@ -346,8 +346,7 @@ impl EliminationRows {
 /// A row on variables that `P` does not couple to the others (the binaries: the walking cost has
 /// no curvature in them, so `D_i = a_iᵀ/ε_j` on them) has exact zeros elsewhere (the Cholesky
 /// factor has exact zeros there), so the steps that add up `D_i` of the working rows touch only
-/// those entries for such rows (`controller bench` on walk_forward: the same trees, cold solve
-/// time 16.3 → 14.9 s over the 80 ticks).
+/// those entries for such rows (`controller bench`: the same trees, in less time).
 #[derive(Clone)]
 pub(super) struct DRows {
     pub(super) n: usize,

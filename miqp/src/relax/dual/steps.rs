@@ -131,20 +131,12 @@ impl DualActiveSet {
     /// least [`PRICING_FLOOR`] of that scan's largest scaled violation (the most violated of
     /// them), else the result of a new scan ([`Self::most_violated`]), which keeps its
     /// [`PRICING_CANDIDATES`] runners-up. Any violated row is a valid next row for the dual
-    /// method; re-evaluating a few rows costs a fraction of a scan over all of them. Measured on
-    /// the 460 benchmark problems and with `valgrind --tool=callgrind` (`BranchAndBound::solve`,
-    /// `controller bench` over walk_forward and push_forward_080N):
-    ///
-    /// | runners-up, floor | iterations warm / cold | instructions walk / push | clarabel solves warm / cold |
-    /// |---|---|---|---|
-    /// | none | 207 k / 579 k | 37.2 / 6.34 G | 0 / 6 |
-    /// | 2, 0 | 208 k / 572 k | 36.8 / 5.95 G | 0 / 5 |
-    /// | 4, 0 | 218 k / 584 k | 34.7 / 6.04 G | 2 / 4 |
-    /// | 4, 0.25 | 208 k / 579 k | 33.4 / 5.55 G | 1 / 6 |
-    ///
-    /// (The first three rows kept the runners-up across proximal iterations. Without the floor,
-    /// rows barely violated join the working set and some solves fail on nearly dependent rows,
-    /// leaving the node to clarabel.)
+    /// method; re-evaluating a few rows costs a fraction of a scan over all of them. On the
+    /// benchmark problems (active-set iterations, `valgrind --tool=callgrind` instructions and
+    /// clarabel solves of `controller bench`; docs/performance.md) a few runners-up with a floor
+    /// cut the instructions at about the same iterations, where runners-up kept across proximal
+    /// iterations without a floor did worse: rows barely violated join the working set and some
+    /// solves fail on nearly dependent rows, leaving the node to clarabel.
     pub(super) fn next_violated(&mut self) -> Option<(usize, i8, f64, f64)> {
         let mut best: Option<(usize, usize, f64, f64)> = None;
         let mut best_score = self.runner_up_floor;
