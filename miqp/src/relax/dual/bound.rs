@@ -164,7 +164,8 @@ impl DualActiveSet {
             d2 += e * (x - xbar) * (x - xbar);
         }
         let f = self.dual_value + self.prox_offset - 0.5 * d2;
-        // The dual objective is a running sum of terms ~1e12 on the walking problems: a relative margin.
+        // The dual objective is a running sum of very large terms on the walking problems, so
+        // its rounding grows with its size: a relative margin.
         let margin = 1e-9 * (self.dual_value.abs() + self.prox_offset.abs());
         if f - self.last_gap < self.cut - margin {
             return None;
