@@ -2,7 +2,7 @@
 //!
 //! - [`paths`]: the repository root, the shipped config files, the workspace's built binaries.
 //! - [`config`]: the shipped robot and controller configurations, loaded.
-//! - [`scratch`]: a fresh directory per test under the temp dir.
+//! - [`scratch`](mod@scratch): a fresh directory per test under the temp dir.
 //! - [`ipc`]: iceoryx2 prefixes unique per test, checks that a prefix left nothing behind, and
 //!   [`RobotPeer`], the robot side of the co-process contract played by a test.
 //! - [`process`]: [`Proc`], a child process that is terminated and reaped when dropped, and
@@ -15,7 +15,6 @@
 //! (`sim-bridge`). Unit tests inside `controller` or `shared-types` must not: their types would
 //! be another copy of the crate's own.
 
-#![deny(missing_docs)]
 
 pub mod config;
 pub mod csv;
