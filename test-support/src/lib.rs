@@ -15,7 +15,6 @@
 //! (`sim-bridge`). Unit tests inside `controller` or `shared-types` must not: their types would
 //! be another copy of the crate's own.
 
-
 pub mod config;
 pub mod csv;
 pub mod ipc;

@@ -22,10 +22,10 @@
 //! The table has one row per scenario and mode, then the rows over all scenarios (scenario
 //! `(all)`): ticks, optimal ticks, solve time p50/p90/p99/max (ms), branch-and-bound nodes
 //! p50/p90/max/mean, QP solves mean/max and the largest gap ([`stats::certified_gap`]: at most
-//! `rel_gap` on every certified solve). Percentiles are nearest-rank ([`stats::percentile`]).
-//! Below it: mean warm nodes / mean cold nodes per scenario, and the number of instances on which
-//! cold and warm disagree: a solution in one mode and not in the other, or objectives further
-//! apart than `2 · max(abs_gap, rel_gap · |objective|)`.
+//! `rel_gap` on every certified solve). Percentiles are nearest-rank
+//! (`shared_types::stats::percentile`). Below it: mean warm nodes / mean cold nodes per scenario,
+//! and the number of instances on which cold and warm disagree: a solution in one mode and not in
+//! the other, or objectives further apart than `2 · max(abs_gap, rel_gap · |objective|)`.
 //!
 //! `--json OUT` writes a [`json::BenchReport`] (format [`FORMAT`]): the [`meta::Meta`] of the run
 //! (commit, date, CPU, threads; no machine paths: the config is recorded as given when relative,

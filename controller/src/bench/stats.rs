@@ -1,4 +1,4 @@
-//! The numbers of a bench run: nearest-rank percentiles, whether cold and warm agree, the
+//! The numbers of a bench run: percentiles (`shared_types::stats`), whether cold and warm agree, the
 //! certified gap, and the summary rows ([`report`]).
 
 use super::json::{
@@ -7,18 +7,7 @@ use super::json::{
 };
 use super::meta::Meta;
 use super::{ALL, FORMAT};
-
-/// Nearest-rank percentile `p` (0 < p ≤ 100) of `sorted` (ascending): the smallest value with at
-/// least `p` % of the values at or below it; `None` when empty.
-pub fn percentile<T: Copy>(sorted: &[T], p: f64) -> Option<T> {
-    let n = sorted.len();
-    if n == 0 {
-        return None;
-    }
-    // The small guard keeps an exact rank (p · n / 100 integral) from rounding up.
-    let rank = (p * n as f64 / 100.0 - 1e-9).ceil().clamp(1.0, n as f64) as usize;
-    Some(sorted[rank - 1])
-}
+use shared_types::stats::percentile;
 
 /// Whether the cold and the warm solve of one instance agree: both without a solution and with
 /// the same status, or both with objectives within `2 · max(abs_gap, rel_gap · |objective|)`.
@@ -148,25 +137,5 @@ pub fn report(
         scenarios,
         summary,
         warm_cold_node_ratio: ratios,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::percentile;
-
-    #[test]
-    fn nearest_rank_percentiles() {
-        let v: Vec<u32> = (1..=10).collect();
-        assert_eq!(percentile(&v, 50.0), Some(5));
-        assert_eq!(percentile(&v, 90.0), Some(9));
-        assert_eq!(percentile(&v, 91.0), Some(10));
-        assert_eq!(percentile(&v, 99.0), Some(10));
-        assert_eq!(percentile(&v, 100.0), Some(10));
-        assert_eq!(percentile(&v, 1.0), Some(1));
-        assert_eq!(percentile(&[7.5], 50.0), Some(7.5));
-        assert_eq!(percentile(&[1, 2, 3], 50.0), Some(2));
-        assert_eq!(percentile(&[1, 2, 3, 4], 50.0), Some(2));
-        assert_eq!(percentile::<u32>(&[], 50.0), None);
     }
 }
