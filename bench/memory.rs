@@ -312,8 +312,8 @@ fn utc_now() -> String {
     )
 }
 
-/// A path as written in the result: relative to the repository root when inside it (no machine
-/// paths in the result).
+/// A path as written in the result: relative to the working directory when inside it, else its
+/// file name (no machine paths in the result).
 fn shown(path: &Path) -> String {
     let abs = |p: &Path| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf());
     let (p, root) = (abs(path), abs(&work_dir()));
@@ -340,8 +340,14 @@ fn run() -> Result<bool, String> {
     let json = serde_json::json!({
         "format": "miqp-memory/1",
         "meta": {
-            "commit": git(&["rev-parse", "--short", "HEAD"]).unwrap_or_else(|| "unknown".into()),
-            "dirty": git(&["status", "--porcelain"]).is_some_and(|s| !s.is_empty()),
+            // The commit this program was built from, and whether the checkout differs from it
+            // (as in `controller bench`'s meta).
+            "commit": env!("MIQP_GIT_COMMIT"),
+            "dirty": match git(&["rev-parse", "--short", "HEAD"]) {
+                Some(head) if head != env!("MIQP_GIT_COMMIT") => true,
+                Some(_) => git(&["status", "--porcelain"]).is_some_and(|s| !s.is_empty()),
+                None => false,
+            },
             "date": utc_now(),
             "cpu_model": cpu_model(),
             "cpus": std::thread::available_parallelism().map_or(1, |n| n.get()),

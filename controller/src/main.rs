@@ -13,6 +13,7 @@
 //! The process's global allocator is [`CountingAllocator`]: it counts every allocation and, once
 //! `controller run` is in its steady state, serves them from the real-time pool.
 
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -258,10 +259,9 @@ fn solve(a: &SolveArgs) -> ExitCode {
         .time_limit_ms
         .map(|ms| Instant::now() + Duration::from_secs_f64(ms * 1e-3));
     let report = solver.solve(&[], deadline);
-    println!(
-        "{}",
-        miqp::instance::result_json(&report, solver.solution())
-    );
+    // A closed pipe (`controller solve F | head`) is the reader's choice, not an error to panic on.
+    let json = miqp::instance::result_json(&report, solver.solution());
+    let _ = writeln!(std::io::stdout().lock(), "{json}");
     ExitCode::SUCCESS
 }
 

@@ -9,10 +9,12 @@ use serde::{Deserialize, Serialize};
 /// Where and on what a bench run was made (the `meta` object of the `--json` file).
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Meta {
-    /// `git rev-parse --short HEAD` in the working directory, `unknown` outside a repository or
-    /// without git.
+    /// The commit this binary was built from (`git rev-parse --short HEAD` at build time),
+    /// `unknown` when it was built outside a repository or without git.
     pub commit: String,
-    /// The working tree had uncommitted changes (`git status --porcelain` not empty).
+    /// The working directory's checkout is not exactly that commit: it has uncommitted changes
+    /// (`git status --porcelain` not empty) or another commit is checked out. False when it is
+    /// that commit, or when there is no checkout to compare with (git missing, not a repository).
     pub dirty: bool,
     /// When the run started, UTC, ISO 8601 (`2026-01-31T12:00:00Z`).
     pub date: String,
@@ -27,14 +29,16 @@ pub struct Meta {
 impl Meta {
     /// The metadata of a run starting now with `threads` threads per solve.
     pub fn collect(threads: usize) -> Self {
-        let commit = git(&["rev-parse", "--short", "HEAD"]);
-        let dirty = commit.is_some()
-            && git(&["status", "--porcelain"]).is_some_and(|s| !s.trim().is_empty());
+        // The binary's own commit: the numbers belong to the code that ran, whatever directory the
+        // bench is started in.
+        let commit = env!("MIQP_GIT_COMMIT").to_string();
+        let dirty = match git(&["rev-parse", "--short", "HEAD"]) {
+            Some(head) if head.trim() != commit => true,
+            Some(_) => git(&["status", "--porcelain"]).is_some_and(|s| !s.trim().is_empty()),
+            None => false,
+        };
         Meta {
-            commit: commit
-                .map(|c| c.trim().to_string())
-                .filter(|c| !c.is_empty())
-                .unwrap_or_else(|| "unknown".to_string()),
+            commit,
             dirty,
             date: utc_iso8601(
                 SystemTime::now()
