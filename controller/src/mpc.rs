@@ -545,14 +545,7 @@ impl Mpc {
         let lay = *self.model.layout();
         self.shifted.copy_from_slice(&self.solution);
         for s in 0..lay.slots {
-            for b in [
-                Bin::Gamma,
-                Bin::AlphaX,
-                Bin::AlphaY,
-                Bin::BetaX,
-                Bin::BetaY,
-                Bin::Delta,
-            ] {
+            for b in Bin::ALL {
                 let v = if s + by < lay.slots {
                     self.solution[lay.bin(s + by, b)]
                 } else if matches!(b, Bin::Gamma | Bin::Delta) {
@@ -759,18 +752,9 @@ mod tests {
     fn bins(mpc: &Mpc, x: &[f64]) -> Vec<[f64; BINS_PER_SLOT]> {
         let lay = *mpc.model.layout();
         (0..lay.slots)
-            .map(|s| ALL_BINS.map(|b| x[lay.bin(s, b)]))
+            .map(|s| Bin::ALL.map(|b| x[lay.bin(s, b)]))
             .collect()
     }
-
-    const ALL_BINS: [Bin; BINS_PER_SLOT] = [
-        Bin::Gamma,
-        Bin::AlphaX,
-        Bin::AlphaY,
-        Bin::BetaX,
-        Bin::BetaY,
-        Bin::Delta,
-    ];
 
     #[test]
     fn the_shifted_warm_start_moves_the_binaries_and_holds_the_last_contact() {
@@ -778,7 +762,7 @@ mod tests {
         let lay = *mpc.model.layout();
         // Every binary of slot s, position b holds 10·s + b + 1: each one tells where it came from.
         for s in 0..lay.slots {
-            for (b, which) in ALL_BINS.into_iter().enumerate() {
+            for (b, which) in Bin::ALL.into_iter().enumerate() {
                 mpc.solution[lay.bin(s, which)] = (10 * s + b + 1) as f64;
             }
         }
@@ -787,7 +771,7 @@ mod tests {
             mpc.fill_shifted(by);
             let got = bins(&mpc, &mpc.shifted);
             for (s, slot) in got.iter().enumerate() {
-                for (b, which) in ALL_BINS.into_iter().enumerate() {
+                for (b, which) in Bin::ALL.into_iter().enumerate() {
                     let want = if s + by < lay.slots {
                         (10 * (s + by) + b + 1) as f64
                     } else if matches!(which, Bin::Gamma | Bin::Delta) {

@@ -39,6 +39,18 @@ pub enum Bin {
 /// Binaries per slot.
 pub const BINS_PER_SLOT: usize = 6;
 
+impl Bin {
+    /// Every binary of a slot, in their order inside it.
+    pub const ALL: [Bin; BINS_PER_SLOT] = [
+        Bin::Gamma,
+        Bin::AlphaX,
+        Bin::AlphaY,
+        Bin::BetaX,
+        Bin::BetaY,
+        Bin::Delta,
+    ];
+}
+
 impl Layout {
     pub(super) fn new(steps: usize, ratio: usize, memory: bool) -> Self {
         let slots = steps / ratio;

@@ -37,17 +37,7 @@ fn feasible_full_step() {
     let case = full_step();
     let lay = *default_model().layout();
     // The bits the builder derived are the textbook ones.
-    let bins = |s: usize| -> [f64; 6] {
-        [
-            Bin::Gamma,
-            Bin::AlphaX,
-            Bin::AlphaY,
-            Bin::BetaX,
-            Bin::BetaY,
-            Bin::Delta,
-        ]
-        .map(|b| case.x[lay.bin(s, b)])
-    };
+    let bins = |s: usize| -> [f64; 6] { Bin::ALL.map(|b| case.x[lay.bin(s, b)]) };
     // Lift-off of the right foot (it held b in both directions, δ = 1).
     assert_eq!(bins(2), [0.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
     // Touchdown ahead: a_x rises, b_y falls, δ = 0 (the right foot holds a_x, the left a_y).
