@@ -211,6 +211,46 @@ pub struct LimitsConfig {
     pub min_single_support_s: f64,
     /// Shortest double-support phase (s).
     pub min_double_support_s: f64,
+    /// Largest commanded CoM velocity per axis, `[forward, lateral]` (m/s), the same backwards and
+    /// to either side. Optional: by default the fastest steady gait the limits above allow
+    /// ([`LimitsConfig::gait_velocity_limit`]); a given value must not exceed it. Velocity
+    /// references (scenarios, live commands) are clamped to it.
+    #[serde(default)]
+    pub max_velocity_mps: Option<[f64; 2]>,
+}
+
+impl LimitsConfig {
+    /// The fastest steady gait the limits allow, per axis (m/s).
+    ///
+    /// Forward: every step advances the stance by `max_step_length_m`, its swing foot travels
+    /// twice that (from behind the stance foot to in front of it) at `max_swing_velocity_mps`,
+    /// and a double support of `min_double_support_s` separates the steps. Lateral: the feet
+    /// open from `min_lateral_separation_m` to `max_step_width_m` with the leading foot and close
+    /// again with the other one, so one cycle of two steps advances `max_step_width_m −
+    /// min_lateral_separation_m`.
+    pub fn gait_velocity_limit(&self) -> [f64; 2] {
+        let step_time = |travel: f64| {
+            (travel / self.max_swing_velocity_mps).max(self.min_single_support_s)
+                + self.min_double_support_s
+        };
+        let l = self.max_step_length_m;
+        let forward = l / step_time(2.0 * l);
+        let open = (self.max_step_width_m - self.min_lateral_separation_m).max(0.0);
+        let lateral = open / (2.0 * step_time(open));
+        [forward, lateral]
+    }
+
+    /// The largest commanded velocity per axis: `max_velocity_mps`, or the gait limit.
+    pub fn max_velocity(&self) -> [f64; 2] {
+        self.max_velocity_mps
+            .unwrap_or_else(|| self.gait_velocity_limit())
+    }
+
+    /// `v` clamped to [`LimitsConfig::max_velocity`] per axis (keeping its sign).
+    pub fn clamp_velocity(&self, v: [f64; 2]) -> [f64; 2] {
+        let m = self.max_velocity();
+        [v[0].clamp(-m[0], m[0]), v[1].clamp(-m[1], m[1])]
+    }
 }
 
 /// The robot: mass, CoM height, feet and limits (`config/robots/*.toml`).
@@ -286,6 +326,27 @@ impl RobotConfig {
                     l.max_step_width_m, l.min_lateral_separation_m
                 ),
             ));
+        }
+        if let Some(v) = l.max_velocity_mps {
+            let limit = l.gait_velocity_limit();
+            for (axis, name) in ["forward", "lateral"].into_iter().enumerate() {
+                if !(v[axis].is_finite() && v[axis] >= 0.0) {
+                    return Err(c.err(
+                        "limits.max_velocity_mps",
+                        format!("must hold finite numbers ≥ 0, got {v:?}"),
+                    ));
+                }
+                if v[axis] > limit[axis] + 1e-12 {
+                    return Err(c.err(
+                        "limits.max_velocity_mps",
+                        format!(
+                            "the {name} {} m/s exceeds the fastest steady gait the step limits \
+                             allow, {:.3} m/s",
+                            v[axis], limit[axis]
+                        ),
+                    ));
+                }
+            }
         }
         if self.nominal_foot_width_m > l.max_step_width_m {
             return Err(c.err(

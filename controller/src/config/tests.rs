@@ -42,6 +42,33 @@ fn wrong_type_is_reported() {
     assert!(err.message.contains("line"), "{err}");
 }
 
+#[test]
+fn gait_velocity_limit_matches_hand_computed_values() {
+    let cfg: RobotConfig = parse_toml(Path::new("r.toml"), &robot_text()).unwrap();
+    // Forward: 0.23 m per step, the swing foot travels 0.46 m at 0.8 m/s (0.575 s > 0.3 s),
+    // then 0.1 s of double support: 0.23 / 0.675. Lateral: the feet open and close by
+    // 0.30 − 0.14 = 0.16 m, each step max(0.16 / 0.8, 0.3) + 0.1 = 0.4 s: 0.16 / 0.8.
+    let v = cfg.limits.gait_velocity_limit();
+    assert!((v[0] - 0.23 / 0.675).abs() < 1e-12, "{v:?}");
+    assert!((v[1] - 0.2).abs() < 1e-12, "{v:?}");
+    let mut l = cfg.limits;
+    l.max_velocity_mps = Some([0.25, 0.1]);
+    assert_eq!(l.clamp_velocity([0.4, -0.3]), [0.25, -0.1]);
+    assert_eq!(l.clamp_velocity([-0.1, 0.05]), [-0.1, 0.05]);
+}
+
+#[test]
+fn max_velocity_above_the_gait_limit_is_refused() {
+    let text = robot_text().replace(
+        "min_double_support_s = 0.1",
+        "min_double_support_s = 0.1\nmax_velocity_mps = [0.5, 0.1]",
+    );
+    let cfg: RobotConfig = parse_toml(Path::new("r.toml"), &text).unwrap();
+    let err = cfg.validate(Path::new("r.toml")).unwrap_err();
+    assert_eq!(err.field, "limits.max_velocity_mps");
+    assert!(err.message.contains("forward 0.5"), "{err}");
+}
+
 fn controller_text() -> String {
     std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
