@@ -398,6 +398,18 @@ pub struct WeightsConfig {
     pub track_velocity: [f64; 2],
     /// Diagonal of S for CoM acceleration tracking (x, y; reference 0).
     pub track_acceleration: [f64; 2],
+    /// Weight of the mean CoM velocity over the whole preview, per axis (x, y): `w·N·(Δh/(N·T) −
+    /// v_ref)²`, `Δh` the CoM displacement over the preview. Unlike `track_velocity` it leaves
+    /// the sway of a gait free (a sideways gait must sway against its direction).
+    #[serde(default)]
+    pub track_mean_velocity: [f64; 2],
+    /// How far the CoM position reference of `track_position` may lead (or trail) the CoM, per
+    /// axis (m). The reference is the velocity reference integrated over time, so a CoM that
+    /// walks slower than commanded falls behind it and `track_position` pulls it on (an integral
+    /// action on the mean velocity); the lead bounds that pull after a push or a stop. 0 (the
+    /// default): the reference starts at the CoM every tick (the paper's tracking).
+    #[serde(default)]
+    pub position_lead_m: [f64; 2],
     /// Regulariser on the squared CoM jerk.
     pub jerk: f64,
     /// Linear cost per preview step spent in single support (preference for double support).
@@ -405,6 +417,17 @@ pub struct WeightsConfig {
     /// Linear cost per contact change (lift-off or touchdown): makes millimetre re-placement steps
     /// not worth taking.
     pub step: f64,
+    /// Penalty on the terminal DCM condition's slack `σ ≥ 0` per axis (with
+    /// `constraints.terminal_dcm`): `w·(σ + σ²)`, σ in metres. The linear part makes it an
+    /// exact penalty (the slack stays 0 whenever the condition can hold, for a weight above
+    /// its multiplier); the quadratic part gives the slack curvature, which the node solver's
+    /// certified bound needs for a variable without an upper bound.
+    #[serde(default = "default_slack_weight")]
+    pub terminal_dcm_slack: f64,
+}
+
+fn default_slack_weight() -> f64 {
+    1e3
 }
 
 /// Optional constraint families.
@@ -416,6 +439,41 @@ pub struct ConstraintsConfig {
     pub collision_avoidance: bool,
     /// The swing foot alternates (left, right, left, …). Requires collision avoidance.
     pub alternate_feet: bool,
+    /// Stability condition (ours, not in the paper): the capture point (DCM) `ξ = h + ḣ/ω` at
+    /// the end of the preview lies inside the last support box, shrunk by
+    /// `terminal_dcm_margin_m`, so that no plan leaves the robot uncapturable just past the
+    /// horizon. Softened by an exact-penalty slack (`weights.terminal_dcm_slack`): the problem
+    /// stays feasible, and a plan that needs the slack reports it (`Plan::terminal_slack`: a
+    /// fall is unavoidable within the model). Default on; `false` is the paper's model.
+    #[serde(default = "default_true")]
+    pub terminal_dcm: bool,
+    /// Margin of the terminal DCM condition inside the support box (m): with none the optimum
+    /// stands still rather than start a step it cannot finish inside the preview
+    /// (docs/formulation.md). Must be below half the sole's width.
+    #[serde(default = "default_terminal_margin")]
+    pub terminal_dcm_margin_m: f64,
+    /// Where the terminal DCM must lie: `"centre"` (the default: a sole-sized rectangle at the
+    /// centre of the last support box, always inside the true support polygon, since the hull
+    /// of two soles contains every sole-sized rectangle centred on the segment between them)
+    /// or `"box"` (anywhere in the support box, which in double support includes the two
+    /// corners of the bounding box where there is no foot).
+    #[serde(default)]
+    pub terminal_dcm_region: TerminalRegion,
+}
+
+/// Where the terminal DCM condition keeps the capture point ([`ConstraintsConfig::terminal_dcm_region`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TerminalRegion {
+    /// A sole-sized rectangle at the centre of the last support box.
+    #[default]
+    Centre,
+    /// The whole last support box, enlarged by half a sole.
+    Box,
+}
+
+fn default_terminal_margin() -> f64 {
+    0.01
 }
 
 /// Branch-and-bound settings.
@@ -671,10 +729,17 @@ impl ControllerConfig {
             c.non_negative("weights.track_position", w.track_position[i])?;
             c.non_negative("weights.track_velocity", w.track_velocity[i])?;
             c.non_negative("weights.track_acceleration", w.track_acceleration[i])?;
+            c.non_negative("weights.track_mean_velocity", w.track_mean_velocity[i])?;
+            c.non_negative("weights.position_lead_m", w.position_lead_m[i])?;
         }
         c.positive("weights.jerk", w.jerk)?;
         c.non_negative("weights.single_support", w.single_support)?;
         c.non_negative("weights.step", w.step)?;
+        c.positive("weights.terminal_dcm_slack", w.terminal_dcm_slack)?;
+        c.non_negative(
+            "constraints.terminal_dcm_margin_m",
+            self.constraints.terminal_dcm_margin_m,
+        )?;
         if self.constraints.alternate_feet && !self.constraints.collision_avoidance {
             return Err(c.err(
                 "constraints.alternate_feet",

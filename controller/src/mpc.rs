@@ -86,6 +86,8 @@ pub struct TickReport {
     pub deadline_missed: bool,
     /// This tick was the K-th failed one in a row: the warm start was dropped.
     pub warm_start_dropped: bool,
+    /// [`Plan::terminal_slack`] of the published plan.
+    pub terminal_slack: f64,
 }
 
 /// Contact state measured at one tick (world frame).
@@ -156,6 +158,10 @@ pub struct Mpc {
     last_valid: Arc<LastValidPlan>,
     /// The last accepted state (held by a fallback when a rejected state is not finite).
     last_accepted: Option<RobotState>,
+    /// The CoM position reference (world frame) at the last accepted state: the velocity
+    /// reference integrated since the first state, held within `lead` of the CoM.
+    pos_ref: Option<[f64; 2]>,
+    lead: [f64; 2],
     debug_delay_every: u64,
     debug_delay: Duration,
     dump_dir: Option<PathBuf>,
@@ -235,6 +241,8 @@ impl Mpc {
             stay: vec![0.0; n],
             last_valid: Arc::new(LastValidPlan::new(t, robot.com_height_m)),
             last_accepted: None,
+            pos_ref: None,
+            lead: cfg.weights.position_lead_m,
             debug_delay_every: cfg.runtime.debug_delay_every,
             debug_delay: Duration::from_secs_f64(cfg.runtime.debug_delay_ms.max(0.0) * 1e-3),
             dump_dir: None,
@@ -322,7 +330,8 @@ impl Mpc {
         plan: &mut Plan,
         deadline: Option<Instant>,
     ) -> Result<TickReport, MpcError> {
-        let params = self.observe(state)?;
+        let mut params = self.observe(state)?;
+        params.pos_ref = self.advance_pos_ref(state);
         self.last_accepted = Some(*state);
         let origin = [
             0.5 * (params.a0[0] + params.b0[0]),
@@ -399,6 +408,12 @@ impl Mpc {
         plan.nodes = report.nodes;
         plan.qp_solves = report.qp_solves;
         plan.clarabel_solves = report.clarabel_solves;
+        plan.terminal_slack = if ok && self.model.layout().terminal {
+            let [sx, sy] = self.model.terminal_slack(&self.solution);
+            sx.max(sy).max(0.0)
+        } else {
+            f64::NAN
+        };
         if ok {
             self.last_valid.store(plan);
         }
@@ -412,6 +427,7 @@ impl Mpc {
             gap: report.gap,
             deadline_missed,
             warm_start_dropped,
+            terminal_slack: plan.terminal_slack,
         })
     }
 
@@ -522,11 +538,30 @@ impl Mpc {
             double_support: sample.double_support,
             delta,
             vel_ref: s.vel_ref,
+            pos_ref: s.com_pos,
             phase_steps,
             last_event,
             swing_origin_sum,
             last_swing_left: self.last_swing_left,
         })
+    }
+
+    /// The position reference at `state` (world frame): the last one moved by the last velocity
+    /// reference over the time since, then held within `lead` of the CoM per axis.
+    fn advance_pos_ref(&mut self, state: &RobotState) -> [f64; 2] {
+        let mut r = match (self.pos_ref, &self.last_accepted) {
+            (Some(r), Some(last)) => {
+                let dt = state.t - last.t;
+                [r[0] + last.vel_ref[0] * dt, r[1] + last.vel_ref[1] * dt]
+            }
+            _ => state.com_pos,
+        };
+        for (i, ri) in r.iter_mut().enumerate() {
+            let c = state.com_pos[i];
+            *ri = ri.clamp(c - self.lead[i], c + self.lead[i]);
+        }
+        self.pos_ref = Some(r);
+        r
     }
 
     /// Candidate: keep the current contact over the whole preview.
@@ -678,6 +713,7 @@ fn to_local(p: &TickParams, o: [f64; 2]) -> TickParams {
     let mut l = *p;
     for i in 0..2 {
         l.com[i][0] -= o[i];
+        l.pos_ref[i] -= o[i];
         l.a0[i] -= o[i];
         l.b0[i] -= o[i];
         l.swing_origin_sum[i] -= if p.double_support {

@@ -96,6 +96,7 @@ impl LastValidPlan {
         out.nodes = 0;
         out.qp_solves = 0;
         out.clarabel_solves = 0;
+        out.terminal_slack = f64::NAN;
     }
 }
 

@@ -190,6 +190,11 @@ pub struct Plan {
     pub qp_solves: u32,
     /// Of those, the ones clarabel solved (the rest: the dense dual active-set node solver).
     pub clarabel_solves: u32,
+    /// Slack of the terminal DCM condition, the larger of its two axes (m): 0 when the plan ends
+    /// with the capture point inside its last support (shrunk by the margin); positive when no
+    /// plan of the model does, i.e. a fall is unavoidable within the model; NaN for a fallback
+    /// plan or without the condition.
+    pub terminal_slack: f64,
     /// The samples; only the first `len` are valid.
     pub samples: [PlanSample; MAX_PREVIEW + 1],
     /// Touchdowns in the preview; only the first `footstep_count` are valid.
@@ -213,6 +218,7 @@ impl Default for Plan {
             nodes: 0,
             qp_solves: 0,
             clarabel_solves: 0,
+            terminal_slack: f64::NAN,
             samples: [PlanSample::default(); MAX_PREVIEW + 1],
             footsteps: [Footstep::default(); MAX_FOOTSTEPS],
         }

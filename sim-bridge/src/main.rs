@@ -432,6 +432,14 @@ fn print_summary(s: &Summary, out: &std::path::Path) {
         s.fallbacks,
         s.deadline_misses
     );
+    if s.unavoidable_fall_ticks > 0 {
+        println!(
+            "  a fall was unavoidable within the model at {} ticks (terminal DCM slack up to \
+             {:.3} m)",
+            s.unavoidable_fall_ticks,
+            s.terminal_slack_max_m.unwrap_or(0.0)
+        );
+    }
     if let Some(ipc) = s.ipc_us {
         println!(
             "  state->plan round trip excluding the solve: p50 {:.0} us, p99 {:.0} us, max {:.0} us",

@@ -33,6 +33,11 @@ impl WalkingModel {
                 self.var_upper[b] = p.b0[axis] + reach;
             }
         }
+        if lay.terminal {
+            for axis in 0..2 {
+                self.var_lower[lay.slack(axis)] = 0.0;
+            }
+        }
         if lay.memory {
             for s in 0..lay.slots {
                 self.var_lower[lay.m(s)] = 0.0;

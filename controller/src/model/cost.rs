@@ -43,7 +43,7 @@ impl WalkingModel {
                 em.square(k.w_balance, &e);
                 // J_w (12): S(ĥ − ĥ_ref); the position reference moves with the velocity one.
                 let t = j as f64 * k.period;
-                let refs = [p.com[axis][0] + p.vel_ref[axis] * t, p.vel_ref[axis], 0.0];
+                let refs = [p.pos_ref[axis] + p.vel_ref[axis] * t, p.vel_ref[axis], 0.0];
                 let weights = [k.s_pos[axis], k.s_vel[axis], k.s_acc[axis]];
                 for c in 0..3 {
                     if weights[c] > 0.0 {
@@ -59,17 +59,28 @@ impl WalkingModel {
             // q: preference for double support, per step in single support.
             em.linear(&Expr::konst(k.w_ss).plus(&self.gamma_at(p, Some(s)), -k.w_ss));
         }
+        // Mean velocity over the preview: w·N·(Δh/(N·T) − v_ref)².
+        let horizon = lay.steps as f64 * k.period;
+        for axis in 0..2 {
+            if k.s_mean[axis] > 0.0 {
+                let mut e = self.com_expr(p, lay.steps, axis, 0);
+                e.add_const(-p.com[axis][0] - p.vel_ref[axis] * horizon);
+                let w = k.w_track * k.s_mean[axis] * lay.steps as f64 / (horizon * horizon);
+                em.square(w, &e);
+            }
+        }
         // q: a cost per contact change (no micro-steps).
         for s in 0..lay.slots {
             em.linear(&Expr::new().plus(&self.event(s), k.w_step));
         }
     }
 
-    /// A constant `c₀` with `f(x) ≥ c₀ + Σ_j q_j x_j` over the binaries `j`, for every `x`: the
-    /// cost is a sum of weighted squares (≥ 0) free of binaries plus terms linear in the
-    /// binaries, so `c₀` is the constant of those linear terms. `-∞` if the cost is not of that
-    /// shape (checked at set-up: no negative weight, no binary in a square, nothing but binaries
-    /// in a linear term). The branch-and-bound prunes nodes with it before any QP
+    /// A constant `c₀` with `f(x) ≥ c₀ + Σ_j q_j x_j` over the binaries `j`, for every `x` within
+    /// the variable bounds: the cost is a sum of weighted squares (≥ 0) free of binaries plus
+    /// terms linear in the binaries, plus the terminal slacks' linear penalty (≥ 0, the slacks
+    /// being ≥ 0), so `c₀` is the constant of the binaries' linear terms. `-∞` if the cost is not
+    /// of that shape (checked at set-up: no negative weight, no binary in a square, nothing but
+    /// binaries and slacks in a linear term). The branch-and-bound prunes nodes with it before any QP
     /// ([`miqp::BranchAndBound::update_objective_floor`]).
     pub fn objective_floor(&self) -> f64 {
         if self.floor_valid {

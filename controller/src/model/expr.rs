@@ -112,6 +112,8 @@ pub enum Family {
     NoCrossing,
     /// Ours: the swing foot alternates.
     AlternateFeet,
+    /// Ours: the DCM at the end of the preview lies inside the last support box (softened).
+    TerminalDcm,
 }
 
 /// Where the emitted data goes.

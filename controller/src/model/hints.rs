@@ -44,7 +44,8 @@ impl WalkingModel {
     ///
     /// Variables: the jerk of step `j ≥ 2` becomes that of step `j − 1`; the support bounds,
     /// swing-foot memory and binaries of slot `s ≥ 1` those of slot `s − 1`; the memory of slot
-    /// 0 becomes the memory before the preview; step 1 and slot 0 leave. Rows: a row maps to the
+    /// 0 becomes the memory before the preview; the terminal slacks stay; step 1 and slot 0
+    /// leave. Rows: a row maps to the
     /// row of the same family whose coefficients on the shifted variables are the same (the
     /// condensed CoM makes the CoP rows time-invariant in the jerks), when that row is unique;
     /// terms on leaving variables become constants of the new row. The map is a hint (see
@@ -77,6 +78,11 @@ impl WalkingModel {
         }
         if lay.memory && lay.slots > 0 {
             var[lay.m(0)] = lay.m_init();
+        }
+        if lay.terminal {
+            for axis in 0..2 {
+                var[lay.slack(axis)] = lay.slack(axis);
+            }
         }
         let mut has_source = vec![false; lay.n];
         for &t in var.iter().filter(|&&t| t != Shift::NONE) {

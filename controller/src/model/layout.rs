@@ -12,6 +12,8 @@ pub struct Layout {
     pub slots: usize,
     /// Whether the swing-foot memory `m` exists (collision avoidance).
     pub memory: bool,
+    /// Whether the terminal DCM condition's slacks `σ_x, σ_y` exist.
+    pub terminal: bool,
     /// Number of variables.
     pub n: usize,
     pub(super) cont_base: usize,
@@ -52,17 +54,20 @@ impl Bin {
 }
 
 impl Layout {
-    pub(super) fn new(steps: usize, ratio: usize, memory: bool) -> Self {
+    pub(super) fn new(steps: usize, ratio: usize, memory: bool, terminal: bool) -> Self {
         let slots = steps / ratio;
         let cont_base = 2 * steps;
         let cont_stride = if memory { 5 } else { 4 };
-        // With memory, one extra variable holds m before the preview (the last swing foot).
-        let bin_base = cont_base + cont_stride * slots + usize::from(memory);
+        // With memory, one extra variable holds m before the preview (the last swing foot);
+        // then the two terminal slacks.
+        let bin_base =
+            cont_base + cont_stride * slots + usize::from(memory) + 2 * usize::from(terminal);
         Layout {
             steps,
             ratio,
             slots,
             memory,
+            terminal,
             n: bin_base + BINS_PER_SLOT * slots,
             cont_base,
             cont_stride,
@@ -96,6 +101,12 @@ impl Layout {
     pub fn m_init(&self) -> usize {
         debug_assert!(self.memory);
         self.cont_base + self.cont_stride * self.slots
+    }
+
+    /// Slack of the terminal DCM condition on `axis` (with the condition).
+    pub fn slack(&self, axis: usize) -> usize {
+        debug_assert!(self.terminal && axis < 2);
+        self.cont_base + self.cont_stride * self.slots + usize::from(self.memory) + axis
     }
 
     /// Binary `which` of slot `s`.

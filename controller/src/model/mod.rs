@@ -26,7 +26,8 @@
 //! `layout` (where each variable lives), `preview` (the CoM preview), `terms` (the contact-state
 //! quantities the rows are written in), one file per group of constraint families (`contact`:
 //! shape, admissibility, leg span; `collision`; `timing`: minimum durations, swing velocity),
-//! `cost` (CoP rows and the cost), `bounds` (the tick's variable bounds), `hints` (what the
+//! `cost` (CoP rows and the cost), `terminal` (the stability condition on the DCM at the end
+//! of the preview, ours), `bounds` (the tick's variable bounds), `hints` (what the
 //! branch-and-bound is told beyond the data), `problem` (the generic problem and point checks),
 //! `expr` (expressions and the emitter). The whole formulation is in docs/formulation.md.
 
@@ -39,6 +40,7 @@ mod hints;
 mod layout;
 mod preview;
 mod problem;
+mod terminal;
 mod terms;
 mod timing;
 
@@ -65,6 +67,9 @@ pub struct TickParams {
     pub delta: bool,
     /// CoM velocity reference.
     pub vel_ref: [f64; 2],
+    /// CoM position reference now (local frame): where the velocity reference, integrated since
+    /// it was first given, has led (held within a lead of the CoM by the controller).
+    pub pos_ref: [f64; 2],
     /// Control periods since the last contact change (0: it happened at this sample's instant);
     /// `u32::MAX` when unknown or long ago.
     pub phase_steps: u32,
@@ -85,6 +90,7 @@ impl Default for TickParams {
             double_support: true,
             delta: true,
             vel_ref: [0.0; 2],
+            pos_ref: [0.0; 2],
             phase_steps: u32::MAX,
             last_event: [false; 4],
             swing_origin_sum: [0.0; 2],
@@ -109,11 +115,18 @@ struct Consts {
     min_ds: usize,
     collision: bool,
     alternate: bool,
+    /// `ω = sqrt(g / z_c)`.
+    omega: f64,
+    /// The terminal DCM condition's margin (m) and slack weight.
+    terminal_margin: f64,
+    terminal_centre: bool,
+    w_slack: f64,
     w_balance: f64,
     w_track: f64,
     s_pos: [f64; 2],
     s_vel: [f64; 2],
     s_acc: [f64; 2],
+    s_mean: [f64; 2],
     w_jerk: f64,
     w_ss: f64,
     w_step: f64,
@@ -149,7 +162,8 @@ impl WalkingModel {
         let steps = cfg.horizon.steps;
         let ratio = cfg.binary_ratio();
         let collision = cfg.constraints.collision_avoidance;
-        let layout = Layout::new(steps, ratio, collision);
+        let terminal = cfg.constraints.terminal_dcm;
+        let layout = Layout::new(steps, ratio, collision, terminal);
         let l = &robot.limits;
         let w = &cfg.weights;
         let steps_of = |d: f64| ((d / t) - 1e-9).ceil().max(1.0) as usize;
@@ -165,11 +179,17 @@ impl WalkingModel {
             min_ds: steps_of(l.min_double_support_s),
             collision,
             alternate: cfg.constraints.alternate_feet,
+            omega: robot.omega(),
+            terminal_margin: cfg.constraints.terminal_dcm_margin_m,
+            terminal_centre: cfg.constraints.terminal_dcm_region
+                == crate::config::TerminalRegion::Centre,
+            w_slack: w.terminal_dcm_slack,
             w_balance: w.balance,
             w_track: w.tracking,
             s_pos: w.track_position,
             s_vel: w.track_velocity,
             s_acc: w.track_acceleration,
+            s_mean: w.track_mean_velocity,
             w_jerk: w.jerk,
             w_ss: w.single_support,
             w_step: w.step,
@@ -198,8 +218,10 @@ impl WalkingModel {
         let mut s = std::mem::take(&mut model.structure);
         model.emit(&params, &mut Emitter::Setup(&mut s));
         let binary = |v: usize| layout.binaries().contains(&v);
+        // The slacks' linear terms are ≥ 0 (σ ≥ 0, positive weight): the floor may leave them out.
+        let slack = |v: usize| terminal && (v == layout.slack(0) || v == layout.slack(1));
         model.floor_valid = !s.negative_square
-            && s.linear_vars.iter().all(|&v| binary(v))
+            && s.linear_vars.iter().all(|&v| binary(v) || slack(v))
             && s.p.iter().all(|&(i, j, _)| !binary(i) && !binary(j));
         model.structure = s;
         model.lower = model.structure.lower.clone();
@@ -291,6 +313,9 @@ impl WalkingModel {
         self.emit_swing_velocity(p, em);
         for j in 1..=lay.steps {
             self.emit_cop(p, j, em);
+        }
+        if lay.terminal {
+            self.emit_terminal_dcm(p, em);
         }
         self.emit_cost(p, em);
     }

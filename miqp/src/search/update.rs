@@ -77,11 +77,12 @@ impl BranchAndBound {
         Ok(())
     }
 
-    /// Sets the objective floor: a constant `c₀` such that every `x` (feasible or not) has
-    /// `½xᵀPx + qᵀx + r ≥ c₀ + Σ_j q_j x_j`, the sum over the binaries `j` (with the current `q`).
-    /// That holds when the objective is a sum of squares free of binaries plus terms linear in
-    /// the binaries, `c₀` being those terms' constant (e.g. the walking controller's objective
-    /// floor). A node whose floor
+    /// Sets the objective floor: a constant `c₀` such that every `x` within the variable bounds
+    /// (satisfying the rows or not) has `½xᵀPx + qᵀx + r ≥ c₀ + Σ_j q_j x_j`, the sum over the
+    /// binaries `j` (with the current `q`). That holds when the objective is a sum of squares
+    /// free of binaries plus terms linear in the binaries, `c₀` being those terms' constant, and
+    /// plus nonnegative linear terms on continuous variables bounded below by 0 (e.g. the walking
+    /// controller's objective floor, with its slacks). A node whose floor
     /// `c₀ + Σ_fixed q_j v_j + Σ_free min(0, q_j)` reaches the pruning threshold is closed without
     /// a QP. `-∞` (the default) switches it off. The caller vouches for `c₀`; this solver only
     /// checks that `P` has no entry on a binary (otherwise no such `c₀` can hold for all `x`).

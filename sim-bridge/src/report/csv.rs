@@ -57,14 +57,14 @@ pub fn write_plans_csv(path: &Path, log: &RunLog) -> Result<(), RunError> {
     let mut write = || -> std::io::Result<()> {
         writeln!(
             w,
-            "state_seq,t_state,plan_seq,status,solve_us,nodes,qp_solves,gap,received_t,\
-             round_trip_us,ipc_us"
+            "state_seq,t_state,plan_seq,status,solve_us,nodes,qp_solves,gap,terminal_slack_m,\
+             received_t,round_trip_us,ipc_us"
         )?;
         let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.1}"));
         for t in &log.ticks {
             writeln!(
                 w,
-                "{},{:.3},{},{},{},{},{},{:e},{:.3},{},{}",
+                "{},{:.3},{},{},{},{},{},{:e},{:.6},{:.3},{},{}",
                 t.state_seq,
                 t.t,
                 t.plan_seq,
@@ -73,6 +73,7 @@ pub fn write_plans_csv(path: &Path, log: &RunLog) -> Result<(), RunError> {
                 t.nodes,
                 t.qp_solves,
                 t.gap,
+                t.terminal_slack,
                 t.received_t,
                 opt(t.round_trip_us),
                 opt(ipc_us(t))

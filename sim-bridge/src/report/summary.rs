@@ -172,6 +172,12 @@ pub struct Summary {
     pub optimal_ticks: usize,
     /// Ticks whose plan was feasible but not certified.
     pub feasible_ticks: usize,
+    /// Ticks whose plan needed the terminal DCM condition's slack (more than
+    /// [`UNAVOIDABLE_SLACK_M`]): no plan of the model captured the robot within the preview, a
+    /// fall was unavoidable within the model at that tick.
+    pub unavoidable_fall_ticks: usize,
+    /// The largest terminal DCM slack of the run (m), `null` without the condition.
+    pub terminal_slack_max_m: Option<f64>,
     /// Allocations per steady-state tick, `null` until counted.
     pub allocations_per_tick: Option<AllocStats>,
     /// Smallest `|y_left − y_right|` over the 1 ms steps in double support (m) (`null` if never).
@@ -214,6 +220,10 @@ fn mean(v: impl Iterator<Item = f64>) -> f64 {
         s / n as f64
     }
 }
+
+/// A terminal DCM slack above this (m) counts as a fall unavoidable within the model (below it,
+/// the solver's tolerance).
+pub const UNAVOIDABLE_SLACK_M: f64 = 1e-4;
 
 /// Computes the summary of a run.
 pub fn summarize(scenario: &str, log: &RunLog) -> Summary {
@@ -288,6 +298,17 @@ pub fn summarize(scenario: &str, log: &RunLog) -> Summary {
         fallbacks: count(PlanStatus::Fallback),
         optimal_ticks: count(PlanStatus::Optimal),
         feasible_ticks: count(PlanStatus::Feasible),
+        unavoidable_fall_ticks: log
+            .ticks
+            .iter()
+            .filter(|t| t.terminal_slack > UNAVOIDABLE_SLACK_M)
+            .count(),
+        terminal_slack_max_m: log
+            .ticks
+            .iter()
+            .map(|t| t.terminal_slack)
+            .filter(|s| s.is_finite())
+            .reduce(f64::max),
         allocations_per_tick: log
             .controller
             .and_then(|c| c.allocations)

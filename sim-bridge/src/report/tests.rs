@@ -53,6 +53,12 @@ fn synthetic_log() -> RunLog {
             nodes: k as u32,
             qp_solves: 2 * k as u32,
             gap: 0.0,
+            // Ticks 20 and 21 needed the terminal slack.
+            terminal_slack: match k {
+                20 => 0.02,
+                21 => 0.001,
+                _ => 0.0,
+            },
             // Plan 7 arrives with the next state, the others halfway through their tick.
             received_t: k as f64 * 0.1 + if k == 7 { 0.1 } else { 0.05 },
             // 100 µs of IPC per unit of k on top of the solve.
@@ -145,6 +151,8 @@ fn summary_of_a_synthetic_run() {
     );
     assert_eq!(s.deadline_misses, 20);
     assert_eq!((s.fallbacks, s.feasible_ticks, s.optimal_ticks), (3, 6, 21));
+    assert_eq!(s.unavoidable_fall_ticks, 2);
+    assert_eq!(s.terminal_slack_max_m, Some(0.02));
     assert_eq!(
         s.allocations_per_tick,
         Some(AllocStats { max: 3, mean: 1.5 })
@@ -233,7 +241,7 @@ fn files_of_a_synthetic_run() {
     let plans = std::fs::read_to_string(dir.join("plans.csv")).unwrap();
     let lines: Vec<&str> = plans.lines().collect();
     assert_eq!(lines.len(), 31);
-    assert_eq!(lines[0].split(',').count(), 11);
+    assert_eq!(lines[0].split(',').count(), 12);
     assert!(
         lines[1].starts_with("0,0.000,0,fallback,1000,"),
         "{}",

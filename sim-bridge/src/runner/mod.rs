@@ -231,6 +231,9 @@ pub struct TickRecord {
     pub qp_solves: u32,
     /// Certified relative gap.
     pub gap: f64,
+    /// [`Plan::terminal_slack`]: positive when the plan's capture point ends outside its last
+    /// support (a fall unavoidable within the model).
+    pub terminal_slack: f64,
     /// Simulated time at which the plan was received (s) (= `t` in lockstep).
     pub received_t: f64,
     /// Wall-clock time from publishing the state to receiving the plan (µs), when measured
@@ -372,6 +375,7 @@ impl<'a> Closed<'a> {
             nodes: plan.nodes,
             qp_solves: plan.qp_solves,
             gap: plan.gap,
+            terminal_slack: plan.terminal_slack,
             received_t: self.sim.t(),
             round_trip_us: round_trip.map(|d| d.as_secs_f64() * 1e6),
         });

@@ -21,7 +21,8 @@ fn defaults_are_the_ones_the_cases_assume() {
     assert_eq!(k.span, [0.23, 0.30]);
     assert_eq!((k.leg_span, k.separation, k.swing_vel), (0.40, 0.14, 0.8));
     assert_eq!(k.period, 0.1);
-    assert_eq!(lay.n, 2 * 10 + 5 * 10 + 1 + 6 * 10);
+    assert!(lay.terminal);
+    assert_eq!(lay.n, 2 * 10 + 5 * 10 + 1 + 2 + 6 * 10);
     assert_eq!(lay.binaries().len(), 60);
 }
 

@@ -151,12 +151,13 @@ fn model_for(case: &Case) -> WalkingModel {
     model
 }
 
-/// Violations of every family but the CoP (zero jerks do not put the CoP on the feet).
+/// Violations of every family but the CoP and the terminal DCM (zero jerks do not put the CoP on
+/// the feet, nor the capture point in the last support).
 fn contact_violations(model: &WalkingModel, x: &[f64]) -> Vec<(usize, Family, f64)> {
     model
         .violations(x, TOL)
         .into_iter()
-        .filter(|v| v.1 != Family::Cop)
+        .filter(|v| !matches!(v.1, Family::Cop | Family::TerminalDcm))
         .collect()
 }
 
@@ -367,6 +368,7 @@ fn very_different_params() -> (TickParams, TickParams) {
         double_support: false,
         delta: false,
         vel_ref: [0.2, -0.1],
+        pos_ref: [0.05, -0.04],
         phase_steps: 0,
         last_event: [true, false, false, true],
         swing_origin_sum: [-0.12, 0.05],

@@ -39,8 +39,10 @@ fn objective_floor_is_below_the_objective_everywhere() {
         assert!(c0.is_finite(), "the walking cost has the floor's shape");
         let problem = model.problem();
         for _ in 0..200 {
+            // Anywhere inside the variable bounds (the slacks are ≥ 0), else anywhere.
+            let (lo, hi) = model.var_bounds();
             let x: Vec<f64> = (0..model.layout().n)
-                .map(|_| rng.gen_range(-3.0..3.0))
+                .map(|i| rng.gen_range(-3.0..3.0f64).clamp(lo[i], hi[i]))
                 .collect();
             let floor: f64 = c0
                 + model

@@ -167,12 +167,12 @@ fn the_longest_horizon_the_config_allows_builds() {
 fn problem_size_at_the_default_configuration() {
     let model = default_model();
     let prob = model.problem();
-    assert_eq!(prob.n, 131, "variables");
+    assert_eq!(prob.n, 133, "variables");
     assert_eq!(prob.binary.len(), 60, "binaries");
-    assert_eq!(model.rows(), 658, "rows");
+    assert_eq!(model.rows(), 662, "rows");
     assert_eq!(
         prob.lower.len(),
-        658,
+        662,
         "rows of the problem handed to the solver"
     );
 }
