@@ -88,6 +88,9 @@ pub struct TickReport {
     pub warm_start_dropped: bool,
     /// [`Plan::terminal_slack`] of the published plan.
     pub terminal_slack: f64,
+    /// The state's velocity reference exceeded the robot's `limits.max_velocity_mps` and was
+    /// clamped to it.
+    pub velocity_clamped: bool,
 }
 
 /// Contact state measured at one tick (world frame).
@@ -162,6 +165,8 @@ pub struct Mpc {
     /// reference integrated since the first state, held within `lead` of the CoM.
     pos_ref: Option<[f64; 2]>,
     lead: [f64; 2],
+    /// The robot's limits (velocity references are clamped to `max_velocity`).
+    limits: crate::config::LimitsConfig,
     debug_delay_every: u64,
     debug_delay: Duration,
     dump_dir: Option<PathBuf>,
@@ -242,6 +247,7 @@ impl Mpc {
             last_valid: Arc::new(LastValidPlan::new(t, robot.com_height_m)),
             last_accepted: None,
             pos_ref: None,
+            limits: robot.limits,
             lead: cfg.weights.position_lead_m,
             debug_delay_every: cfg.runtime.debug_delay_every,
             debug_delay: Duration::from_secs_f64(cfg.runtime.debug_delay_ms.max(0.0) * 1e-3),
@@ -428,6 +434,7 @@ impl Mpc {
             deadline_missed,
             warm_start_dropped,
             terminal_slack: plan.terminal_slack,
+            velocity_clamped: self.limits.clamp_velocity(state.vel_ref) != state.vel_ref,
         })
     }
 
@@ -537,7 +544,7 @@ impl Mpc {
             b0: sample.b,
             double_support: sample.double_support,
             delta,
-            vel_ref: s.vel_ref,
+            vel_ref: self.limits.clamp_velocity(s.vel_ref),
             pos_ref: s.com_pos,
             phase_steps,
             last_event,
@@ -552,7 +559,8 @@ impl Mpc {
         let mut r = match (self.pos_ref, &self.last_accepted) {
             (Some(r), Some(last)) => {
                 let dt = state.t - last.t;
-                [r[0] + last.vel_ref[0] * dt, r[1] + last.vel_ref[1] * dt]
+                let v = self.limits.clamp_velocity(last.vel_ref);
+                [r[0] + v[0] * dt, r[1] + v[1] * dt]
             }
             _ => state.com_pos,
         };

@@ -60,8 +60,12 @@ fn gait_velocity_limit_matches_hand_computed_values() {
 #[test]
 fn max_velocity_above_the_gait_limit_is_refused() {
     let text = robot_text().replace(
-        "min_double_support_s = 0.1",
-        "min_double_support_s = 0.1\nmax_velocity_mps = [0.5, 0.1]",
+        "max_velocity_mps = [0.3, 0.15]",
+        "max_velocity_mps = [0.5, 0.1]",
+    );
+    assert!(
+        text.contains("[0.5, 0.1]"),
+        "the shipped file states max_velocity_mps"
     );
     let cfg: RobotConfig = parse_toml(Path::new("r.toml"), &text).unwrap();
     let err = cfg.validate(Path::new("r.toml")).unwrap_err();

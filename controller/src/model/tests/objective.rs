@@ -77,6 +77,7 @@ fn objective_hand_computed_simple_cases() {
     cfg.weights.track_position = [0.0; 2];
     cfg.weights.track_velocity = [1.0; 2];
     cfg.weights.track_acceleration = [0.0; 2];
+    cfg.weights.track_mean_velocity = [0.0; 2];
     cfg.weights.single_support = 1e-3;
     cfg.weights.step = 1e-3;
     let model_for = |case: &Case| {
@@ -121,7 +122,12 @@ fn objective_equals_balance_tracking_and_regularisers() {
     let omega2 = robot.gravity_mps2 / robot.com_height_m;
     case.params.com = [[0.01, 0.1, -0.3], [-0.02, 0.05, 0.4]];
     case.params.vel_ref = [0.2, -0.05];
+    case.params.pos_ref = [0.03, -0.01];
     let mut rng = SmallRng::seed_from_u64(3);
+    let slack = [0.02, 0.005];
+    for (axis, s) in slack.iter().enumerate() {
+        case.x[lay.slack(axis)] = *s;
+    }
     for j in 1..=lay.steps {
         for axis in 0..2 {
             case.x[lay.u(j, axis)] = rng.gen_range(-2.0..2.0);
@@ -142,7 +148,7 @@ fn objective_equals_balance_tracking_and_regularisers() {
             j_b += (cop - centre).powi(2);
             let time = j as f64 * t;
             let refs = [
-                case.params.com[axis][0] + case.params.vel_ref[axis] * time,
+                case.params.pos_ref[axis] + case.params.vel_ref[axis] * time,
                 case.params.vel_ref[axis],
                 0.0,
             ];
@@ -151,6 +157,13 @@ fn objective_equals_balance_tracking_and_regularisers() {
             }
             q += w.jerk * jerks[j - 1].powi(2);
         }
+        // The mean velocity over the preview, and the terminal slack's penalty.
+        let horizon = lay.steps as f64 * t;
+        let mean = (sim[lay.steps][0] - case.params.com[axis][0]) / horizon;
+        j_w += w.track_mean_velocity[axis]
+            * lay.steps as f64
+            * (mean - case.params.vel_ref[axis]).powi(2);
+        q += w.terminal_dcm_slack * (slack[axis] + slack[axis].powi(2));
     }
     for j in 1..=lay.steps {
         q += w.single_support * (1.0 - x[lay.bin(lay.slot_of(j), Bin::Gamma)]);
