@@ -18,7 +18,7 @@ pub use csv::{write_csv, write_plans_csv};
 pub use plots::{plot_timeseries, plot_top_view};
 pub use summary::{
     ipc_us, summarize, AllocStats, ControllerCounters, ControllerExit, FootstepRecord,
-    LatencyStats, MeanMax, NodeStats, RealtimeSummary, SolveStats, Summary,
+    LatencyStats, MeanMax, NodeStats, RealtimeSummary, SolveStats, Summary, UNAVOIDABLE_SLACK_M,
 };
 
 pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
