@@ -382,6 +382,23 @@ pub struct HorizonConfig {
     /// Period of the binary (contact) variables, an integer multiple of `period_s` that divides the
     /// horizon (s). Events can only happen at the start of a binary period.
     pub binary_period_s: f64,
+    /// What the preview holds constant over each period: `"jerk"` (the paper: a triple
+    /// integrator whose CoP is boxed at the period ends only, so it ramps to a new position
+    /// over a whole period) or `"cop"` (the CoP itself, with the exact pendulum dynamics: it is
+    /// boxed over the whole period and can move to the toe, or onto a new foot, at once).
+    #[serde(default)]
+    pub input: PreviewInput,
+}
+
+/// What the preview holds constant over each period ([`HorizonConfig::input`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PreviewInput {
+    /// The CoM jerk (the paper).
+    #[default]
+    Jerk,
+    /// The CoP.
+    Cop,
 }
 
 /// Cost weights, eq. (13) of the paper: `ω_b J_b + ω_w J_w + q`.
@@ -410,8 +427,12 @@ pub struct WeightsConfig {
     /// default): the reference starts at the CoM every tick (the paper's tracking).
     #[serde(default)]
     pub position_lead_m: [f64; 2],
-    /// Regulariser on the squared CoM jerk.
+    /// Regulariser on the squared CoM jerk (with `horizon.input = "jerk"`).
     pub jerk: f64,
+    /// Regulariser on the squared change of the CoP from one period to the next, the first
+    /// from the measured CoP (with `horizon.input = "cop"`; m⁻²).
+    #[serde(default = "default_cop_rate")]
+    pub cop_rate: f64,
     /// Linear cost per preview step spent in single support (preference for double support).
     pub single_support: f64,
     /// Linear cost per contact change (lift-off or touchdown): makes millimetre re-placement steps
@@ -424,6 +445,10 @@ pub struct WeightsConfig {
     /// certified bound needs for a variable without an upper bound.
     #[serde(default = "default_slack_weight")]
     pub terminal_dcm_slack: f64,
+}
+
+fn default_cop_rate() -> f64 {
+    1e-3
 }
 
 fn default_slack_weight() -> f64 {
@@ -733,6 +758,7 @@ impl ControllerConfig {
             c.non_negative("weights.position_lead_m", w.position_lead_m[i])?;
         }
         c.positive("weights.jerk", w.jerk)?;
+        c.positive("weights.cop_rate", w.cop_rate)?;
         c.non_negative("weights.single_support", w.single_support)?;
         c.non_negative("weights.step", w.step)?;
         c.positive("weights.terminal_dcm_slack", w.terminal_dcm_slack)?;

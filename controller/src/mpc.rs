@@ -22,7 +22,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use shared_types::{
-    Foot, FootState, Footstep, Plan, PlanSample, PlanStatus, RobotState, MAX_FOOTSTEPS,
+    Foot, FootState, Footstep, Plan, PlanInput, PlanSample, PlanStatus, RobotState, MAX_FOOTSTEPS,
 };
 
 use crate::config::{ControllerConfig, RobotConfig};
@@ -142,6 +142,8 @@ pub struct Mpc {
     period: f64,
     com_height: f64,
     omega2: f64,
+    /// The preview's input is the CoP (`horizon.input = "cop"`), else the jerk.
+    cop_input: bool,
     warm_start: bool,
     deadline: Option<Duration>,
     history: ContactHistory,
@@ -230,6 +232,7 @@ impl Mpc {
             period: t,
             com_height: robot.com_height_m,
             omega2: robot.gravity_mps2 / robot.com_height_m,
+            cop_input: cfg.horizon.input == crate::config::PreviewInput::Cop,
             warm_start: cfg.solver.warm_start,
             reuse_tree,
             tick_shift,
@@ -627,18 +630,29 @@ impl Mpc {
             feet,
         };
         let mut prev_ds = p.double_support;
+        let omega = self.omega2.sqrt();
+        let (ch, sh) = ((omega * t).cosh(), (omega * t).sinh());
         for j in 1..=lay.steps {
             let s = lay.slot_of(j);
             let mut jerk = [0.0; 2];
+            let mut cop = [0.0; 2];
             for axis in 0..2 {
                 let u = x[lay.u(j, axis)];
-                jerk[axis] = u;
                 let [h, v, a] = com[axis];
-                com[axis] = [
-                    h + v * t + a * t * t / 2.0 + u * t * t * t / 6.0,
-                    v + a * t + u * t * t / 2.0,
-                    a + u * t,
-                ];
+                if self.cop_input {
+                    // The pendulum with the CoP u held over the period.
+                    let (h1, v1) = (u + (h - u) * ch + v / omega * sh, (h - u) * omega * sh + v * ch);
+                    com[axis] = [h1, v1, self.omega2 * (h1 - u)];
+                    cop[axis] = u;
+                } else {
+                    jerk[axis] = u;
+                    com[axis] = [
+                        h + v * t + a * t * t / 2.0 + u * t * t * t / 6.0,
+                        v + a * t + u * t * t / 2.0,
+                        a + u * t,
+                    ];
+                    cop[axis] = com[axis][0] - com[axis][2] / self.omega2;
+                }
             }
             let a = [x[lay.a(s, 0)] + origin[0], x[lay.a(s, 1)] + origin[1]];
             let b = [x[lay.b(s, 0)] + origin[0], x[lay.b(s, 1)] + origin[1]];
@@ -689,10 +703,7 @@ impl Mpc {
                 com_vel: [com[0][1], com[1][1]],
                 com_acc: [com[0][2], com[1][2]],
                 jerk,
-                cop: [
-                    com[0][0] - com[0][2] / self.omega2 + origin[0],
-                    com[1][0] - com[1][2] / self.omega2 + origin[1],
-                ],
+                cop: [cop[0] + origin[0], cop[1] + origin[1]],
                 upper: a,
                 lower: b,
                 double_support: u8::from(ds),
@@ -709,6 +720,11 @@ impl Mpc {
         plan.t_start = state.t;
         plan.period = self.period;
         plan.com_height = self.com_height;
+        plan.input = if self.cop_input {
+            PlanInput::Cop
+        } else {
+            PlanInput::Jerk
+        };
     }
 }
 

@@ -114,11 +114,36 @@ impl PlanStatus {
     }
 }
 
+/// What a plan holds constant over each interval between its samples ([`Plan::input`]).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ZeroCopySend)]
+pub enum PlanInput {
+    /// The CoM jerk (`PlanSample::jerk` of the sample ending the interval): the CoM is a cubic
+    /// in time and the CoP `h − ḧ/ω²` moves within the interval (the paper's model).
+    #[default]
+    Jerk = 0,
+    /// The CoP (`PlanSample::cop` of the sample ending the interval): the CoM follows the
+    /// linear inverted pendulum `ḧ = ω²(h − p)` exactly, and the CoP jumps at sample instants.
+    Cop = 1,
+}
+
+impl PlanInput {
+    /// Lower-case name, as written in configuration files.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlanInput::Jerk => "jerk",
+            PlanInput::Cop => "cop",
+        }
+    }
+}
+
 /// One sample of a plan, at `t_start + j * period`.
 ///
-/// Sample 0 is the state the plan starts from. For `j ≥ 1`, `jerk` is the constant CoM jerk over
-/// the interval that ends at sample `j`, and the contact fields describe the support from sample
-/// `j` on (an event at sample `j` happens at its instant).
+/// Sample 0 is the state the plan starts from. For `j ≥ 1`, the input of the interval that ends
+/// at sample `j` is `jerk` (constant CoM jerk) or `cop` (constant CoP), as [`Plan::input`] says,
+/// and the contact fields describe the support from sample `j` on (an event at sample `j`
+/// happens at its instant).
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
@@ -127,11 +152,14 @@ pub struct PlanSample {
     pub com_pos: [f64; 2],
     /// CoM velocity (m/s).
     pub com_vel: [f64; 2],
-    /// CoM acceleration (m/s²).
+    /// CoM acceleration (m/s²) (with [`PlanInput::Cop`], at the end of the interval ending here).
     pub com_acc: [f64; 2],
-    /// CoM jerk over the interval ending here (m/s³) (zero at sample 0).
+    /// CoM jerk over the interval ending here (m/s³) (zero at sample 0, and with
+    /// [`PlanInput::Cop`]).
     pub jerk: [f64; 2],
-    /// Centre of pressure implied by the CoM motion, `h − (z_c/g)·ḧ` (m).
+    /// Centre of pressure (m): with [`PlanInput::Jerk`] the one implied by the CoM motion at this
+    /// instant, `h − (z_c/g)·ḧ`; with [`PlanInput::Cop`] the constant CoP of the interval ending
+    /// here. At sample 0, the measured one.
     pub cop: [f64; 2],
     /// Upper bound `a` of the centres of the feet in contact (m).
     pub upper: [f64; 2],
@@ -172,6 +200,8 @@ pub struct Plan {
     pub period: f64,
     /// CoM height used by the plan (m).
     pub com_height: f64,
+    /// What is constant over each interval between samples: the jerk or the CoP.
+    pub input: PlanInput,
     /// Number of valid entries of `samples` (preview steps + 1).
     pub len: u32,
     /// Number of valid entries of `footsteps`.
@@ -209,6 +239,7 @@ impl Default for Plan {
             t_start: 0.0,
             period: 0.1,
             com_height: 0.0,
+            input: PlanInput::Jerk,
             len: 0,
             footstep_count: 0,
             status: PlanStatus::Fallback,

@@ -4,7 +4,9 @@
 //! `t_start`, so a late plan or a fallback plan is still well-defined:
 //! - at time `t` inside interval `j` (`t_start + (j−1)·T ≤ t < t_start + j·T`, `1 ≤ j < len`), the
 //!   planned CoM state is integrated from sample `j−1` with sample `j`'s constant jerk, and the
-//!   planned CoP is `p_plan = h − (z_c/g)·ḧ`;
+//!   planned CoP is `p_plan = h − (z_c/g)·ḧ`; for a plan whose input is the CoP
+//!   ([`PlanInput::Cop`]), `p_plan` is sample `j`'s CoP and the state follows the pendulum
+//!   `ḧ = ω²(h − p_plan)` from sample `j−1`;
 //! - the commanded CoP adds a DCM tracking feedback that stands for the robot's low-level balance
 //!   controller: `p_cmd = p_plan + (1 + k/ω)(ξ − ξ_plan)`, `ξ = h + ḣ/ω`, `ω = sqrt(g/z_c)`, which
 //!   makes the DCM error decay as `e^{−kt}` while the CoP is not saturated. `k` is the scenario's
@@ -18,7 +20,7 @@
 //!   `plan.footsteps()`, else its position in the plan's last sample.
 
 use controller::config::RobotConfig;
-use shared_types::{Foot, Plan, PlanSample};
+use shared_types::{Foot, Plan, PlanInput, PlanSample};
 
 /// Tolerance when deciding which interval an instant falls in, in units of the plan period.
 const T_EPS: f64 = 1e-9;
@@ -75,7 +77,8 @@ impl Executor {
         Some((k + 1, tau))
     }
 
-    /// The planned state `τ` after sample `j−1`, integrated with sample `j`'s jerk.
+    /// The planned state `τ` after sample `j−1`, integrated with sample `j`'s jerk, or with the
+    /// pendulum under sample `j`'s CoP ([`PlanInput::Cop`]).
     pub fn planned_in_interval(&self, plan: &Plan, j: usize, tau: f64) -> PlannedState {
         let s0: &PlanSample = &plan.samples[j - 1];
         let u = plan.samples[j].jerk;
@@ -85,6 +88,18 @@ impl Executor {
             acc: [0.0; 2],
             cop: [0.0; 2],
         };
+        if plan.input == PlanInput::Cop {
+            let p = plan.samples[j].cop;
+            let (c, s) = ((self.omega * tau).cosh(), (self.omega * tau).sinh());
+            for i in 0..2 {
+                let (h, v) = (s0.com_pos[i], s0.com_vel[i]);
+                st.pos[i] = p[i] + (h - p[i]) * c + v / self.omega * s;
+                st.vel[i] = (h - p[i]) * self.omega * s + v * c;
+                st.acc[i] = self.omega * self.omega * (st.pos[i] - p[i]);
+                st.cop[i] = p[i];
+            }
+            return st;
+        }
         for (i, &ui) in u.iter().enumerate() {
             let (h, v, a) = (s0.com_pos[i], s0.com_vel[i], s0.com_acc[i]);
             st.pos[i] = h + tau * (v + tau * (a / 2.0 + tau * ui / 6.0));
@@ -262,6 +277,56 @@ mod tests {
         // Past the end: no planned state.
         assert!(e.planned_at(&plan, 3.0).is_none());
         assert!(e.planned_at(&plan, 2.99).is_some());
+    }
+
+    /// A plan whose input is the CoP: within each interval the CoP is the sample's and the CoM
+    /// follows the pendulum from the previous sample; the state at the interval's end, checked
+    /// against a plan of twice as many samples integrated by the same closed form (an error in
+    /// the hyperbolic terms would not cancel between the two), and against the pendulum's
+    /// equation `ḧ = ω²(h − p)`.
+    #[test]
+    fn cop_plan_follows_the_pendulum() {
+        let e = exec();
+        let w = crate::test_support::robot().omega();
+        let cops = [[0.03, -0.02], [0.05, 0.01], [-0.01, 0.02]];
+        let build = |period: f64, per: usize| {
+            let mut plan = Plan {
+                t_start: 1.0,
+                period,
+                com_height: 0.53,
+                input: PlanInput::Cop,
+                len: (cops.len() * per) as u32 + 1,
+                status: PlanStatus::Optimal,
+                ..Plan::default()
+            };
+            let (mut h, mut v) = ([0.01, 0.0], [0.1, -0.05]);
+            plan.samples[0].com_pos = h;
+            plan.samples[0].com_vel = v;
+            for j in 1..plan.len as usize {
+                let p = cops[(j - 1) / per];
+                let (c, s) = ((w * period).cosh(), (w * period).sinh());
+                for i in 0..2 {
+                    let h1 = p[i] + (h[i] - p[i]) * c + v[i] / w * s;
+                    v[i] = (h[i] - p[i]) * w * s + v[i] * c;
+                    h[i] = h1;
+                }
+                plan.samples[j].com_pos = h;
+                plan.samples[j].com_vel = v;
+                plan.samples[j].cop = p;
+            }
+            plan
+        };
+        let (plan, fine) = (build(0.1, 1), build(0.05, 2));
+        for j in 1..fine.len as usize {
+            let k = j.div_ceil(2);
+            let st = e.planned_in_interval(&plan, k, j as f64 * 0.05 - (k - 1) as f64 * 0.1);
+            assert_close(st.pos, fine.samples[j].com_pos, "pos");
+            assert_close(st.vel, fine.samples[j].com_vel, "vel");
+            assert_close(st.cop, cops[(j - 1) / 2], "cop");
+            for i in 0..2 {
+                assert!((st.acc[i] - w * w * (st.pos[i] - st.cop[i])).abs() < 1e-12);
+            }
+        }
     }
 
     #[test]

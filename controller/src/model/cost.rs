@@ -6,10 +6,28 @@ use super::terms::prev;
 use super::{Expr, Family, TickParams, WalkingModel};
 
 impl WalkingModel {
-    /// CoP (2) at continuous step `j`: inside the box of the support that holds on the interval
-    /// it closes and on the one it opens, so the support never changes under a CoP outside it.
+    /// The slot whose support holds over the period ending at continuous step `j`, `None` for
+    /// the present (the first period).
+    pub(super) fn interval_support(&self, j: usize) -> Option<usize> {
+        (j >= 2).then(|| self.layout.slot_of(j - 1))
+    }
+
+    /// CoP (2) at continuous step `j`. With the jerk input: inside the box of the support that
+    /// holds on the interval it closes and on the one it opens, so the support never changes
+    /// under a CoP outside it. With the CoP input, the CoP of the period ending at `j` inside the
+    /// box of the support over that period.
     pub(super) fn emit_cop(&self, p: &TickParams, j: usize, em: &mut Emitter<'_>) {
         let lay = self.layout;
+        if self.k.cop_input {
+            let support = self.interval_support(j);
+            for axis in 0..2 {
+                let cop = self.cop_expr(p, j, axis);
+                let fh = self.k.foot_half[axis];
+                em.le(Family::Cop, &cop.plus(&self.a_at(p, support, axis), -1.0), fh);
+                em.ge(Family::Cop, &cop.plus(&self.b_at(p, support, axis), -1.0), -fh);
+            }
+            return;
+        }
         let s = lay.slot_of(j);
         let before = if j == lay.slot_start(s) {
             prev(s)
@@ -36,10 +54,18 @@ impl WalkingModel {
         let k = self.k;
         for j in 1..=lay.steps {
             let s = lay.slot_of(j);
+            // The support the balance term measures against: the slot of step j (jerk input), or
+            // the one under the CoP of the period ending at j (CoP input).
+            let support = if k.cop_input {
+                self.interval_support(j)
+            } else {
+                Some(s)
+            };
             for axis in 0..2 {
                 // J_b (11): CoP to the centre (a + b)/2 of the support.
                 let mut e = self.cop_expr(p, j, axis);
-                e.add(lay.a(s, axis), -0.5).add(lay.b(s, axis), -0.5);
+                e.add_expr(&self.a_at(p, support, axis), -0.5);
+                e.add_expr(&self.b_at(p, support, axis), -0.5);
                 em.square(k.w_balance, &e);
                 // J_w (12): S(ĥ − ĥ_ref); the position reference moves with the velocity one.
                 let t = j as f64 * k.period;
@@ -53,11 +79,34 @@ impl WalkingModel {
                         em.square(k.w_track * weights[c], &e);
                     }
                 }
-                // q: jerk regulariser.
-                em.square(k.w_jerk, &Expr::var(lay.u(j, axis), 1.0));
+                // q: input regulariser, on the jerk or on the CoP's change (from the measured CoP
+                // for the first period).
+                if k.cop_input {
+                    let mut e = Expr::var(lay.u(j, axis), 1.0);
+                    if j == 1 {
+                        e.add_const(-(p.com[axis][0] - p.com[axis][2] / k.omega2));
+                    } else {
+                        e.add(lay.u(j - 1, axis), -1.0);
+                    }
+                    em.square(k.w_cop_rate, &e);
+                } else {
+                    em.square(k.w_jerk, &Expr::var(lay.u(j, axis), 1.0));
+                }
             }
             // q: preference for double support, per step in single support.
             em.linear(&Expr::konst(k.w_ss).plus(&self.gamma_at(p, Some(s)), -k.w_ss));
+        }
+        // With the CoP input the last slot's support carries no CoP (its periods lie past the
+        // preview): J_b measures the capture point at the end against its centre instead, so
+        // that every support has a balance term (and its centre curvature).
+        if k.cop_input {
+            let last = Some(lay.slots - 1);
+            for axis in 0..2 {
+                let mut e = self.terminal_dcm_expr(p, axis);
+                e.add_expr(&self.a_at(p, last, axis), -0.5);
+                e.add_expr(&self.b_at(p, last, axis), -0.5);
+                em.square(k.w_balance, &e);
+            }
         }
         // Mean velocity over the preview: w·N·(Δh/(N·T) − v_ref)².
         let horizon = lay.steps as f64 * k.period;

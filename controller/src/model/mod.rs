@@ -13,8 +13,9 @@
 //! state holds from `t_k + j_s·T` until the next slot. Per slot: the support box `a, b ∈ R²`
 //! (continuous), with collision avoidance the swing-foot memory `m ∈ [0, 1]` (1: the last foot
 //! to lift off was the left one), and the binaries γ (double support), α₀, α₁, β₀, β₁ (events of
-//! a and b in x and y) and δ (foot configuration). Per continuous step: the CoM jerk `u ∈ R²`.
-//! The CoM state `ĥ = (h, ḣ, ḧ)` is condensed out (eq. 9): it is affine in the jerks.
+//! a and b in x and y) and δ (foot configuration). Per continuous step: the input `u ∈ R²`, the
+//! CoM jerk (the paper) or, with `horizon.input = "cop"`, the CoP held over that step. The CoM
+//! state `ĥ = (h, ḣ, ḧ)` is condensed out (eq. 9): it is affine in the inputs.
 //!
 //! ## Forms used
 //! With `e_s = α₀ + β₀` (an event occurs; by (18)–(19) it is 0 or 1) the lift-off and touchdown
@@ -128,6 +129,9 @@ struct Consts {
     s_acc: [f64; 2],
     s_mean: [f64; 2],
     w_jerk: f64,
+    /// The preview's input is the CoP (else the jerk), and its rate regulariser.
+    cop_input: bool,
+    w_cop_rate: f64,
     w_ss: f64,
     w_step: f64,
 }
@@ -191,11 +195,18 @@ impl WalkingModel {
             s_acc: w.track_acceleration,
             s_mean: w.track_mean_velocity,
             w_jerk: w.jerk,
+            cop_input: cfg.horizon.input == crate::config::PreviewInput::Cop,
+            w_cop_rate: w.cop_rate,
             w_ss: w.single_support,
             w_step: w.step,
         };
-        // Triple integrator, eq. (6).
-        let (phi, gam) = preview::transition(t, steps);
+        // Triple integrator, eq. (6), or the pendulum driven by its CoP.
+        let cop_input = cfg.horizon.input == crate::config::PreviewInput::Cop;
+        let (phi, gam) = if cop_input {
+            preview::transition_cop(t, steps, robot.omega())
+        } else {
+            preview::transition(t, steps)
+        };
         let mut model = WalkingModel {
             layout,
             k,

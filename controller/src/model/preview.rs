@@ -1,5 +1,6 @@
-//! The CoM preview (paper, eq. 9): the triple integrator's transition matrices and the CoM
-//! state and CoP at each preview step as affine expressions of the jerks.
+//! The CoM preview (paper, eq. 9): the transition matrices and the CoM state and CoP at each
+//! preview step as affine expressions of the inputs: the jerks of the paper's triple integrator,
+//! or the CoPs of the linear inverted pendulum (`horizon.input = "cop"`).
 
 use super::{Expr, TickParams, WalkingModel};
 
@@ -23,6 +24,41 @@ impl WalkingModel {
         e.add_expr(&self.com_expr(params, j, axis, 2), -1.0 / self.k.omega2);
         e
     }
+}
+
+/// The preview with the CoP as input (`horizon.input = "cop"`): the same tables as
+/// [`transition`], for the state `(h, ḣ, ḧ)` of the linear inverted pendulum `ḧ = ω²(h − p)`
+/// with `p` constant over each period: `(h, ḣ)` evolves exactly by `A = [[ch, sh/ω], [ω·sh, ch]]`,
+/// `B = [1 − ch, −ω·sh]` (`ch = cosh ωT`, `sh = sinh ωT`), and the acceleration at the end of
+/// period `j` is `ω²(h_j − p_j)` (so the CoP expression `h − ḧ/ω²` of step `j` is `p_j`). The
+/// measured acceleration of the present state drives nothing.
+pub(super) fn transition_cop(
+    t: f64,
+    steps: usize,
+    omega: f64,
+) -> (Vec<[[f64; 3]; 3]>, Vec<[f64; 3]>) {
+    let (ch, sh) = ((omega * t).cosh(), (omega * t).sinh());
+    let a = [[ch, sh / omega, 0.0], [omega * sh, ch, 0.0], [0.0, 0.0, 0.0]];
+    let b = [1.0 - ch, -omega * sh, 0.0];
+    let w2 = omega * omega;
+    // Powers of A on (h, ḣ); the acceleration row is ω² times the position row.
+    let mut pow = vec![[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]];
+    for j in 1..=steps {
+        pow.push(mat_mul(&a, &pow[j - 1]));
+    }
+    let mut phi = pow.clone();
+    for row in phi.iter_mut().skip(1) {
+        row[2] = [w2 * row[0][0], w2 * row[0][1], 0.0];
+    }
+    let mut gam = vec![[0.0; 3]; steps * steps];
+    for j in 1..=steps {
+        for l in 1..=j {
+            let mut g = mat_vec(&pow[j - l], &b);
+            g[2] = w2 * g[0] - if l == j { w2 } else { 0.0 };
+            gam[(j - 1) * steps + (l - 1)] = g;
+        }
+    }
+    (phi, gam)
 }
 
 /// `A^j` for j = 0..=N and `A^(j−l) B` for 1 ≤ l ≤ j ≤ N (at `(j−1)·N + (l−1)`) of the triple

@@ -41,6 +41,28 @@ fn default_model() -> WalkingModel {
     WalkingModel::new(&robot, &cfg)
 }
 
+/// The shipped configuration with the paper's jerk input (for the tests that integrate jerks).
+fn jerk_model() -> WalkingModel {
+    let (robot, mut cfg) = configs();
+    cfg.horizon.input = crate::config::PreviewInput::Jerk;
+    WalkingModel::new(&robot, &cfg)
+}
+
+/// The CoM under the pendulum with the CoP `cops[j − 1]` held over period `j`: `(h, ḣ, ḧ)` at
+/// steps 0..=N, the acceleration at the end of each period (`state[2]` at step 0).
+fn simulate_pendulum(state: [f64; 3], cops: &[f64], t: f64, omega: f64) -> Vec<[f64; 3]> {
+    let mut out = vec![state];
+    let [mut h, mut v, _] = state;
+    for &p in cops {
+        let (c, s) = ((omega * t).cosh(), (omega * t).sinh());
+        let h1 = p + (h - p) * c + v / omega * s;
+        v = (h - p) * omega * s + v * c;
+        h = h1;
+        out.push([h, v, omega * omega * (h - p)]);
+    }
+    out
+}
+
 // ----- contact sequences --------------------------------------------------------------------
 
 /// The contact state of one slot (or of the present).

@@ -113,10 +113,11 @@ fn objective_hand_computed_simple_cases() {
 
 #[test]
 fn objective_equals_balance_tracking_and_regularisers() {
-    let (robot, cfg) = configs();
+    let (robot, mut cfg) = configs();
+    cfg.horizon.input = crate::config::PreviewInput::Jerk;
     let w = cfg.weights;
     let mut case = full_step();
-    let model0 = default_model();
+    let model0 = jerk_model();
     let lay = *model0.layout();
     let t = model0.k.period;
     let omega2 = robot.gravity_mps2 / robot.com_height_m;
@@ -133,7 +134,8 @@ fn objective_equals_balance_tracking_and_regularisers() {
             case.x[lay.u(j, axis)] = rng.gen_range(-2.0..2.0);
         }
     }
-    let model = model_for(&case);
+    let mut model = jerk_model();
+    model.update(&case.params);
     let x = &case.x;
 
     let (mut j_b, mut j_w, mut q) = (0.0, 0.0, 0.0);
@@ -178,4 +180,79 @@ fn objective_equals_balance_tracking_and_regularisers() {
         "objective {v}, J_b + J_w + q = {want}"
     );
     assert!(j_b > 0.0 && j_w > 0.0);
+}
+
+/// With the CoP input: the balance term of each period against the support over it, the
+/// capture point at the end against the last support, tracking on the pendulum's states, the
+/// CoP-rate regulariser from the measured CoP, and the rest as with the jerk input.
+#[test]
+fn objective_with_the_cop_input_equals_its_terms() {
+    let (robot, cfg) = configs();
+    let w = cfg.weights;
+    let mut case = full_step();
+    let mut model = default_model();
+    assert!(model.k.cop_input);
+    let lay = *model.layout();
+    let (t, omega) = (model.k.period, robot.omega());
+    case.params.com = [[0.01, 0.1, -0.3], [-0.02, 0.05, 0.4]];
+    case.params.vel_ref = [0.2, -0.05];
+    case.params.pos_ref = [0.03, -0.01];
+    let mut rng = SmallRng::seed_from_u64(4);
+    for j in 1..=lay.steps {
+        for axis in 0..2 {
+            case.x[lay.u(j, axis)] = rng.gen_range(-0.1..0.1);
+        }
+    }
+    let slack = [0.0, 0.01];
+    for (axis, s) in slack.iter().enumerate() {
+        case.x[lay.slack(axis)] = *s;
+    }
+    model.update(&case.params);
+    let x = &case.x;
+    let centre = |s: Option<usize>, axis: usize| match s {
+        Some(s) => (x[lay.a(s, axis)] + x[lay.b(s, axis)]) / 2.0,
+        None => (case.params.a0[axis] + case.params.b0[axis]) / 2.0,
+    };
+    let (mut j_b, mut j_w, mut q) = (0.0, 0.0, 0.0);
+    let s_w = [w.track_position, w.track_velocity, w.track_acceleration];
+    for axis in 0..2 {
+        let cops: Vec<f64> = (1..=lay.steps).map(|j| x[lay.u(j, axis)]).collect();
+        let sim = simulate_pendulum(case.params.com[axis], &cops, t, omega);
+        let measured = case.params.com[axis][0] - case.params.com[axis][2] / (omega * omega);
+        for j in 1..=lay.steps {
+            let support = (j >= 2).then(|| lay.slot_of(j - 1));
+            j_b += (cops[j - 1] - centre(support, axis)).powi(2);
+            let time = j as f64 * t;
+            let refs = [
+                case.params.pos_ref[axis] + case.params.vel_ref[axis] * time,
+                case.params.vel_ref[axis],
+                0.0,
+            ];
+            for c in 0..3 {
+                j_w += s_w[c][axis] * (sim[j][c] - refs[c]).powi(2);
+            }
+            let before = if j == 1 { measured } else { cops[j - 2] };
+            q += w.cop_rate * (cops[j - 1] - before).powi(2);
+        }
+        let end = sim[lay.steps];
+        j_b += (end[0] + end[1] / omega - centre(Some(lay.slots - 1), axis)).powi(2);
+        let horizon = lay.steps as f64 * t;
+        let mean = (end[0] - case.params.com[axis][0]) / horizon;
+        j_w += w.track_mean_velocity[axis]
+            * lay.steps as f64
+            * (mean - case.params.vel_ref[axis]).powi(2);
+        q += w.terminal_dcm_slack * (slack[axis] + slack[axis].powi(2));
+    }
+    for j in 1..=lay.steps {
+        q += w.single_support * (1.0 - x[lay.bin(lay.slot_of(j), Bin::Gamma)]);
+    }
+    for s in 0..lay.slots {
+        q += w.step * (x[lay.bin(s, Bin::AlphaX)] + x[lay.bin(s, Bin::BetaX)]);
+    }
+    let want = w.balance * j_b + w.tracking * j_w + q;
+    let v = model.objective(x);
+    assert!(
+        (v - want).abs() <= 1e-12 * want.abs().max(1.0),
+        "objective {v}, terms {want}"
+    );
 }

@@ -103,7 +103,7 @@ fn structure_does_not_depend_on_the_state() {
 #[test]
 fn com_preview_matches_a_triple_integrator() {
     let (robot, _) = configs();
-    let model = default_model();
+    let model = jerk_model();
     let lay = *model.layout();
     let t = model.k.period;
     let omega2 = robot.gravity_mps2 / robot.com_height_m;
@@ -149,6 +149,50 @@ fn com_preview_matches_a_triple_integrator() {
     }
 }
 
+/// With the CoP input, the CoM expressions follow the pendulum with the CoP held over each
+/// period, and the CoP expression of step `j` is the input of period `j` itself.
+#[test]
+fn com_preview_matches_the_pendulum_driven_by_its_cop() {
+    let (robot, _) = configs();
+    let model = default_model();
+    assert!(model.k.cop_input, "the shipped preview's input is the CoP");
+    let lay = *model.layout();
+    let mut rng = SmallRng::seed_from_u64(8);
+    for _ in 0..5 {
+        let mut params = TickParams::default();
+        for axis in 0..2 {
+            params.com[axis] = [
+                rng.gen_range(-0.1..0.1),
+                rng.gen_range(-0.5..0.5),
+                rng.gen_range(-2.0..2.0),
+            ];
+        }
+        let mut x: Vec<f64> = (0..lay.n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        for j in 1..=lay.steps {
+            for axis in 0..2 {
+                x[lay.u(j, axis)] = rng.gen_range(-0.1..0.1);
+            }
+        }
+        for axis in 0..2 {
+            let cops: Vec<f64> = (1..=lay.steps).map(|j| x[lay.u(j, axis)]).collect();
+            let sim = simulate_pendulum(params.com[axis], &cops, model.k.period, robot.omega());
+            for (j, st) in sim.iter().enumerate() {
+                for (c, &want) in st.iter().enumerate() {
+                    let e = model.com_expr(&params, j, axis, c).eval(&x);
+                    assert!(
+                        (e - want).abs() <= 1e-12,
+                        "axis {axis} step {j} component {c}: expr {e}, pendulum {want}"
+                    );
+                }
+                if j >= 1 {
+                    let cop = model.cop_expr(&params, j, axis).eval(&x);
+                    assert!((cop - cops[j - 1]).abs() <= 1e-12, "step {j}: CoP {cop}");
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn the_longest_horizon_the_config_allows_builds() {
     let (robot, mut cfg) = configs();
@@ -169,10 +213,13 @@ fn problem_size_at_the_default_configuration() {
     let prob = model.problem();
     assert_eq!(prob.n, 133, "variables");
     assert_eq!(prob.binary.len(), 60, "binaries");
-    assert_eq!(model.rows(), 662, "rows");
+    // 4 CoP rows per period (the CoP input is boxed once, in the support over its period).
+    assert_eq!(model.rows(), 622, "rows");
     assert_eq!(
         prob.lower.len(),
-        662,
+        622,
         "rows of the problem handed to the solver"
     );
+    // The jerk input boxes the CoP at a slot start in both supports: 4 more rows per slot.
+    assert_eq!(jerk_model().rows(), 662, "rows with the jerk input");
 }
