@@ -641,7 +641,10 @@ impl Mpc {
                 let [h, v, a] = com[axis];
                 if self.cop_input {
                     // The pendulum with the CoP u held over the period.
-                    let (h1, v1) = (u + (h - u) * ch + v / omega * sh, (h - u) * omega * sh + v * ch);
+                    let (h1, v1) = (
+                        u + (h - u) * ch + v / omega * sh,
+                        (h - u) * omega * sh + v * ch,
+                    );
                     com[axis] = [h1, v1, self.omega2 * (h1 - u)];
                     cop[axis] = u;
                 } else {

@@ -456,7 +456,7 @@ mod tests {
         assert_eq!(push.clock, Clock::Lockstep);
         assert_eq!(push.simulator, Backend::Reduced);
         assert_eq!(push.duration_s, 6.0);
-        assert_eq!(push.force_at(1.05), [60.0, -20.0]);
+        assert_eq!(push.force_at(1.05), [75.0, -25.0]);
         assert_eq!(push.force_at(1.1), [0.0, 0.0]);
         assert_eq!(push.force_at(0.999), [0.0, 0.0]);
         assert_eq!(push.vel_ref_at(3.0), [0.0, 0.0]);
@@ -634,8 +634,8 @@ mod tests {
         );
         assert_err(
             &good.replace(
-                "force_n = [60.0, -20.0]",
-                "force_n = [60.0, -20.0]\nmass = 1",
+                "force_n = [75.0, -25.0]",
+                "force_n = [75.0, -25.0]\nmass = 1",
             ),
             "mass",
             "unknown field",

@@ -23,8 +23,16 @@ impl WalkingModel {
             for axis in 0..2 {
                 let cop = self.cop_expr(p, j, axis);
                 let fh = self.k.foot_half[axis];
-                em.le(Family::Cop, &cop.plus(&self.a_at(p, support, axis), -1.0), fh);
-                em.ge(Family::Cop, &cop.plus(&self.b_at(p, support, axis), -1.0), -fh);
+                em.le(
+                    Family::Cop,
+                    &cop.plus(&self.a_at(p, support, axis), -1.0),
+                    fh,
+                );
+                em.ge(
+                    Family::Cop,
+                    &cop.plus(&self.b_at(p, support, axis), -1.0),
+                    -fh,
+                );
             }
             return;
         }

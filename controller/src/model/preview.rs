@@ -38,7 +38,11 @@ pub(super) fn transition_cop(
     omega: f64,
 ) -> (Vec<[[f64; 3]; 3]>, Vec<[f64; 3]>) {
     let (ch, sh) = ((omega * t).cosh(), (omega * t).sinh());
-    let a = [[ch, sh / omega, 0.0], [omega * sh, ch, 0.0], [0.0, 0.0, 0.0]];
+    let a = [
+        [ch, sh / omega, 0.0],
+        [omega * sh, ch, 0.0],
+        [0.0, 0.0, 0.0],
+    ];
     let b = [1.0 - ch, -omega * sh, 0.0];
     let w2 = omega * omega;
     // Powers of A on (h, ḣ); the acceleration row is ω² times the position row.
