@@ -199,9 +199,10 @@ fn lockstep_walk_coprocess_gives_the_in_process_footsteps() {
 /// The realtime tests run `config/scenarios/push_recovery_realtime.toml` (the paper's push on
 /// the wall clock, the robot's low-level DCM stabiliser off) with the controller settings they
 /// rely on written out: a solve budget of 60 ms (the B&B stops there and returns its incumbent,
-/// or the last valid plan when it has none), the watchdog at 90 ms, and the contact binaries
-/// every 0.2 s, as in `config/controller_realtime.toml` (every tick of the push is then
-/// certified within the budget).
+/// or the last valid plan when it has none), the watchdog at 90 ms, as in
+/// `config/controller_realtime.toml`, and the contact binaries every 0.2 s (coarser than that
+/// file's 0.1 s: every tick of the push is then certified within the budget even on a loaded
+/// machine, so a miss is the injected delay's and nothing else's).
 const REALTIME_SCENARIO: &str = "push_recovery_realtime.toml";
 const REALTIME_SETS: [&str; 3] = [
     "controller.solver.deadline_ms=60.0",

@@ -190,7 +190,6 @@ fn the_realtime_config_is_the_base_with_its_overrides() {
     let base = ControllerConfig::load(&config_dir().join("controller.toml")).unwrap();
     let rt = ControllerConfig::load(&config_dir().join("controller_realtime.toml")).unwrap();
     let mut expected = base;
-    expected.horizon.binary_period_s = 0.2;
     expected.solver.deadline_ms = 60.0;
     expected.runtime.hard_deadline_ms = 90.0;
     assert_eq!(rt, expected);
