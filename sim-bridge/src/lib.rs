@@ -11,6 +11,8 @@
 //! - [`in_process`]: the controller running in this process (lockstep only, deterministic).
 //! - [`coprocess`]: the controller as another process over iceoryx2 (the default), started as a
 //!   child or attached to.
+//! - [`sweep`]: `sim-bridge sweep`, the robustness sweep (pushes and walks, in process) and the
+//!   capturability bound it is measured against.
 //!
 //! [`run_scenario`] ties them together for a lockstep source.
 
@@ -23,6 +25,7 @@ pub mod report;
 pub mod runner;
 pub mod scenario;
 pub mod simulator;
+pub mod sweep;
 
 #[cfg(test)]
 mod test_support;

@@ -13,14 +13,18 @@
 //! `interrupted` in the summary), the child is ended with SIGTERM and reaped, and the exit code is
 //! 0. Exit codes: 0 success (a fall is a result, reported in the summary), 1 the scenario or the
 //! run failed or the controller child did not exit cleanly, 2 usage errors.
+//!
+//! `sim-bridge sweep` runs the robustness sweep instead (`sim_bridge::sweep`, in process): exit
+//! code 0 when it ran (falls are results), 1 when a run or an output failed, 2 usage errors. It
+//! installs no signal handler: SIGINT ends it at once.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use clap::{CommandFactory, Parser, ValueEnum};
+use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use controller::config::{Override, OverrideError, Role, PATH_RULE_HELP};
 use sim_bridge::coprocess::{
     default_controller_bin, unique_prefix, ControllerCommand, Coprocess, CoprocessError,
@@ -29,6 +33,7 @@ use sim_bridge::coprocess::{
 use sim_bridge::report::{self, ControllerExit, Summary};
 use sim_bridge::runner::{self, RunError, RunLog};
 use sim_bridge::scenario::{Backend, Clock, Scenario};
+use sim_bridge::sweep::{SweepError, SweepOptions};
 
 /// `--version`: the crate version and the git commit it was built from.
 const VERSION: &str = concat!(
@@ -81,16 +86,26 @@ enum SimulatorArg {
 /// By default the bridge starts `controller run` as a child process and talks to it over
 /// iceoryx2, giving it the scenario's robot and controller files and the --set controller.… and
 /// robot.… overrides. Exit codes: 0 success (a fall is a result, reported in the summary), 1 the
-/// scenario or the run failed, 2 usage errors.
+/// scenario or the run failed, 2 usage errors. `sim-bridge sweep` runs the robustness sweep
+/// instead.
 #[derive(Parser, Debug)]
-#[command(name = "sim-bridge", version = VERSION, after_help = PATH_RULE_HELP)]
+#[command(
+    name = "sim-bridge",
+    version = VERSION,
+    after_help = PATH_RULE_HELP,
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true
+)]
 struct Args {
+    /// Another command instead of running a scenario.
+    #[command(subcommand)]
+    command: Option<Command>,
     /// The scenario file.
-    #[arg(long, value_name = "FILE.toml")]
-    scenario: PathBuf,
+    #[arg(long, value_name = "FILE.toml", required = true)]
+    scenario: Option<PathBuf>,
     /// Where the outputs go.
-    #[arg(long, value_name = "DIR")]
-    out: PathBuf,
+    #[arg(long, value_name = "DIR", required = true)]
+    out: Option<PathBuf>,
     /// Run the controller in this process (lockstep only, deterministic).
     #[arg(long, conflicts_with = "attach")]
     in_process: bool,
@@ -131,11 +146,70 @@ struct Args {
     set: Vec<Override>,
 }
 
+/// The commands besides running a scenario.
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// The robustness sweep: pushes from standstill in 8 directions and while walking, each
+    /// searched for the largest force the robot recovers from, against the capturability bound;
+    /// walking in 8 directions and with changes of direction, against the tracking targets. Every
+    /// run in process, lockstep, one solver thread. Writes sweep.json, sweep.txt and polar.png
+    /// (docs/robustness.md). Exit codes: 0 the sweep ran (a fall is a result), 1 a run or an
+    /// output failed, 2 usage errors.
+    Sweep(SweepArgs),
+}
+
+/// `sim-bridge sweep`.
+#[derive(clap::Args, Debug)]
+struct SweepArgs {
+    /// The robot file.
+    #[arg(long, value_name = "FILE.toml")]
+    robot: PathBuf,
+    /// The controller file (its solver.threads is set to 1).
+    #[arg(long, value_name = "FILE.toml")]
+    controller: PathBuf,
+    /// Where the outputs go.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// The reduced grid for CI: forward and left pushes from standstill, coarse bisection, one
+    /// walking case.
+    #[arg(long)]
+    quick: bool,
+    /// Worker threads, each running whole cases.
+    #[arg(long, value_name = "N", default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=256))]
+    jobs: u16,
+    /// Keep every run's scenario.toml and summary.json under DIR/runs/<case>/<run>/.
+    #[arg(long)]
+    keep_runs: bool,
+    /// Override one value of the controller or robot file (repeatable), e.g.
+    /// robot.limits.max_step_length_m=0.25.
+    #[arg(long = "set", value_name = "ROLE.KEY=VALUE", value_parser = controller_or_robot)]
+    set: Vec<Override>,
+}
+
 fn any_role(text: &str) -> Result<Override, String> {
     text.parse().map_err(|e: OverrideError| e.message)
 }
 
+fn controller_or_robot(text: &str) -> Result<Override, String> {
+    let o = any_role(text)?;
+    match o.role {
+        Role::Controller | Role::Robot => Ok(o),
+        Role::Scenario => Err("the sweep generates its scenarios: only controller.… and                                robot.… can be set"
+            .into()),
+    }
+}
+
 impl Args {
+    /// `--scenario` (required unless a command is given).
+    fn scenario(&self) -> &Path {
+        self.scenario.as_deref().expect("clap requires --scenario")
+    }
+
+    /// `--out` (required unless a command is given).
+    fn out(&self) -> &Path {
+        self.out.as_deref().expect("clap requires --out")
+    }
+
     fn mode(&self) -> Mode {
         match (self.in_process, self.attach) {
             (true, _) => Mode::InProcess,
@@ -200,6 +274,9 @@ fn main() -> ExitCode {
         .init();
 
     let args = Args::parse();
+    if let Some(Command::Sweep(s)) = &args.command {
+        return sweep(s);
+    }
     if let Err(e) = args.check() {
         Args::command()
             .error(clap::error::ErrorKind::ArgumentConflict, e)
@@ -222,7 +299,7 @@ fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     }
-    let mut scenario = match Scenario::load_with(&args.scenario, &args.set) {
+    let mut scenario = match Scenario::load_with(args.scenario(), &args.set) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("sim-bridge: {e}");
@@ -258,7 +335,7 @@ fn run(
     stop: &Arc<AtomicBool>,
     cancel: &miqp::CancelToken,
 ) -> ExitCode {
-    let out = args.out.clone();
+    let out = args.out().to_path_buf();
     let ran = match args.mode() {
         Mode::InProcess => run_in_process(args, scenario, stop, cancel).map(|log| (log, None)),
         Mode::Child | Mode::Attach => run_coprocess(args, scenario, stop),
@@ -403,7 +480,48 @@ fn start_coprocess(
     Coprocess::start(&cmd, &opts, stop.clone())
 }
 
-fn print_summary(s: &Summary, out: &std::path::Path) {
+/// `sim-bridge sweep`: runs the sweep, prints its table.
+fn sweep(a: &SweepArgs) -> ExitCode {
+    let opts = SweepOptions {
+        robot: a.robot.clone(),
+        controller: a.controller.clone(),
+        out: a.out.clone(),
+        quick: a.quick,
+        jobs: usize::from(a.jobs),
+        keep_runs: a.keep_runs,
+        overrides: a.set.clone(),
+        progress: true,
+    };
+    match sim_bridge::sweep::sweep(&opts) {
+        Ok(report) => {
+            print!("{}", sim_bridge::sweep::report::table(&report));
+            println!(
+                "outputs in {}: sweep.json, sweep.txt, polar.png",
+                a.out.display()
+            );
+            if report.run_errors > 0 {
+                eprintln!(
+                    "sim-bridge sweep: {} case(s) with a failed run (their errors are in \
+                     sweep.json)",
+                    report.run_errors
+                );
+                ExitCode::from(1)
+            } else {
+                ExitCode::SUCCESS
+            }
+        }
+        Err(SweepError::Usage(m)) => {
+            eprintln!("sim-bridge sweep: {m}");
+            ExitCode::from(2)
+        }
+        Err(e) => {
+            eprintln!("sim-bridge sweep: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn print_summary(s: &Summary, out: &Path) {
     let how = format!("{}, {}", s.mode, s.clock);
     match s.fall_time_s {
         Some(t) => println!("{}: FELL at t = {t:.3} s ({how})", s.scenario),
@@ -493,8 +611,8 @@ mod tests {
             "scenario.duration_s=3",
         ])
         .unwrap();
-        assert_eq!(a.scenario, PathBuf::from("s.toml"));
-        assert_eq!(a.out, PathBuf::from("o"));
+        assert_eq!(a.scenario(), Path::new("s.toml"));
+        assert_eq!(a.out(), Path::new("o"));
         assert_eq!(a.mode(), Mode::InProcess);
         assert_eq!(a.simulator, Some(SimulatorArg::Reduced));
         assert_eq!(a.set[0].role, Role::Scenario);

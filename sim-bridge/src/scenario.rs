@@ -48,7 +48,7 @@ use controller::config::{
     Checker, ConfigError, ControllerConfig, Document, Override, RobotConfig, Role,
 };
 use serde::de::{self, MapAccess, Visitor};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::simulator::{clamp_to_reach, InitialState, DEFAULT_FALL_DISTANCE_M};
 
@@ -105,7 +105,7 @@ impl Backend {
 }
 
 /// The CoM velocity reference from `start_s` on (until the next entry).
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VelocityStep {
     /// Start time (s).
@@ -115,7 +115,7 @@ pub struct VelocityStep {
 }
 
 /// An external force on the CoM over `[start_s, start_s + duration_s)`.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Push {
     /// Start time (s).
@@ -178,6 +178,17 @@ impl Scenario {
     /// the files it names).
     pub fn parse(path: &Path, text: &str) -> Result<Scenario, ConfigError> {
         Self::from_document(Document::parse(path, text)?, &[])
+    }
+
+    /// Parses scenario text as if read from `path`, with the overrides of each role applied to
+    /// its file (the text's own values are the scenario role's; the robot and controller files
+    /// it names get the `robot.` and `controller.` ones).
+    pub fn parse_with(
+        path: &Path,
+        text: &str,
+        overrides: &[Override],
+    ) -> Result<Scenario, ConfigError> {
+        Self::from_document(Document::parse(path, text)?, overrides)
     }
 
     fn from_document(mut doc: Document, overrides: &[Override]) -> Result<Scenario, ConfigError> {
