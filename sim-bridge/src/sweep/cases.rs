@@ -105,9 +105,11 @@ impl RunSpec {
         self.push.map(|p| p.start_s + p.duration_s)
     }
 
-    /// The command at the end of the run (m/s).
-    pub fn final_command(&self) -> [f64; 2] {
-        self.velocity.last().map_or([0.0, 0.0], |v| v.vel_mps)
+    /// The command at the end of the run (m/s) and when it started (s).
+    pub fn final_command(&self) -> ([f64; 2], f64) {
+        self.velocity
+            .last()
+            .map_or(([0.0, 0.0], 0.0), |v| (v.vel_mps, v.start_s))
     }
 
     /// The scenario text: lockstep, the reduced simulator without DCM feedback (the MPC alone),
@@ -341,7 +343,7 @@ mod tests {
         assert_eq!(sc.vel_ref_at(1.0), [0.2, 0.0]);
         assert_eq!(sc.vel_ref_at(6.0), [0.0, 0.0]);
         assert!(sc.pushes.is_empty());
-        assert_eq!(w.spec.final_command(), [0.0, 0.0]);
+        assert_eq!(w.spec.final_command(), ([0.0, 0.0], 5.0));
     }
 
     #[test]
@@ -353,8 +355,8 @@ mod tests {
         let mut names: Vec<&str> = all.iter().map(|c| c.name.as_str()).collect();
         names.dedup();
         assert_eq!(names.len(), 14, "unique names");
-        assert_eq!(all[2].spec.final_command(), [0.0, WALK_SPEED_MPS]);
-        assert_eq!(all[6].spec.final_command(), [0.0, -WALK_SPEED_MPS]);
+        assert_eq!(all[2].spec.final_command(), ([0.0, WALK_SPEED_MPS], 0.0));
+        assert_eq!(all[6].spec.final_command(), ([0.0, -WALK_SPEED_MPS], 0.0));
         let quick = walk_cases(0.34, true);
         assert_eq!(quick[0].name, "walk_090deg");
         let p = RunSpec::walking_push(270.0, 2.35, 40.0);

@@ -1,4 +1,4 @@
-//! What the sweep measures on one run: the mean velocity over whole steps of a window, how it
+//! What the sweep measures on one run: the mean velocity over whole gait cycles of a window, how it
 //! tracks the command (error along it, drift across it), the gait phases of a walking run, and
 //! whether a pushed robot recovered (docs/robustness.md).
 
@@ -34,29 +34,50 @@ pub struct WindowMean {
     pub t1: f64,
     /// Mean CoM velocity (m/s).
     pub velocity: [f64; 2],
-    /// Steps (touchdown to touchdown) averaged over; 0 when fewer than 2 touchdowns lay in the
-    /// window and the plain mean over it was taken.
+    /// Steps (touchdown to touchdown) averaged over, an even number with alternating feet; 0 when
+    /// the window held no whole gait cycle and the plain mean over it was taken.
     pub steps: usize,
 }
 
-/// The mean CoM velocity over whole steps of `[start, end]` (clipped to the run): from the first
-/// touchdown at or after `start` to the last one at or before `end`, so that the averaging
-/// starts and stops at the same phase of the gait; the plain mean over `[start, end]` when fewer
-/// than 2 touchdowns lie in it (standing). `None` when the run holds no step of the window.
-pub fn window_mean(log: &RunLog, start: f64, end: f64) -> Option<WindowMean> {
-    let run_end = log.rows.len() as f64 * DT_S;
-    let end = end.min(run_end);
+/// The mean CoM velocity over whole gait cycles of `[start, end]` (`end` clipped to the run).
+///
+/// A gait cycle runs from a touchdown of one foot to the next touchdown of the same foot (two
+/// steps when the feet alternate), so a mean over whole cycles neither sees the sway from foot to
+/// foot nor the speed changes within a step. The window ends at the last touchdown at or before
+/// `end` and starts at the earliest touchdown of the same foot at or after `start`. When no such
+/// touchdown lies in `[start, end]` (a step takes more than half the window), the last whole
+/// cycle is used if it starts at or after `earliest` (≤ `start`: the end of the push, the last
+/// change of the command). Otherwise, and when no touchdown lies in `[start, end]` (standing),
+/// the plain mean over `[start, end]`. `None` when the run holds no step of the window.
+pub fn window_mean(log: &RunLog, start: f64, end: f64, earliest: f64) -> Option<WindowMean> {
+    let end = end.min(log.rows.len() as f64 * DT_S);
     let eps = DT_S / 2.0;
-    let inside: Vec<f64> = log
+    let tds: Vec<_> = log
         .touchdowns
         .iter()
-        .map(|t| t.t)
-        .filter(|&t| t >= start - eps && t <= end + eps)
+        .filter(|t| t.t >= earliest - eps && t.t <= end + eps)
         .collect();
-    let (t0, t1, steps) = match (inside.first(), inside.last()) {
-        (Some(&a), Some(&b)) if inside.len() >= 2 => (a, b, inside.len() - 1),
-        _ => (start, end, 0),
-    };
+    let cycle = tds
+        .last()
+        .filter(|last| last.t >= start - eps)
+        .and_then(|last| {
+            let same: Vec<f64> = tds
+                .iter()
+                .filter(|t| t.foot == last.foot && t.t < last.t - eps)
+                .map(|t| t.t)
+                .collect();
+            let first = same
+                .iter()
+                .copied()
+                .find(|&t| t >= start - eps)
+                .or_else(|| same.last().copied())?;
+            let steps = tds
+                .iter()
+                .filter(|t| t.t >= first - eps && t.t < last.t - eps)
+                .count();
+            Some((first, last.t, steps))
+        });
+    let (t0, t1, steps) = cycle.unwrap_or((start, end, 0));
     let (mut sum, mut n) = ([0.0, 0.0], 0usize);
     for r in log
         .rows
@@ -162,15 +183,16 @@ impl GaitPhases {
     pub fn find(log: &RunLog, after: f64) -> Option<GaitPhases> {
         let rows = &log.rows;
         let eps = DT_S / 2.0;
-        let both = |k: usize| rows[k].contact[0] && rows[k].contact[1];
-        // Changes of contact between row k-1 and row k happen at rows[k].t.
+        let both = |r: &crate::runner::LogRow| r.contact[0] && r.contact[1];
+        // A change of contact between two rows happens at the second one's time.
         let mut ds_start = None;
         let mut ds_end = None;
         let mut liftoff = None;
         let mut touchdown = None;
-        for k in 1..rows.len() {
-            let t = rows[k].t;
-            if both(k) && !both(k - 1) {
+        for w in rows.windows(2) {
+            let (before, now) = (both(&w[0]), both(&w[1]));
+            let t = w[1].t;
+            if now && !before {
                 if touchdown.is_none() && t >= after + PHASE_MARGIN_S - eps {
                     touchdown = Some(t);
                 }
@@ -178,7 +200,7 @@ impl GaitPhases {
                     ds_start = Some(t);
                 }
             }
-            if !both(k) && both(k - 1) {
+            if !now && before {
                 if liftoff.is_none() && t >= after - eps {
                     liftoff = Some(t);
                 }
@@ -221,7 +243,8 @@ mod tests {
     use crate::scenario::Clock;
     use crate::simulator::Touchdown;
 
-    /// A synthetic run of `secs` seconds: velocity `v(t)`, contacts `c(t)`, touchdowns at `tds`.
+    /// A synthetic run of `secs` seconds: velocity `v(t)`, contacts `c(t)`, touchdowns at `tds`
+    /// (alternating feet).
     fn log(
         secs: f64,
         v: impl Fn(f64) -> [f64; 2],
@@ -250,11 +273,13 @@ mod tests {
         RunLog {
             rows,
             ticks: Vec::new(),
+            // Alternating, the right foot first.
             touchdowns: tds
                 .iter()
-                .map(|&t| Touchdown {
+                .enumerate()
+                .map(|(k, &t)| Touchdown {
                     t,
-                    foot: Foot::Left,
+                    foot: if k % 2 == 0 { Foot::Right } else { Foot::Left },
                     pos: [0.0; 2],
                 })
                 .collect(),
@@ -272,36 +297,39 @@ mod tests {
         }
     }
 
-    /// A gait of period 1 s whose forward velocity is 0.2 + 0.1 sin(2πt): its mean over whole
-    /// steps is 0.2, over an arbitrary window it is not.
+    /// A gait of one step per second (a cycle of 2 s): forward velocity 0.2 + 0.1 sin(2πt),
+    /// lateral 0.05 cos(πt) (the sway towards the stance foot): their means over whole cycles
+    /// are 0.2 and 0, over a single step they are not.
     #[test]
-    fn the_window_runs_from_footstep_to_footstep() {
-        let v = |t: f64| [0.2 + 0.1 * (2.0 * std::f64::consts::PI * t).sin(), 0.0];
-        let l = log(
-            8.0,
-            v,
-            |_| [true, true],
-            &[0.5, 1.5, 2.5, 3.5, 4.5, 5.5, 6.5, 7.5],
-        );
-        let w = window_mean(&l, 6.0, 8.0).unwrap();
-        assert_eq!((w.t0, w.t1, w.steps), (6.5, 7.5, 1));
-        assert!((w.velocity[0] - 0.2).abs() < 1e-6, "{w:?}");
-        let w = window_mean(&l, 3.2, 7.0).unwrap();
-        assert_eq!((w.t0, w.t1, w.steps), (3.5, 6.5, 3));
-        assert!((w.velocity[0] - 0.2).abs() < 1e-6, "{w:?}");
-        // Fewer than 2 touchdowns: the plain mean over the window, here biased by the gait.
-        let w = window_mean(&l, 6.6, 7.0).unwrap();
-        assert_eq!((w.t0, w.t1, w.steps), (6.6, 7.0, 0));
-        assert!((w.velocity[0] - 0.2).abs() > 0.01, "{w:?}");
-        // Standing: the plain mean; the window is clipped to the run.
-        let still = log(3.0, |_| [0.0, 0.01], |_| [true, true], &[]);
-        let w = window_mean(&still, 1.0, 5.0).unwrap();
-        assert_eq!((w.t0, w.t1, w.steps), (1.0, 3.0, 0));
-        assert!((w.velocity[1] - 0.01).abs() < 1e-12);
-        assert_eq!(window_mean(&still, 4.0, 5.0), None);
+    fn the_window_runs_over_whole_gait_cycles() {
+        use std::f64::consts::PI;
+        let v = |t: f64| [0.2 + 0.1 * (2.0 * PI * t).sin(), 0.05 * (PI * t).cos()];
+        let tds = [0.5, 1.5, 2.5, 3.5, 4.5, 5.5, 6.5, 7.5];
+        let l = log(8.0, v, |_| [true, true], &tds);
+        let near = |w: &WindowMean, v: [f64; 2]| {
+            (w.velocity[0] - v[0]).abs() < 1e-6 && (w.velocity[1] - v[1]).abs() < 1e-6
+        };
+        // Two cycles inside [3.2, 8]: 3.5 (left) to 7.5 (left).
+        let w = window_mean(&l, 3.2, 8.0, 0.0).unwrap();
+        assert_eq!((w.t0, w.t1, w.steps), (3.5, 7.5, 4));
+        assert!(near(&w, [0.2, 0.0]), "{w:?}");
+        // The last 2 s hold one step: the last whole cycle, 5.5 to 7.5, reaches before them.
+        let w = window_mean(&l, 6.0, 8.0, 0.0).unwrap();
+        assert_eq!((w.t0, w.t1, w.steps), (5.5, 7.5, 2));
+        assert!(near(&w, [0.2, 0.0]), "{w:?}");
+        // ... unless it would start before `earliest`: then the plain mean, biased by the sway.
+        let w = window_mean(&l, 6.2, 7.8, 6.2).unwrap();
+        assert_eq!((w.t0, w.t1, w.steps), (6.2, 7.8, 0));
+        assert!((w.velocity[1]).abs() > 0.01, "{w:?}");
         // A touchdown exactly at the start counts.
-        let w = window_mean(&l, 1.5, 4.0).unwrap();
-        assert_eq!((w.t0, w.t1), (1.5, 3.5));
+        let w = window_mean(&l, 1.5, 6.0, 0.0).unwrap();
+        assert_eq!((w.t0, w.t1), (1.5, 5.5));
+        // Standing: the plain mean; the window is clipped to the run.
+        let still = log(3.0, |_| [0.0, 0.01], |_| [true, true], &[0.4, 1.1]);
+        let w = window_mean(&still, 1.5, 5.0, 0.0).unwrap();
+        assert_eq!((w.t0, w.t1, w.steps), (1.5, 3.0, 0));
+        assert!((w.velocity[1] - 0.01).abs() < 1e-12);
+        assert_eq!(window_mean(&still, 4.0, 5.0, 0.0), None);
     }
 
     #[test]

@@ -349,7 +349,7 @@ pub fn table(r: &SweepReport) -> String {
     let _ = writeln!(
         out,
         "Pushes from standstill: {} s at t = {} s; recovered = no fall and the mean velocity \
-         (step to step) over [{}, {}] s after the push within {} m/s of zero.",
+         (whole gait cycles) over [{}, {}] s after the push within {} m/s of zero.",
         s.push_duration_s,
         s.standstill_push_start_s,
         s.recovery_window_s[0],
@@ -367,7 +367,7 @@ pub fn table(r: &SweepReport) -> String {
         .iter()
         .map(|c| {
             let b = r.bounds.iter().find(|b| b.angle_deg == c.angle_deg);
-            let mut row = vec![format!("{:.0}°", c.angle_deg)];
+            let mut row = vec![direction_label(c.angle_deg)];
             row.extend(search_cells(c));
             row.push(opt(b.map(|b| b.zero_step_n), 1));
             row.push(b.map_or("-".into(), |b| {
@@ -413,28 +413,50 @@ pub fn table(r: &SweepReport) -> String {
     out
 }
 
+/// `0° forward`, `90° left`, …, `45°`.
+fn direction_label(angle_deg: f64) -> String {
+    let name = match angle_deg.round() as i64 {
+        0 => " forward",
+        90 => " left",
+        180 => " backward",
+        270 => " right",
+        _ => "",
+    };
+    format!("{angle_deg:.0}°{name}")
+}
+
 fn walking_push_table(out: &mut String, r: &SweepReport) {
     let s = &r.settings;
     let _ = writeln!(
         out,
         "\nPushes while walking at {} m/s forward (the first phase of each kind after {} s of the \
-         reference walk); recovered = no fall and the mean velocity over [{}, {}] s after the push \
-         within {} m/s of the command.\n",
+         reference walk); recovered = no fall and the mean velocity (whole gait cycles) over \
+         [{}, {}] s after the push within {} m/s of the command.\n",
         s.walking_push_speed_mps,
         s.phases_after_s,
         s.recovery_window_s[0],
         s.recovery_window_s[1],
         s.recovery_tolerance_mps
     );
-    if let Some(e) = r.reference_walk.as_ref().and_then(|w| w.error.as_ref()) {
-        let _ = writeln!(out, "reference walk: error: {e}");
+    match &r.reference_walk {
+        Some(ReferenceWalk { error: Some(e), .. }) => {
+            let _ = writeln!(out, "reference walk: error: {e}");
+        }
+        Some(w @ ReferenceWalk { phases: None, .. }) => {
+            let _ = writeln!(
+                out,
+                "reference walk: no gait phase after {} s ({} steps, fell: {}): no walking pushes",
+                s.phases_after_s, w.steps, w.fell
+            );
+        }
+        _ => {}
     }
     let rows: Vec<Vec<String>> = r
         .walking_pushes
         .iter()
         .map(|c| {
             let mut row = vec![
-                format!("{:.0}°", c.angle_deg),
+                direction_label(c.angle_deg),
                 c.phase.unwrap_or("-").to_string(),
                 format!("{:.3}", c.push_start_s),
                 c.support.clone(),
@@ -463,7 +485,8 @@ fn walking_table(out: &mut String, r: &SweepReport) {
     let t = &r.settings.targets;
     let _ = writeln!(
         out,
-        "\nWalking: the last {} s, step to step. Targets: no fall, velocity along the command \
+        "\nWalking: the mean velocity over whole gait cycles of the last {} s. Targets: no fall, \
+         velocity along the command \
          within {} %, drift across it ≤ {} m/s, no crossing, feet ≥ {:.3} m apart in double \
          support.\n",
         r.settings.walk_window_s, t.velocity_pct, t.drift_mps, t.min_separation_m

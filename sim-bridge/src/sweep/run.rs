@@ -106,8 +106,8 @@ fn direction_bound(m: &CaptureModel, angle_deg: f64, t_grid: f64) -> DirectionBo
 fn push_outcome(log: &RunLog, push_end: f64, command: [f64; 2]) -> Outcome {
     let fell = log.fall_time_s.is_some();
     let from = push_end + cases::RECOVERY_SETTLE_S;
-    let window = metrics::window_mean(log, from, from + cases::WINDOW_S);
-    let after = metrics::window_mean(log, push_end, push_end + cases::WINDOW_S);
+    let window = metrics::window_mean(log, from, from + cases::WINDOW_S, push_end);
+    let after = metrics::window_mean(log, push_end, push_end + cases::WINDOW_S, push_end);
     Outcome {
         fell,
         fall_time_s: log.fall_time_s,
@@ -191,10 +191,15 @@ fn targets(ctx: &Context) -> Targets {
     }
 }
 
-/// What a walking run did, against the targets.
-fn walk_result(log: &RunLog, s: &Summary, command: [f64; 2], t: &Targets) -> WalkResult {
+/// What a walking run did, against the targets; its last command starts at `since`.
+fn walk_result(
+    log: &RunLog,
+    s: &Summary,
+    (command, since): ([f64; 2], f64),
+    t: &Targets,
+) -> WalkResult {
     let end = log.rows.len() as f64 * DT_S;
-    let window = metrics::window_mean(log, end - cases::WINDOW_S, end);
+    let window = metrics::window_mean(log, end - cases::WINDOW_S, end, since);
     let tracking = window.map(|w| Tracking::new(w.velocity, command));
     let pass = WalkPass {
         no_fall: !s.fell,
@@ -274,7 +279,7 @@ enum Done {
     Walk(WalkCaseReport),
 }
 
-fn bound_along<'a>(bounds: &'a [DirectionBound], angle_deg: f64) -> &'a DirectionBound {
+fn bound_along(bounds: &[DirectionBound], angle_deg: f64) -> &DirectionBound {
     bounds
         .iter()
         .find(|b| (b.angle_deg - angle_deg).abs() < 1e-9)
