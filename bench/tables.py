@@ -1,8 +1,10 @@
 #!/usr/bin/env python3
-"""bench/tables.py: the documentation's performance tables, rendered from the committed numbers.
+"""bench/tables.py: the documentation's performance and robustness tables, rendered from the
+committed numbers.
 
 The measured numbers have one source: bench/baseline.json (`controller bench --json`, format
-miqp-bench/2, or /1 without metadata) and bench/scaling.json (bench/scaling.sh). This script
+miqp-bench/2, or /1 without metadata), bench/scaling.json (bench/scaling.sh) and bench/sweep.json
+(`sim-bridge sweep`, format miqp-sweep/1). This script
 rewrites the generated blocks of Markdown files from them; nothing in those blocks is typed by
 hand. A block is
 
@@ -16,18 +18,26 @@ Tables:
   perf-scenarios  every scenario in both modes, with the columns `controller bench` prints
   perf-scaling    bench/scaling.json: one row per horizon, binary grid and scenario (a line
                   saying it is missing when there is no such file)
+  sweep-forward-bound  bench/sweep.json: the capturability bound of a forward push, both
+                  double-support variants, and the step-length timing convention beside it
+  sweep-standstill     the largest recovered push from standstill per direction, its bounds
+  sweep-walking-pushes the largest recovered push while walking per direction and gait phase
+  sweep-walking        the walking cases against their targets
+  (the sweep tables say so when bench/sweep.json is missing)
 
 Times are in ms with 2 significant digits (values of 10 ms and more rounded to the ms), counts
 are integers and means have one decimal: the figures are as precise as a timing on a shared
 machine is, and a re-run does not rewrite every digit.
 
-    bench/tables.py [--check] [--baseline FILE] [--scaling FILE] [FILE.md ...]
+    bench/tables.py [--check] [--baseline FILE] [--scaling FILE] [--sweep FILE] [FILE.md ...]
 
-  FILE.md          the files to rewrite (default: README.md and docs/performance.md)
+  FILE.md          the files to rewrite (default: README.md, docs/performance.md and
+                   docs/robustness.md)
   --check          rewrite nothing; exit 1 with a diff when a block differs from what the
                    committed JSON renders (CI runs this)
   --baseline FILE  default bench/baseline.json
   --scaling FILE   default bench/scaling.json
+  --sweep FILE     default bench/sweep.json
 
 Default paths are taken from the repository root, paths given from the working directory. A
 marker without its pair, a malformed marker or an unknown table name is an error naming the file
@@ -43,9 +53,11 @@ import re
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-DEFAULT_FILES = ["README.md", os.path.join("docs", "performance.md")]
+DEFAULT_FILES = ["README.md", os.path.join("docs", "performance.md"),
+                 os.path.join("docs", "robustness.md")]
 DEFAULT_BASELINE = os.path.join("bench", "baseline.json")
 DEFAULT_SCALING = os.path.join("bench", "scaling.json")
+DEFAULT_SWEEP = os.path.join("bench", "sweep.json")
 
 BEGIN = re.compile(r"^<!-- BEGIN GENERATED: ([A-Za-z0-9_-]+) \(bench/tables\.py\) -->$")
 END = re.compile(r"^<!-- END GENERATED: ([A-Za-z0-9_-]+) -->$")
@@ -59,8 +71,9 @@ class MarkerError(Exception):
 class Sources:
     """The JSON files, read on first use (a file with no generated block needs none)."""
 
-    def __init__(self, baseline, scaling):
+    def __init__(self, baseline, scaling, sweep=None):
         self.baseline_path, self.scaling_path = baseline, scaling
+        self.sweep_path = sweep or os.path.join(ROOT, DEFAULT_SWEEP)
         self._baseline = None
 
     @staticmethod
@@ -84,6 +97,16 @@ class Sources:
             return None
         with open(self.scaling_path, encoding="utf-8") as f:
             return json.load(f)
+
+    def sweep(self):
+        """The sweep JSON, or None when the file does not exist."""
+        if not os.path.exists(self.sweep_path):
+            return None
+        with open(self.sweep_path, encoding="utf-8") as f:
+            sw = json.load(f)
+        if sw.get("format") != "miqp-sweep/1":
+            raise ValueError(f"{self.sweep_path}: format {sw.get('format')!r} is not a sweep")
+        return sw
 
 
 # ---- number formatting ---------------------------------------------------------------------
@@ -217,10 +240,147 @@ def perf_scaling(src):
     return table(head, rows) + "\n\n" + measured_on(sc.get("meta"), what)
 
 
+# ---- the sweep (sim-bridge sweep, docs/robustness.md) -----------------------------------------
+
+
+def force(v):
+    """A force in N, one decimal."""
+    return "—" if v is None else f"{v:.1f}"
+
+
+def vel(v):
+    """A velocity in m/s, 3 decimals, without a "-0.000"."""
+    return "—" if v is None else f"{0.0 if abs(v) < 5e-4 else v:.3f}"
+
+
+def direction(angle):
+    names = {0: " forward", 90: " left", 180: " backward", 270: " right"}
+    return f"{angle:.0f}°{names.get(round(angle), '')}"
+
+
+def swept_on(src, sw):
+    """The line saying where, on what and how long the committed sweep ran."""
+    m = sw["meta"]
+    commit = m.get("commit", "unknown") + (" with uncommitted changes" if m.get("dirty") else "")
+    quick = ", `--quick`" if sw["settings"].get("quick") else ""
+    return (f"`{src.label(src.sweep_path)}`: robot `{m.get('robot')}`, controller "
+            f"`{m.get('controller')}`{quick}; swept on {m.get('cpu_model', 'unknown')}, "
+            f"{m.get('cpus', '?')} CPUs, {m.get('jobs', '?')} jobs, commit {commit}, "
+            f"{m.get('date', 'unknown')}: {sw['runs']} runs in {sw['elapsed_s']:.0f} s.")
+
+
+def without_sweep(src):
+    return (f"No sweep is committed (`{src.label(src.sweep_path)}` is missing): run `sim-bridge "
+            "sweep` (docs/robustness.md), copy its `sweep.json` there and run `bench/tables.py`.")
+
+
+def sweep_forward_bound(src):
+    sw = src.sweep()
+    if sw is None:
+        return without_sweep(src)
+    b = next(d for d in sw["bounds"] if d["angle_deg"] == 0)
+    conv = b.get("step_length_timing_n") or [None, None]
+    u, g = b["unlimited"], b["grid"]
+    rows = [
+        ["0 steps (stand)", force(b["zero_step_n"]), force(b["zero_step_n"])],
+        ["1 step", force(u["one_step_n"]), force(g["one_step_n"])],
+        ["any number of steps, timed by the swing foot's travel (the sweep's bound)",
+         force(u["infinite_n"]), force(g["infinite_n"])],
+        ["any number of steps, a step timed by its length", force(conv[0]), force(conv[1])],
+    ]
+    t = sw["settings"]["grid_double_support_s"]
+    head = ["forward push from standstill, 0.1 s: bound (N)", "no double support",
+            f"{t:g} s double support before each lift-off"]
+    return table(head, rows) + "\n\n" + swept_on(src, sw)
+
+
+def search_cells(c):
+    s = c.get("search")
+    if s is None:
+        return ["error", "—", "—"], f"error: {c.get('error')}"
+    flags = "non-monotone" if s["non_monotone"] else ""
+    return [force(s["max_recovered_n"]), force(s["first_failure_n"]), len(s["probes"])], flags
+
+
+def sweep_standstill(src):
+    sw = src.sweep()
+    if sw is None:
+        return without_sweep(src)
+    bounds = {b["angle_deg"]: b for b in sw["bounds"]}
+    rows = []
+    for c in sw["standstill"]:
+        b = bounds[c["angle_deg"]]
+        cells, flags = search_cells(c)
+        ratio = c.get("ratio") or [None, None]
+        rows.append([direction(c["angle_deg"])] + cells + [
+            force(b["zero_step_n"]),
+            f"{force(b['unlimited']['one_step_n'])} / {force(b['grid']['one_step_n'])}",
+            f"{force(c['bound_n'][0])} / {force(c['bound_n'][1])}",
+            "—" if ratio[0] is None else f"{ratio[0]:.2f} / {ratio[1]:.2f}",
+            flags,
+        ])
+    t = sw["settings"]["grid_double_support_s"]
+    head = ["push", "recovered (N)", "fell or not recovered at (N)", "runs", "bound: 0 steps",
+            f"1 step (no DS / {t:g} s DS)", "any number of steps", "recovered / bound", "flags"]
+    return table(head, rows) + "\n\n" + swept_on(src, sw)
+
+
+def sweep_walking_pushes(src):
+    sw = src.sweep()
+    if sw is None:
+        return without_sweep(src)
+    rows = []
+    for c in sw["walking_pushes"]:
+        cells, flags = search_cells(c)
+        rows.append([direction(c["angle_deg"]), c["phase"].replace("_", " "),
+                     f"{c['push_start_s']:.3f}", c["support"]] + cells + [flags])
+    if not rows:
+        return "The committed sweep has no walking pushes (`--quick`, or the reference walk " \
+            "did not walk).\n\n" + swept_on(src, sw)
+    head = ["push", "gait phase", "at (s)", "feet in contact", "recovered (N)",
+            "fell or not recovered at (N)", "runs", "flags"]
+    return table(head, rows) + "\n\n" + swept_on(src, sw)
+
+
+def sweep_walking(src):
+    sw = src.sweep()
+    if sw is None:
+        return without_sweep(src)
+    names = {"no_fall": "fell", "velocity": "velocity", "drift": "drift",
+             "no_crossing": "crossing", "separation": "separation"}
+    rows = []
+    for c in sw["walking"]:
+        w = c.get("result")
+        if w is None:
+            rows.append([c["name"], c["description"], f"error: {c.get('error')}"] + ["—"] * 6)
+            continue
+        t = w.get("tracking") or {}
+        missed = [n for k, n in names.items() if not w["pass"][k]]
+        v, cmd = t.get("velocity") or [None, None], t.get("command") or [None, None]
+        pct = t.get("along_error_pct")
+        rows.append([
+            c["name"], c["description"],
+            "no" if not w["fell"] else f"at {w['fall_time_s']:.2f} s",
+            f"[{vel(v[0])}, {vel(v[1])}]",
+            "—" if pct is None else f"{pct:+.1f} %",
+            vel(t.get("drift_mps")),
+            "—" if w["min_lateral_separation_m"] is None else f"{w['min_lateral_separation_m']:.3f}",
+            w["steps"],
+            ", ".join(missed) if missed else "all met",
+        ])
+    head = ["case", "command", "fell", "mean velocity (m/s)", "along the command", "drift (m/s)",
+            "min separation (m)", "steps", "targets missed"]
+    return table(head, rows) + "\n\n" + swept_on(src, sw)
+
+
 TABLES = {
     "perf-summary": perf_summary,
     "perf-scenarios": perf_scenarios,
     "perf-scaling": perf_scaling,
+    "sweep-forward-bound": sweep_forward_bound,
+    "sweep-standstill": sweep_standstill,
+    "sweep-walking-pushes": sweep_walking_pushes,
+    "sweep-walking": sweep_walking,
 }
 
 
@@ -267,16 +427,18 @@ def render(text, name, src):
 
 def main(argv=None):
     p = argparse.ArgumentParser(
-        description="Render the performance tables of Markdown files from bench/*.json.")
+        description="Render the performance and robustness tables of Markdown files from "
+        "bench/*.json.")
     p.add_argument("files", nargs="*", help="Markdown files (default: README.md, "
-                   "docs/performance.md)")
+                   "docs/performance.md, docs/robustness.md)")
     p.add_argument("--check", action="store_true",
                    help="exit 1 with a diff when a block is not what the JSON renders")
     p.add_argument("--baseline", default=os.path.join(ROOT, DEFAULT_BASELINE))
     p.add_argument("--scaling", default=os.path.join(ROOT, DEFAULT_SCALING))
+    p.add_argument("--sweep", default=os.path.join(ROOT, DEFAULT_SWEEP))
     a = p.parse_args(argv)
     files = a.files or [os.path.join(ROOT, f) for f in DEFAULT_FILES]
-    src = Sources(a.baseline, a.scaling)
+    src = Sources(a.baseline, a.scaling, a.sweep)
     stale = 0
     for path in files:
         name = os.path.relpath(path)

@@ -55,6 +55,56 @@ SCALING = {
     ],
 }
 
+def bound(infinite, t_ds):
+    return {"t_ds_s": t_ds, "one_step_n": infinite - 8.0, "infinite_n": infinite,
+            "by_steps_n": [68.17, infinite - 8.0, infinite], "one_step_stance": "left",
+            "stance": "left", "converged": True}
+
+
+def search(best, fail, n):
+    probe = {"force_n": best, "purpose": "bisection", "fell": False, "fall_time_s": None,
+             "velocity": [0.0, 0.0], "velocity_after_push": [0.1, 0.0], "recovered": True}
+    return {"max_recovered_n": best, "first_failure_n": fail, "non_monotone": fail is None,
+            "probes": [probe] * n}
+
+
+SWEEP = {
+    "format": "miqp-sweep/1",
+    "meta": dict(REPORT["meta"], threads=1, jobs=2, robot="config/robots/icub.toml",
+                 controller="config/controller.toml"),
+    "settings": {"quick": False, "grid_double_support_s": 0.1},
+    "bounds": [{"angle_deg": 0.0, "zero_step_n": 68.17, "unlimited": bound(147.96, 0.0),
+                "grid": bound(117.88, 0.1), "step_length_timing_n": [167.3, 125.1]},
+               {"angle_deg": 90.0, "zero_step_n": 124.98, "unlimited": bound(124.98, 0.0),
+                "grid": bound(124.98, 0.1), "step_length_timing_n": None}],
+    "standstill": [
+        {"name": "standstill_000deg", "angle_deg": 0.0, "bound_n": [147.96, 117.88],
+         "ratio": [0.5393, 0.6769], "search": search(79.8, 81.5, 11), "error": None},
+        {"name": "standstill_090deg", "angle_deg": 90.0, "bound_n": [124.98, 124.98],
+         "ratio": None, "search": None, "error": "boom"}],
+    "walking_pushes": [
+        {"name": "walking_left_double_support", "angle_deg": 90.0, "phase": "double_support",
+         "push_start_s": 3.15, "support": "double", "search": search(35.2, None, 8),
+         "error": None}],
+    "walking": [
+        {"name": "walk_000deg", "description": "0.1 m/s at 0° from t = 0", "result": {
+            "fell": True, "fall_time_s": 2.5812,
+            "tracking": {"command": [0.1, 0.0], "velocity": [0.0968, -0.0001],
+                         "along_error_pct": -3.2, "drift_mps": -0.0001},
+            "min_lateral_separation_m": 0.14, "steps": 6,
+            "pass": {"no_fall": False, "velocity": False, "drift": True, "no_crossing": True,
+                     "separation": True}}, "error": None},
+        {"name": "start_stop", "description": "0, 0.2, 0", "result": {
+            "fell": False, "fall_time_s": None,
+            "tracking": {"command": [0.0, 0.0], "velocity": [0.001, -0.004],
+                         "along_error_pct": None, "drift_mps": None},
+            "min_lateral_separation_m": 0.14, "steps": 5,
+            "pass": {"no_fall": True, "velocity": True, "drift": True, "no_crossing": True,
+                     "separation": True}}, "error": None}],
+    "runs": 239,
+    "elapsed_s": 76.4,
+}
+
 BLOCK = "<!-- BEGIN GENERATED: {0} (bench/tables.py) -->\n{1}\n<!-- END GENERATED: {0} -->\n"
 
 
@@ -120,6 +170,34 @@ class Blocks(unittest.TestCase):
         self.assertIn("| 1.0 s | 0.1 s | walk_forward | 80/80 | 4.0 | 6.0 | 9.2 | 9.2 | 30 | 64 | "
                       "36.0 | ok, 7 steps, v [0.197, 0.000] m/s |", text)
         self.assertIn("| 2.0 s | 0.1 s | walk_forward | did not finish within 60 s |", text)
+
+    def test_sweep_blocks(self):
+        block = "".join(BLOCK.format(t, "") for t in ["sweep-forward-bound", "sweep-standstill",
+                                                         "sweep-walking-pushes", "sweep-walking"])
+        self.src.sweep_path = os.path.join(self.dir.name, "sweep.json")
+        self.assertEqual(tables.render(block, "x.md", self.src).count("No sweep is committed"), 4)
+        self.write("sweep.json", json.dumps(SWEEP))
+        text = tables.render(block, "x.md", self.src)
+        self.assertIn("| 0 steps (stand) | 68.2 | 68.2 |", text)
+        self.assertIn("| 1 step | 140.0 | 109.9 |", text)
+        self.assertIn("(the sweep's bound) | 148.0 | 117.9 |", text)
+        self.assertIn("| any number of steps, a step timed by its length | 167.3 | 125.1 |", text)
+        self.assertIn("| 0° forward | 79.8 | 81.5 | 11 | 68.2 | 140.0 / 109.9 | 148.0 / 117.9 | "
+                      "0.54 / 0.68 |  |", text)
+        self.assertIn("| 90° left | error | — | — | 125.0 |", text)
+        self.assertIn("| error: boom |", text)
+        self.assertIn("| 90° left | double support | 3.150 | double | 35.2 | — | 8 | "
+                      "non-monotone |", text)
+        self.assertIn("| walk_000deg | 0.1 m/s at 0° from t = 0 | at 2.58 s | [0.097, 0.000] | "
+                      "-3.2 % | 0.000 | 0.140 | 6 | fell, velocity |", text)
+        self.assertIn("| start_stop | 0, 0.2, 0 | no | [0.001, -0.004] | — | — | 0.140 | 5 | "
+                      "all met |", text)
+        self.assertIn("robot `config/robots/icub.toml`, controller `config/controller.toml`; swept "
+                      "on Test CPU, 4 CPUs, 2 jobs, commit abc1234, 2026-01-31T12:00:00Z: 239 "
+                      "runs in 76 s.", text)
+        self.write("sweep.json", json.dumps(dict(SWEEP, format="other")))
+        with self.assertRaises(ValueError):
+            tables.render(block, "x.md", self.src)
 
     def test_marker_errors_name_file_and_line(self):
         bad = {

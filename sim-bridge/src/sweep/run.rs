@@ -354,6 +354,8 @@ fn settings_report(ctx: &Context, opts: &SweepOptions, t_grid: f64) -> SweepSett
 
 /// Runs every case of the sweep (`runs`, `run_errors` and `elapsed_s` are left for the caller).
 pub(super) fn run_all(ctx: &Context, opts: &SweepOptions) -> SweepReport {
+    // When the sweep starts, on what code.
+    let machine = Meta::collect(1);
     let quick = opts.quick;
     let settings = search_settings(quick);
     let t_grid = ctx
@@ -447,7 +449,7 @@ pub(super) fn run_all(ctx: &Context, opts: &SweepOptions) -> SweepReport {
     let mut report = SweepReport {
         format: FORMAT,
         meta: SweepMeta {
-            machine: Meta::collect(1),
+            machine,
             jobs: opts.jobs,
             robot: shown(&opts.robot),
             controller: shown(&opts.controller),
