@@ -14,6 +14,9 @@ use sim_bridge::runner::RunLog;
 use sim_bridge::{run_scenario, PlanSource, PlanSourceError, Scenario, Summary};
 use test_support::{scenario_file, scratch, Csv};
 
+/// The window at the end of a walk whose mean velocity is judged (s).
+const WINDOW_S: f64 = 2.0;
+
 /// Loads a shipped scenario with `controller.solver.threads=1` and the `extra` overrides.
 fn load(file: &str, extra: &[&str]) -> Scenario {
     let overrides: Vec<Override> = ["controller.solver.threads=1"]
@@ -107,35 +110,24 @@ fn run(sc: &Scenario, name: &str) -> Run {
 }
 
 impl Run {
-    /// The mean CoM velocity over whole gait cycles at the end of the run: from the first
-    /// touchdown at or after `end − window_s` to the last touchdown of the same foot that lies
-    /// a multiple of `strides_per_cycle` of that foot's strides later; over the whole last
-    /// `window_s` if there are fewer than 3 touchdowns there (or no such cycle). Whole cycles
-    /// leave out the sway of the gait, which a window cut at arbitrary times would count.
-    /// Returns the velocity and the window.
-    fn cycle_velocity(
-        &self,
-        end: f64,
-        window_s: f64,
-        strides_per_cycle: usize,
-    ) -> ([f64; 2], f64, f64) {
-        let start = end - window_s - 1e-9;
+    /// The mean CoM velocity over whole gait cycles of the last 2 s of a run that ends at `end`:
+    /// from the first touchdown at or after `end − 2 s` to the last touchdown of the same foot;
+    /// over the whole last 2 s if there are fewer than 3 touchdowns there. Whole cycles leave out
+    /// the sway of the gait, which a window cut at arbitrary phases would count. Returns the
+    /// velocity and the window.
+    fn cycle_velocity(&self, end: f64) -> ([f64; 2], f64, f64) {
+        let start = end - WINDOW_S;
         let late: Vec<_> = self
             .summary
             .footsteps
             .iter()
-            .filter(|f| f.t >= start)
+            .filter(|f| f.t >= start - 1e-9)
             .collect();
-        let mut window = (end - window_s, end);
+        let mut window = (start, end);
         if late.len() >= 3 {
-            let same: Vec<f64> = late
-                .iter()
-                .filter(|f| f.foot == late[0].foot)
-                .map(|f| f.t)
-                .collect();
-            let strides = (same.len() - 1) / strides_per_cycle * strides_per_cycle;
-            if strides > 0 {
-                window = (same[0], same[strides]);
+            let last_same = late.iter().rev().find(|f| f.foot == late[0].foot);
+            if let Some(last) = last_same.filter(|f| f.t > late[0].t) {
+                window = (late[0].t, last.t);
             }
         }
         let rows: Vec<[f64; 2]> = self
@@ -153,10 +145,10 @@ impl Run {
     /// Asserts no fall, the mean velocity over whole gait cycles ([`Run::cycle_velocity`])
     /// within 10 % of the command `cmd` along it, and the drift across it within 10 % of its
     /// speed.
-    fn assert_walks_at(&self, cmd: [f64; 2], end: f64, window_s: f64, strides_per_cycle: usize) {
+    fn assert_walks_at(&self, cmd: [f64; 2], end: f64) {
         let s = &self.summary;
         assert!(!s.fell, "fell at {:?}", s.fall_time_s);
-        let (v, t0, t1) = self.cycle_velocity(end, window_s, strides_per_cycle);
+        let (v, t0, t1) = self.cycle_velocity(end);
         let speed = cmd[0].hypot(cmd[1]);
         let u = [cmd[0] / speed, cmd[1] / speed];
         let along = v[0] * u[0] + v[1] * u[1];
@@ -180,15 +172,12 @@ impl Run {
     }
 }
 
-/// 0.1 m/s to the left from standstill. The sideways gait settles into a cycle of two strides
-/// of each foot (a long and a short one alternate), so its whole cycles are measured over the
-/// last 4 s: over one stride of each foot the mean velocity swings well above and below the
-/// command from one stride to the next.
+/// 0.1 m/s to the left from standstill, stepping left, right, left…
 #[test]
 fn walks_sideways_at_the_commanded_velocity() {
     let sc = load("walk_sideways.toml", &[]);
     let r = run(&sc, "sideways");
-    r.assert_walks_at(sc.vel_ref_at(sc.duration_s), sc.duration_s, 4.0, 2);
+    r.assert_walks_at(sc.vel_ref_at(sc.duration_s), sc.duration_s);
     let s = &r.summary;
     for w in s.footsteps.windows(2) {
         assert_ne!(w[0].foot, w[1].foot, "same foot twice: {:?}", s.footsteps);
@@ -207,7 +196,7 @@ fn walks_diagonally_at_the_commanded_velocity() {
         "45° forward-left: {cmd:?}"
     );
     let r = run(&sc, "diagonal");
-    r.assert_walks_at(cmd, sc.duration_s, 2.0, 1);
+    r.assert_walks_at(cmd, sc.duration_s);
     assert!(
         r.summary.steps >= 4,
         "too few steps: {:?}",
@@ -224,7 +213,7 @@ fn reverses_to_the_commanded_velocity() {
     let cmd = sc.vel_ref_at(sc.duration_s);
     assert_eq!(cmd, [-0.1, 0.0]);
     let r = run(&sc, "reverse");
-    r.assert_walks_at(cmd, sc.duration_s, 2.0, 1);
+    r.assert_walks_at(cmd, sc.duration_s);
     // It did walk forward first: the CoM was ahead of the start when the command reversed.
     let forward = r
         .com_v
