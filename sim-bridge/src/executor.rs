@@ -91,12 +91,12 @@ impl Executor {
         if plan.input == PlanInput::Cop {
             let p = plan.samples[j].cop;
             let (c, s) = ((self.omega * tau).cosh(), (self.omega * tau).sinh());
-            for i in 0..2 {
+            for (i, &p) in p.iter().enumerate() {
                 let (h, v) = (s0.com_pos[i], s0.com_vel[i]);
-                st.pos[i] = p[i] + (h - p[i]) * c + v / self.omega * s;
-                st.vel[i] = (h - p[i]) * self.omega * s + v * c;
-                st.acc[i] = self.omega * self.omega * (st.pos[i] - p[i]);
-                st.cop[i] = p[i];
+                st.pos[i] = p + (h - p) * c + v / self.omega * s;
+                st.vel[i] = (h - p) * self.omega * s + v * c;
+                st.acc[i] = self.omega * self.omega * (st.pos[i] - p);
+                st.cop[i] = p;
             }
             return st;
         }
