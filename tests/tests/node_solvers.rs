@@ -63,10 +63,12 @@ fn cold_and_warm_agree(f: &Path, inst: &instance::Instance) -> (f64, u32) {
             bounds.push(r.bound);
         }
         let tol = 2.0 * 1e-6f64.max(1e-4 * out[0].abs());
-        // Each solver's proven bound must hold for the other's solution.
+        // Each solver's proven bound must hold for the other's solution (to a hair: a solution
+        // may violate its rows by up to 1e-6, so its objective may sit a little below the true
+        // optimum; on the near-zero objectives of a robot standing still that shows as 1e-9).
         for (b, o) in [(bounds[0], out[1]), (bounds[1], out[0])] {
             assert!(
-                b <= o + 1e-9 * (1.0 + o.abs()),
+                b <= o + 1e-9 * (1.0 + o.abs()) + 1e-8,
                 "{}: bound {b} above the other solver's objective {o}",
                 f.display()
             );
