@@ -35,6 +35,15 @@ use sim_bridge::runner::{self, RunError, RunLog};
 use sim_bridge::scenario::{Backend, Clock, Scenario};
 use sim_bridge::sweep::{SweepError, SweepOptions};
 
+/// `println!` that ignores a closed stdout: `sim-bridge … | head` is the reader's choice, not an
+/// error to panic on.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 /// `--version`: the crate version and the git commit it was built from.
 const VERSION: &str = concat!(
     env!("CARGO_PKG_VERSION"),
@@ -495,7 +504,7 @@ fn sweep(a: &SweepArgs) -> ExitCode {
     match sim_bridge::sweep::sweep(&opts) {
         Ok(report) => {
             print!("{}", sim_bridge::sweep::report::table(&report));
-            println!(
+            say!(
                 "outputs in {}: sweep.json, sweep.txt, polar.png",
                 a.out.display()
             );
@@ -524,22 +533,27 @@ fn sweep(a: &SweepArgs) -> ExitCode {
 fn print_summary(s: &Summary, out: &Path) {
     let how = format!("{}, {}", s.mode, s.clock);
     match s.fall_time_s {
-        Some(t) => println!("{}: FELL at t = {t:.3} s ({how})", s.scenario),
-        None if s.interrupted => println!(
+        Some(t) => say!("{}: FELL at t = {t:.3} s ({how})", s.scenario),
+        None if s.interrupted => say!(
             "{}: interrupted after {:.3} s, no fall ({how})",
-            s.scenario, s.simulated_s
+            s.scenario,
+            s.simulated_s
         ),
-        None => println!(
+        None => say!(
             "{}: did not fall ({:.1} s, {how})",
-            s.scenario, s.simulated_s
+            s.scenario,
+            s.simulated_s
         ),
     }
-    println!(
+    say!(
         "  steps: {}, mean CoM velocity over the last 2 s: [{:.3}, {:.3}] m/s, \
          velocity RMS error {:.3} m/s",
-        s.steps, s.com_velocity_mean[0], s.com_velocity_mean[1], s.velocity_rms_error
+        s.steps,
+        s.com_velocity_mean[0],
+        s.com_velocity_mean[1],
+        s.velocity_rms_error
     );
-    println!(
+    say!(
         "  solve time p50 {} us, p99 {} us, max {} us; optimal ticks {}/{}, fallbacks {}, \
          deadline misses {}",
         s.solve_us.p50,
@@ -551,7 +565,7 @@ fn print_summary(s: &Summary, out: &Path) {
         s.deadline_misses
     );
     if s.unavoidable_fall_ticks > 0 {
-        println!(
+        say!(
             "  a fall was unavoidable within the model at {} ticks (terminal DCM slack up to \
              {:.3} m)",
             s.unavoidable_fall_ticks,
@@ -559,19 +573,20 @@ fn print_summary(s: &Summary, out: &Path) {
         );
     }
     if let Some(ipc) = s.ipc_us {
-        println!(
+        say!(
             "  state->plan round trip excluding the solve: p50 {:.0} us, p99 {:.0} us, max {:.0} us",
             ipc.p50, ipc.p99, ipc.max
         );
     }
     if let Some(a) = s.allocations_per_tick {
-        println!(
+        say!(
             "  controller allocations per steady-state tick: max {}, mean {:.2}",
-            a.max, a.mean
+            a.max,
+            a.mean
         );
     }
     if let Some(rt) = s.realtime {
-        println!(
+        say!(
             "  realtime: {} steps, started late p50 {:.0} us, p99 {:.0} us, max {:.0} us \
              ({} more than 1 ms late); {} states, {} unanswered, {} plans after the next state",
             rt.steps,
@@ -584,7 +599,7 @@ fn print_summary(s: &Summary, out: &Path) {
             rt.plans_after_next_state
         );
     }
-    println!(
+    say!(
         "  outputs in {}: summary.json, log.csv, plans.csv, top_view.png, timeseries.png",
         out.display()
     );
