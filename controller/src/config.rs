@@ -472,9 +472,10 @@ pub struct ConstraintsConfig {
     /// fall is unavoidable within the model). Default on; `false` is the paper's model.
     #[serde(default = "default_true")]
     pub terminal_dcm: bool,
-    /// Margin of the terminal DCM condition inside the support box (m): with none the optimum
-    /// stands still rather than start a step it cannot finish inside the preview
-    /// (docs/formulation.md). Must be below half the sole's width.
+    /// Margin of the terminal DCM condition inside its region (m): the plan's capture point
+    /// ends at least this far from the region's edges, so that the robot's deviations from the
+    /// plan do not put it past the sole (docs/formulation.md). Must be below half the sole's
+    /// width (checked when the controller is built for a robot).
     #[serde(default = "default_terminal_margin")]
     pub terminal_dcm_margin_m: f64,
     /// Where the terminal DCM must lie: `"centre"` (the default: a sole-sized rectangle at the

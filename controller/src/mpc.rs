@@ -206,6 +206,14 @@ impl Mpc {
                 "the longest history window is {window} control periods, more than the {HISTORY_LEN} kept"
             )));
         }
+        let half_width = 0.5 * robot.foot.length_m.min(robot.foot.width_m);
+        let margin = cfg.constraints.terminal_dcm_margin_m;
+        if cfg.constraints.terminal_dcm && margin >= half_width {
+            return Err(MpcError::Config(format!(
+                "constraints.terminal_dcm_margin_m = {margin} leaves no room on a sole of half \
+                 width {half_width} m: it must be below it"
+            )));
+        }
         let model = WalkingModel::new(robot, cfg);
         let problem = model.problem();
         let mut solver = BranchAndBound::with_thread_setup(&problem, cfg.solver.settings(), setup)

@@ -10,7 +10,8 @@
 //! ## Variables
 //! Binaries live on a grid of `slots` of `ratio` continuous steps each (paper, end of §3.1). Slot
 //! `s` begins with the continuous step `j_s = s·ratio + 1`, where its events happen; its contact
-//! state holds from `t_k + j_s·T` until the next slot. Per slot: the support box `a, b ∈ R²`
+//! state holds from `t_k + j_s·T` until the next slot. With the stability condition, two slacks
+//! `σ_x, σ_y ≥ 0` once per problem (`terminal`). Per slot: the support box `a, b ∈ R²`
 //! (continuous), with collision avoidance the swing-foot memory `m ∈ [0, 1]` (1: the last foot
 //! to lift off was the left one), and the binaries γ (double support), α₀, α₁, β₀, β₁ (events of
 //! a and b in x and y) and δ (foot configuration). Per continuous step: the input `u ∈ R²`, the

@@ -256,3 +256,18 @@ fn the_local_frame_is_centred_on_the_support() {
     };
     assert_eq!(to_local(&ds, o).swing_origin_sum, [0.0; 2]);
 }
+
+/// A terminal margin as wide as half the sole would leave the capture point nowhere to end: the
+/// controller refuses it and names the field.
+#[test]
+fn a_terminal_margin_wider_than_the_sole_is_refused() {
+    let (robot, mut cfg) = configs();
+    cfg.constraints.terminal_dcm_margin_m = 0.03;
+    match Mpc::new(&robot, &cfg) {
+        Err(MpcError::Config(m)) => assert!(m.contains("terminal_dcm_margin_m"), "{m}"),
+        Err(e) => panic!("wrong error: {e}"),
+        Ok(_) => panic!("a 0.03 m margin on a 0.06 m wide sole was accepted"),
+    }
+    cfg.constraints.terminal_dcm_margin_m = 0.029;
+    assert!(Mpc::new(&robot, &cfg).is_ok());
+}
