@@ -423,8 +423,9 @@ pub struct WeightsConfig {
     /// How far the CoM position reference of `track_position` may lead (or trail) the CoM, per
     /// axis (m). The reference is the velocity reference integrated over time, so a CoM that
     /// walks slower than commanded falls behind it and `track_position` pulls it on (an integral
-    /// action on the mean velocity); the lead bounds that pull after a push or a stop. 0 (the
-    /// default): the reference starts at the CoM every tick (the paper's tracking).
+    /// action on the mean velocity); the lead bounds that pull after a push. Standing (a zero
+    /// velocity reference) the reference is the CoM. 0 (the default): the reference starts at
+    /// the CoM every tick (the paper's tracking).
     #[serde(default)]
     pub position_lead_m: [f64; 2],
     /// Regulariser on the squared CoM jerk (with `horizon.input = "jerk"`).
