@@ -74,8 +74,9 @@ impl LastValidPlan {
     /// Fills `out` with the fallback answer to `state`, numbered `seq`, status
     /// [`PlanStatus::Fallback`] (solver figures zero, gap infinite):
     /// - with a stored plan: that plan re-sampled from the period boundary nearest `state.t`
-    ///   (sample `j` is the stored sample `j + shift`, the last one repeating with zero jerk),
-    ///   keeping only the footsteps still ahead; a non-finite `state.t` keeps the stored start;
+    ///   (sample `j` is the stored sample `j + shift`, the last one repeating, held with zero
+    ///   jerk or, in a CoP plan, with the CoP under the CoM), keeping only the footsteps still
+    ///   ahead; a non-finite `state.t` keeps the stored start;
     /// - without one: a one-sample plan holding the state's CoM, CoP and feet, or an empty plan
     ///   (`len = 0`) if the state itself is not finite.
     pub fn fallback_into(&self, state: &RobotState, seq: u64, out: &mut Plan) {
@@ -112,7 +113,11 @@ fn resample(last: &Plan, t: f64, out: &mut Plan) {
     for j in 0..len {
         out.samples[j] = last.samples[(j + shift).min(len - 1)];
         if j + shift >= len {
+            // Held: no jerk (a jerk plan), or the CoP under the CoM (a CoP plan: no acceleration).
             out.samples[j].jerk = [0.0; 2];
+            if out.input == shared_types::PlanInput::Cop {
+                out.samples[j].cop = out.samples[j].com_pos;
+            }
         }
     }
     let mut k = 0;

@@ -39,6 +39,17 @@ struct PlanEnd {
 }
 
 impl PlanEnd {
+    /// How far `ξ_N` lies outside the shipped condition's region (m), 0 inside: the sole-sized
+    /// rectangle at the centre of the box, `margin` inside its edges.
+    fn outside_centre(&self, foot_half: [f64; 2], margin: f64) -> f64 {
+        (0..2)
+            .map(|i| {
+                let c = 0.5 * (self.lo[i] + self.hi[i]);
+                ((self.xi[i] - c).abs() - (foot_half[i] - margin)).max(0.0)
+            })
+            .fold(0.0, f64::max)
+    }
+
     /// How far `ξ_N` lies outside the box (m), 0 inside.
     fn outside(&self) -> f64 {
         (0..2)
@@ -293,6 +304,21 @@ fn the_terminal_dcm_condition_keeps_the_sideways_walk_up() {
     assert!(
         worst <= 1e-6,
         "a plan ended with its DCM {worst} m outside its support at t = {at}"
+    );
+    // And inside the region the condition states: the centre rectangle, its margin inside.
+    let sc = load("walk_sideways.toml", &[]);
+    let (f, margin) = (
+        sc.robot.foot_half(),
+        sc.controller.constraints.terminal_dcm_margin_m,
+    );
+    let worst = on
+        .ends
+        .iter()
+        .map(|e| e.outside_centre(f, margin))
+        .fold(0.0, f64::max);
+    assert!(
+        worst <= 1e-6,
+        "a plan ended with its DCM {worst} m outside the centre rectangle"
     );
     off.clean_up();
     on.clean_up();

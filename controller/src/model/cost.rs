@@ -104,9 +104,10 @@ impl WalkingModel {
             // q: preference for double support, per step in single support.
             em.linear(&Expr::konst(k.w_ss).plus(&self.gamma_at(p, Some(s)), -k.w_ss));
         }
-        // With the CoP input the last slot's support carries no CoP (its periods lie past the
-        // preview): J_b measures the capture point at the end against its centre instead, so
-        // that every support has a balance term (and its centre curvature).
+        // With the CoP input and one slot per period, the last slot's support carries no CoP
+        // (its period lies past the preview): J_b measures the capture point at the end against
+        // its centre, so that every support has a balance term (and its centre curvature). With
+        // coarser slots it only adds to the last support's balance term.
         if k.cop_input {
             let last = Some(lay.slots - 1);
             for axis in 0..2 {

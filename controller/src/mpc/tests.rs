@@ -257,10 +257,10 @@ fn the_local_frame_is_centred_on_the_support() {
     assert_eq!(to_local(&ds, o).swing_origin_sum, [0.0; 2]);
 }
 
-/// A terminal margin as wide as half the sole would leave the capture point nowhere to end: the
+/// A terminal margin as wide as half the sole leaves the capture point nowhere to end: the
 /// controller refuses it and names the field.
 #[test]
-fn a_terminal_margin_wider_than_the_sole_is_refused() {
+fn a_terminal_margin_as_wide_as_half_the_sole_is_refused() {
     let (robot, mut cfg) = configs();
     cfg.constraints.terminal_dcm_margin_m = 0.03;
     match Mpc::new(&robot, &cfg) {

@@ -223,3 +223,62 @@ fn problem_size_at_the_default_configuration() {
     // The jerk input boxes the CoP at a slot start in both supports: 4 more rows per slot.
     assert_eq!(jerk_model().rows(), 662, "rows with the jerk input");
 }
+
+/// The terminal DCM rows, read directly: with the last slot's box given and the inputs zero, the
+/// capture point at the end is fixed by the present state; moving the box puts it just inside or
+/// just outside the region (the centre rectangle, or the whole box with `"box"`), `margin`
+/// inside the edges, and a slack of the excess makes the rows hold again.
+#[test]
+fn terminal_rows_bound_the_capture_point_to_their_region() {
+    use crate::config::TerminalRegion;
+    let (robot, mut cfg) = configs();
+    for region in [TerminalRegion::Centre, TerminalRegion::Box] {
+        cfg.constraints.terminal_dcm_region = region;
+        let mut model = WalkingModel::new(&robot, &cfg);
+        let lay = *model.layout();
+        let params = TickParams {
+            com: [[0.01, 0.02, 0.0], [-0.005, -0.01, 0.0]],
+            ..TickParams::default()
+        };
+        model.update(&params);
+        let mut x = vec![0.0; lay.n];
+        let xi = [0, 1].map(|i| model.terminal_dcm_expr(&params, i).eval(&x));
+        let last = lay.slots - 1;
+        let (f, margin) = (robot.foot_half(), cfg.constraints.terminal_dcm_margin_m);
+        // A double-support box 0.2 m long and 0.16 m wide, placed so that the upper edge of
+        // the region along x (box: `a_x + f − margin`; centre: `(a_x + b_x)/2 + f − margin`)
+        // lies `d` beyond ξ_x.
+        let reach = |d: f64| -> [f64; 2] {
+            let edge_to_a = match region {
+                TerminalRegion::Centre => 0.1,
+                TerminalRegion::Box => 0.0,
+            };
+            let upper_x = xi[0] + d - (f[0] - margin) + edge_to_a;
+            [upper_x, upper_x - 0.2]
+        };
+        let terminal = |x: &[f64]| {
+            model
+                .violations(x, 1e-9)
+                .into_iter()
+                .filter(|v| v.1 == Family::TerminalDcm)
+                .count()
+        };
+        for (d, inside) in [(1e-4, true), (-1e-3, false)] {
+            let [a_x, b_x] = reach(d);
+            x[lay.a(last, 0)] = a_x;
+            x[lay.b(last, 0)] = b_x;
+            x[lay.a(last, 1)] = xi[1] + 0.08;
+            x[lay.b(last, 1)] = xi[1] - 0.08;
+            x[lay.slack(0)] = 0.0;
+            assert_eq!(
+                terminal(&x) == 0,
+                inside,
+                "{region:?}, ξ_x {d} m inside the edge"
+            );
+            if !inside {
+                x[lay.slack(0)] = -d + 1e-9;
+                assert_eq!(terminal(&x), 0, "{region:?}: the slack absorbs the excess");
+            }
+        }
+    }
+}
