@@ -167,8 +167,12 @@ pub struct Mpc {
     /// reference integrated since the first state, held within `lead` of the CoM.
     pos_ref: Option<[f64; 2]>,
     lead: [f64; 2],
-    /// The robot's limits (velocity references are clamped to `max_velocity`).
-    limits: crate::config::LimitsConfig,
+    /// The robot's largest commanded velocity per axis (`limits.max_velocity()`, computed once):
+    /// velocity references are clamped to it.
+    max_velocity: [f64; 2],
+    /// The clamped velocity reference of the last accepted state (it moves the position
+    /// reference until the next state).
+    last_vel_ref: [f64; 2],
     debug_delay_every: u64,
     debug_delay: Duration,
     dump_dir: Option<PathBuf>,
@@ -258,7 +262,8 @@ impl Mpc {
             last_valid: Arc::new(LastValidPlan::new(t, robot.com_height_m)),
             last_accepted: None,
             pos_ref: None,
-            limits: robot.limits,
+            max_velocity: robot.limits.max_velocity(),
+            last_vel_ref: [0.0; 2],
             lead: cfg.weights.position_lead_m,
             debug_delay_every: cfg.runtime.debug_delay_every,
             debug_delay: Duration::from_secs_f64(cfg.runtime.debug_delay_ms.max(0.0) * 1e-3),
@@ -348,7 +353,7 @@ impl Mpc {
         deadline: Option<Instant>,
     ) -> Result<TickReport, MpcError> {
         let mut params = self.observe(state)?;
-        params.pos_ref = self.advance_pos_ref(state);
+        params.pos_ref = self.advance_pos_ref(state, params.vel_ref);
         self.last_accepted = Some(*state);
         let origin = [
             0.5 * (params.a0[0] + params.b0[0]),
@@ -445,7 +450,7 @@ impl Mpc {
             deadline_missed,
             warm_start_dropped,
             terminal_slack: plan.terminal_slack,
-            velocity_clamped: self.limits.clamp_velocity(state.vel_ref) != state.vel_ref,
+            velocity_clamped: local.vel_ref != state.vel_ref,
         })
     }
 
@@ -555,7 +560,8 @@ impl Mpc {
             b0: sample.b,
             double_support: sample.double_support,
             delta,
-            vel_ref: self.limits.clamp_velocity(s.vel_ref),
+            vel_ref: [0, 1]
+                .map(|i| s.vel_ref[i].clamp(-self.max_velocity[i], self.max_velocity[i])),
             pos_ref: s.com_pos,
             phase_steps,
             last_event,
@@ -568,13 +574,13 @@ impl Mpc {
     /// reference over the time since, then held within `lead` of the CoM per axis. Standing
     /// (a zero velocity reference) it is the CoM itself: a robot pushed while standing stops
     /// where its steps took it, instead of being pulled back to where it stood.
-    fn advance_pos_ref(&mut self, state: &RobotState) -> [f64; 2] {
-        let standing = self.limits.clamp_velocity(state.vel_ref) == [0.0; 2];
+    /// `vel_ref` is the state's clamped velocity reference.
+    fn advance_pos_ref(&mut self, state: &RobotState, vel_ref: [f64; 2]) -> [f64; 2] {
+        let v = std::mem::replace(&mut self.last_vel_ref, vel_ref);
         let mut r = match (self.pos_ref, &self.last_accepted) {
-            _ if standing => state.com_pos,
+            _ if vel_ref == [0.0; 2] => state.com_pos,
             (Some(r), Some(last)) => {
                 let dt = state.t - last.t;
-                let v = self.limits.clamp_velocity(last.vel_ref);
                 [r[0] + v[0] * dt, r[1] + v[1] * dt]
             }
             _ => state.com_pos,

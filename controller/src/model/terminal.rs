@@ -32,12 +32,10 @@ impl WalkingModel {
             let slack = lay.slack(axis);
             let reach = self.k.foot_half[axis] - self.k.terminal_margin;
             let (hi, lo) = if self.k.terminal_centre {
-                let c = self
-                    .a_at(p, last, axis)
-                    .plus(&self.b_at(p, last, axis), 1.0);
-                let mut c_half = Expr::new();
-                c_half.add_expr(&c, 0.5);
-                (c_half.clone(), c_half)
+                // The centre (a + b)/2 bounds both sides.
+                let mut c = Expr::new();
+                c.add_expr(&self.sum_at(p, last, axis), 0.5);
+                (c.clone(), c)
             } else {
                 (self.a_at(p, last, axis), self.b_at(p, last, axis))
             };
