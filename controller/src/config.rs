@@ -645,6 +645,13 @@ pub struct RuntimeConfig {
     /// Longest wait for a state before the loop checks for shutdown (ms); ≤ 500 so that a
     /// SIGTERM ends the process within a second.
     pub wait_timeout_ms: f64,
+    /// A session whose states stopped for longer than this is over (ms): the controller then
+    /// accepts another robot side's session. It also notices a dead or closed robot side
+    /// (iceoryx2's dead-node detection, its state publisher gone) while states are missing.
+    pub session_timeout_ms: f64,
+    /// A state whose time lies more than this after the last accepted one starts the tick
+    /// afresh (contact history, warm start, last valid plan), counted as a time jump (s).
+    pub max_time_jump_s: f64,
     /// Size of the real-time allocation pool that serves the steady state (KiB).
     pub alloc_pool_kib: usize,
     /// Log a debug summary of the counters every this many ticks (outside the tick); 0 = never.
@@ -664,6 +671,8 @@ impl Default for RuntimeConfig {
             hard_deadline_ms: 0.0,
             reset_warm_start_after: 3,
             wait_timeout_ms: 100.0,
+            session_timeout_ms: 200.0,
+            max_time_jump_s: 1.0,
             alloc_pool_kib: 8192,
             log_every_ticks: 0,
             debug_delay_every: 0,
@@ -851,6 +860,8 @@ impl ControllerConfig {
                 ),
             ));
         }
+        c.positive("runtime.session_timeout_ms", r.session_timeout_ms)?;
+        c.positive("runtime.max_time_jump_s", r.max_time_jump_s)?;
         let min_kib = crate::alloc::MIN_POOL_BYTES / 1024;
         if !(min_kib..=4 * 1024 * 1024).contains(&r.alloc_pool_kib) {
             return Err(c.err(

@@ -23,7 +23,8 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{LoanError, ReceiveError, SendError};
 use iceoryx2::prelude::*;
 use shared_types::protocol::controller_side::{self as side, update_connections};
-use shared_types::{Plan, RobotState, Telemetry};
+use shared_types::protocol::{plan_service, state_service, PubSubService};
+use shared_types::{Plan, PlanStatus, RobotState, Telemetry};
 
 use crate::watchdog::PlanSink;
 
@@ -97,10 +98,24 @@ impl PlanPorts {
         Ok(true)
     }
 
-    /// Connects to peers that appeared since the last call.
+    /// Connects to peers that appeared since the last call, and lets go of those that left
+    /// (the publisher's subscribers, the notifier's listeners).
     pub fn update_connections(&self) -> Result<(), SetupError> {
-        update_connections(&self.publisher, "plan publisher")
+        update_connections(&self.publisher, "plan publisher")?;
+        update_connections(&self.notifier, "plan notifier")
     }
+}
+
+/// The newest state samples of one drain of the subscriber ([`ControllerPorts::take_states`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Drained {
+    /// The newest sample of the session being served (or, with none live, of the first
+    /// session seen).
+    pub main: Option<RobotState>,
+    /// The newest sample of any other session (to be refused, or to start a session).
+    pub other: Option<RobotState>,
+    /// Older samples dropped in favour of the newest ones.
+    pub skipped: u64,
 }
 
 /// The ports of the control thread.
@@ -110,6 +125,11 @@ pub struct ControllerPorts {
     state_event: Listener<Ipc>,
     plans: PlanPorts,
     telemetry: Publisher<Ipc, Telemetry, ()>,
+    // Service handles, for their peer counts.
+    state_service: PubSubService<RobotState>,
+    plan_service: PubSubService<Plan>,
+    /// (state publishers, plan subscribers) when the connections were last updated.
+    peers: std::cell::Cell<(usize, usize)>,
     node: Node<Ipc>,
     cleaned: CleanupState,
 }
@@ -122,11 +142,16 @@ impl ControllerPorts {
         let state_event = side::state_listener(&node, endpoint)?;
         let plans = PlanPorts::open(&node, endpoint)?;
         let telemetry = side::telemetry_publisher(&node, endpoint)?;
+        let state_service = state_service(&node, endpoint)?;
+        let plan_service = plan_service(&node, endpoint)?;
         let ports = ControllerPorts {
             states,
             state_event,
             plans,
             telemetry,
+            state_service,
+            plan_service,
+            peers: std::cell::Cell::new((0, 0)),
             node,
             cleaned,
         };
@@ -147,9 +172,38 @@ impl ControllerPorts {
     /// Connects every port to peers that appeared since the last call (call outside the tick:
     /// a new connection maps the peer's memory).
     pub fn update_connections(&self) -> Result<(), SetupError> {
+        self.peers.set(self.peer_counts());
         update_connections(&self.states, "state subscriber")?;
         self.plans.update_connections()?;
         update_connections(&self.telemetry, "telemetry publisher")
+    }
+
+    fn peer_counts(&self) -> (usize, usize) {
+        (
+            self.state_service.dynamic_config().number_of_publishers(),
+            self.plan_service.dynamic_config().number_of_subscribers(),
+        )
+    }
+
+    /// Connects to a robot side that appeared since the last call, if one did (a changed count
+    /// of state publishers or plan subscribers), so that its first state's tick does not map
+    /// its memory. Returns whether it connected.
+    pub fn connect_new_peers(&self) -> Result<bool, SetupError> {
+        if self.peer_counts() == self.peers.get() {
+            return Ok(false);
+        }
+        self.update_connections()?;
+        Ok(true)
+    }
+
+    /// The dead-node check, run while the served session's states are missing: removes the
+    /// resources of dead nodes under the prefix (iceoryx2's dead-node detection) and says
+    /// whether the robot side looks gone (no state publisher left, or a dead node was
+    /// cleaned up). Allocates (it lists the nodes): call it outside the tick.
+    pub fn probe_robot_side(&self) -> bool {
+        let cleaned = self.node.try_cleanup_dead_nodes();
+        let _ = self.update_connections();
+        cleaned.cleanups > 0 || self.state_service.dynamic_config().number_of_publishers() == 0
     }
 
     /// Waits up to `timeout` for a `STATE_EVENT` notification (collecting all pending ones).
@@ -161,16 +215,43 @@ impl ControllerPorts {
             .map_err(|_| IpcError::Wait)
     }
 
-    /// Drains the state subscriber: the newest sample and how many older ones were skipped.
-    pub fn take_newest_state(&self) -> Result<Option<(RobotState, u64)>, IpcError> {
-        let mut newest: Option<RobotState> = None;
-        let mut skipped = 0u64;
+    /// Drains the state subscriber: the newest sample of session `live` (with `None`, of the
+    /// first session seen) and the newest of any other session, and how many older ones were
+    /// skipped.
+    pub fn take_states(&self, live: Option<u64>) -> Result<Drained, IpcError> {
+        let mut d = Drained::default();
+        let mut key = live;
         while let Some(sample) = self.states.receive().map_err(IpcError::Receive)? {
-            if newest.replace(*sample).is_some() {
-                skipped += 1;
+            let s = *sample;
+            let k = *key.get_or_insert(s.session);
+            let slot = if s.session == k {
+                &mut d.main
+            } else {
+                &mut d.other
+            };
+            if slot.replace(s).is_some() {
+                d.skipped += 1;
             }
         }
-        Ok(newest.map(|s| (s, skipped)))
+        Ok(d)
+    }
+
+    /// Answers `state` (of another session than `live`) with a [`PlanStatus::Refused`] plan
+    /// numbered `seq`: no samples, its session and state number, and the live session.
+    pub fn refuse(&self, state: &RobotState, live: u64, seq: u64) -> Result<(), IpcError> {
+        self.plans
+            .publish_with(|plan| {
+                plan.seq = seq;
+                plan.session = state.session;
+                plan.state_seq = state.seq;
+                plan.live_session = live;
+                plan.t_start = state.t;
+                plan.status = PlanStatus::Refused;
+                plan.gap = f64::INFINITY;
+                plan.timing.state_sent_ns = state.sent_ns;
+                true
+            })
+            .map(|_| ())
     }
 
     /// The control thread's plan ports.

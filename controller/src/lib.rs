@@ -10,6 +10,7 @@
 //!
 //! The control process (`controller run`):
 //! - [`runtime`]: start-up and the control loop;
+//! - [`session`]: which robot side is served (sessions start, end, and refuse a second one);
 //! - [`ipc`]: the iceoryx2 services and ports of the co-process contract;
 //! - [`alloc`]: the counting global allocator and the real-time pool of the steady state;
 //! - [`rt`]: mlockall, SCHED_FIFO and CPU affinity, with warnings when not permitted;
@@ -26,4 +27,5 @@ pub mod model;
 pub mod mpc;
 pub mod rt;
 pub mod runtime;
+pub mod session;
 pub mod watchdog;

@@ -30,6 +30,9 @@ use crate::model::{Bin, TickParams, WalkingModel};
 use crate::watchdog::LastValidPlan;
 use miqp::{BranchAndBound, Status};
 
+mod check;
+pub use check::{StateFault, StateLimits};
+
 /// Control periods of contact history kept (must exceed every window that reaches into it).
 pub const HISTORY_LEN: usize = 64;
 
@@ -46,7 +49,7 @@ pub enum MpcError {
     /// The solver rejected a tick's data.
     Update(miqp::UpdateError),
     /// The state sample is unusable (non-finite values, no foot in contact, …).
-    BadState(&'static str),
+    BadState(StateFault),
     /// Writing a `--dump-miqp` file failed.
     Dump(String),
 }
@@ -57,7 +60,7 @@ impl std::fmt::Display for MpcError {
             MpcError::Config(m) => write!(f, "configuration: {m}"),
             MpcError::Setup(e) => write!(f, "solver set-up: {e}"),
             MpcError::Update(e) => write!(f, "solver update: {e}"),
-            MpcError::BadState(m) => write!(f, "bad state sample: {m}"),
+            MpcError::BadState(m) => write!(f, "bad state sample: {}", m.describe()),
             MpcError::Dump(m) => write!(f, "MIQP dump: {m}"),
         }
     }
@@ -91,6 +94,9 @@ pub struct TickReport {
     /// The state's velocity reference exceeded the robot's `limits.max_velocity_mps` and was
     /// clamped to it.
     pub velocity_clamped: bool,
+    /// The state's time lay more than `runtime.max_time_jump_s` after the last accepted one:
+    /// the tick started afresh ([`Mpc::reset`]) before solving.
+    pub time_jump: bool,
 }
 
 /// Contact state measured at one tick (world frame).
@@ -163,6 +169,10 @@ pub struct Mpc {
     last_valid: Arc<LastValidPlan>,
     /// The last accepted state (held by a fallback when a rejected state is not finite).
     last_accepted: Option<RobotState>,
+    /// Bounds of the state check.
+    limits: StateLimits,
+    /// A larger forward step of the robot clock starts afresh (s).
+    max_time_jump: f64,
     /// The CoM position reference (world frame) at the last accepted state: the velocity
     /// reference integrated since the first state, held within `lead` of the CoM.
     pos_ref: Option<[f64; 2]>,
@@ -261,6 +271,8 @@ impl Mpc {
             stay: vec![0.0; n],
             last_valid: Arc::new(LastValidPlan::new(t, robot.com_height_m)),
             last_accepted: None,
+            limits: StateLimits::new(robot),
+            max_time_jump: cfg.runtime.max_time_jump_s,
             pos_ref: None,
             max_velocity: robot.limits.max_velocity(),
             last_vel_ref: [0.0; 2],
@@ -270,6 +282,21 @@ impl Mpc {
             dump_dir: None,
             ticks: 0,
         })
+    }
+
+    /// Forgets everything learnt from earlier states, as for the first state of a new session:
+    /// the contact history, the warm start, the last valid plan, the clock check and the position
+    /// reference. The model, the solver's set-up and every buffer stay. Allocation-free.
+    pub fn reset(&mut self) {
+        self.history = ContactHistory::default();
+        self.last_swing_left = None;
+        self.have_solution = false;
+        self.solution_tick = 0;
+        self.failed_in_a_row = 0;
+        self.last_accepted = None;
+        self.pos_ref = None;
+        self.last_vel_ref = [0.0; 2];
+        self.last_valid.clear();
     }
 
     /// Makes `token` stop the solver's solves (the SIGINT/SIGTERM handler cancels it: a solve
@@ -352,7 +379,15 @@ impl Mpc {
         plan: &mut Plan,
         deadline: Option<Instant>,
     ) -> Result<TickReport, MpcError> {
-        let mut params = self.observe(state)?;
+        check::check(state, &self.limits, self.last_accepted.map(|s| s.t))
+            .map_err(MpcError::BadState)?;
+        let time_jump = self
+            .last_accepted
+            .is_some_and(|last| state.t - last.t > self.max_time_jump);
+        if time_jump {
+            self.reset();
+        }
+        let mut params = self.observe(state);
         params.pos_ref = self.advance_pos_ref(state, params.vel_ref);
         self.last_accepted = Some(*state);
         let origin = [
@@ -398,7 +433,9 @@ impl Mpc {
         if self.debug_delay_every > 0 && self.ticks.is_multiple_of(self.debug_delay_every) {
             std::thread::sleep(self.debug_delay);
         }
+        let solve_start_ns = shared_types::monotonic_ns();
         let report = self.solver.solve(candidates, deadline);
+        let solve_end_ns = shared_types::monotonic_ns();
         let deadline_missed =
             report.status != Status::Optimal && deadline.is_some_and(|d| Instant::now() >= d);
         let ok = matches!(report.status, Status::Optimal | Status::Feasible);
@@ -424,6 +461,8 @@ impl Mpc {
             PlanStatus::Fallback
         };
         plan.status = status;
+        plan.timing.solve_start_ns = solve_start_ns;
+        plan.timing.solve_end_ns = solve_end_ns;
         plan.solve_time_us = report.solve_time.as_micros() as u64;
         plan.gap = report.gap;
         plan.objective = report.objective;
@@ -451,6 +490,7 @@ impl Mpc {
             warm_start_dropped,
             terminal_slack: plan.terminal_slack,
             velocity_clamped: local.vel_ref != state.vel_ref,
+            time_jump,
         })
     }
 
@@ -475,23 +515,9 @@ impl Mpc {
             .map_err(|e| MpcError::Dump(e.to_string()))
     }
 
-    /// Validates the sample, records its contact state and derives the tick parameters (world
+    /// Records the contact state of a checked sample and derives the tick parameters (world
     /// frame).
-    fn observe(&mut self, s: &RobotState) -> Result<TickParams, MpcError> {
-        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        if !(finite(&s.com_pos)
-            && finite(&s.com_vel)
-            && finite(&s.cop)
-            && finite(&s.vel_ref)
-            && finite(&s.feet[0].pos)
-            && finite(&s.feet[1].pos)
-            && s.t.is_finite())
-        {
-            return Err(MpcError::BadState("a field is NaN or infinite"));
-        }
-        if self.last_accepted.is_some_and(|last| s.t < last.t) {
-            return Err(MpcError::BadState("time went backwards"));
-        }
+    fn observe(&mut self, s: &RobotState) -> TickParams {
         let l = s.feet[Foot::Left as usize];
         let r = s.feet[Foot::Right as usize];
         let (lc, rc) = (l.in_contact != 0, r.in_contact != 0);
@@ -508,13 +534,13 @@ impl Mpc {
                 b: l.pos,
                 double_support: false,
             },
-            (false, true) => ContactSample {
+            // (false, false) is rejected by the check.
+            (false, _) => ContactSample {
                 t: s.t,
                 a: r.pos,
                 b: r.pos,
                 double_support: false,
             },
-            (false, false) => return Err(MpcError::BadState("no foot in contact")),
         };
         if !sample.double_support {
             // The foot in the air is the last one that lifted off.
@@ -551,7 +577,7 @@ impl Mpc {
         }
         let delta = !sample.double_support || (l.pos[0] - r.pos[0]) * (l.pos[1] - r.pos[1]) >= 0.0;
         let acc = |i: usize| self.omega2 * (s.com_pos[i] - s.cop[i]);
-        Ok(TickParams {
+        TickParams {
             com: [
                 [s.com_pos[0], s.com_vel[0], acc(0)],
                 [s.com_pos[1], s.com_vel[1], acc(1)],
@@ -567,7 +593,7 @@ impl Mpc {
             last_event,
             swing_origin_sum,
             last_swing_left: self.last_swing_left,
-        })
+        }
     }
 
     /// The position reference at `state` (world frame): the last one moved by the last velocity
@@ -737,7 +763,10 @@ impl Mpc {
 
     fn plan_header(&self, state: &RobotState, plan: &mut Plan) {
         plan.seq = self.ticks;
+        plan.session = state.session;
         plan.state_seq = state.seq;
+        plan.live_session = state.session;
+        plan.timing.state_sent_ns = state.sent_ns;
         plan.t_start = state.t;
         plan.period = self.period;
         plan.com_height = self.com_height;

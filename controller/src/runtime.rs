@@ -34,7 +34,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use shared_types::{Plan, PlanStatus, RobotState, Telemetry};
+use shared_types::{monotonic_ns, Plan, PlanStatus, RobotState, Telemetry};
 use tracing::{debug, info, warn};
 
 use crate::alloc;
@@ -42,6 +42,7 @@ use crate::config::{ControllerConfig, CpuList, RobotConfig, RuntimeConfig};
 use crate::ipc::{remove_domain_if_empty, ControllerPorts, Endpoint, IpcError, WatchdogPorts};
 use crate::mpc::{Mpc, MpcError, TickReport};
 use crate::rt::{self, RtOutcome};
+use crate::session::{Admission, Sessions};
 use crate::watchdog::{AnswerSlot, Watchdog};
 
 /// States at the start of a run whose ticks are not counted as steady state in the allocation
@@ -130,16 +131,59 @@ struct Counters {
     warm_start_resets: u64,
     /// States taken so far (accepted or rejected).
     taken: u64,
+    /// Session events not logged yet (logged between ticks).
+    events: SessionEvents,
+}
+
+/// What happened to sessions since the last log (the tick only records; the loop logs).
+#[derive(Clone, Copy, Default)]
+struct SessionEvents {
+    /// A session started: (it, the one it replaced).
+    started: Option<(u64, Option<u64>)>,
+    /// The session that ended, with why.
+    ended: Option<(u64, &'static str)>,
+    /// The last refused state: (its session, the live one).
+    refused: Option<(u64, u64)>,
 }
 
 /// What one tick's closure found out.
 #[derive(Clone, Copy, Default)]
 struct TickOutcome {
     report: Option<TickReport>,
-    rejected: bool,
+    /// Why the state was rejected (before or by the MPC).
+    rejected: Option<Rejection>,
     failed: bool,
     published_status: Option<PlanStatus>,
     late: bool,
+}
+
+/// Why a state was rejected.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Rejection {
+    /// By the MPC's check.
+    State(crate::mpc::StateFault),
+    /// Its sequence number is not above the session's last one.
+    SeqNotIncreasing,
+    /// Session 0.
+    NoSession,
+}
+
+impl Rejection {
+    fn count(self, r: &mut shared_types::StateRejections) {
+        match self {
+            Rejection::State(f) => f.count(r),
+            Rejection::SeqNotIncreasing => r.seq_not_increasing += 1,
+            Rejection::NoSession => r.no_session += 1,
+        }
+    }
+
+    fn describe(self) -> &'static str {
+        match self {
+            Rejection::State(f) => f.describe(),
+            Rejection::SeqNotIncreasing => "sequence number not above the session's last one",
+            Rejection::NoSession => "no session number (0)",
+        }
+    }
 }
 
 impl Counters {
@@ -181,6 +225,12 @@ struct Runtime {
     c: Counters,
     /// IPC errors already logged.
     logged_errors: u64,
+    /// Which robot side is served.
+    sessions: Sessions,
+    /// Rejections already logged, when they were last logged, and the last one's kind.
+    logged_rejections: u64,
+    rejections_logged_at: Option<Instant>,
+    last_rejection: Option<Rejection>,
 }
 
 impl Runtime {
@@ -243,6 +293,10 @@ impl Runtime {
             wait: Duration::from_secs_f64(rtc.wait_timeout_ms * 1e-3),
             c: Counters::default(),
             logged_errors: 0,
+            sessions: Sessions::new(Duration::from_secs_f64(rtc.session_timeout_ms * 1e-3)),
+            logged_rejections: 0,
+            rejections_logged_at: None,
+            last_rejection: None,
         };
         runtime.apply_realtime_settings();
         Ok(runtime)
@@ -278,24 +332,70 @@ impl Runtime {
         );
     }
 
-    /// One pass of the loop: waits for a state, then runs a tick on the newest one, or idles
-    /// when the wait timed out.
+    /// One pass of the loop: waits for a state (at most until the live session would time
+    /// out), connects a robot side that appeared, then runs a tick on the newest state of the
+    /// served session and refuses another session's, or idles when the wait timed out.
     fn step(&mut self) {
+        let wait = self.sessions.wait_bound(self.wait, Instant::now());
         // A signal interrupting the wait is a wake-up like any other.
-        let notified = self.ports.wait_for_state(self.wait).unwrap_or(true);
+        let notified = self.ports.wait_for_state(wait).unwrap_or(true);
+        // Outside the tick: a new peer's memory is mapped here, not in its first state's tick.
+        let _ = self.ports.connect_new_peers();
         let before = alloc::thread_counts().allocations;
-        match self.ports.take_newest_state() {
-            Ok(Some((state, skipped))) => {
-                self.tick(&state, skipped, before);
-                self.log_between_ticks();
-            }
-            Ok(None) => {
-                if !notified {
+        let live = self.sessions.is_live().then(|| self.sessions.current());
+        match self.ports.take_states(live) {
+            Ok(d) => {
+                if let Some(state) = d.main {
+                    self.tick(&state, d.skipped, before);
+                }
+                if let Some(other) = d.other {
+                    self.other_session(&other);
+                }
+                if d.main.is_none() && d.other.is_none() && !notified {
                     self.idle();
                 }
+                self.watch_session();
+                self.log_between_ticks();
             }
             Err(e) => self.c.ipc_error(e),
         }
+    }
+
+    /// A state of a session other than the one the drain served: refused while the served one
+    /// is live, else the start of a new session (the tick's admission decides).
+    fn other_session(&mut self, state: &RobotState) {
+        let before = alloc::thread_counts().allocations;
+        self.tick(state, 0, before);
+    }
+
+    /// Answers a state of another robot side with a refusal, counted and logged between ticks.
+    fn refuse(&mut self, state: &RobotState, live: u64) {
+        self.c.telemetry.sessions_refused += 1;
+        self.c.events.refused = Some((state.session, live));
+        if let Err(e) = self.ports.refuse(state, live, self.slot.next_plan_seq()) {
+            self.c.ipc_error(e);
+        }
+    }
+
+    /// Ends the served session when its states stopped for longer than the timeout, or when its
+    /// robot side is gone (the dead-node check, run once per gap in its states).
+    fn watch_session(&mut self) {
+        let now = Instant::now();
+        if self.sessions.probe_due(now) {
+            let gone = self.ports.probe_robot_side();
+            if let Some(id) = self.sessions.peer_gone(gone) {
+                self.end_session(id);
+            }
+        }
+        if let Some(id) = self.sessions.poll(now) {
+            self.end_session(id);
+        }
+    }
+
+    fn end_session(&mut self, id: u64) {
+        self.c.telemetry.sessions_ended += 1;
+        let why = self.sessions.end_reason().map_or("", |r| r.describe());
+        self.c.events.ended = Some((id, why));
     }
 
     /// While no state comes: connect peers that appeared, and repeat the telemetry.
@@ -315,16 +415,49 @@ impl Runtime {
     /// `before` is the thread's allocation count before the state was taken.
     fn tick(&mut self, state: &RobotState, skipped: u64, before: u64) {
         let received = Instant::now();
+        let received_ns = monotonic_ns();
+        let rejected = match self.sessions.admit(state, skipped, received) {
+            Admission::Continue { seq_gap } => {
+                self.c.telemetry.rejections.seq_gaps += seq_gap;
+                None
+            }
+            Admission::Start { previous } => {
+                // A new robot side: nothing learnt from the previous one holds.
+                self.mpc.reset();
+                let t = &mut self.c.telemetry;
+                t.sessions_started += 1;
+                if previous.is_some_and(|_| self.sessions.end_reason().is_none()) {
+                    t.sessions_ended += 1;
+                }
+                t.session = state.session;
+                self.c.events.started = Some((state.session, previous));
+                None
+            }
+            // Only a drain's second sample can be refused (`other_session`).
+            Admission::Refuse { live } => {
+                self.refuse(state, live);
+                return;
+            }
+            Admission::SeqNotIncreasing => Some(Rejection::SeqNotIncreasing),
+            Admission::NoSession => Some(Rejection::NoSession),
+        };
         let steady = self.c.taken >= WARM_UP_TICKS;
         self.c.taken += 1;
-        let out = self.answer(state, received);
+        let out = self.answer(state, received, received_ns, rejected);
         self.count(&out, skipped);
         self.publish_telemetry(before, steady);
     }
 
-    /// Ticks the MPC into a loaned plan sample and publishes it unless the watchdog answered
-    /// the state first.
-    fn answer(&mut self, state: &RobotState, received: Instant) -> TickOutcome {
+    /// Ticks the MPC into a loaned plan sample (or answers a state `rejected` before the MPC
+    /// with the fallback plan) and publishes it unless the watchdog answered the state first.
+    fn answer(
+        &mut self,
+        state: &RobotState,
+        received: Instant,
+        received_ns: u64,
+        rejected: Option<Rejection>,
+    ) -> TickOutcome {
+        let live = self.sessions.current();
         let Runtime {
             mpc,
             ports,
@@ -335,25 +468,36 @@ impl Runtime {
         } = self;
         let ticket = slot.open(state, received);
         let deadline = mpc.deadline().map(|d| received + d);
-        let mut out = TickOutcome::default();
-        let mut solve =
-            |plan: &mut Plan, out: &mut TickOutcome| match mpc.tick_until(state, plan, deadline) {
+        let mut out = TickOutcome {
+            rejected,
+            ..TickOutcome::default()
+        };
+        let mut solve = |plan: &mut Plan, out: &mut TickOutcome| {
+            if out.rejected.is_some() {
+                mpc.fallback(state, plan);
+                return;
+            }
+            match mpc.tick_until(state, plan, deadline) {
                 Ok(r) => out.report = Some(r),
-                Err(MpcError::BadState(_)) => {
-                    out.rejected = true;
+                Err(MpcError::BadState(f)) => {
+                    out.rejected = Some(Rejection::State(f));
                     mpc.fallback(state, plan);
                 }
                 Err(_) => {
                     out.failed = true;
                     mpc.fallback(state, plan);
                 }
-            };
+            }
+        };
         let mut ran = false;
         let sent = ports.plans().publish_with(|plan| {
             solve(plan, &mut out);
             ran = true;
             if slot.claim(ticket) {
                 plan.seq = slot.next_plan_seq();
+                plan.live_session = live;
+                plan.timing.received_ns = received_ns;
+                plan.timing.published_ns = monotonic_ns();
                 out.published_status = Some(plan.status);
                 true
             } else {
@@ -378,8 +522,10 @@ impl Runtime {
         let t = &mut c.telemetry;
         t.states_received += 1 + skipped;
         t.ticks = self.mpc.ticks();
-        if out.rejected {
-            t.states_rejected += 1;
+        if let Some(r) = out.rejected {
+            r.count(&mut t.rejections);
+            t.states_rejected = t.rejections.rejected();
+            self.last_rejection = Some(r);
         }
         if out.failed {
             c.mpc_errors += 1;
@@ -390,6 +536,9 @@ impl Runtime {
             }
             if r.deadline_missed {
                 t.deadline_misses += 1;
+            }
+            if r.time_jump {
+                t.rejections.time_jumps += 1;
             }
             // Counted only when published: the watchdog may have answered this state first.
             if out.published_status == Some(PlanStatus::Optimal) {
@@ -432,6 +581,7 @@ impl Runtime {
 
     /// Between ticks: new IPC errors, and the periodic debug summary of the counters.
     fn log_between_ticks(&mut self) {
+        self.log_sessions();
         let c = &self.c;
         if c.ipc_errors > self.logged_errors {
             if let Some(e) = c.last_ipc_error {
@@ -456,6 +606,54 @@ impl Runtime {
                 t.allocations_last_tick,
                 t.allocations_max_tick
             );
+        }
+    }
+
+    /// Session events, and rejected states at most once per second (with the count per kind in
+    /// the telemetry).
+    fn log_sessions(&mut self) {
+        let ev = std::mem::take(&mut self.c.events);
+        if let Some((id, why)) = ev.ended {
+            info!("session {id:#x} ended: {why}");
+        }
+        if let Some((id, previous)) = ev.started {
+            match previous {
+                Some(p) => info!("session {id:#x} started (after session {p:#x}): state reset"),
+                None => info!("session {id:#x} started"),
+            }
+        }
+        if let Some((id, live)) = ev.refused {
+            warn!(
+                "refused the states of session {id:#x} (another robot side): session {live:#x} \
+                 is live; {} refused so far",
+                self.c.telemetry.sessions_refused
+            );
+        }
+        let t = &self.c.telemetry;
+        let n = t.states_rejected + t.rejections.seq_gaps + t.rejections.time_jumps;
+        let due = self
+            .rejections_logged_at
+            .is_none_or(|at| at.elapsed() >= Duration::from_secs(1));
+        if n > self.logged_rejections && due {
+            let r = &t.rejections;
+            warn!(
+                "state samples: {} rejected (last: {}): non-finite {}, out of range {}, time \
+                 backwards {}, sequence not increasing {}, contact inconsistent {}, no contact \
+                 {}, no session {}; repaired: sequence gaps {}, time jumps {}",
+                t.states_rejected,
+                self.last_rejection.map_or("none", |r| r.describe()),
+                r.non_finite,
+                r.out_of_range,
+                r.time_backwards,
+                r.seq_not_increasing,
+                r.contact_inconsistent,
+                r.no_contact,
+                r.no_session,
+                r.seq_gaps,
+                r.time_jumps
+            );
+            self.logged_rejections = n;
+            self.rejections_logged_at = Some(Instant::now());
         }
     }
 

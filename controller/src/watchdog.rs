@@ -89,7 +89,13 @@ impl LastValidPlan {
             }
         }
         out.seq = seq;
+        out.session = state.session;
         out.state_seq = state.seq;
+        out.live_session = state.session;
+        out.timing = shared_types::PlanTiming {
+            state_sent_ns: state.sent_ns,
+            ..Default::default()
+        };
         out.status = PlanStatus::Fallback;
         out.solve_time_us = 0;
         out.gap = f64::INFINITY;

@@ -25,7 +25,9 @@ fn standing(k: u64, robot: &RobotConfig, period: f64) -> RobotState {
     let w = robot.nominal_foot_width_m / 2.0;
     let phase = k as f64 * 0.37;
     RobotState {
+        session: 1,
         seq: k,
+        sent_ns: 0,
         t: k as f64 * period,
         com_pos: [0.002 * phase.sin(), 0.001 * phase.cos()],
         com_vel: [0.02 * (0.5 * phase).sin(), 0.01 * (0.7 * phase).cos()],
@@ -167,6 +169,10 @@ fn steady_state_ticks_allocate_once_per_clarabel_solve_and_never_reach_the_syste
     // Steady state: the pool.
     alloc::enter_steady_state();
     let full = run_ticks(&mut shipped, &robot, period, 20, 100, true, true);
+    // A new session (the robot side restarted): the controller forgets the old one and starts
+    // again from t = 0 without allocating beyond clarabel's.
+    shipped.reset();
+    let restarted = run_ticks(&mut shipped, &robot, period, 0, 20, true, true);
     let first = run_ticks(&mut short, &robot, period, 20, 100, true, false);
     let in_use_mid = alloc::counts().pool_blocks_in_use;
     let rest = run_ticks(&mut short, &robot, period, 120, 900, true, false);
@@ -174,7 +180,7 @@ fn steady_state_ticks_allocate_once_per_clarabel_solve_and_never_reach_the_syste
     let counts = alloc::counts();
     alloc::leave_steady_state();
 
-    for p in [&full, &first, &rest] {
+    for p in [&full, &restarted, &first, &rest] {
         assert_eq!(
             p.steady_system, 0,
             "a steady-state tick reached the system allocator"

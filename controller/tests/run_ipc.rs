@@ -1,6 +1,7 @@
 //! `controller run` as a real process, driven from the test over iceoryx2 with the co-process
-//! contract's settings (the test plays the robot side): one plan per state, rejected states,
-//! injected solve delays, the watchdog, SIGTERM and clean-up.
+//! contract's settings (the test plays the robot side): one plan per state, bad samples of
+//! every kind, injected solve delays, the watchdog, sessions (a second robot side refused, a
+//! new one served afresh), SIGTERM and clean-up.
 //!
 //! Every test starts its own controller with its own `--ipc-prefix` and reaps it. The
 //! process's resident memory over many ticks is a measurement: `bench/memory.sh`.
@@ -225,6 +226,181 @@ fn watchdog_answers_a_stalled_tick_first() {
         plan_seqs(&after)
     );
     assert_eq!(after.last().unwrap().state_seq, 4);
+    let (status, _) = ctl.terminate(Duration::from_secs(5));
+    assert_eq!(status.and_then(|s| s.code()), Some(0), "{}", ctl.log());
+    peer.close();
+}
+
+/// Sessions: a second robot side is refused while the first one's session is live (with the live
+/// session named on both sides), a third cannot open its state publisher, and once the first
+/// robot side is gone the second one's first state starts a new session from scratch (the
+/// contact history, warm start, last valid plan and clock check of the first are forgotten)
+/// without an allocation beyond a steady tick's.
+#[test]
+fn a_second_robot_side_is_refused_then_served_afresh_once_the_first_is_gone() {
+    let prefix = unique_prefix("sessions");
+    let mut ctl = Controller::start(&prefix, &controller_sets(0.0, &[]));
+    let a = RobotPeer::open(&prefix);
+    a.telemetry_until(|_| true);
+    for seq in 1..=4 {
+        a.send(&standing(seq));
+        let p = a.plan_for(seq);
+        assert_eq!((p.session, p.live_session), (a.session(), a.session()));
+        assert_ne!(p.status, PlanStatus::Fallback);
+    }
+
+    // B while A is live: refused, and A is still served.
+    let b = RobotPeer::open(&prefix);
+    b.send(&standing(0));
+    let got = b.plans_until(Duration::from_secs(30), |p| p.session == b.session());
+    let refusal = got.last().unwrap();
+    assert_eq!(refusal.session, b.session(), "{:?}", plan_seqs(&got));
+    assert_eq!(
+        (refusal.status, refusal.live_session, refusal.len),
+        (PlanStatus::Refused, a.session(), 0)
+    );
+    a.send(&standing(5));
+    let p = a.plan_for(5);
+    assert_eq!(p.session, a.session());
+    assert_ne!(p.status, PlanStatus::Fallback);
+    let t = a.telemetry_until(|t| t.sessions_refused >= 1);
+    assert_eq!((t.session, t.sessions_started), (a.session(), 1));
+    // A third robot side cannot even open its state publisher.
+    let third = RobotPeer::try_open(&prefix)
+        .err()
+        .expect("a third robot side");
+    assert!(
+        third.to_string().contains("another bridge is connected"),
+        "{third}"
+    );
+
+    // A goes away: its session ends (port closed, states stopped), B's first state starts anew
+    // from t = 0.1 s although A's clock had reached 0.5 s.
+    let a_session = a.session();
+    a.close();
+    let t = b.telemetry_until(|t| t.sessions_ended >= 1);
+    assert_eq!(t.session, a_session);
+    b.send(&standing(1));
+    let first = b.plan_for(1);
+    assert_eq!(first.session, b.session());
+    assert_ne!(first.status, PlanStatus::Fallback, "a fresh solve");
+    assert_eq!(first.t_start, standing(1).t);
+    let t = b.telemetry_until(|t| t.session == b.session() && t.ticks >= 6);
+    assert_eq!(t.sessions_started, 2);
+    assert_eq!(
+        t.allocations_last_tick,
+        first.clarabel_solves as u64 + 2,
+        "the new session's first tick allocates what a steady tick does ({} clarabel solves)",
+        first.clarabel_solves
+    );
+    for seq in 2..=3 {
+        b.send(&standing(seq));
+        let p = b.plan_for(seq);
+        assert_ne!(p.status, PlanStatus::Fallback);
+    }
+    let log = ctl.log();
+    assert!(log.contains("refused the states of session"), "{log}");
+    assert!(
+        log.contains(&format!("session {:#x} started", b.session())),
+        "{log}"
+    );
+    let (status, _) = ctl.terminate(Duration::from_secs(5));
+    assert_eq!(status.and_then(|s| s.code()), Some(0), "{}", ctl.log());
+    b.close();
+    assert_eq!(leftovers(&prefix), Vec::<PathBuf>::new());
+}
+
+/// Bad state samples of every kind: each is answered with the last valid plan (or, for a
+/// sequence gap and a time jump, accepted and repaired), counted per kind in the telemetry,
+/// with nothing allocated beyond the two loaned samples; good states are served in between.
+#[test]
+fn bad_samples_are_counted_per_kind_and_answered_with_the_last_valid_plan() {
+    let prefix = unique_prefix("badsamples");
+    // The rejected states leave the last accepted one 1.2 s behind: not a jump at 2 s.
+    let mut ctl = Controller::start(&prefix, &controller_sets(0.0, &["max_time_jump_s=2.0"]));
+    let peer = RobotPeer::open(&prefix);
+    peer.telemetry_until(|_| true);
+    for seq in 1..=2 {
+        peer.send(&standing(seq));
+        peer.plan_for(seq);
+    }
+    type Spoil = fn(&mut shared_types::RobotState);
+    let bad: [(&str, Spoil); 9] = [
+        ("non_finite", |s| s.com_vel[0] = f64::NAN),
+        ("non_finite", |s| s.cop[1] = f64::INFINITY),
+        ("out_of_range", |s| s.com_pos[0] = 1e6),
+        ("time_backwards", |s| s.t = 0.05),
+        ("seq_not_increasing", |s| s.seq -= 1),
+        ("contact_inconsistent", |s| s.feet[0].in_contact = 2),
+        ("contact_inconsistent", |s| s.feet[0].pos[1] = -0.3),
+        ("no_contact", |s| {
+            s.feet[0].in_contact = 0;
+            s.feet[1].in_contact = 0
+        }),
+        ("no_session", |_| {}),
+    ];
+    let mut seq = 2;
+    for (kind, spoil) in bad {
+        seq += 1;
+        let mut s = standing(seq);
+        spoil(&mut s);
+        if kind == "no_session" {
+            peer.send_raw(&s);
+        } else {
+            peer.send(&s);
+        }
+        let got = peer.plans_until(Duration::from_secs(30), |p| {
+            p.state_seq == s.seq && p.status == PlanStatus::Fallback
+        });
+        let p = got.last().unwrap();
+        assert_eq!(
+            (p.state_seq, p.status),
+            (s.seq, PlanStatus::Fallback),
+            "{kind}: {:?}",
+            plan_seqs(&got)
+        );
+        assert!(p.len >= 2, "{kind}: the last valid plan, re-sampled");
+        let t = peer.telemetry_until(|t| t.plan_seq >= p.seq);
+        assert_eq!(t.allocations_last_tick, 2, "{kind}: only the two loans");
+        if kind == "seq_not_increasing" {
+            seq -= 1;
+        }
+    }
+    // A gap of three sequence numbers of the session (the session-0 state's is not one of
+    // them), then a time jump of 5 s: accepted, repaired, counted.
+    seq += 3;
+    peer.send(&standing(seq));
+    assert_ne!(peer.plan_for(seq).status, PlanStatus::Fallback);
+    seq += 1;
+    let mut jump = standing(seq);
+    jump.t += 5.0;
+    peer.send(&jump);
+    let p = peer.plan_for(seq);
+    assert_ne!(p.status, PlanStatus::Fallback);
+    assert_eq!(p.t_start, jump.t);
+    let t = peer.telemetry_until(|t| t.plan_seq >= p.seq);
+    let r = t.rejections;
+    assert_eq!(
+        [
+            r.non_finite,
+            r.out_of_range,
+            r.time_backwards,
+            r.seq_not_increasing,
+            r.contact_inconsistent,
+            r.no_contact,
+            r.no_session,
+            r.seq_gaps,
+            r.time_jumps
+        ],
+        [2, 1, 1, 1, 2, 1, 1, 3, 1],
+        "{t:?}"
+    );
+    assert_eq!(t.states_rejected, 9);
+    let log = ctl.log();
+    assert!(
+        log.contains("state samples: "),
+        "rejections are logged: {log}"
+    );
     let (status, _) = ctl.terminate(Duration::from_secs(5));
     assert_eq!(status.and_then(|s| s.code()), Some(0), "{}", ctl.log());
     peer.close();

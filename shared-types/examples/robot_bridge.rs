@@ -17,8 +17,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use shared_types::protocol::{create_node, remove_domain_if_empty, Endpoint, RobotPorts};
-use shared_types::{FootState, Plan, RobotState};
+use shared_types::protocol::{
+    create_node, new_session_id, remove_domain_if_empty, Endpoint, RobotPorts,
+};
+use shared_types::{monotonic_ns, FootState, Plan, PlanStatus, RobotState};
 
 /// How long to wait for the answer to one state before giving up on it.
 const PLAN_TIMEOUT: Duration = Duration::from_millis(500);
@@ -38,7 +40,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (node, _) = create_node(&endpoint, "robot_bridge")?;
     let ports = RobotPorts::open(&node, &endpoint)?;
 
+    // One session number per run: the controller starts afresh for a new one, and refuses it
+    // while another robot side's session is live.
     let mut state = RobotState {
+        session: new_session_id(),
         com_height: 0.53,
         feet: [
             FootState::planted([0.0, 0.08]),
@@ -52,11 +57,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     while !stop.load(Ordering::Relaxed) && state.seq < ticks {
         let period_start = Instant::now();
         // 1. Publish the state and tell the controller it is there.
+        state.sent_ns = monotonic_ns();
         ports.state_publisher.send_copy(state)?;
         ports.state_notifier.notify()?;
-        // 2. Wait for the plan that answers it (older answers are skipped).
+        // 2. Wait for the plan that answers it (older answers and other sessions' are skipped;
+        //    a refusal ends the bridge).
         let got = loop {
             if let Some(sample) = ports.plan_subscriber.receive()? {
+                if sample.session != state.session {
+                    continue;
+                }
+                if sample.status == PlanStatus::Refused {
+                    return Err(format!(
+                        "the controller serves another robot side (session {:#x})",
+                        sample.live_session
+                    )
+                    .into());
+                }
                 if sample.state_seq == state.seq {
                     plan = *sample;
                     break true;

@@ -71,8 +71,15 @@ impl FootState {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
 pub struct RobotState {
-    /// Sequence number, increasing by one per sample.
+    /// The robot side's session: a non-zero number the bridge draws once per run and writes into
+    /// every sample. A state of another session starts a new one (once the previous session is
+    /// over) or is refused (while it is live); 0 is not a session and is rejected.
+    pub session: u64,
+    /// Sequence number, increasing by one per sample within a session.
     pub seq: u64,
+    /// When the sample was published, on the publishing machine's `CLOCK_MONOTONIC` (ns; 0 =
+    /// unknown): the start of the round trip the controller breaks down ([`PlanTiming`]).
+    pub sent_ns: u64,
     /// Time of the sample on the robot clock (s).
     pub t: f64,
     /// Horizontal CoM position (m).
@@ -101,6 +108,9 @@ pub enum PlanStatus {
     Feasible = 1,
     /// The last valid plan shifted to the current time: this tick's solve missed its deadline or failed.
     Fallback = 2,
+    /// Not a plan: the controller is serving another session ([`RobotState::session`]) and
+    /// refuses this one's states; the plan carries no sample (`len` 0) and must not be executed.
+    Refused = 3,
 }
 
 impl PlanStatus {
@@ -110,6 +120,7 @@ impl PlanStatus {
             PlanStatus::Optimal => "optimal",
             PlanStatus::Feasible => "feasible",
             PlanStatus::Fallback => "fallback",
+            PlanStatus::Refused => "refused",
         }
     }
 }
@@ -186,14 +197,55 @@ pub struct Footstep {
     pub pos: [f64; 2],
 }
 
+/// Instants of one state's way through the controller, on `CLOCK_MONOTONIC` (ns; 0 = not
+/// reached). With [`RobotState::sent_ns`] and the robot side's receipt of the plan they break the
+/// round trip down: publish → controller wake-up (`received_ns`), state check and model update
+/// (→ `solve_start_ns`), the solve (→ `solve_end_ns`), plan extraction and publish
+/// (→ `published_ns`), then → the robot side's wake-up.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ZeroCopySend)]
+pub struct PlanTiming {
+    /// [`RobotState::sent_ns`] of the state answered.
+    pub state_sent_ns: u64,
+    /// The control thread took the state from its subscriber.
+    pub received_ns: u64,
+    /// The solve started (state checked, model and solver updated).
+    pub solve_start_ns: u64,
+    /// The solve ended.
+    pub solve_end_ns: u64,
+    /// The plan was written and is being sent.
+    pub published_ns: u64,
+}
+
+/// `CLOCK_MONOTONIC` now (ns), the clock of [`RobotState::sent_ns`] and [`PlanTiming`]: one
+/// clock for every process of a machine. Allocation-free.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid timespec for clock_gettime to fill.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
 /// The controller's answer to one [`RobotState`].
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 pub struct Plan {
     /// Sequence number of the plan.
     pub seq: u64,
+    /// Session of the state this plan answers ([`RobotState::session`]): a robot side takes only
+    /// the plans of its own session.
+    pub session: u64,
     /// Sequence number of the state sample this plan answers.
     pub state_seq: u64,
+    /// The session the controller is serving ([`PlanStatus::Refused`] plans name it; otherwise
+    /// equal to `session`).
+    pub live_session: u64,
+    /// Where the round trip of this plan's state went (controller side).
+    pub timing: PlanTiming,
     /// Time of sample 0 (s) (robot clock).
     pub t_start: f64,
     /// Time between samples (s).
@@ -235,7 +287,10 @@ impl Default for Plan {
     fn default() -> Self {
         Plan {
             seq: 0,
+            session: 0,
             state_seq: 0,
+            live_session: 0,
+            timing: PlanTiming::default(),
             t_start: 0.0,
             period: 0.1,
             com_height: 0.0,
@@ -282,8 +337,19 @@ pub struct Telemetry {
     pub plan_seq: u64,
     /// State samples received.
     pub states_received: u64,
-    /// State samples rejected by validation.
+    /// State samples rejected by validation (all kinds; per kind in `rejections`).
     pub states_rejected: u64,
+    /// Rejected or repaired state samples, per kind.
+    pub rejections: StateRejections,
+    /// The session being served (0 before the first).
+    pub session: u64,
+    /// Sessions started (the first one included).
+    pub sessions_started: u64,
+    /// Sessions that ended: their bridge closed its port, its node died, or its states stopped
+    /// for longer than `runtime.session_timeout_ms`.
+    pub sessions_ended: u64,
+    /// States of another session refused while one was live.
+    pub sessions_refused: u64,
     /// Ticks run (one per accepted state sample).
     pub ticks: u64,
     /// Ticks whose solve hit the deadline.
@@ -302,6 +368,48 @@ pub struct Telemetry {
     pub allocations_total: u64,
     /// Solve time of the last tick (µs).
     pub last_solve_us: u64,
+}
+
+/// What the controller did with state samples that are not usable as they are, per kind
+/// (counted in [`Telemetry::rejections`]). Every kind but `seq_gaps` and `time_jumps` is
+/// rejected and answered with the last valid plan.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ZeroCopySend)]
+pub struct StateRejections {
+    /// A field is NaN or infinite.
+    pub non_finite: u64,
+    /// A value outside what a walking robot can show (CoM far from the feet, speeds, heights).
+    pub out_of_range: u64,
+    /// The time went backwards within the session.
+    pub time_backwards: u64,
+    /// The sequence number repeated or went backwards within the session.
+    pub seq_not_increasing: u64,
+    /// Contact flags inconsistent with the feet (a flag not 0 or 1, feet crossed or too far
+    /// apart while both are on the ground).
+    pub contact_inconsistent: u64,
+    /// No foot in contact.
+    pub no_contact: u64,
+    /// Session 0 (no session).
+    pub no_session: u64,
+    /// Accepted, repaired: sequence numbers skipped by the robot side (count of numbers).
+    pub seq_gaps: u64,
+    /// Accepted, repaired: the time jumped forward by more than `runtime.max_time_jump_s`; the
+    /// contact history and the warm start were reset.
+    pub time_jumps: u64,
+}
+
+impl StateRejections {
+    /// The rejected ones (all kinds but the repaired `seq_gaps` and `time_jumps`).
+    pub fn rejected(&self) -> u64 {
+        self.non_finite
+            + self.out_of_range
+            + self.time_backwards
+            + self.seq_not_increasing
+            + self.contact_inconsistent
+            + self.no_contact
+            + self.no_session
+    }
 }
 
 pub mod protocol;

@@ -337,10 +337,13 @@ impl Simulator {
         [c[0] / n, c[1] / n]
     }
 
-    /// The state sample sent to the controller.
+    /// The state sample sent to the controller (the co-process link stamps its session and
+    /// publish instant).
     pub fn robot_state(&self, seq: u64, vel_ref: [f64; 2]) -> RobotState {
         RobotState {
+            session: 0,
             seq,
+            sent_ns: 0,
             t: self.t(),
             com_pos: self.com_pos,
             com_vel: self.com_vel,

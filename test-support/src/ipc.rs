@@ -60,24 +60,44 @@ pub struct RobotPeer {
     ports: RobotPorts,
     _node: Node<Ipc>,
     endpoint: Endpoint,
+    session: u64,
 }
 
 impl RobotPeer {
     /// Opens the robot side's ports under `prefix` (creating the services if the controller has
-    /// not yet).
+    /// not yet), with a fresh session number.
     pub fn open(prefix: &str) -> RobotPeer {
+        Self::try_open(prefix).unwrap()
+    }
+
+    /// [`RobotPeer::open`], returning the protocol's error (e.g. a third robot side).
+    pub fn try_open(prefix: &str) -> Result<RobotPeer, protocol::ProtocolError> {
         let endpoint = Endpoint::with_prefix(prefix);
-        let (node, _) = create_node(&endpoint, "test_robot").unwrap();
-        let ports = RobotPorts::open(&node, &endpoint).unwrap();
-        RobotPeer {
+        let (node, _) = create_node(&endpoint, "test_robot")?;
+        let ports = RobotPorts::open(&node, &endpoint)?;
+        Ok(RobotPeer {
             ports,
             _node: node,
             endpoint,
-        }
+            session: protocol::new_session_id(),
+        })
     }
 
-    /// Publishes `state` and notifies the controller.
+    /// The session number [`RobotPeer::send`] writes into states.
+    pub fn session(&self) -> u64 {
+        self.session
+    }
+
+    /// Publishes `state` with this peer's session and notifies the controller.
     pub fn send(&self, state: &RobotState) {
+        self.send_raw(&RobotState {
+            session: self.session,
+            ..*state
+        });
+    }
+
+    /// Publishes `state` as it is (its own session field) and notifies the controller.
+    pub fn send_raw(&self, state: &RobotState) {
         self.ports.state_publisher.send_copy(*state).unwrap();
         self.ports.state_notifier.notify().unwrap();
     }

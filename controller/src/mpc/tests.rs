@@ -181,7 +181,7 @@ fn rejected_states_change_nothing() {
 #[test]
 fn the_contact_history_dates_each_phase_and_its_event() {
     let mut mpc = mpc();
-    let mut observe = |s: RobotState| mpc.observe(&s).unwrap();
+    let mut observe = |s: RobotState| mpc.observe(&s);
     for k in 0..3 {
         let p = observe(standing(k));
         assert_eq!(p.phase_steps, u32::MAX, "no contact change seen yet");

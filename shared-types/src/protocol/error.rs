@@ -103,6 +103,22 @@ pub enum ProtocolError {
         /// Why.
         cause: ConnectionFailure,
     },
+    /// A service exists with another protocol version or message layout: the peer was built
+    /// from another version of the project.
+    VersionMismatch {
+        /// The full service name.
+        service: String,
+        /// This build's [`super::protocol_id`].
+        ours: String,
+    },
+    /// Two robot sides already publish states (the one being served and one being refused).
+    StateTaken {
+        /// The full service name.
+        service: String,
+    },
+    /// A clean-up needs an explicit prefix: iceoryx2's default domain is shared with other
+    /// applications.
+    NoPrefix,
     /// The nodes of the prefix could not be listed.
     ListNodes(NodeListFailure),
     /// The prefix's management segment could not be removed (iceoryx2's error, as text: its
@@ -135,6 +151,21 @@ impl fmt::Display for ProtocolError {
             ProtocolError::Connect { port, cause } => {
                 write!(f, "{port}: update_connections: {cause}")
             }
+            ProtocolError::VersionMismatch { service, ours } => write!(
+                f,
+                "service `{service}` was created by a peer built from another version of the \
+                 protocol (messages or their layout differ; this build is {ours}): build the \
+                 controller and the robot side from the same version"
+            ),
+            ProtocolError::StateTaken { service } => write!(
+                f,
+                "service `{service}` already has two robot sides publishing states: another \
+                 bridge is connected to this controller"
+            ),
+            ProtocolError::NoPrefix => f.write_str(
+                "an explicit iceoryx2 prefix is needed (--ipc-prefix): the default domain is \
+                 shared with other applications",
+            ),
             ProtocolError::ListNodes(e) => write!(f, "cannot list the iceoryx2 nodes: {e}"),
             ProtocolError::RemoveDomain(e) => {
                 write!(f, "cannot remove the iceoryx2 management segment: {e}")

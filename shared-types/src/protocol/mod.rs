@@ -16,7 +16,9 @@
 //!   prefix once no node is left, [`leftovers`] lists what a prefix left behind.
 //!
 //! Settings: both sides `open_or_create` every service with the same values, because iceoryx2
-//! opens a service only with settings it supports. Every publish–subscribe service has a
+//! opens a service only with settings it supports, and with the attribute
+//! [`ATTRIBUTE_KEY`] = [`protocol_id`] (the protocol version and a hash of the message layouts):
+//! a peer built from another version is refused ([`ProtocolError::VersionMismatch`]). Every publish–subscribe service has a
 //! subscriber buffer of [`services::SUBSCRIBER_BUFFER`] samples with safe overflow (the newest
 //! samples win) and history 0; `PLAN` allows [`services::PLAN_PUBLISHERS`] publishers (the
 //! controller's control thread and its watchdog thread), `STATE` and `TELEMETRY` one. The event
@@ -26,19 +28,28 @@
 //! directly (their `receive`, `notify` and `try_wait` allocate nothing, `loan_uninit` one `Rc`:
 //! see the measured facts about the dependencies in `docs/design.md`).
 
+mod cleanup;
 mod error;
 mod ports;
+mod version;
 
 use std::path::{Path, PathBuf};
 
 use iceoryx2::node::CleanupState;
 use iceoryx2::prelude::*;
+use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
+use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 use crate::{Plan, RobotState, Telemetry};
 
+pub use cleanup::{cleanup, cleanup_in, CleanupReport, LiveNode, IPC_DIRS};
 pub use error::{OpenError, PortError, ProtocolError};
 pub use ports::{controller_side, RobotPorts};
+pub use version::{protocol_id, ATTRIBUTE_KEY, LAYOUT_HASH, PROTOCOL_VERSION};
 
 /// The iceoryx2 service flavour both sides use: inter-process, single-threaded ports.
 pub type Ipc = ipc::Service;
@@ -69,6 +80,10 @@ pub mod services {
     pub const SUBSCRIBER_BUFFER: usize = 4;
     /// Publishers of [`PLAN`]: the controller's control thread and its watchdog thread.
     pub const PLAN_PUBLISHERS: usize = 2;
+    /// Publishers of [`STATE`]: the robot side being served, and one more, whose states the
+    /// controller refuses with a clear answer while the first one's session is live (a third
+    /// robot side cannot open its publisher: [`crate::protocol::ProtocolError::StateTaken`]).
+    pub const STATE_PUBLISHERS: usize = 2;
 
     /// `root/name`, the full service name.
     pub fn full_name(root: &str, name: &str) -> String {
@@ -125,6 +140,27 @@ impl Endpoint {
     }
 }
 
+/// A fresh session number for a robot side ([`crate::RobotState::session`]): non-zero, and
+/// different for every call in any process (the process id, the wall clock in nanoseconds and a
+/// per-process counter, mixed).
+pub fn new_session_id() -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
+    let mut x = nanos
+        ^ (u64::from(std::process::id()) << 40)
+        ^ COUNTER
+            .fetch_add(1, Ordering::Relaxed)
+            .wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    // splitmix64's finaliser: nearby inputs give unrelated numbers.
+    x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    x ^= x >> 31;
+    x.max(1)
+}
+
 /// Creates a node named `name` under `endpoint`'s prefix, with iceoryx2's signal handling
 /// disabled (the application owns SIGINT/SIGTERM), and removes the stale resources of dead
 /// nodes under the same prefix. Returns the node and what the clean-up did.
@@ -147,6 +183,22 @@ pub fn create_node(
     Ok((node, cleaned))
 }
 
+/// Requires (or, creating the service, defines) [`ATTRIBUTE_KEY`] = [`protocol_id`].
+fn protocol_verifier() -> AttributeVerifier {
+    let key = AttributeKey::new(ATTRIBUTE_KEY.as_bytes()).expect("a valid attribute key");
+    let value = AttributeValue::new(protocol_id().as_bytes()).expect("a valid attribute value");
+    AttributeVerifier::new()
+        .require(&key, &value)
+        .expect("one attribute is within iceoryx2's limit")
+}
+
+fn version_mismatch(service: &ServiceName) -> ProtocolError {
+    ProtocolError::VersionMismatch {
+        service: service.to_string(),
+        ours: protocol_id(),
+    }
+}
+
 fn pub_sub<T: std::fmt::Debug + ZeroCopySend + 'static>(
     node: &Node<Ipc>,
     endpoint: &Endpoint,
@@ -160,10 +212,16 @@ fn pub_sub<T: std::fmt::Debug + ZeroCopySend + 'static>(
         .history_size(0)
         .max_publishers(publishers)
         .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| ProtocolError::OpenService {
-            service: service.to_string(),
-            cause: OpenError::PubSub(e),
+        .open_or_create_with_attributes(&protocol_verifier())
+        .map_err(|e| match e {
+            PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                PublishSubscribeOpenError::IncompatibleAttributes
+                | PublishSubscribeOpenError::IncompatibleTypes,
+            ) => version_mismatch(&service),
+            e => ProtocolError::OpenService {
+                service: service.to_string(),
+                cause: OpenError::PubSub(e),
+            },
         })
 }
 
@@ -175,19 +233,24 @@ fn event_service(
     let service = endpoint.service_name(name)?;
     node.service_builder(&service)
         .event()
-        .open_or_create()
-        .map_err(|e| ProtocolError::OpenService {
-            service: service.to_string(),
-            cause: OpenError::Event(e),
+        .open_or_create_with_attributes(&protocol_verifier())
+        .map_err(|e| match e {
+            EventOpenOrCreateError::EventOpenError(EventOpenError::IncompatibleAttributes) => {
+                version_mismatch(&service)
+            }
+            e => ProtocolError::OpenService {
+                service: service.to_string(),
+                cause: OpenError::Event(e),
+            },
         })
 }
 
-/// The `STATE` service (robot → controller; one publisher).
+/// The `STATE` service (robot → controller; [`services::STATE_PUBLISHERS`] publishers).
 pub fn state_service(
     node: &Node<Ipc>,
     endpoint: &Endpoint,
 ) -> Result<PubSubService<RobotState>, ProtocolError> {
-    pub_sub(node, endpoint, services::STATE, 1)
+    pub_sub(node, endpoint, services::STATE, services::STATE_PUBLISHERS)
 }
 
 /// The `PLAN` service (controller → robot; [`services::PLAN_PUBLISHERS`] publishers).
@@ -284,5 +347,47 @@ mod tests {
         );
         // The default domain is never removed.
         assert_eq!(remove_domain_if_empty(&d), Ok(false));
+        let (a, b) = (new_session_id(), new_session_id());
+        assert!(a != 0 && b != 0 && a != b);
+    }
+
+    /// A peer built from another version created the state service: ours is refused with an
+    /// error that says so, never connected.
+    #[test]
+    fn a_peer_of_another_protocol_version_is_refused() {
+        use iceoryx2::service::attribute::AttributeSpecifier;
+        let e = Endpoint::with_prefix(format!("st_ver{}_", std::process::id()));
+        let (node, _) = create_node(&e, "old_build").unwrap();
+        let key = AttributeKey::new(ATTRIBUTE_KEY.as_bytes()).unwrap();
+        let old = AttributeValue::new(b"v1-0123456789abcdef").unwrap();
+        let spec = AttributeSpecifier::new().define(&key, &old).unwrap();
+        let service = node
+            .service_builder(&e.service_name(services::STATE).unwrap())
+            .publish_subscribe::<RobotState>()
+            .subscriber_max_buffer_size(services::SUBSCRIBER_BUFFER)
+            .history_size(0)
+            .max_publishers(services::STATE_PUBLISHERS)
+            .enable_safe_overflow(true)
+            .create_with_attributes(&spec)
+            .unwrap();
+        let err = RobotPorts::open(&node, &e).err().expect("refused");
+        assert!(
+            matches!(&err, ProtocolError::VersionMismatch { service, ours }
+                if service == "miqp_walk/robot_state" && *ours == protocol_id()),
+            "{err:?}"
+        );
+        assert!(err.to_string().contains("another version"), "{err}");
+        drop(service);
+        drop(node);
+        remove_domain_if_empty(&e).unwrap();
+        assert!(
+            cleanup(&Endpoint::default()).is_err(),
+            "never the default domain"
+        );
+        let report = cleanup(&e).unwrap();
+        assert!(
+            report.live_nodes.is_empty() && report.left.is_empty(),
+            "{report:?}"
+        );
     }
 }

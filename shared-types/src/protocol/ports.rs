@@ -4,7 +4,7 @@
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
@@ -58,10 +58,15 @@ impl RobotPorts {
         let state_event = state_event(node, endpoint)?;
         let plan_event = plan_event(node, endpoint)?;
         let ports = RobotPorts {
-            state_publisher: state
-                .publisher_builder()
-                .create()
-                .map_err(port_err("state publisher", PortError::Publisher))?,
+            state_publisher: state.publisher_builder().create().map_err(|e| match e {
+                PublisherCreateError::ExceedsMaxSupportedPublishers => ProtocolError::StateTaken {
+                    service: state.name().to_string(),
+                },
+                e => ProtocolError::CreatePort {
+                    port: "state publisher",
+                    cause: PortError::Publisher(e),
+                },
+            })?,
             state_notifier: state_event
                 .notifier_builder()
                 .create()
@@ -95,6 +100,11 @@ impl RobotPorts {
         connect(&self.state_notifier, "state notifier")?;
         connect(&self.plan_subscriber, "plan subscriber")?;
         connect(&self.telemetry_subscriber, "telemetry subscriber")
+    }
+
+    /// Robot sides publishing states now (this one included; dead ones until cleaned up).
+    pub fn state_publishers(&self) -> usize {
+        self.state.dynamic_config().number_of_publishers()
     }
 
     /// Whether the controller's ports are there: a state subscriber and listener, a plan

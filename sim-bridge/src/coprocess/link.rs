@@ -4,9 +4,11 @@
 
 use std::time::Duration;
 
+use std::cell::Cell;
+
 use iceoryx2::prelude::*;
 use shared_types::protocol::{self, Endpoint, Ipc, ProtocolError, RobotPorts};
-use shared_types::{Plan, RobotState, Telemetry};
+use shared_types::{monotonic_ns, Plan, PlanStatus, RobotState, Telemetry};
 
 use super::{err, CoprocessError, IpcNames};
 
@@ -15,9 +17,13 @@ fn in_prefix(names: &IpcNames) -> impl Fn(ProtocolError) -> CoprocessError + '_ 
     move |e| err(format!("{e} (iceoryx2 prefix \"{}\")", names.prefix))
 }
 
-/// The bridge's iceoryx2 node and ports.
+/// The bridge's iceoryx2 node and ports, and its session: every state it sends carries the
+/// session number drawn when the link opened, and it takes only the plans of that session.
 pub struct Link {
     names: IpcNames,
+    session: u64,
+    /// Plans of other sessions seen (answers to another robot side), skipped.
+    foreign_plans: Cell<u64>,
     ports: RobotPorts,
     // Dropped after every port and service.
     node: Node<Ipc>,
@@ -34,6 +40,8 @@ impl Link {
         let ports = RobotPorts::open(&node, &endpoint).map_err(in_prefix(names))?;
         Ok(Link {
             names: names.clone(),
+            session: protocol::new_session_id(),
+            foreign_plans: Cell::new(0),
             ports,
             node,
             _domain: DomainRelease(names.prefix.clone()),
@@ -43,6 +51,16 @@ impl Link {
     /// The bridge's iceoryx2 node.
     pub fn node(&self) -> &Node<Ipc> {
         &self.node
+    }
+
+    /// The session number of this link's states.
+    pub fn session(&self) -> u64 {
+        self.session
+    }
+
+    /// Plans of other sessions skipped so far.
+    pub fn foreign_plans(&self) -> u64 {
+        self.foreign_plans.get()
     }
 
     /// The prefix and root in use.
@@ -63,7 +81,8 @@ impl Link {
         self.ports.controller_present()
     }
 
-    /// Publishes `state` and notifies `STATE_EVENT`.
+    /// Publishes `state` with this link's session and the publish instant, and notifies
+    /// `STATE_EVENT`.
     pub fn send_state(&self, state: &RobotState) -> Result<(), String> {
         let sample = self
             .ports
@@ -71,7 +90,11 @@ impl Link {
             .loan_uninit()
             .map_err(|e| format!("cannot loan a state sample: {e}"))?;
         sample
-            .write_payload(*state)
+            .write_payload(RobotState {
+                session: self.session,
+                sent_ns: monotonic_ns(),
+                ..*state
+            })
             .send()
             .map_err(|e| format!("cannot send the state: {e}"))?;
         self.ports
@@ -81,15 +104,24 @@ impl Link {
         Ok(())
     }
 
-    /// Copies the oldest plan not yet taken into `out`; `false` when there is none.
+    /// Copies the oldest plan of this session not yet taken into `out`; `false` when there is
+    /// none. Plans of other sessions are skipped; a refusal is an error that says why.
     pub fn receive_plan(&self, out: &mut Plan) -> Result<bool, String> {
-        match self.ports.plan_subscriber.receive() {
-            Ok(Some(sample)) => {
-                *out = *sample;
-                Ok(true)
+        loop {
+            match self.ports.plan_subscriber.receive() {
+                Ok(Some(sample)) if sample.session != self.session => {
+                    self.foreign_plans.set(self.foreign_plans.get() + 1);
+                }
+                Ok(Some(sample)) if sample.status == PlanStatus::Refused => {
+                    return Err(refusal(sample.live_session));
+                }
+                Ok(Some(sample)) => {
+                    *out = *sample;
+                    return Ok(true);
+                }
+                Ok(None) => return Ok(false),
+                Err(e) => return Err(format!("cannot receive a plan: {e}")),
             }
-            Ok(None) => Ok(false),
-            Err(e) => Err(format!("cannot receive a plan: {e}")),
         }
     }
 
@@ -136,6 +168,15 @@ impl Link {
         }
         Ok(())
     }
+}
+
+/// Why the controller refused this bridge.
+fn refusal(live: u64) -> String {
+    format!(
+        "refused: the controller serves another robot side (session {live:#x}); it accepts a \
+         new one once that session is over (its bridge exits or dies, or its states stop for \
+         longer than the controller's runtime.session_timeout_ms)"
+    )
 }
 
 /// Removes what iceoryx2 keeps of the domain `prefix` after its last node is gone: the

@@ -159,6 +159,7 @@ fn fake_controller(names: IpcNames, stop: Arc<AtomicBool>) -> std::thread::JoinH
             }
             let Some(state) = newest else { continue };
             stand.plan(&state, &mut plan).unwrap();
+            plan.session = state.session;
             plan.solve_time_us = 100;
             plan_pub.send_copy(plan).unwrap();
             notifier.notify().unwrap();
