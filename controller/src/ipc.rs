@@ -110,10 +110,11 @@ impl PlanPorts {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Drained {
     /// The newest sample of the session being served (or, with none live, of the first
-    /// session seen).
-    pub main: Option<RobotState>,
-    /// The newest sample of any other session (to be refused, or to start a session).
-    pub other: Option<RobotState>,
+    /// session seen), with the id of the publisher that sent it.
+    pub main: Option<(RobotState, u128)>,
+    /// The newest sample of any other session (to be refused, or to start a session), with its
+    /// publisher's id.
+    pub other: Option<(RobotState, u128)>,
     /// Older samples dropped in favour of the newest ones.
     pub skipped: u64,
 }
@@ -196,14 +197,24 @@ impl ControllerPorts {
         Ok(true)
     }
 
-    /// The dead-node check, run while the served session's states are missing: removes the
-    /// resources of dead nodes under the prefix (iceoryx2's dead-node detection) and says
-    /// whether the robot side looks gone (no state publisher left, or a dead node was
-    /// cleaned up). Allocates (it lists the nodes): call it outside the tick.
-    pub fn probe_robot_side(&self) -> bool {
-        let cleaned = self.node.try_cleanup_dead_nodes();
+    /// The dead-node check, run while the served session's states are missing or another
+    /// session's arrive: removes the resources of dead nodes under the prefix (iceoryx2's
+    /// dead-node detection), then says whether the state publisher `publisher` (the served
+    /// session's) is gone: closed by its robot side, or removed with its dead node. Allocates
+    /// (it lists the nodes): call it outside the tick.
+    pub fn publisher_gone(&self, publisher: u128) -> bool {
+        self.node.try_cleanup_dead_nodes();
         let _ = self.update_connections();
-        cleaned.cleanups > 0 || self.state_service.dynamic_config().number_of_publishers() == 0
+        let mut found = false;
+        self.state_service.dynamic_config().list_publishers(|p| {
+            found |= p.publisher_id.value() == publisher;
+            if found {
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        });
+        !found
     }
 
     /// Waits up to `timeout` for a `STATE_EVENT` notification (collecting all pending ones).
@@ -222,9 +233,9 @@ impl ControllerPorts {
         let mut d = Drained::default();
         let mut key = live;
         while let Some(sample) = self.states.receive().map_err(IpcError::Receive)? {
-            let s = *sample;
-            let k = *key.get_or_insert(s.session);
-            let slot = if s.session == k {
+            let s = (*sample, sample.header().publisher_id().value());
+            let k = *key.get_or_insert(s.0.session);
+            let slot = if s.0.session == k {
                 &mut d.main
             } else {
                 &mut d.other

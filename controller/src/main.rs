@@ -7,6 +7,7 @@
 //!   branch-and-bound and prints the result JSON.
 //! - `controller bench`: solves every tick of `--dump-miqp` directories cold and warm-started
 //!   and prints time and node statistics per scenario, see the binary's `bench` module.
+//! - `controller cleanup`: removes what crashed runs of one iceoryx2 prefix left behind.
 //!
 //! Exit codes: 0 success, 1 the command failed, 2 usage errors.
 //!
@@ -67,6 +68,23 @@ enum Command {
     /// node statistics per scenario. Exit code 1 if cold and warm disagree.
     #[command(after_help = PATH_RULE_HELP)]
     Bench(BenchArgs),
+    /// Remove what crashed runs of one iceoryx2 prefix left behind.
+    ///
+    /// Removes the resources of the prefix's dead nodes (processes ended by kill -9 or a crash);
+    /// then, if no process of the prefix is running, every file of the prefix under /dev/shm and
+    /// /tmp/iceoryx2. While a controller or bridge of the prefix runs, only dead nodes are
+    /// cleaned and the command exits with code 1, naming the running processes. A start with the
+    /// same prefix also cleans dead nodes; this is the on-demand version.
+    Cleanup(CleanupArgs),
+}
+
+/// The options of `controller cleanup`.
+#[derive(Args, Debug)]
+struct CleanupArgs {
+    /// The iceoryx2 file prefix (required: iceoryx2's default domain is shared with other
+    /// applications and never swept).
+    #[arg(long, value_name = "P")]
+    ipc_prefix: String,
 }
 
 /// The options of `controller run`.
@@ -190,6 +208,7 @@ fn main() -> ExitCode {
             overrides: a.set,
         }),
         Command::Solve(a) => solve(&a),
+        Command::Cleanup(a) => cleanup(&a),
         Command::Bench(a) => match bench::main(&a.options()) {
             Ok(0) => ExitCode::SUCCESS,
             Ok(n) => {
@@ -225,6 +244,60 @@ fn run(opts: &RunOptions) -> ExitCode {
     };
     drop(log);
     code
+}
+
+/// `controller cleanup`: what crashed runs of the prefix left, removed; exit code 1 while a
+/// process of the prefix runs or when something could not be removed.
+fn cleanup(a: &CleanupArgs) -> ExitCode {
+    let endpoint = Endpoint::with_prefix(a.ipc_prefix.clone());
+    let report = match shared_types::protocol::cleanup(&endpoint) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("controller cleanup: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(
+        out,
+        "prefix `{}`: {} dead node(s) cleaned up, {} file(s) removed",
+        a.ipc_prefix,
+        report.dead_nodes_removed,
+        report.files_removed.len()
+    );
+    for p in &report.files_removed {
+        let _ = writeln!(out, "  removed {}", p.display());
+    }
+    let mut failed = false;
+    if !report.live_nodes.is_empty() {
+        failed = true;
+        for n in &report.live_nodes {
+            let pid = n.pid.map_or("?".to_string(), |p| p.to_string());
+            eprintln!(
+                "controller cleanup: `{}` (pid {pid}) is still running under this prefix: \
+                 stop it first; only dead nodes were cleaned",
+                n.name
+            );
+        }
+    }
+    if report.dead_nodes_failed > 0 {
+        failed = true;
+        eprintln!(
+            "controller cleanup: {} dead node(s) could not be cleaned (permissions?)",
+            report.dead_nodes_failed
+        );
+    }
+    if !report.left.is_empty() && report.live_nodes.is_empty() {
+        failed = true;
+        for p in &report.left {
+            eprintln!("controller cleanup: could not remove {}", p.display());
+        }
+    }
+    if failed {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
 }
 
 /// `controller solve`: solves the file and prints the result; exit code 1 if it cannot.

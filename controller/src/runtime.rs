@@ -345,11 +345,11 @@ impl Runtime {
         let live = self.sessions.is_live().then(|| self.sessions.current());
         match self.ports.take_states(live) {
             Ok(d) => {
-                if let Some(state) = d.main {
-                    self.tick(&state, d.skipped, before);
+                if let Some((state, publisher)) = d.main {
+                    self.tick(&state, publisher, d.skipped, before);
                 }
-                if let Some(other) = d.other {
-                    self.other_session(&other);
+                if let Some((other, publisher)) = d.other {
+                    self.other_session(&other, publisher);
                 }
                 if d.main.is_none() && d.other.is_none() && !notified {
                     self.idle();
@@ -362,10 +362,22 @@ impl Runtime {
     }
 
     /// A state of a session other than the one the drain served: refused while the served one
-    /// is live, else the start of a new session (the tick's admission decides).
-    fn other_session(&mut self, state: &RobotState) {
+    /// is live, else the start of a new session (the tick's admission decides). While one is
+    /// live, the dead-node check runs first (rate-limited): a robot side restarted right after
+    /// its predecessor crashed is served at once.
+    fn other_session(&mut self, state: &RobotState, publisher: u128) {
+        if state.session != self.sessions.current()
+            && self.sessions.probe_for_other_due(Instant::now())
+        {
+            if let Some(live) = self.sessions.live_publisher() {
+                let gone = self.ports.publisher_gone(live);
+                if let Some(id) = self.sessions.peer_gone(gone) {
+                    self.end_session(id);
+                }
+            }
+        }
         let before = alloc::thread_counts().allocations;
-        self.tick(state, 0, before);
+        self.tick(state, publisher, 0, before);
     }
 
     /// Answers a state of another robot side with a refusal, counted and logged between ticks.
@@ -382,7 +394,10 @@ impl Runtime {
     fn watch_session(&mut self) {
         let now = Instant::now();
         if self.sessions.probe_due(now) {
-            let gone = self.ports.probe_robot_side();
+            let gone = self
+                .sessions
+                .live_publisher()
+                .is_some_and(|p| self.ports.publisher_gone(p));
             if let Some(id) = self.sessions.peer_gone(gone) {
                 self.end_session(id);
             }
@@ -411,12 +426,13 @@ impl Runtime {
         }
     }
 
-    /// Steps 2–5 of the loop for `state` (received with `skipped` older ones dropped);
-    /// `before` is the thread's allocation count before the state was taken.
-    fn tick(&mut self, state: &RobotState, skipped: u64, before: u64) {
+    /// Steps 2–5 of the loop for `state` (sent by the state publisher `publisher`, received with
+    /// `skipped` older ones dropped); `before` is the thread's allocation count before the state
+    /// was taken.
+    fn tick(&mut self, state: &RobotState, publisher: u128, skipped: u64, before: u64) {
         let received = Instant::now();
         let received_ns = monotonic_ns();
-        let rejected = match self.sessions.admit(state, skipped, received) {
+        let rejected = match self.sessions.admit(state, publisher, skipped, received) {
             Admission::Continue { seq_gap } => {
                 self.c.telemetry.rejections.seq_gaps += seq_gap;
                 None

@@ -62,11 +62,15 @@ pub enum Admission {
 #[derive(Clone, Copy, Debug)]
 struct Live {
     id: u64,
+    /// The iceoryx2 id of the state publisher its states come from.
+    publisher: u128,
     last_seq: u64,
     last_seen: Instant,
     ended: Option<EndReason>,
     /// Whether the dead-node check ran since the last state.
     probed: bool,
+    /// When the dead-node check last ran for another session's state.
+    probed_for_other: Option<Instant>,
 }
 
 /// The session state machine (see the module documentation).
@@ -95,15 +99,27 @@ impl Sessions {
         self.live.is_some_and(|l| l.ended.is_none())
     }
 
-    /// Decides what to do with `s`, received at `now`, and records it. `skipped` older samples
-    /// were drained before it (their numbers are not a gap).
-    pub fn admit(&mut self, s: &RobotState, skipped: u64, now: Instant) -> Admission {
+    /// The state publisher of the session being served (its iceoryx2 id), if one is live.
+    pub fn live_publisher(&self) -> Option<u128> {
+        self.live.filter(|l| l.ended.is_none()).map(|l| l.publisher)
+    }
+
+    /// Decides what to do with `s`, sent by the publisher `publisher` and received at `now`, and
+    /// records it. `skipped` older samples were drained before it (their numbers are not a gap).
+    pub fn admit(
+        &mut self,
+        s: &RobotState,
+        publisher: u128,
+        skipped: u64,
+        now: Instant,
+    ) -> Admission {
         if s.session == 0 {
             return Admission::NoSession;
         }
         match &mut self.live {
             Some(l) if l.id == s.session => {
                 l.last_seen = now;
+                l.publisher = publisher;
                 l.probed = false;
                 l.ended = None;
                 if s.seq <= l.last_seq {
@@ -120,10 +136,12 @@ impl Sessions {
                 let previous = other.map(|l| l.id);
                 self.live = Some(Live {
                     id: s.session,
+                    publisher,
                     last_seq: s.seq,
                     last_seen: now,
                     ended: None,
                     probed: false,
+                    probed_for_other: None,
                 });
                 Admission::Start { previous }
             }
@@ -149,6 +167,24 @@ impl Sessions {
         self.live.is_some_and(|l| {
             l.ended.is_none() && !l.probed && now.duration_since(l.last_seen) >= self.timeout / 2
         })
+    }
+
+    /// Whether a state of another session, arriving at `now` while one is live, should run the
+    /// dead-node check first (at most every half timeout): a robot side restarted right after
+    /// a crash is then served at once instead of after the timeout.
+    pub fn probe_for_other_due(&mut self, now: Instant) -> bool {
+        let half = self.timeout / 2;
+        match self.live.as_mut() {
+            Some(l)
+                if l.ended.is_none()
+                    && l.probed_for_other
+                        .is_none_or(|at| now.duration_since(at) >= half) =>
+            {
+                l.probed_for_other = Some(now);
+                true
+            }
+            _ => false,
+        }
     }
 
     /// The dead-node check ran; `gone` = the live session's robot side is gone. Returns the
@@ -196,31 +232,31 @@ mod tests {
         let t0 = Instant::now();
         let ms = |n: u64| t0 + Duration::from_millis(n);
         let mut s = Sessions::new(Duration::from_millis(200));
-        assert_eq!(s.admit(&state(0, 0), 0, t0), Admission::NoSession);
+        assert_eq!(s.admit(&state(0, 0), 1, 0, t0), Admission::NoSession);
         assert_eq!(
-            s.admit(&state(7, 0), 0, t0),
+            s.admit(&state(7, 0), 7, 0, t0),
             Admission::Start { previous: None }
         );
         assert_eq!(
-            s.admit(&state(7, 1), 0, ms(100)),
+            s.admit(&state(7, 1), 7, 0, ms(100)),
             Admission::Continue { seq_gap: 0 }
         );
         // Two drained, one skipped by the robot side.
         assert_eq!(
-            s.admit(&state(7, 5), 2, ms(150)),
+            s.admit(&state(7, 5), 7, 2, ms(150)),
             Admission::Continue { seq_gap: 1 }
         );
         assert_eq!(
-            s.admit(&state(7, 5), 0, ms(160)),
+            s.admit(&state(7, 5), 7, 0, ms(160)),
             Admission::SeqNotIncreasing
         );
         assert_eq!(
-            s.admit(&state(7, 3), 0, ms(170)),
+            s.admit(&state(7, 3), 7, 0, ms(170)),
             Admission::SeqNotIncreasing
         );
         // Another robot side while session 7 is live.
         assert_eq!(
-            s.admit(&state(9, 0), 0, ms(250)),
+            s.admit(&state(9, 0), 9, 0, ms(250)),
             Admission::Refuse { live: 7 }
         );
         assert_eq!(s.current(), 7);
@@ -239,25 +275,31 @@ mod tests {
         assert!(!s.is_live());
         // Over: the other robot side is served now.
         assert_eq!(
-            s.admit(&state(9, 4), 0, ms(400)),
+            s.admit(&state(9, 4), 9, 0, ms(400)),
             Admission::Start { previous: Some(7) }
         );
         assert_eq!(s.current(), 9);
+        assert_eq!(s.live_publisher(), Some(9));
+        // Another session's state runs the dead-node check at most every half timeout.
+        assert!(s.probe_for_other_due(ms(410)));
+        assert!(!s.probe_for_other_due(ms(450)));
+        assert!(s.probe_for_other_due(ms(510)));
         // A dead peer ends it at once.
         assert_eq!(s.peer_gone(true), Some(9));
+        assert_eq!(s.live_publisher(), None);
         assert_eq!(s.end_reason(), Some(EndReason::PeerGone));
         // A timed-out session whose states come back is resumed.
         let mut s = Sessions::new(Duration::from_millis(200));
-        s.admit(&state(3, 0), 0, t0);
+        s.admit(&state(3, 0), 3, 0, t0);
         assert_eq!(s.poll(ms(500)), Some(3));
         assert_eq!(
-            s.admit(&state(3, 1), 0, ms(600)),
+            s.admit(&state(3, 1), 3, 0, ms(600)),
             Admission::Continue { seq_gap: 0 }
         );
         assert!(s.is_live());
         // A session whose states stopped is replaced by another without a poll in between.
         assert_eq!(
-            s.admit(&state(4, 0), 0, ms(900)),
+            s.admit(&state(4, 0), 4, 0, ms(900)),
             Admission::Start { previous: Some(3) }
         );
     }

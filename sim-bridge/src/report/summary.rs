@@ -120,6 +120,10 @@ pub struct RealtimeSummary {
     pub states_unanswered: u64,
     /// Plans received after the next state had been published (answered outside their tick).
     pub plans_after_next_state: usize,
+    /// Silences of the controller longer than two control periods (no plan received).
+    pub controller_silences: usize,
+    /// The longest of them, from the last plan before to the first after (s); 0 without one.
+    pub longest_silence_s: f64,
 }
 
 /// How the controller child process ended (co-process mode with a child).
@@ -375,5 +379,7 @@ fn realtime_summary(log: &RunLog, rt: &RealtimeLog) -> RealtimeSummary {
             .iter()
             .filter(|t| t.received_t >= t.t + period - DT_S / 2.0)
             .count(),
+        controller_silences: rt.plan_gaps_s.len(),
+        longest_silence_s: rt.plan_gaps_s.iter().copied().fold(0.0, f64::max),
     }
 }

@@ -100,6 +100,7 @@ fn synthetic_log() -> RunLog {
         realtime: Some(RealtimeLog {
             step_late_us,
             states_published: 31,
+            plan_gaps_s: vec![0.25, 0.4],
         }),
     }
 }
@@ -179,6 +180,7 @@ fn summary_of_a_synthetic_run() {
     assert_eq!(rt.step_late_us.max, 1500.0);
     assert_eq!(rt.step_late_us.p50, 10.0);
     assert_eq!((rt.states_published, rt.states_unanswered), (31, 1));
+    assert_eq!((rt.controller_silences, rt.longest_silence_s), (2, 0.4));
     assert_eq!(rt.plans_after_next_state, 1);
     assert!((s.min_lateral_separation_m.unwrap() - 0.02).abs() < 1e-12);
     assert!(s.feet_crossed);

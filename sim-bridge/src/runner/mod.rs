@@ -260,6 +260,9 @@ pub struct RealtimeLog {
     pub step_late_us: Vec<f64>,
     /// States published.
     pub states_published: u64,
+    /// Every silence of the controller longer than two control periods: the wall time from the
+    /// last plan received to the next (or to the end of the run) (s).
+    pub plan_gaps_s: Vec<f64>,
 }
 
 /// Everything recorded during a run.

@@ -64,6 +64,48 @@ pub fn set_fifo_priority(priority: i32) -> Result<(), String> {
     }
 }
 
+/// Watches for silences of the controller (see [`RealtimeLog::plan_gaps_s`]).
+#[derive(Default)]
+struct PlanGap {
+    last_plan: Option<Instant>,
+    silent: bool,
+}
+
+impl PlanGap {
+    /// Called every step: says once when the controller fell silent.
+    fn check(&mut self, now: Instant, start: Instant, silence: Duration) {
+        let since = self.last_plan.unwrap_or(start);
+        // Before the first plan the controller is starting: not a silence.
+        if self.silent || self.last_plan.is_none() || now - since <= silence {
+            return;
+        }
+        self.silent = true;
+        tracing::warn!(
+            "no plan for {:.0} ms (two control periods): the controller is silent; the robot \
+             executes its last plan, then stands",
+            (now - since).as_secs_f64() * 1e3
+        );
+    }
+
+    /// A plan arrived at `at`: ends a silence, recording its length.
+    fn plan_received(&mut self, at: Instant, gaps: &mut Vec<f64>) {
+        if let (true, Some(last)) = (self.silent, self.last_plan) {
+            let s = (at - last).as_secs_f64();
+            gaps.push(s);
+            tracing::info!("plans again after {:.0} ms of silence", s * 1e3);
+        }
+        self.silent = false;
+        self.last_plan = Some(at);
+    }
+
+    /// The run ended: a silence still going on is recorded up to `at`.
+    fn finish(&mut self, at: Instant, gaps: &mut Vec<f64>) {
+        if let (true, Some(last)) = (self.silent, self.last_plan) {
+            gaps.push((at - last).as_secs_f64());
+        }
+    }
+}
+
 /// Runs `scenario` in realtime (see the module documentation) against `link` until its end, a
 /// fall, or `stop` is raised (checked every step).
 pub fn run_realtime(
@@ -76,7 +118,12 @@ pub fn run_realtime(
     let mut rt = RealtimeLog {
         step_late_us: Vec::with_capacity(cl.total_steps as usize),
         states_published: 0,
+        plan_gaps_s: Vec::new(),
     };
+    // The controller is silent when no plan came for two control periods (a crash, a stall):
+    // the robot goes on with the plan it has, then stands, until plans come again.
+    let silence = Duration::from_secs_f64(2.0 * cl.steps_per_tick as f64 * DT_S);
+    let mut gap = PlanGap::default();
     // The states sent, with the instant each was published (indexed by seq).
     let mut sent: Vec<(RobotState, Instant)> = Vec::with_capacity(ticks);
     let mut plan = Plan::default(); // len 0: a safe stand until the first plan arrives
@@ -122,6 +169,7 @@ pub fn run_realtime(
                     reason,
                 })?;
                 cl.record(&incoming, state.t, Some(received - *published));
+                gap.plan_received(received, &mut rt.plan_gaps_s);
                 if !have_plan || incoming.state_seq > plan.state_seq {
                     plan = incoming;
                     have_plan = true;
@@ -138,6 +186,7 @@ pub fn run_realtime(
             }
         };
         rt.step_late_us.push((now - deadline).as_secs_f64() * 1e6);
+        gap.check(now, start, silence);
         if k % cl.steps_per_tick == 0 {
             let seq = sent.len() as u64;
             let t = cl.sim.t();
@@ -153,6 +202,7 @@ pub fn run_realtime(
         }
         cl.step(&plan, vel_ref);
     }
+    gap.finish(Instant::now(), &mut rt.plan_gaps_s);
     cl.log.realtime = Some(rt);
     link.finish(&mut cl.log);
     match result {

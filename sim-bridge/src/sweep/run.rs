@@ -274,7 +274,7 @@ enum Task<'a> {
 
 /// What a task of the middle phase gave.
 enum Done {
-    Reference(ReferenceWalk, Option<RunLog>),
+    Reference(ReferenceWalk, Option<Box<RunLog>>),
     Push(PushCase),
     Walk(WalkCaseReport),
 }
@@ -394,7 +394,7 @@ pub(super) fn run_all(ctx: &Context, opts: &SweepOptions) -> SweepReport {
                 "reference_walk",
                 &format!("{} steps, fell: {}", r.steps, r.fell),
             );
-            Done::Reference(r, log)
+            Done::Reference(r, log.map(Box::new))
         }
         Task::Standstill(angle) => {
             let setup = PushSetup {
