@@ -139,7 +139,8 @@ struct Args {
     /// Longest wait for the controller to be ready (ms) [default: 30000].
     #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u64).range(1..))]
     ready_timeout_ms: Option<u64>,
-    /// Realtime: run the bridge's loop under SCHED_FIFO at this priority (1-99) [default: off].
+    /// Run the bridge's loop under SCHED_FIFO at this priority (1-99), in either clock (the
+    /// controller child does not inherit it) [default: off].
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99))]
     rt_priority: Option<i32>,
     /// The controller writes every tick's MIQP there (miqp-instance/1 files).
@@ -428,18 +429,16 @@ fn run_coprocess(
             return Err(ExitCode::from(1));
         }
     };
+    // After the child started: it must not inherit the priority.
+    if let Some(p) = args.rt_priority {
+        match runner::set_fifo_priority(p) {
+            Ok(()) => tracing::info!(priority = p, "bridge loop under SCHED_FIFO"),
+            Err(e) => eprintln!("sim-bridge: warning: {e}"),
+        }
+    }
     let log = match scenario.clock {
         Clock::Lockstep => runner::run_lockstep_until(scenario, &mut cp, stop),
-        Clock::Realtime => {
-            // After the child started: it must not inherit the priority.
-            if let Some(p) = args.rt_priority {
-                match runner::set_fifo_priority(p) {
-                    Ok(()) => tracing::info!(priority = p, "bridge loop under SCHED_FIFO"),
-                    Err(e) => eprintln!("sim-bridge: warning: {e}"),
-                }
-            }
-            runner::run_realtime(scenario, &mut cp, stop)
-        }
+        Clock::Realtime => runner::run_realtime(scenario, &mut cp, stop),
     };
     // End the child before writing (the outputs record how it ended).
     let exit = cp.shutdown();

@@ -159,6 +159,7 @@ pub struct Coprocess {
     plan_timeout: Duration,
     incoming: Box<Plan>,
     round_trip: Option<Duration>,
+    received_ns: Option<u64>,
     last_plan_seq: Option<u64>,
 }
 
@@ -202,6 +203,7 @@ impl Coprocess {
             plan_timeout: opts.plan_timeout,
             incoming: Box::default(),
             round_trip: None,
+            received_ns: None,
             last_plan_seq: None,
         }
     }
@@ -328,6 +330,7 @@ impl PlanSource for Coprocess {
         loop {
             while self.link.receive_plan(&mut self.incoming).map_err(dis)? {
                 let got = Instant::now();
+                self.received_ns = Some(shared_types::monotonic_ns());
                 self.last_plan_seq = Some(self.incoming.seq);
                 if self.incoming.state_seq == state.seq {
                     *plan = *self.incoming;
@@ -353,6 +356,10 @@ impl PlanSource for Coprocess {
 
     fn round_trip(&self) -> Option<Duration> {
         self.round_trip
+    }
+
+    fn received_ns(&self) -> Option<u64> {
+        self.received_ns
     }
 
     fn finish(&mut self, log: &mut RunLog) {

@@ -58,13 +58,14 @@ pub fn write_plans_csv(path: &Path, log: &RunLog) -> Result<(), RunError> {
         writeln!(
             w,
             "state_seq,t_state,plan_seq,status,solve_us,nodes,qp_solves,gap,terminal_slack_m,\
-             received_t,round_trip_us,ipc_us"
+             received_t,round_trip_us,ipc_us,to_controller_us,before_solve_us,after_solve_us,\
+             to_bridge_us"
         )?;
         let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.1}"));
         for t in &log.ticks {
             writeln!(
                 w,
-                "{},{:.3},{},{},{},{},{},{:e},{:.6},{:.3},{},{}",
+                "{},{:.3},{},{},{},{},{},{:e},{:.6},{:.3},{},{},{},{},{},{}",
                 t.state_seq,
                 t.t,
                 t.plan_seq,
@@ -76,7 +77,11 @@ pub fn write_plans_csv(path: &Path, log: &RunLog) -> Result<(), RunError> {
                 t.terminal_slack,
                 t.received_t,
                 opt(t.round_trip_us),
-                opt(ipc_us(t))
+                opt(ipc_us(t)),
+                opt(t.legs.map(|l| l.to_controller_us)),
+                opt(t.legs.map(|l| l.before_solve_us)),
+                opt(t.legs.map(|l| l.after_solve_us)),
+                opt(t.legs.map(|l| l.to_bridge_us)),
             )?;
         }
         w.flush()

@@ -105,6 +105,35 @@ pub struct ControllerCounters {
     pub last: Telemetry,
 }
 
+/// Where the round trip outside the solve goes (µs), per leg ([`crate::runner::Legs`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LegsSummary {
+    /// The bridge published the state → the controller took it.
+    pub to_controller: LatencyStats,
+    /// The controller took it → its solve started.
+    pub before_solve: LatencyStats,
+    /// The solve ended → the plan was about to be sent.
+    pub after_solve: LatencyStats,
+    /// About to be sent → the bridge had it.
+    pub to_bridge: LatencyStats,
+    /// The four together (the round trip minus the solve, from the controller's own instants).
+    pub total: LatencyStats,
+}
+
+impl LegsSummary {
+    fn of(ticks: &[TickRecord]) -> Option<LegsSummary> {
+        let legs: Vec<_> = ticks.iter().filter_map(|t| t.legs).collect();
+        let stat = |f: fn(&crate::runner::Legs) -> f64| LatencyStats::of(legs.iter().map(f));
+        Some(LegsSummary {
+            to_controller: stat(|l| l.to_controller_us)?,
+            before_solve: stat(|l| l.before_solve_us)?,
+            after_solve: stat(|l| l.after_solve_us)?,
+            to_bridge: stat(|l| l.to_bridge_us)?,
+            total: stat(|l| l.total_us())?,
+        })
+    }
+}
+
 /// Timing of a realtime run.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RealtimeSummary {
@@ -205,6 +234,9 @@ pub struct Summary {
     pub ipc_us: Option<LatencyStats>,
     /// State→plan round trip including the solve (µs); `null` when not measured.
     pub round_trip_us: Option<LatencyStats>,
+    /// The round trip outside the solve leg by leg, over the plans from a solve; `null` when not
+    /// measured (in-process).
+    pub ipc_legs_us: Option<LegsSummary>,
     /// 1 ms steps executed with no planned state: a safe stand before the first plan or past
     /// the end of the plan being executed.
     pub stand_steps: u64,
@@ -330,6 +362,7 @@ pub fn summarize(scenario: &str, log: &RunLog) -> Summary {
                 .filter_map(ipc_us),
         ),
         round_trip_us: LatencyStats::of(log.ticks.iter().filter_map(|t| t.round_trip_us)),
+        ipc_legs_us: LegsSummary::of(&log.ticks),
         stand_steps: log.stand_steps,
         controller: log.controller.as_ref().map(controller_counters),
         realtime: log.realtime.as_ref().map(|rt| realtime_summary(log, rt)),

@@ -63,6 +63,13 @@ fn synthetic_log() -> RunLog {
             received_t: k as f64 * 0.1 + if k == 7 { 0.1 } else { 0.05 },
             // 100 µs of IPC per unit of k on top of the solve.
             round_trip_us: Some((1000 * (k + 1) + 100 * (k + 1)) as f64),
+            // Legs of 10, 20, 30 and 40 µs per unit of k (plan 0 has none).
+            legs: (k > 0).then_some(crate::runner::Legs {
+                to_controller_us: 10.0 * k as f64,
+                before_solve_us: 20.0 * k as f64,
+                after_solve_us: 30.0 * k as f64,
+                to_bridge_us: 40.0 * k as f64,
+            }),
         })
         .collect();
     let mut step_late_us = vec![10.0; 3000];
@@ -170,6 +177,12 @@ fn summary_of_a_synthetic_run() {
         })
     );
     assert_eq!(s.round_trip_us.unwrap().max, 33000.0);
+    let legs = s.ipc_legs_us.unwrap();
+    assert_eq!(
+        (legs.to_controller.max, legs.to_bridge.max),
+        (290.0, 1160.0)
+    );
+    assert_eq!(legs.total.max, 2900.0);
     let c = s.controller.unwrap();
     assert_eq!(
         (c.last.ticks, c.last.fallbacks, c.telemetry_samples),
@@ -221,6 +234,7 @@ fn files_of_a_synthetic_run() {
         "interrupted",
         "ipc_us",
         "round_trip_us",
+        "ipc_legs_us",
         "stand_steps",
         "controller",
         "realtime",
@@ -243,13 +257,14 @@ fn files_of_a_synthetic_run() {
     let plans = std::fs::read_to_string(dir.join("plans.csv")).unwrap();
     let lines: Vec<&str> = plans.lines().collect();
     assert_eq!(lines.len(), 31);
-    assert_eq!(lines[0].split(',').count(), 12);
+    assert_eq!(lines[0].split(',').count(), 16);
+    assert!(lines[2].ends_with(",10.0,20.0,30.0,40.0"), "{}", lines[2]);
     assert!(
         lines[1].starts_with("0,0.000,0,fallback,1000,"),
         "{}",
         lines[1]
     );
-    assert!(lines[1].ends_with(",1100.0,100.0"), "{}", lines[1]);
+    assert!(lines[1].ends_with(",1100.0,100.0,,,,"), "{}", lines[1]);
     for png in ["top_view.png", "timeseries.png"] {
         assert!(std::fs::metadata(dir.join(png)).unwrap().len() > 10_000);
     }

@@ -59,7 +59,7 @@ pub fn run_lockstep_until(
             t,
             reason,
         })?;
-        cl.record(&plan, t, source.round_trip());
+        cl.record(&plan, t, source.round_trip(), source.received_ns());
         cl.adopt(&plan);
         for _ in 0..cl.steps_per_tick {
             if cl.sim.step_count() >= cl.total_steps {

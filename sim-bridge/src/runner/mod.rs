@@ -62,6 +62,12 @@ pub trait PlanSource {
         None
     }
 
+    /// When the last plan was received, on `CLOCK_MONOTONIC` (ns), for sources that talk to
+    /// another process: with the plan's [`Plan::timing`] it breaks the round trip down.
+    fn received_ns(&self) -> Option<u64> {
+        None
+    }
+
     /// Called once at the end of a run (also an interrupted one) to add what the source knows
     /// (the controller's telemetry) to the log.
     fn finish(&mut self, _log: &mut RunLog) {}
@@ -239,6 +245,55 @@ pub struct TickRecord {
     /// Wall-clock time from publishing the state to receiving the plan (µs), when measured
     /// (co-process modes).
     pub round_trip_us: Option<f64>,
+    /// The round trip outside the solve, leg by leg (co-process modes, plans from a solve).
+    pub legs: Option<Legs>,
+}
+
+/// Where the state→plan round trip goes outside the solve (µs), from the instants the state and
+/// the plan carry ([`shared_types::PlanTiming`]) and the bridge's receipt; all on one
+/// `CLOCK_MONOTONIC`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Legs {
+    /// The bridge published the state → the controller took it.
+    pub to_controller_us: f64,
+    /// The controller took it → its solve started (state check, session, model and solver
+    /// update).
+    pub before_solve_us: f64,
+    /// The solve ended → the plan was written and about to be sent (plan extraction, claim).
+    pub after_solve_us: f64,
+    /// About to be sent → the bridge had it (send, notify, the bridge's wake-up and copy).
+    pub to_bridge_us: f64,
+}
+
+impl Legs {
+    /// The legs of `plan` received at `received_ns`; `None` when an instant is missing or out
+    /// of order (fallback plans have no solve; plans of other processes' clocks).
+    pub fn of(plan: &Plan, received_ns: u64) -> Option<Legs> {
+        let t = &plan.timing;
+        let chain = [
+            t.state_sent_ns,
+            t.received_ns,
+            t.solve_start_ns,
+            t.solve_end_ns,
+            t.published_ns,
+            received_ns,
+        ];
+        if chain[0] == 0 || chain.windows(2).any(|w| w[1] < w[0]) {
+            return None;
+        }
+        let us = |i: usize| (chain[i + 1] - chain[i]) as f64 * 1e-3;
+        Some(Legs {
+            to_controller_us: us(0),
+            before_solve_us: us(1),
+            after_solve_us: us(3),
+            to_bridge_us: us(4),
+        })
+    }
+
+    /// Their sum: the round trip minus the solve (µs).
+    pub fn total_us(&self) -> f64 {
+        self.to_controller_us + self.before_solve_us + self.after_solve_us + self.to_bridge_us
+    }
 }
 
 /// What the controller reported about itself over its telemetry (co-process modes).
@@ -368,7 +423,13 @@ impl<'a> Closed<'a> {
         self.sim.step_count() < self.total_steps && self.sim.fall_time().is_none()
     }
 
-    fn record(&mut self, plan: &Plan, state_t: f64, round_trip: Option<Duration>) {
+    fn record(
+        &mut self,
+        plan: &Plan,
+        state_t: f64,
+        round_trip: Option<Duration>,
+        received_ns: Option<u64>,
+    ) {
         self.log.ticks.push(TickRecord {
             t: state_t,
             state_seq: plan.state_seq,
@@ -381,6 +442,7 @@ impl<'a> Closed<'a> {
             terminal_slack: plan.terminal_slack,
             received_t: self.sim.t(),
             round_trip_us: round_trip.map(|d| d.as_secs_f64() * 1e6),
+            legs: received_ns.and_then(|ns| Legs::of(plan, ns)),
         });
     }
 

@@ -153,6 +153,7 @@ pub fn run_realtime(
                     }
                 }
                 let received = Instant::now();
+                let received_ns = shared_types::monotonic_ns();
                 let Some((state, published)) = sent.get(incoming.state_seq as usize) else {
                     return Err(RunError::InvalidPlan {
                         tick: incoming.state_seq,
@@ -168,7 +169,12 @@ pub fn run_realtime(
                     t: state.t,
                     reason,
                 })?;
-                cl.record(&incoming, state.t, Some(received - *published));
+                cl.record(
+                    &incoming,
+                    state.t,
+                    Some(received - *published),
+                    Some(received_ns),
+                );
                 gap.plan_received(received, &mut rt.plan_gaps_s);
                 if !have_plan || incoming.state_seq > plan.state_seq {
                     plan = incoming;
