@@ -382,6 +382,7 @@ impl Runtime {
 
     /// Answers a state of another robot side with a refusal, counted and logged between ticks.
     fn refuse(&mut self, state: &RobotState, live: u64) {
+        self.c.telemetry.states_received += 1;
         self.c.telemetry.sessions_refused += 1;
         self.c.events.refused = Some((state.session, live));
         if let Err(e) = self.ports.refuse(state, live, self.slot.next_plan_seq()) {
@@ -437,12 +438,15 @@ impl Runtime {
                 self.c.telemetry.rejections.seq_gaps += seq_gap;
                 None
             }
-            Admission::Start { previous } => {
+            Admission::Start {
+                previous,
+                ends_previous,
+            } => {
                 // A new robot side: nothing learnt from the previous one holds.
                 self.mpc.reset();
                 let t = &mut self.c.telemetry;
                 t.sessions_started += 1;
-                if previous.is_some_and(|_| self.sessions.end_reason().is_none()) {
+                if ends_previous {
                     t.sessions_ended += 1;
                 }
                 t.session = state.session;

@@ -45,8 +45,11 @@ pub enum Admission {
     },
     /// The first state of a new session: reset, then answer it.
     Start {
-        /// The session it replaces, if one was live or had just ended.
+        /// The session it replaces, if there was one.
         previous: Option<u64>,
+        /// That session was not over yet (its states had stopped for longer than the timeout,
+        /// unnoticed until now): it ends with this state.
+        ends_previous: bool,
     },
     /// A state of another session while `live` is live: answer with a refusal.
     Refuse {
@@ -134,6 +137,7 @@ impl Sessions {
             }
             other => {
                 let previous = other.map(|l| l.id);
+                let ends_previous = other.is_some_and(|l| l.ended.is_none());
                 self.live = Some(Live {
                     id: s.session,
                     publisher,
@@ -143,7 +147,10 @@ impl Sessions {
                     probed: false,
                     probed_for_other: None,
                 });
-                Admission::Start { previous }
+                Admission::Start {
+                    previous,
+                    ends_previous,
+                }
             }
         }
     }
@@ -235,7 +242,10 @@ mod tests {
         assert_eq!(s.admit(&state(0, 0), 1, 0, t0), Admission::NoSession);
         assert_eq!(
             s.admit(&state(7, 0), 7, 0, t0),
-            Admission::Start { previous: None }
+            Admission::Start {
+                previous: None,
+                ends_previous: false
+            }
         );
         assert_eq!(
             s.admit(&state(7, 1), 7, 0, ms(100)),
@@ -276,7 +286,10 @@ mod tests {
         // Over: the other robot side is served now.
         assert_eq!(
             s.admit(&state(9, 4), 9, 0, ms(400)),
-            Admission::Start { previous: Some(7) }
+            Admission::Start {
+                previous: Some(7),
+                ends_previous: false
+            }
         );
         assert_eq!(s.current(), 9);
         assert_eq!(s.live_publisher(), Some(9));
@@ -300,7 +313,10 @@ mod tests {
         // A session whose states stopped is replaced by another without a poll in between.
         assert_eq!(
             s.admit(&state(4, 0), 4, 0, ms(900)),
-            Admission::Start { previous: Some(3) }
+            Admission::Start {
+                previous: Some(3),
+                ends_previous: true
+            }
         );
     }
 }

@@ -286,7 +286,7 @@ fn a_second_robot_side_is_refused_then_served_afresh_once_the_first_is_gone() {
     assert_ne!(first.status, PlanStatus::Fallback, "a fresh solve");
     assert_eq!(first.t_start, standing(1).t);
     let t = b.telemetry_until(|t| t.session == b.session() && t.ticks >= 6);
-    assert_eq!(t.sessions_started, 2);
+    assert_eq!((t.sessions_started, t.sessions_ended), (2, 1));
     assert_eq!(
         t.allocations_last_tick,
         first.clarabel_solves as u64 + 2,
