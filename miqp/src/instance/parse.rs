@@ -204,8 +204,9 @@ impl Reader<'_> {
     fn problem(&self, obj: &Map<String, Value>) -> Result<Problem, InstanceError> {
         let n = self.usize(self.get(obj, "n")?, "`n`".to_string())?;
         let m = self.usize(self.get(obj, "m")?, "`m`".to_string())?;
-        let p = self.coo(self.get(obj, "P")?, "P", n, "n", n, true)?;
-        let a = self.coo(self.get(obj, "A")?, "A", m, "m", n, false)?;
+        // The arrays of length n and m first: they bound the sizes by the file's own length
+        // before anything is allocated by them (a huge `n` with few entries is a size error,
+        // not an allocation failure).
         let q = self.f64s(self.get(obj, "q")?, "q")?;
         if q.len() != n {
             return Err(self.err(InstanceErrorKind::Length {
@@ -227,6 +228,8 @@ impl Reader<'_> {
             f64::NEG_INFINITY,
         )?;
         let var_upper = self.bounds(self.get(obj, "var_upper")?, "var_upper", n, f64::INFINITY)?;
+        let p = self.coo(self.get(obj, "P")?, "P", n, "n", n, true)?;
+        let a = self.coo(self.get(obj, "A")?, "A", m, "m", n, false)?;
         let binary = self.usizes(self.get(obj, "binary")?, "binary")?;
         for (i, &b) in binary.iter().enumerate() {
             if b >= n {

@@ -195,6 +195,26 @@ fn malformed_files_name_the_field() {
     );
 }
 
+/// Found by `tests/fuzz_instance.rs`: a huge `n` or `m` was used to size the sparse matrices
+/// before any array was checked against it (`n = 2^64 − 1` overflowed `n + 1` and panicked on an
+/// index, `n = 2^53` aborted the process on a failed allocation of 2^56 bytes). The arrays of
+/// those lengths are checked first now.
+#[test]
+fn huge_sizes_are_length_errors() {
+    for n in [u64::MAX, 1u64 << 53, 1_000_000_000] {
+        let msg = broken(|v| v["n"] = json!(n));
+        assert!(
+            msg.ends_with(&format!("field `q` has 3 entries, expected {n}")),
+            "{msg}"
+        );
+        let msg = broken(|v| v["m"] = json!(n));
+        assert!(
+            msg.ends_with(&format!("field `lower` has 2 entries, expected {n}")),
+            "{msg}"
+        );
+    }
+}
+
 #[test]
 fn result_json_has_the_contract_fields() {
     let p = sample();

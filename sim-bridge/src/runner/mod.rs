@@ -429,12 +429,25 @@ impl<'a> Closed<'a> {
     }
 }
 
-fn finite(v: &[f64]) -> bool {
-    v.iter().all(|x| x.is_finite())
+/// Largest magnitude of a plan value the bridge executes (m, m/s, m/s², m/s³, s): far beyond
+/// any robot, and small enough that integrating over a period of at most [`MAX_PLAN_PERIOD_S`]
+/// stays finite.
+pub const MAX_PLAN_VALUE: f64 = 1e6;
+
+/// Longest plan period the bridge executes (s).
+pub const MAX_PLAN_PERIOD_S: f64 = 10.0;
+
+/// Every value is finite and at most [`MAX_PLAN_VALUE`] in magnitude.
+fn usable(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite() && x.abs() <= MAX_PLAN_VALUE)
 }
 
-/// Structural checks on a received plan (it must be executable from `state` on).
-fn check_plan(plan: &Plan, state: &RobotState) -> Result<(), String> {
+/// Structural checks on a received plan (it must be executable from `state` on): 1 to
+/// `MAX_PREVIEW + 1` samples, at most `MAX_FOOTSTEPS` footsteps, a period of 1 ms to
+/// [`MAX_PLAN_PERIOD_S`], a start no later than the state, the robot's CoM height, and every
+/// value of the valid samples and footsteps finite and at most [`MAX_PLAN_VALUE`] in magnitude
+/// (the CoP and the support bounds included: a CoP plan is executed from its CoP).
+pub fn check_plan(plan: &Plan, state: &RobotState) -> Result<(), String> {
     let len = plan.len as usize;
     // A single sample is the controller's "no valid plan yet" answer: the executor stands.
     if !(1..=MAX_PREVIEW + 1).contains(&len) {
@@ -449,8 +462,11 @@ fn check_plan(plan: &Plan, state: &RobotState) -> Result<(), String> {
             plan.footstep_count
         ));
     }
-    if !(plan.period.is_finite() && plan.period >= DT_S) {
-        return Err(format!("period = {}, must be at least 1 ms", plan.period));
+    if !(plan.period >= DT_S && plan.period <= MAX_PLAN_PERIOD_S) {
+        return Err(format!(
+            "period = {}, must be between 1 ms and {MAX_PLAN_PERIOD_S} s",
+            plan.period
+        ));
     }
     if !plan.t_start.is_finite() || plan.t_start > state.t + 1e-9 {
         return Err(format!(
@@ -458,25 +474,34 @@ fn check_plan(plan: &Plan, state: &RobotState) -> Result<(), String> {
             plan.t_start, state.t
         ));
     }
-    if (plan.com_height - state.com_height).abs() > 1e-6 {
+    if !((plan.com_height - state.com_height).abs() <= 1e-6) {
         return Err(format!(
             "com_height = {}, the robot's is {}",
             plan.com_height, state.com_height
         ));
     }
     for (j, s) in plan.samples().iter().enumerate() {
-        let ok = finite(&s.com_pos)
-            && finite(&s.com_vel)
-            && finite(&s.com_acc)
-            && finite(&s.jerk)
-            && finite(&s.feet[0].pos)
-            && finite(&s.feet[1].pos);
+        let ok = [
+            s.com_pos, s.com_vel, s.com_acc, s.jerk, s.cop, s.upper, s.lower,
+        ]
+        .iter()
+        .chain([&s.feet[0].pos, &s.feet[1].pos])
+        .all(|v| usable(v));
         if !ok {
-            return Err(format!("sample {j} holds a non-finite value"));
+            return Err(format!(
+                "sample {j} holds a value that is not finite or exceeds {MAX_PLAN_VALUE:e}"
+            ));
         }
     }
-    if let Some(i) = plan.footsteps().iter().position(|f| !finite(&f.pos)) {
-        return Err(format!("footstep {i} has a non-finite position"));
+    if let Some(i) = plan
+        .footsteps()
+        .iter()
+        .position(|f| !(usable(&f.pos) && usable(&[f.t])))
+    {
+        return Err(format!(
+            "footstep {i} has a time or position that is not finite or exceeds \
+             {MAX_PLAN_VALUE:e}"
+        ));
     }
     Ok(())
 }
