@@ -31,14 +31,45 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 pub mod layers;
+mod pair;
 
 pub use layers::{check_roles, Document, Origin, Override, OverrideError, Role};
+pub use pair::history_window;
 
 /// The path rule, as the command lines' `--help` states it (see the module docs).
 pub const PATH_RULE_HELP: &str = "Paths given on the command line are relative to the working \
 directory; paths written inside a file (extends, a scenario's robot and controller) are relative \
 to the directory of that file. A file may start with extends = \"other.toml\" and give only what \
 differs from it.";
+
+/// Longest duration a time setting in milliseconds may hold (one hour): `solver.deadline_ms`,
+/// `runtime.hard_deadline_ms`, `runtime.debug_delay_ms`, `controller solve --time-limit-ms`.
+/// (Longer ones overflowed the conversion to a `Duration` or the deadline's `Instant`.)
+pub const MAX_DURATION_MS: f64 = 3_600_000.0;
+
+/// Longest control period, `horizon.period_s` (s).
+pub const MAX_PERIOD_S: f64 = 1.0;
+
+/// Largest cost weight (`[weights]`): heavier ones overflowed the model's Hessian.
+pub const MAX_WEIGHT: f64 = 1e9;
+
+/// The ranges of a robot file's values (SI units), far beyond any walking robot; values
+/// outside them overflowed the model's numbers (e.g. a tiny CoM height makes the pendulum's
+/// `cosh(ωT)` infinite). `(field, smallest, largest)`, the smallest excluded when it is 0.
+const ROBOT_RANGES: &[(&str, f64, f64)] = &[
+    ("mass_kg", 0.0, 1e5),
+    ("com_height_m", 0.01, 10.0),
+    ("gravity_mps2", 0.0, 100.0),
+    ("nominal_foot_width_m", 0.0, 10.0),
+    ("foot.length_m", 0.0, 10.0),
+    ("foot.width_m", 0.0, 10.0),
+    ("limits.max_step_length_m", 0.0, 10.0),
+    ("limits.max_step_width_m", 0.0, 10.0),
+    ("limits.max_leg_span_m", 0.0, 20.0),
+    ("limits.max_swing_velocity_mps", 0.0, 100.0),
+    ("limits.min_single_support_s", 0.0, 10.0),
+    ("limits.min_double_support_s", 0.0, 10.0),
+];
 
 /// A configuration file that could not be used.
 #[derive(Debug, Clone, PartialEq)]
@@ -155,6 +186,36 @@ impl<'a> Checker<'a> {
             Ok(())
         } else {
             Err(self.err(field, format!("must be a finite number ≥ 0, got {v}")))
+        }
+    }
+
+    /// `v` is finite, > 0 and ≤ `max`.
+    pub fn positive_at_most(&self, field: &str, v: f64, max: f64) -> Result<(), ConfigError> {
+        if v.is_finite() && v > 0.0 && v <= max {
+            Ok(())
+        } else {
+            Err(self.err(field, format!("must be > 0 and at most {max}, got {v}")))
+        }
+    }
+
+    /// `v` is finite, ≥ 0 and ≤ `max`.
+    pub fn non_negative_at_most(&self, field: &str, v: f64, max: f64) -> Result<(), ConfigError> {
+        if v.is_finite() && (0.0..=max).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.err(field, format!("must be between 0 and {max}, got {v}")))
+        }
+    }
+
+    /// `v` is finite and in `[min, max]`, or in `(0, max]` when `min` is 0.
+    pub fn within(&self, field: &str, v: f64, min: f64, max: f64) -> Result<(), ConfigError> {
+        if min == 0.0 {
+            return self.positive_at_most(field, v, max);
+        }
+        if v.is_finite() && (min..=max).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.err(field, format!("must be between {min} and {max}, got {v}")))
         }
     }
 
@@ -301,23 +362,31 @@ impl RobotConfig {
 
     /// Checks every value, naming errors through `c`.
     pub fn check(&self, c: &Checker<'_>) -> Result<(), ConfigError> {
-        c.positive("mass_kg", self.mass_kg)?;
-        c.positive("com_height_m", self.com_height_m)?;
-        c.positive("gravity_mps2", self.gravity_mps2)?;
-        c.positive("nominal_foot_width_m", self.nominal_foot_width_m)?;
-        c.positive("foot.length_m", self.foot.length_m)?;
-        c.positive("foot.width_m", self.foot.width_m)?;
+        if self.name.trim().is_empty() {
+            return Err(c.err("name", "must not be empty".to_string()));
+        }
         let l = &self.limits;
-        c.positive("limits.max_step_length_m", l.max_step_length_m)?;
-        c.positive("limits.max_step_width_m", l.max_step_width_m)?;
-        c.positive("limits.max_leg_span_m", l.max_leg_span_m)?;
+        let values = [
+            self.mass_kg,
+            self.com_height_m,
+            self.gravity_mps2,
+            self.nominal_foot_width_m,
+            self.foot.length_m,
+            self.foot.width_m,
+            l.max_step_length_m,
+            l.max_step_width_m,
+            l.max_leg_span_m,
+            l.max_swing_velocity_mps,
+            l.min_single_support_s,
+            l.min_double_support_s,
+        ];
+        for (&(field, min, max), v) in ROBOT_RANGES.iter().zip(values) {
+            c.within(field, v, min, max)?;
+        }
         c.non_negative(
             "limits.min_lateral_separation_m",
             l.min_lateral_separation_m,
         )?;
-        c.positive("limits.max_swing_velocity_mps", l.max_swing_velocity_mps)?;
-        c.positive("limits.min_single_support_s", l.min_single_support_s)?;
-        c.positive("limits.min_double_support_s", l.min_double_support_s)?;
         if l.min_lateral_separation_m >= l.max_step_width_m {
             return Err(c.err(
                 "limits.min_lateral_separation_m",
@@ -348,12 +417,15 @@ impl RobotConfig {
                 }
             }
         }
-        if self.nominal_foot_width_m > l.max_step_width_m {
+        // Standing: the feet side by side at the nominal width must be a stance the limits allow.
+        let w = self.nominal_foot_width_m;
+        if w > l.max_step_width_m || w > l.max_leg_span_m || w < l.min_lateral_separation_m {
             return Err(c.err(
                 "nominal_foot_width_m",
                 format!(
-                    "must not exceed limits.max_step_width_m = {}, got {}",
-                    l.max_step_width_m, self.nominal_foot_width_m
+                    "must lie between limits.min_lateral_separation_m = {} and the smaller of \
+                     limits.max_step_width_m = {} and limits.max_leg_span_m = {}, got {w}",
+                    l.min_lateral_separation_m, l.max_step_width_m, l.max_leg_span_m
                 ),
             ));
         }
@@ -718,7 +790,7 @@ impl ControllerConfig {
     /// Checks every value, naming errors through `c`.
     pub fn check(&self, c: &Checker<'_>) -> Result<(), ConfigError> {
         let h = &self.horizon;
-        c.positive("horizon.period_s", h.period_s)?;
+        c.positive_at_most("horizon.period_s", h.period_s, MAX_PERIOD_S)?;
         c.positive("horizon.binary_period_s", h.binary_period_s)?;
         if h.steps == 0 || h.steps > shared_types::MAX_PREVIEW {
             return Err(c.err(
@@ -750,20 +822,25 @@ impl ControllerConfig {
             ));
         }
         let w = &self.weights;
-        c.non_negative("weights.balance", w.balance)?;
-        c.non_negative("weights.tracking", w.tracking)?;
+        let weight = |field: &str, v: f64| c.non_negative_at_most(field, v, MAX_WEIGHT);
+        weight("weights.balance", w.balance)?;
+        weight("weights.tracking", w.tracking)?;
         for i in 0..2 {
-            c.non_negative("weights.track_position", w.track_position[i])?;
-            c.non_negative("weights.track_velocity", w.track_velocity[i])?;
-            c.non_negative("weights.track_acceleration", w.track_acceleration[i])?;
-            c.non_negative("weights.track_mean_velocity", w.track_mean_velocity[i])?;
-            c.non_negative("weights.position_lead_m", w.position_lead_m[i])?;
+            weight("weights.track_position", w.track_position[i])?;
+            weight("weights.track_velocity", w.track_velocity[i])?;
+            weight("weights.track_acceleration", w.track_acceleration[i])?;
+            weight("weights.track_mean_velocity", w.track_mean_velocity[i])?;
+            c.non_negative_at_most("weights.position_lead_m", w.position_lead_m[i], 10.0)?;
         }
-        c.positive("weights.jerk", w.jerk)?;
-        c.positive("weights.cop_rate", w.cop_rate)?;
-        c.non_negative("weights.single_support", w.single_support)?;
-        c.non_negative("weights.step", w.step)?;
-        c.positive("weights.terminal_dcm_slack", w.terminal_dcm_slack)?;
+        c.positive_at_most("weights.jerk", w.jerk, MAX_WEIGHT)?;
+        c.positive_at_most("weights.cop_rate", w.cop_rate, MAX_WEIGHT)?;
+        weight("weights.single_support", w.single_support)?;
+        weight("weights.step", w.step)?;
+        c.positive_at_most(
+            "weights.terminal_dcm_slack",
+            w.terminal_dcm_slack,
+            MAX_WEIGHT,
+        )?;
         c.non_negative(
             "constraints.terminal_dcm_margin_m",
             self.constraints.terminal_dcm_margin_m,
@@ -778,7 +855,7 @@ impl ControllerConfig {
         let s = &self.solver;
         c.non_negative("solver.rel_gap", s.rel_gap)?;
         c.non_negative("solver.abs_gap", s.abs_gap)?;
-        c.non_negative("solver.deadline_ms", s.deadline_ms)?;
+        c.non_negative_at_most("solver.deadline_ms", s.deadline_ms, MAX_DURATION_MS)?;
         if s.max_nodes == 0 {
             return Err(c.err("solver.max_nodes", "must be at least 1".to_string()));
         }
@@ -822,7 +899,11 @@ impl ControllerConfig {
                 ),
             ));
         }
-        c.non_negative("runtime.hard_deadline_ms", r.hard_deadline_ms)?;
+        c.non_negative_at_most(
+            "runtime.hard_deadline_ms",
+            r.hard_deadline_ms,
+            MAX_DURATION_MS,
+        )?;
         if r.hard_deadline_ms > 0.0
             && self.solver.deadline_ms > 0.0
             && r.hard_deadline_ms <= self.solver.deadline_ms
@@ -862,7 +943,7 @@ impl ControllerConfig {
                 ),
             ));
         }
-        c.non_negative("runtime.debug_delay_ms", r.debug_delay_ms)?;
+        c.non_negative_at_most("runtime.debug_delay_ms", r.debug_delay_ms, MAX_DURATION_MS)?;
         Ok(())
     }
 }

@@ -194,17 +194,7 @@ impl Mpc {
         setup: Option<miqp::ThreadSetup>,
     ) -> Result<Self, MpcError> {
         let t = cfg.horizon.period_s;
-        let l = &robot.limits;
-        let span = l.max_step_length_m.max(l.max_step_width_m);
-        let window = [
-            l.min_single_support_s / t,
-            l.min_double_support_s / t,
-            2.0 * span / (l.max_swing_velocity_mps * t),
-        ]
-        .into_iter()
-        .fold(0.0f64, f64::max)
-        .ceil() as usize
-            + 2;
+        let window = crate::config::history_window(robot, t);
         if window >= HISTORY_LEN {
             return Err(MpcError::Config(format!(
                 "the longest history window is {window} control periods, more than the {HISTORY_LEN} kept"
@@ -219,7 +209,11 @@ impl Mpc {
             )));
         }
         let model = WalkingModel::new(robot, cfg);
-        let problem = model.problem();
+        let problem = model.try_problem().map_err(|e| {
+            MpcError::Config(format!(
+                "the model's numbers overflow with these weights and robot values ({e:?})"
+            ))
+        })?;
         let mut solver = BranchAndBound::with_thread_setup(&problem, cfg.solver.settings(), setup)
             .map_err(MpcError::Setup)?;
         solver

@@ -189,7 +189,13 @@ impl Runtime {
     /// allocates happens here.
     fn start(opts: &RunOptions, cancel: &miqp::CancelToken) -> Result<Runtime, RunError> {
         let robot = RobotConfig::load_with(&opts.robot, &opts.overrides).map_err(err)?;
-        let cfg = ControllerConfig::load_with(&opts.controller, &opts.overrides).map_err(err)?;
+        let cfg = ControllerConfig::load_for_robot(
+            &opts.controller,
+            &opts.overrides,
+            &robot,
+            &opts.robot,
+        )
+        .map_err(err)?;
         let rtc = cfg.runtime;
 
         let pool = alloc::reserve_pool(rtc.alloc_pool_kib * 1024).map_err(err)?;

@@ -277,7 +277,8 @@ impl Scenario {
         let robot_path = resolve(doc, &file.robot, "robot", &c)?;
         let controller_path = resolve(doc, &file.controller, "controller", &c)?;
         let robot = RobotConfig::load_with(&robot_path, overrides)?;
-        let controller = ControllerConfig::load_with(&controller_path, overrides)?;
+        let controller =
+            ControllerConfig::load_for_robot(&controller_path, overrides, &robot, &robot_path)?;
 
         let mut initial = InitialState::standing(&robot);
         if let Some(ini) = &file.initial {

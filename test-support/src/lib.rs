@@ -9,6 +9,7 @@
 //!   [`output`], a command's exit code and output as text.
 //! - [`states`]: robot states the tests start from.
 //! - [`csv`]: the CSV outputs of a run, read by column name.
+//! - [`mutate`]: mutated TOML text for the property tests of the file loaders.
 //!
 //! The crate depends on `controller` and `shared-types`: integration tests (`tests/*.rs`) of any
 //! crate may use it, and so may unit tests of crates that `test-support` does not depend on
@@ -18,6 +19,7 @@
 pub mod config;
 pub mod csv;
 pub mod ipc;
+pub mod mutate;
 pub mod paths;
 pub mod process;
 pub mod scratch;

@@ -264,8 +264,21 @@ impl Document {
     /// (the top file when that cannot be told, e.g. for a missing key) and the field.
     pub fn deserialize<T: serde::de::DeserializeOwned>(&self) -> Result<T, ConfigError> {
         if let Some(text) = &self.single {
-            return parse_toml(&self.top, text);
+            // The file's own text gives the line; the field comes from the merged values
+            // (toml's message names a key only for some errors: for a value of the wrong type
+            // it quotes the value, `floating point `NaN``).
+            return parse_toml(&self.top, text).map_err(|mut e| {
+                if let Err(merged) = self.deserialize_merged::<T>() {
+                    e.field = merged.field;
+                }
+                e
+            });
         }
+        self.deserialize_merged()
+    }
+
+    /// [`Document::deserialize`] of the merged values written out as TOML.
+    fn deserialize_merged<T: serde::de::DeserializeOwned>(&self) -> Result<T, ConfigError> {
         let text = toml::to_string(&self.table).map_err(|e| ConfigError {
             file: self.top.clone(),
             field: String::new(),
@@ -401,6 +414,12 @@ fn parse_chain(path: &Path, text: &str, seen: &mut Vec<PathBuf>) -> Result<Docum
     if seen.len() >= MAX_DEPTH {
         return Err(err(format!(
             "more than {MAX_DEPTH} files extend each other"
+        )));
+    }
+    if !base.is_file() {
+        return Err(err(format!(
+            "no file {} (a path in a file is relative to its directory)",
+            base.display()
         )));
     }
     seen.push(id);
@@ -637,6 +656,11 @@ mod tests {
         assert_eq!(e.field, EXTENDS);
         std::fs::write(d.join("e.toml"), "extends = \"none.toml\"\n").unwrap();
         let e = Document::load(&d.join("e.toml")).unwrap_err();
+        // The extending file and its field are named, with the file it names.
+        assert_eq!(
+            (e.file.as_path(), e.field.as_str()),
+            (d.join("e.toml").as_path(), EXTENDS)
+        );
         assert!(e.to_string().contains("none.toml"), "{e}");
         let _ = std::fs::remove_dir_all(d);
     }

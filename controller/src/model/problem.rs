@@ -7,6 +7,13 @@ impl WalkingModel {
     /// The MIQP with the current numbers, in the solver's generic form (allocates: set-up and
     /// `--dump-miqp` only).
     pub fn problem(&self) -> miqp::Problem {
+        self.try_problem()
+            .expect("the model's numbers are finite (Mpc::new checks them)")
+    }
+
+    /// [`WalkingModel::problem`], or the error of a matrix whose numbers are not finite (values
+    /// of the configuration so large or so small that the model overflows).
+    pub fn try_problem(&self) -> Result<miqp::Problem, miqp::SparseError> {
         use miqp::SparseMatrix;
         let n = self.layout.n;
         let m = self.rows();
@@ -18,19 +25,18 @@ impl WalkingModel {
         };
         let (pr, pc, pv) = split(&self.structure.p);
         let (ar, ac, av) = split(&self.structure.a);
-        miqp::Problem {
+        Ok(miqp::Problem {
             n,
-            p: SparseMatrix::upper_triangular_from_triplets(n, &pr, &pc, &pv)
-                .expect("model Hessian is upper triangular"),
+            p: SparseMatrix::upper_triangular_from_triplets(n, &pr, &pc, &pv)?,
             q: self.q.clone(),
             r: self.r,
-            a: SparseMatrix::from_triplets(m, n, &ar, &ac, &av).expect("model rows are in range"),
+            a: SparseMatrix::from_triplets(m, n, &ar, &ac, &av)?,
             lower: self.lower.clone(),
             upper: self.upper.clone(),
             var_lower: self.var_lower.clone(),
             var_upper: self.var_upper.clone(),
             binary: self.layout.binaries().collect(),
-        }
+        })
     }
 
     /// Rows of `x` that are violated by more than `tol`, with their family.

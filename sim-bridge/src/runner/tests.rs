@@ -79,13 +79,37 @@ fn malformed_plans_and_source_errors_stop_the_run() {
                 0 => p.len = 0,
                 1 => p.t_start = s.t + 0.1,
                 2 => p.samples[3].jerk[1] = f64::NAN,
+                // Found by tests/fuzz_plan.rs: a CoP plan's CoP was not checked (a NaN one
+                // was executed as a corner of the support), nor a NaN CoM height, nor values
+                // so large that the integration over a period overflows.
+                3 => {
+                    p.input = shared_types::PlanInput::Cop;
+                    p.samples[1].cop[0] = f64::NAN;
+                }
+                4 => p.com_height = f64::NAN,
+                5 => p.samples[2].com_vel[0] = 1e300,
+                6 => p.period = 1e300,
+                7 => p.footsteps[0].t = f64::INFINITY,
                 _ => return Err(PlanSourceError::NoPlan("solver crashed".into())),
+            }
+            if self.0 == 7 {
+                p.footstep_count = 1;
             }
             Ok(())
         }
     }
     let sc = scenario(0.3);
-    for (k, needle) in [(0, "len"), (1, "t_start"), (2, "sample 3"), (3, "crashed")] {
+    for (k, needle) in [
+        (0, "len"),
+        (1, "t_start"),
+        (2, "sample 3"),
+        (3, "sample 1"),
+        (4, "com_height = NaN"),
+        (5, "sample 2"),
+        (6, "period = 1e300"),
+        (7, "footstep 0"),
+        (8, "crashed"),
+    ] {
         let e = run_lockstep(&sc, &mut Bad(k)).unwrap_err();
         assert!(e.to_string().contains(needle), "{e}");
     }

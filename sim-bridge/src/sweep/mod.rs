@@ -136,7 +136,12 @@ impl Context {
         let robot_path = abs(&opts.robot);
         let controller_path = abs(&opts.controller);
         let robot = RobotConfig::load_with(&robot_path, &opts.overrides)?;
-        let controller = ControllerConfig::load_with(&controller_path, &opts.overrides)?;
+        let controller = ControllerConfig::load_for_robot(
+            &controller_path,
+            &opts.overrides,
+            &robot,
+            &robot_path,
+        )?;
         Ok(Context {
             robot_path,
             controller_path,
