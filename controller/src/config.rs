@@ -136,6 +136,17 @@ fn field_from_message(msg: &str) -> String {
     parts.next().map(str::to_string).unwrap_or_default()
 }
 
+/// A number as an error message shows it: in scientific notation when very large or small
+/// (`1e308`, not its 309 digits).
+pub fn num(v: f64) -> String {
+    let a = v.abs();
+    if a.is_finite() && a != 0.0 && !(1e-4..1e6).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 /// Checks values after parsing; each check names the field it guards (used by every file this
 /// workspace reads: robot, controller, scenario).
 pub struct Checker<'a> {
@@ -176,7 +187,7 @@ impl<'a> Checker<'a> {
         if v.is_finite() && v > 0.0 {
             Ok(())
         } else {
-            Err(self.err(field, format!("must be a positive number, got {v}")))
+            Err(self.err(field, format!("must be a positive number, got {}", num(v))))
         }
     }
 
@@ -185,7 +196,10 @@ impl<'a> Checker<'a> {
         if v.is_finite() && v >= 0.0 {
             Ok(())
         } else {
-            Err(self.err(field, format!("must be a finite number ≥ 0, got {v}")))
+            Err(self.err(
+                field,
+                format!("must be a finite number ≥ 0, got {}", num(v)),
+            ))
         }
     }
 
@@ -194,7 +208,10 @@ impl<'a> Checker<'a> {
         if v.is_finite() && v > 0.0 && v <= max {
             Ok(())
         } else {
-            Err(self.err(field, format!("must be > 0 and at most {max}, got {v}")))
+            Err(self.err(
+                field,
+                format!("must be > 0 and at most {}, got {}", num(max), num(v)),
+            ))
         }
     }
 
@@ -203,7 +220,10 @@ impl<'a> Checker<'a> {
         if v.is_finite() && (0.0..=max).contains(&v) {
             Ok(())
         } else {
-            Err(self.err(field, format!("must be between 0 and {max}, got {v}")))
+            Err(self.err(
+                field,
+                format!("must be between 0 and {}, got {}", num(max), num(v)),
+            ))
         }
     }
 
@@ -215,7 +235,15 @@ impl<'a> Checker<'a> {
         if v.is_finite() && (min..=max).contains(&v) {
             Ok(())
         } else {
-            Err(self.err(field, format!("must be between {min} and {max}, got {v}")))
+            Err(self.err(
+                field,
+                format!(
+                    "must be between {} and {}, got {}",
+                    num(min),
+                    num(max),
+                    num(v)
+                ),
+            ))
         }
     }
 

@@ -73,7 +73,8 @@ impl LastValidPlan {
 
     /// Fills `out` with the fallback answer to `state`, numbered `seq`, status
     /// [`PlanStatus::Fallback`] (solver figures zero, gap infinite):
-    /// - with a stored plan: that plan re-sampled from the period boundary nearest `state.t`
+    /// - with a stored plan: that plan re-sampled from the last period boundary at or before
+    ///   `state.t` (to 1e-9 of a period: never after it, which the robot side would refuse)
     ///   (sample `j` is the stored sample `j + shift`, the last one repeating, held with zero
     ///   jerk or, in a CoP plan, with the CoP under the CoM), keeping only the footsteps still
     ///   ahead; a non-finite `state.t` keeps the stored start;
@@ -104,7 +105,8 @@ impl LastValidPlan {
 fn resample(last: &Plan, t: f64, out: &mut Plan) {
     let len = last.len as usize;
     let shift = if t.is_finite() && last.period > 0.0 {
-        ((t - last.t_start) / last.period).round().max(0.0) as usize
+        // Floor, not round: a start after the state would not answer it.
+        ((t - last.t_start) / last.period + 1e-9).floor().max(0.0) as usize
     } else {
         0
     };
@@ -472,6 +474,12 @@ mod tests {
         assert_eq!(out.samples[2].jerk, [0.0, 0.0]);
         assert_eq!(out.footsteps().len(), 1);
         assert_eq!(out.footsteps()[0].t, 1.3);
+        // Found by tests/fuzz_state.rs: a time past the middle of a period was rounded up to
+        // the next boundary, a plan starting after the state it answers.
+        lv.fallback_into(&state(9, 1.27), 5, &mut out);
+        assert!((out.t_start - 1.2).abs() < 1e-12, "{}", out.t_start);
+        lv.fallback_into(&state(9, 1.3 - 1e-12), 5, &mut out);
+        assert!((out.t_start - 1.3).abs() < 1e-9, "{}", out.t_start);
         // A NaN time keeps the stored start.
         let mut s = state(8, f64::NAN);
         s.com_pos[0] = f64::NAN;

@@ -159,6 +159,10 @@ pub struct Scenario {
     pub fall_distance_m: f64,
 }
 
+/// Longest scenario, `duration_s` (s): one day (the log holds a row per 1 ms step; a longer
+/// run does not fit in memory).
+pub const MAX_DURATION_S: f64 = 86_400.0;
+
 /// Tolerance on times (s), well below the 1 ms simulation step.
 const T_TOL: f64 = 1e-9;
 
@@ -227,7 +231,7 @@ impl Scenario {
         if file.name.trim().is_empty() {
             return Err(c.err("name", "must not be empty".into()));
         }
-        c.positive("duration_s", file.duration_s)?;
+        c.positive_at_most("duration_s", file.duration_s, MAX_DURATION_S)?;
         let clock = match file.clock.as_str() {
             "lockstep" => Clock::Lockstep,
             "realtime" => Clock::Realtime,
@@ -627,7 +631,13 @@ mod tests {
         assert_err(
             &good.replace("duration_s = 6.0", "duration_s = -6.0"),
             "duration_s",
-            "positive",
+            "at most 86400, got -6",
+        );
+        // A duration of 1e300 s passed and overflowed the log's capacity when run.
+        assert_err(
+            &good.replace("duration_s = 6.0", "duration_s = 1e300"),
+            "duration_s",
+            "at most 86400, got 1e300",
         );
         assert_err(
             &good.replace("clock = \"lockstep\"", "clock = \"wallclock\""),

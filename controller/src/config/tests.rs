@@ -326,3 +326,73 @@ fn binary_period_must_divide_horizon() {
     cfg.horizon.binary_period_s = 0.2;
     cfg.validate(Path::new("c.toml")).unwrap();
 }
+
+/// Found by `tests/fuzz_config.rs`: a value of the wrong type in a file read alone was reported
+/// under the value toml quotes (field `NaN`), not its key; weights and time settings had no
+/// upper bound (a weight of 1e308 made the model's Hessian infinite and panicked `Mpc::new`, a
+/// deadline of 1e300 ms panicked the conversion to a `Duration`).
+#[test]
+fn fuzz_findings_are_named_errors() {
+    let path = config_dir().join("controller.toml");
+    let text = controller_text();
+    let load = |t: &str| -> Result<ControllerConfig, ConfigError> {
+        let doc = Document::parse(&path, t)?;
+        let cfg: ControllerConfig = doc.deserialize()?;
+        cfg.check(&doc.checker())?;
+        Ok(cfg)
+    };
+    let err =
+        load(&text.replace("collision_avoidance = true", "collision_avoidance = nan")).unwrap_err();
+    assert_eq!(err.field, "constraints.collision_avoidance", "{err}");
+    assert!(err.message.contains("line"), "{err}");
+    for (from, to, field, range) in [
+        (
+            "balance = 1.0",
+            "balance = 1e308",
+            "weights.balance",
+            "between 0 and 1e9, got 1e308",
+        ),
+        (
+            "jerk = 1e-6",
+            "jerk = 1e10",
+            "weights.jerk",
+            "at most 1e9, got 1e10",
+        ),
+        (
+            "deadline_ms = 0.0",
+            "deadline_ms = 1e300",
+            "solver.deadline_ms",
+            "between 0 and 3.6e6, got 1e300",
+        ),
+        (
+            "period_s = 0.1\n",
+            "period_s = 2.0\n",
+            "horizon.period_s",
+            "at most 1, got 2",
+        ),
+    ] {
+        assert!(text.contains(from), "{from}");
+        let err = load(&text.replacen(from, to, 1)).unwrap_err();
+        assert_eq!(err.field, field, "{err}");
+        assert!(err.to_string().contains(range), "{err}");
+    }
+    let robot = robot_text();
+    let load_robot = |t: &str| {
+        let cfg: RobotConfig = parse_toml(Path::new("r.toml"), t).unwrap();
+        cfg.validate(Path::new("r.toml"))
+    };
+    for (from, to, field) in [
+        (
+            "com_height_m = 0.53",
+            "com_height_m = 0.001",
+            "com_height_m",
+        ),
+        ("gravity_mps2 = 9.81", "gravity_mps2 = 1e9", "gravity_mps2"),
+        ("name = \"icub\"", "name = \" \"", "name"),
+    ] {
+        assert!(robot.contains(from), "{from}");
+        let t = robot.replacen(from, to, 1);
+        let err = load_robot(&t).unwrap_err();
+        assert_eq!(err.field, field, "{err}");
+    }
+}
