@@ -103,14 +103,14 @@ struct SolveArgs {
     /// Time limit of the solve (ms).
     #[arg(long, value_name = "T", value_parser = positive_ms)]
     time_limit_ms: Option<f64>,
-    /// Relative optimality gap.
-    #[arg(long, value_name = "G")]
+    /// Relative optimality gap (≥ 0).
+    #[arg(long, value_name = "G", value_parser = non_negative)]
     rel_gap: Option<f64>,
-    /// Absolute optimality gap.
-    #[arg(long, value_name = "G")]
+    /// Absolute optimality gap (≥ 0).
+    #[arg(long, value_name = "G", value_parser = non_negative)]
     abs_gap: Option<f64>,
-    /// Node limit.
-    #[arg(long, value_name = "N")]
+    /// Node limit (≥ 1).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
     max_nodes: Option<u32>,
 }
 
@@ -170,10 +170,21 @@ fn controller_only(text: &str) -> Result<Override, String> {
     override_for(text, &[Role::Controller])
 }
 
+/// A time limit: more than 0 and at most one hour (a larger one overflowed the deadline).
 fn positive_ms(text: &str) -> Result<f64, String> {
+    let max = controller::config::MAX_DURATION_MS;
     match text.parse::<f64>() {
-        Ok(ms) if ms.is_finite() && ms > 0.0 => Ok(ms),
-        _ => Err(format!("must be a positive number of ms, got `{text}`")),
+        Ok(ms) if ms.is_finite() && ms > 0.0 && ms <= max => Ok(ms),
+        _ => Err(format!(
+            "must be a number of ms above 0 and at most {max}, got `{text}`"
+        )),
+    }
+}
+
+fn non_negative(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(g) if g.is_finite() && g >= 0.0 => Ok(g),
+        _ => Err(format!("must be a finite number ≥ 0, got `{text}`")),
     }
 }
 

@@ -96,7 +96,7 @@ fn controller_invariants(c: &ControllerConfig) -> Result<(), TestCaseError> {
     let ratio = h.binary_period_s / h.period_s;
     prop_assert!(positive(h.binary_period_s) && (ratio - ratio.round()).abs() < 1e-9);
     prop_assert!(
-        ratio.round() >= 1.0 && h.steps % ratio.round() as usize == 0,
+        ratio.round() >= 1.0 && h.steps.is_multiple_of(ratio.round() as usize),
         "{h:?}"
     );
     let w = &c.weights;

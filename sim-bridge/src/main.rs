@@ -203,8 +203,9 @@ fn controller_or_robot(text: &str) -> Result<Override, String> {
     let o = any_role(text)?;
     match o.role {
         Role::Controller | Role::Robot => Ok(o),
-        Role::Scenario => Err("the sweep generates its scenarios: only controller.… and                                robot.… can be set"
-            .into()),
+        Role::Scenario => Err(
+            "the sweep generates its scenarios: only controller.… and robot.… can be set".into(),
+        ),
     }
 }
 

@@ -462,7 +462,7 @@ pub fn check_plan(plan: &Plan, state: &RobotState) -> Result<(), String> {
             plan.footstep_count
         ));
     }
-    if !(plan.period >= DT_S && plan.period <= MAX_PLAN_PERIOD_S) {
+    if !(DT_S..=MAX_PLAN_PERIOD_S).contains(&plan.period) {
         return Err(format!(
             "period = {}, must be between 1 ms and {MAX_PLAN_PERIOD_S} s",
             plan.period
@@ -474,7 +474,9 @@ pub fn check_plan(plan: &Plan, state: &RobotState) -> Result<(), String> {
             plan.t_start, state.t
         ));
     }
-    if !((plan.com_height - state.com_height).abs() <= 1e-6) {
+    // NaN fails the comparison: refused too.
+    let height_ok = (plan.com_height - state.com_height).abs() <= 1e-6;
+    if !height_ok {
         return Err(format!(
             "com_height = {}, the robot's is {}",
             plan.com_height, state.com_height
