@@ -57,18 +57,18 @@ pub const MAX_WEIGHT: f64 = 1e9;
 /// outside them overflowed the model's numbers (e.g. a tiny CoM height makes the pendulum's
 /// `cosh(ωT)` infinite). `(field, smallest, largest)`, the smallest excluded when it is 0.
 const ROBOT_RANGES: &[(&str, f64, f64)] = &[
-    ("mass_kg", 0.0, 1e5),
+    ("mass_kg", 0.01, 1e5),
     ("com_height_m", 0.01, 10.0),
-    ("gravity_mps2", 0.0, 100.0),
-    ("nominal_foot_width_m", 0.0, 10.0),
-    ("foot.length_m", 0.0, 10.0),
-    ("foot.width_m", 0.0, 10.0),
-    ("limits.max_step_length_m", 0.0, 10.0),
-    ("limits.max_step_width_m", 0.0, 10.0),
-    ("limits.max_leg_span_m", 0.0, 20.0),
-    ("limits.max_swing_velocity_mps", 0.0, 100.0),
-    ("limits.min_single_support_s", 0.0, 10.0),
-    ("limits.min_double_support_s", 0.0, 10.0),
+    ("gravity_mps2", 0.1, 100.0),
+    ("nominal_foot_width_m", 1e-3, 10.0),
+    ("foot.length_m", 1e-3, 10.0),
+    ("foot.width_m", 1e-3, 10.0),
+    ("limits.max_step_length_m", 1e-3, 10.0),
+    ("limits.max_step_width_m", 1e-3, 10.0),
+    ("limits.max_leg_span_m", 1e-3, 20.0),
+    ("limits.max_swing_velocity_mps", 1e-3, 100.0),
+    ("limits.min_single_support_s", 1e-3, 10.0),
+    ("limits.min_double_support_s", 1e-3, 10.0),
 ];
 
 /// A configuration file that could not be used.

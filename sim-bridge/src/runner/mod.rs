@@ -465,7 +465,7 @@ pub fn check_plan(plan: &Plan, state: &RobotState) -> Result<(), String> {
     if !(DT_S..=MAX_PLAN_PERIOD_S).contains(&plan.period) {
         return Err(format!(
             "period = {}, must be between 1 ms and {MAX_PLAN_PERIOD_S} s",
-            plan.period
+            controller::config::num(plan.period)
         ));
     }
     if !plan.t_start.is_finite() || plan.t_start > state.t + 1e-9 {

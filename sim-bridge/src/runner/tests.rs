@@ -106,7 +106,7 @@ fn malformed_plans_and_source_errors_stop_the_run() {
         (3, "sample 1"),
         (4, "com_height = NaN"),
         (5, "sample 2"),
-        (6, "period = 1e300"),
+        (6, "period = 1e300, must be between 1 ms and 10 s"),
         (7, "footstep 0"),
         (8, "crashed"),
     ] {
