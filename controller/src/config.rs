@@ -653,6 +653,9 @@ pub struct RuntimeConfig {
     pub debug_delay_every: u64,
     /// Debug: the injected delay (ms).
     pub debug_delay_ms: f64,
+    /// Debug: each `debug_delay_every`-th tick starts a run of this many consecutive delayed
+    /// ticks (1 = isolated delays); between 1 and `debug_delay_every`.
+    pub debug_delay_burst: u64,
 }
 
 impl Default for RuntimeConfig {
@@ -668,6 +671,7 @@ impl Default for RuntimeConfig {
             log_every_ticks: 0,
             debug_delay_every: 0,
             debug_delay_ms: 0.0,
+            debug_delay_burst: 1,
         }
     }
 }
@@ -863,6 +867,21 @@ impl ControllerConfig {
             ));
         }
         c.non_negative("runtime.debug_delay_ms", r.debug_delay_ms)?;
+        let every_limit = if r.debug_delay_every > 0 {
+            r.debug_delay_every
+        } else {
+            1
+        };
+        if !(1..=every_limit).contains(&r.debug_delay_burst) {
+            return Err(c.err(
+                "runtime.debug_delay_burst",
+                format!(
+                    "must be between 1 and runtime.debug_delay_every = {} (a run of delayed \
+                     ticks starts every debug_delay_every ticks; 1 when it is 0), got {}",
+                    r.debug_delay_every, r.debug_delay_burst
+                ),
+            ));
+        }
         Ok(())
     }
 }

@@ -174,6 +174,7 @@ pub struct Mpc {
     /// reference until the next state).
     last_vel_ref: [f64; 2],
     debug_delay_every: u64,
+    debug_delay_burst: u64,
     debug_delay: Duration,
     dump_dir: Option<PathBuf>,
     ticks: u64,
@@ -266,6 +267,7 @@ impl Mpc {
             last_vel_ref: [0.0; 2],
             lead: cfg.weights.position_lead_m,
             debug_delay_every: cfg.runtime.debug_delay_every,
+            debug_delay_burst: cfg.runtime.debug_delay_burst.max(1),
             debug_delay: Duration::from_secs_f64(cfg.runtime.debug_delay_ms.max(0.0) * 1e-3),
             dump_dir: None,
             ticks: 0,
@@ -395,7 +397,11 @@ impl Mpc {
         if self.dump_dir.is_some() {
             self.dump(tick, state.t, candidates, reused)?;
         }
-        if self.debug_delay_every > 0 && self.ticks.is_multiple_of(self.debug_delay_every) {
+        // Ticks every, every + 1, …, every + burst − 1, then 2·every, … (ticks count from 1).
+        if self.debug_delay_every > 0
+            && self.ticks >= self.debug_delay_every
+            && self.ticks % self.debug_delay_every < self.debug_delay_burst
+        {
             std::thread::sleep(self.debug_delay);
         }
         let report = self.solver.solve(candidates, deadline);

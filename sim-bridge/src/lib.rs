@@ -13,6 +13,8 @@
 //!   child or attached to.
 //! - [`sweep`]: `sim-bridge sweep`, the robustness sweep (pushes and walks, in process) and the
 //!   capturability bound it is measured against.
+//! - [`stress`]: `sim-bridge stress`, realtime co-process runs under a matrix of faults, and
+//!   `sim-bridge soak`, a long lockstep run of seeded random pushes and commands.
 //!
 //! [`run_scenario`] ties them together for a lockstep source.
 
@@ -25,6 +27,7 @@ pub mod report;
 pub mod runner;
 pub mod scenario;
 pub mod simulator;
+pub mod stress;
 pub mod sweep;
 
 #[cfg(test)]

@@ -14,6 +14,8 @@
 //! 0. Exit codes: 0 success (a fall is a result, reported in the summary), 1 the scenario or the
 //! run failed or the controller child did not exit cleanly, 2 usage errors.
 //!
+//! `sim-bridge stress` and `sim-bridge soak` are in `stress_cli.rs` (`sim_bridge::stress`).
+//!
 //! `sim-bridge sweep` runs the robustness sweep instead (`sim_bridge::sweep`, in process): exit
 //! code 0 when it ran (falls are results), 1 when a run or an output failed, 2 usage errors. It
 //! installs no signal handler: SIGINT ends it at once.
@@ -34,6 +36,8 @@ use sim_bridge::report::{self, ControllerExit, Summary};
 use sim_bridge::runner::{self, RunError, RunLog};
 use sim_bridge::scenario::{Backend, Clock, Scenario};
 use sim_bridge::sweep::{SweepError, SweepOptions};
+
+mod stress_cli;
 
 /// `println!` that ignores a closed stdout: `sim-bridge … | head` is the reader's choice, not an
 /// error to panic on.
@@ -165,6 +169,19 @@ enum Command {
     /// (docs/robustness.md). Exit codes: 0 the sweep ran (a fall is a result), 1 a run or an
     /// output failed, 2 usage errors.
     Sweep(SweepArgs),
+    /// Deadline-miss stress: realtime co-process runs of a scenario under a matrix of faults
+    /// (forced misses at 1 in 10, 5 and 2 ticks, bursts of 3 and 5, a stalled control thread,
+    /// stress-ng on every core, delayed and dropped states), one run per row. Prints the table,
+    /// writes stress.json, stress.txt and each run's outputs under OUT/<row>/ (docs/stress.md).
+    /// Exit codes: 0 every row that must not fall did not fall and every state was answered, 1
+    /// otherwise or when a row failed to run, 2 usage errors.
+    Stress(stress_cli::StressArgs),
+    /// Soak: a long lockstep co-process run with seeded random pushes (bounded by a committed
+    /// sweep) and velocity commands; reports the controller's resident memory and the counters
+    /// that must not grow. Writes soak.json, soak.txt, scenario.toml, summary.json, plans.csv and
+    /// controller.log (docs/stress.md). Exit codes: 0 pass, 1 a fall, memory growth beyond the
+    /// tolerance, a counter that grew or a failed run, 2 usage errors.
+    Soak(stress_cli::SoakArgs),
 }
 
 /// `sim-bridge sweep`.
@@ -283,8 +300,11 @@ fn main() -> ExitCode {
         .init();
 
     let args = Args::parse();
-    if let Some(Command::Sweep(s)) = &args.command {
-        return sweep(s);
+    match &args.command {
+        Some(Command::Sweep(s)) => return sweep(s),
+        Some(Command::Stress(s)) => return stress_cli::stress(s),
+        Some(Command::Soak(s)) => return stress_cli::soak(s),
+        None => {}
     }
     if let Err(e) = args.check() {
         Args::command()
