@@ -67,10 +67,18 @@ pub struct SoakArgs {
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// The robot file.
-    #[arg(long, value_name = "FILE.toml", default_value = "config/robots/icub.toml")]
+    #[arg(
+        long,
+        value_name = "FILE.toml",
+        default_value = "config/robots/icub.toml"
+    )]
     robot: PathBuf,
     /// The controller file.
-    #[arg(long, value_name = "FILE.toml", default_value = "config/controller.toml")]
+    #[arg(
+        long,
+        value_name = "FILE.toml",
+        default_value = "config/controller.toml"
+    )]
     controller: PathBuf,
     /// The sweep (sweep.json) whose recovered pushes bound the soak's.
     #[arg(long, value_name = "FILE.json", default_value = "bench/sweep.json")]

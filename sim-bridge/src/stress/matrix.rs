@@ -7,6 +7,12 @@
 //! next state waits for the control thread). `debug_delay_every = N` delays the controller's
 //! ticks N, 2N, … (its ticks count from 1, so the states numbered N−1, 2N−1, … from 0); with
 //! `debug_delay_burst = B` the ticks N … N+B−1, 2N … 2N+B−1, ….
+//!
+//! The bursts start every [`BURST_EVERY`] ticks (2 s at 0.1 s: during the recovery from
+//! `push_recovery`'s push, while standing after it, at the end), away from the push's onset;
+//! `burst_3_at_push` puts a burst of 3 over the scenario's first push (the states one period
+//! before it, at it and one after): the worst alignment, a row that may fall (docs/stress.md
+//! says why it does).
 
 use serde::Serialize;
 
@@ -28,6 +34,9 @@ pub struct Settings {
     pub stall_delay_ms: f64,
     /// Bursts start every this many ticks.
     pub burst_every: u64,
+    /// The burst over the first push starts every this many ticks (`null`: the scenario has no
+    /// push).
+    pub push_burst_every: Option<u64>,
     /// A stall every this many ticks.
     pub stall_every: u64,
     /// `stress-ng --cpu` workers: the CPUs available.
@@ -50,7 +59,14 @@ impl Settings {
             hard_deadline_ms,
             miss_delay_ms: (0.5 * (deadline_ms + hard_deadline_ms)).round(),
             stall_delay_ms: (hard_deadline_ms + 0.5 * period_ms).round(),
-            burst_every: 10,
+            burst_every: BURST_EVERY,
+            push_burst_every: scenario
+                .pushes
+                .iter()
+                .map(|p| p.start_s)
+                .reduce(f64::min)
+                .map(|t| (t / c.horizon.period_s).round() as u64)
+                .filter(|&k| k >= 3),
             stall_every: 10,
             cores,
             state_delay_ms: (0.3 * period_ms).round(),
@@ -58,6 +74,9 @@ impl Settings {
         }
     }
 }
+
+/// Bursts of misses start every this many ticks.
+pub const BURST_EVERY: u64 = 20;
 
 /// One row of the matrix.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -104,7 +123,7 @@ pub fn rows(s: &Settings, quick: bool) -> Vec<RowSpec> {
         row(
             &format!("miss_1_in_{every}"),
             format!(
-                "every {every}th tick sleeps {} ms before its solve (deadline {} ms)",
+                "1 tick in {every} sleeps {} ms before its solve (deadline {} ms)",
                 s.miss_delay_ms, s.deadline_ms
             ),
             delays(every, s.miss_delay_ms, 1),
@@ -115,7 +134,7 @@ pub fn rows(s: &Settings, quick: bool) -> Vec<RowSpec> {
         row(
             &format!("burst_{n}"),
             format!(
-                "every {}th tick starts {n} consecutive ticks sleeping {} ms",
+                "every {} ticks, {n} consecutive ticks sleep {} ms",
                 s.burst_every, s.miss_delay_ms
             ),
             delays(s.burst_every, s.miss_delay_ms, n),
@@ -129,10 +148,24 @@ pub fn rows(s: &Settings, quick: bool) -> Vec<RowSpec> {
         miss(2),
         burst(3),
         burst(5),
+    ];
+    if let Some(every) = s.push_burst_every {
+        all.push(row(
+            "burst_3_at_push",
+            format!(
+                "3 consecutive ticks sleep {} ms from the state before the first push on, every \
+                 {every} ticks",
+                s.miss_delay_ms
+            ),
+            delays(every, s.miss_delay_ms, 3),
+            true,
+        ));
+    }
+    all.extend([
         row(
             "stall",
             format!(
-                "every {}th tick the control thread stalls {} ms (watchdog at {} ms)",
+                "1 tick in {} the control thread stalls {} ms (watchdog at {} ms)",
                 s.stall_every, s.stall_delay_ms, s.hard_deadline_ms
             ),
             delays(s.stall_every, s.stall_delay_ms, 1),
@@ -164,12 +197,12 @@ pub fn rows(s: &Settings, quick: bool) -> Vec<RowSpec> {
             },
             ..row(
                 "dropped_states",
-                format!("every {}th state lost", s.drop_every),
+                format!("1 state in {} lost", s.drop_every),
                 Vec::new(),
                 false,
             )
         },
-    ];
+    ]);
     if quick {
         let keep = [
             "miss_1_in_5",
@@ -194,7 +227,8 @@ mod tests {
             hard_deadline_ms: 90.0,
             miss_delay_ms: 75.0,
             stall_delay_ms: 140.0,
-            burst_every: 10,
+            burst_every: 20,
+            push_burst_every: Some(10),
             stall_every: 10,
             cores: 2,
             state_delay_ms: 30.0,
@@ -215,6 +249,7 @@ mod tests {
                 "miss_1_in_2",
                 "burst_3",
                 "burst_5",
+                "burst_3_at_push",
                 "stall",
                 "stress_ng",
                 "delayed_states",
@@ -226,17 +261,23 @@ mod tests {
             .filter(|r| r.may_fall)
             .map(|r| r.name.as_str())
             .collect();
-        assert_eq!(may, ["miss_1_in_2", "burst_5"]);
+        assert_eq!(may, ["miss_1_in_2", "burst_5", "burst_3_at_push"]);
         let b3 = &all[4];
         assert_eq!(
             b3.sets,
             [
-                "controller.runtime.debug_delay_every=10",
+                "controller.runtime.debug_delay_every=20",
                 "controller.runtime.debug_delay_ms=75.0",
                 "controller.runtime.debug_delay_burst=3"
             ]
         );
-        assert_eq!(all[6].sets[1], "controller.runtime.debug_delay_ms=140.0");
+        assert_eq!(all[6].sets[0], "controller.runtime.debug_delay_every=10");
+        assert_eq!(all[7].sets[1], "controller.runtime.debug_delay_ms=140.0");
+        let no_push = Settings {
+            push_burst_every: None,
+            ..settings()
+        };
+        assert_eq!(rows(&no_push, false).len(), 10);
         let quick = rows(&settings(), true);
         assert_eq!(quick.len(), 5);
         assert!(quick.iter().all(|r| !r.may_fall));

@@ -33,9 +33,9 @@ pub mod fault_link;
 pub mod matrix;
 pub mod proc;
 pub mod report;
+mod rng;
 pub mod session;
 pub mod soak;
-mod rng;
 
 use fault_link::{FaultLink, LinkRecord};
 use matrix::RowSpec;
@@ -127,7 +127,11 @@ pub fn stress(opts: &StressOptions, stop: &Arc<AtomicBool>) -> Result<StressRepo
     let settings = matrix::Settings::of(&base, cores);
     let mut rows = matrix::rows(&settings, opts.quick);
     if !opts.only.is_empty() {
-        if let Some(bad) = opts.only.iter().find(|n| !rows.iter().any(|r| &r.name == *n)) {
+        if let Some(bad) = opts
+            .only
+            .iter()
+            .find(|n| !rows.iter().any(|r| &r.name == *n))
+        {
             return Err(StressError::Usage(format!(
                 "--only {bad}: no such row (rows: {})",
                 rows.iter()
@@ -198,7 +202,10 @@ fn run_row_inner(
 ) -> Result<(), String> {
     let mut sets = opts.overrides.clone();
     for s in &spec.sets {
-        sets.push(s.parse().map_err(|e: controller::config::OverrideError| e.message)?);
+        sets.push(
+            s.parse()
+                .map_err(|e: controller::config::OverrideError| e.message)?,
+        );
     }
     let scenario = load_realtime(&opts.scenario, &sets).map_err(|e| e.to_string())?;
     let dir = opts.out.join(&spec.name);
@@ -210,7 +217,11 @@ fn run_row_inner(
         cmd.args(["--cpu", &cpus, "--timeout", &timeout, "--quiet"])
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null());
-        Some(proc::Background::spawn("stress-ng", &mut cmd, libc::SIGKILL)?)
+        Some(proc::Background::spawn(
+            "stress-ng",
+            &mut cmd,
+            libc::SIGKILL,
+        )?)
     } else {
         None
     };

@@ -176,7 +176,10 @@ impl LoggedController {
 /// What the controller's log says about IPC errors: the count of its final "controller stopped"
 /// line (`None` when the line is missing: it did not stop cleanly).
 pub fn logged_ipc_errors(log: &str) -> Option<u64> {
-    let line = log.lines().rev().find(|l| l.contains("controller stopped:"))?;
+    let line = log
+        .lines()
+        .rev()
+        .find(|l| l.contains("controller stopped:"))?;
     let before = line.split(" IPC errors").next()?;
     before.rsplit(' ').next()?.trim().parse().ok()
 }
@@ -299,7 +302,8 @@ mod tests {
         let e = g.terminate().unwrap();
         assert_eq!(e.signal, Some(libc::SIGTERM));
         // SAFETY: signal 0 only checks whether the group still has a member.
-        assert_eq!(unsafe { libc::kill(-pid, 0) }, -1, "group {pid} still exists");
+        let alive = unsafe { libc::kill(-pid, 0) };
+        assert_eq!(alive, -1, "group {pid} still exists");
         assert!(has_ended(pid as u32));
         assert!(!has_ended(std::process::id()));
         assert!(on_path("sh") && !on_path("no-such-program-xyz"));

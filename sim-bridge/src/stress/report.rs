@@ -266,7 +266,11 @@ fn cells(r: &RowResult) -> Vec<String> {
         r.deadline_misses.to_string(),
         format!("{} / {}", r.fallbacks_deadline, r.fallbacks_watchdog),
         r.longest_fallback_run.to_string(),
-        format!("{} / {}", ms(r.solve_us[0] as f64), ms(r.solve_us[1] as f64)),
+        format!(
+            "{} / {}",
+            ms(r.solve_us[0] as f64),
+            ms(r.solve_us[1] as f64)
+        ),
         r.round_trip_p99_us.map_or("-".into(), ms),
         format!(
             "{}/{}{}",
@@ -308,7 +312,11 @@ pub fn table(r: &StressReport) -> String {
         out,
         "{}: realtime co-process runs, period {} ms, solve deadline {} ms, watchdog {} ms; a \
          forced miss sleeps {} ms, a stall {} ms.\n",
-        r.meta.scenario, s.period_ms, s.deadline_ms, s.hard_deadline_ms, s.miss_delay_ms,
+        r.meta.scenario,
+        s.period_ms,
+        s.deadline_ms,
+        s.hard_deadline_ms,
+        s.miss_delay_ms,
         s.stall_delay_ms
     );
     let rows: Vec<Vec<String>> = r
@@ -376,7 +384,6 @@ pub fn progress_line(r: &RowResult) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::stress::matrix;
 
     fn spec(may_fall: bool) -> RowSpec {
         RowSpec {
@@ -414,7 +421,9 @@ mod tests {
         s.skipped = Some("skipped: stress-ng not installed".into());
         s.judge();
         assert!(!s.pass && !s.failed());
-        assert_eq!(progress_line(&s), "stress: r: skipped: stress-ng not installed");
-        let _ = matrix::rows;
+        assert_eq!(
+            progress_line(&s),
+            "stress: r: skipped: stress-ng not installed"
+        );
     }
 }

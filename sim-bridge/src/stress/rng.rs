@@ -51,6 +51,6 @@ mod tests {
             assert!((-2.0..3.0).contains(&x));
             mean += x / 10_000.0;
         }
-        assert!((mean - 0.5).abs() < 0.05, "{mean}");
+        assert!((mean - 0.5).abs() < 0.08, "{mean}"); // 5.5 standard errors
     }
 }

@@ -102,7 +102,9 @@ impl Session {
     /// Ends the controller (SIGTERM, reaped) and closes the link; returns how the controller
     /// ended and its log file.
     pub fn close(self) -> (Option<ControllerExit>, PathBuf) {
-        let Session { cp, mut ctl, watch, .. } = self;
+        let Session {
+            cp, mut ctl, watch, ..
+        } = self;
         drop(watch);
         let exit = ctl.proc.terminate();
         drop(cp);

@@ -12,9 +12,10 @@
 //!   recovered in the nearest directions: the smallest of its pushes from standstill and while
 //!   walking within 45° of it.
 //!
-//! While it runs, every sample interval the bridge reads the controller's `VmRSS`
-//! (`/proc/<pid>/status`) and its last telemetry; the first sample is taken after the first
-//! tick, the last after the last one. The controller's final log line gives its IPC error
+//! While it runs, every 1/60 of the run (a minute of the hour) the bridge reads the controller's
+//! `VmRSS` (`/proc/<pid>/status`) and its last telemetry, and once more after the last tick. The
+//! first sample, after the first interval, is the start the growth is measured from (the first
+//! ticks connect the peers and fill the allocation pool). The controller's final log line gives its IPC error
 //! count.
 
 use std::fmt::Write as _;
@@ -148,7 +149,10 @@ pub fn schedule(
                 rng.range(-max_velocity[1], max_velocity[1]),
             ]
         };
-        velocity.push(VelocityStep { start_s: t, vel_mps });
+        velocity.push(VelocityStep {
+            start_s: t,
+            vel_mps,
+        });
         t += rng.range(2.0, 6.0);
     }
     let mut pushes = Vec::new();
@@ -174,7 +178,12 @@ pub fn schedule(
 }
 
 /// The scenario text of `sched`.
-pub fn scenario_toml(opts: &SoakOptions, robot: &Path, controller: &Path, sched: &Schedule) -> String {
+pub fn scenario_toml(
+    opts: &SoakOptions,
+    robot: &Path,
+    controller: &Path,
+    sched: &Schedule,
+) -> String {
     let mut s = format!(
         "# sim-bridge soak --seed {} --duration-s {}: generated, do not edit.\n\
          name = \"soak_seed{}\"\nduration_s = {:?}\nclock = \"lockstep\"\nrobot = {:?}\n\
@@ -239,7 +248,7 @@ impl PlanSource for Sampled<'_> {
         self.cp.plan(state, plan)?;
         self.ticks += 1;
         self.last_t = state.t;
-        if self.ticks == 1 || self.ticks.is_multiple_of(self.every) {
+        if self.ticks.is_multiple_of(self.every) {
             self.sample();
         }
         Ok(())
@@ -433,7 +442,9 @@ pub fn soak(opts: &SoakOptions, stop: &Arc<AtomicBool>) -> Result<SoakReport, St
     run_report::write_plans_csv(&opts.out.join("plans.csv"), &log).map_err(run_io)?;
     let ipc = logged_ipc_errors(&std::fs::read_to_string(&log_path).unwrap_or_default());
     let threads = scenario.controller.solver.threads;
-    let report = build_report(opts, threads, &sched, &summary, samples, ipc, failures, start);
+    let report = build_report(
+        opts, threads, &sched, &summary, samples, ipc, failures, start,
+    );
     write(&opts.out, &report)?;
     Ok(report)
 }
@@ -473,7 +484,10 @@ fn build_report(
         _ => failures.push("the controller's resident memory could not be read".into()),
     }
     for (name, g) in [
-        ("allocations per steady tick (max)", counters.allocations_max_tick),
+        (
+            "allocations per steady tick (max)",
+            counters.allocations_max_tick,
+        ),
         ("rejected states", counters.states_rejected),
         ("fallbacks", counters.fallbacks),
     ] {
@@ -556,7 +570,8 @@ pub fn text_of(r: &SoakReport) -> String {
     let _ = writeln!(
         out,
         "  fell: {}; optimal ticks {}/{}; solve p50 {} us, p99 {} us, max {} us",
-        r.fall_time_s.map_or("no".into(), |t| format!("at {t:.3} s")),
+        r.fall_time_s
+            .map_or("no".into(), |t| format!("at {t:.3} s")),
         r.optimal_ticks,
         r.ticks,
         r.solve_us[0],
@@ -597,7 +612,13 @@ mod tests {
 
     fn recovered() -> Recovered {
         Recovered {
-            cases: vec![(0.0, 100.0), (90.0, 120.0), (180.0, 110.0), (270.0, 130.0), (45.0, 80.0)],
+            cases: vec![
+                (0.0, 100.0),
+                (90.0, 120.0),
+                (180.0, 110.0),
+                (270.0, 130.0),
+                (45.0, 80.0),
+            ],
         }
     }
 
@@ -607,7 +628,13 @@ mod tests {
         assert_eq!(r.near(0.0), Some(80.0), "45° is within 45° of 0°");
         assert_eq!(r.near(200.0), Some(110.0));
         assert_eq!(r.near(350.0), Some(100.0));
-        assert_eq!(Recovered { cases: vec![(0.0, 1.0)] }.near(180.0), None);
+        assert_eq!(
+            Recovered {
+                cases: vec![(0.0, 1.0)]
+            }
+            .near(180.0),
+            None
+        );
     }
 
     #[test]
@@ -616,7 +643,11 @@ mod tests {
         let a = schedule(3, 600.0, [0.3, 0.15], &r, 0.6).unwrap();
         assert_eq!(a, schedule(3, 600.0, [0.3, 0.15], &r, 0.6).unwrap());
         assert_ne!(a, schedule(4, 600.0, [0.3, 0.15], &r, 0.6).unwrap());
-        assert!(a.pushes.len() > 90 && a.pushes.len() < 200, "{}", a.pushes.len());
+        assert!(
+            a.pushes.len() > 90 && a.pushes.len() < 200,
+            "{}",
+            a.pushes.len()
+        );
         for w in a.pushes.windows(2) {
             assert!(w[1].start_s - w[0].start_s >= 3.0);
         }
@@ -626,7 +657,10 @@ mod tests {
             assert!(f <= 0.6 * r.near(angle).unwrap() + 1e-9, "{p:?}");
             assert!(p.start_s + p.duration_s < 600.0);
         }
-        assert!(a.velocity.iter().any(|v| v.start_s > 2.0 && v.vel_mps == [0.0, 0.0]));
+        assert!(a
+            .velocity
+            .iter()
+            .any(|v| v.start_s > 2.0 && v.vel_mps == [0.0, 0.0]));
         for v in &a.velocity {
             assert!(v.vel_mps[0].abs() <= 0.3 && v.vel_mps[1].abs() <= 0.15);
         }
