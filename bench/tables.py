@@ -3,8 +3,9 @@
 committed numbers.
 
 The measured numbers have one source: bench/baseline.json (`controller bench --json`, format
-miqp-bench/2, or /1 without metadata), bench/scaling.json (bench/scaling.sh) and bench/sweep.json
-(`sim-bridge sweep`, format miqp-sweep/1). This script
+miqp-bench/2, or /1 without metadata), bench/scaling.json (bench/scaling.sh), bench/sweep.json
+(`sim-bridge sweep`, format miqp-sweep/1), bench/stress.json (`sim-bridge stress`, format
+miqp-stress/1) and bench/soak.json (`sim-bridge soak`, format miqp-soak/1). This script
 rewrites the generated blocks of Markdown files from them; nothing in those blocks is typed by
 hand. A block is
 
@@ -24,20 +25,28 @@ Tables:
   sweep-walking-pushes the largest recovered push while walking per direction and gait phase
   sweep-walking        the walking cases against their targets
   (the sweep tables say so when bench/sweep.json is missing)
+  stress-matrix   bench/stress.json: every row of the fault matrix (ticks, misses, fallbacks by
+                  the solve deadline and by the watchdog, longest run of fallbacks, solve p99 and
+                  max, round trip p99, states answered, fell, verdict)
+  soak-summary    bench/soak.json: the soak's fall, resident memory and counters
+  (each says so when its file is missing)
 
 Times are in ms with 2 significant digits (values of 10 ms and more rounded to the ms), counts
 are integers and means have one decimal: the figures are as precise as a timing on a shared
 machine is, and a re-run does not rewrite every digit.
 
-    bench/tables.py [--check] [--baseline FILE] [--scaling FILE] [--sweep FILE] [FILE.md ...]
+    bench/tables.py [--check] [--baseline FILE] [--scaling FILE] [--sweep FILE]
+                    [--stress FILE] [--soak FILE] [FILE.md ...]
 
-  FILE.md          the files to rewrite (default: README.md, docs/performance.md and
-                   docs/robustness.md)
+  FILE.md          the files to rewrite (default: README.md, docs/performance.md,
+                   docs/robustness.md and docs/stress.md)
   --check          rewrite nothing; exit 1 with a diff when a block differs from what the
                    committed JSON renders (CI runs this)
   --baseline FILE  default bench/baseline.json
   --scaling FILE   default bench/scaling.json
   --sweep FILE     default bench/sweep.json
+  --stress FILE    default bench/stress.json
+  --soak FILE      default bench/soak.json
 
 Default paths are taken from the repository root, paths given from the working directory. A
 marker without its pair, a malformed marker or an unknown table name is an error naming the file
@@ -54,10 +63,12 @@ import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DEFAULT_FILES = ["README.md", os.path.join("docs", "performance.md"),
-                 os.path.join("docs", "robustness.md")]
+                 os.path.join("docs", "robustness.md"), os.path.join("docs", "stress.md")]
 DEFAULT_BASELINE = os.path.join("bench", "baseline.json")
 DEFAULT_SCALING = os.path.join("bench", "scaling.json")
 DEFAULT_SWEEP = os.path.join("bench", "sweep.json")
+DEFAULT_STRESS = os.path.join("bench", "stress.json")
+DEFAULT_SOAK = os.path.join("bench", "soak.json")
 
 BEGIN = re.compile(r"^<!-- BEGIN GENERATED: ([A-Za-z0-9_-]+) \(bench/tables\.py\) -->$")
 END = re.compile(r"^<!-- END GENERATED: ([A-Za-z0-9_-]+) -->$")
@@ -71,9 +82,11 @@ class MarkerError(Exception):
 class Sources:
     """The JSON files, read on first use (a file with no generated block needs none)."""
 
-    def __init__(self, baseline, scaling, sweep=None):
+    def __init__(self, baseline, scaling, sweep=None, stress=None, soak=None):
         self.baseline_path, self.scaling_path = baseline, scaling
         self.sweep_path = sweep or os.path.join(ROOT, DEFAULT_SWEEP)
+        self.stress_path = stress or os.path.join(ROOT, DEFAULT_STRESS)
+        self.soak_path = soak or os.path.join(ROOT, DEFAULT_SOAK)
         self._baseline = None
 
     @staticmethod
@@ -107,6 +120,23 @@ class Sources:
         if sw.get("format") != "miqp-sweep/1":
             raise ValueError(f"{self.sweep_path}: format {sw.get('format')!r} is not a sweep")
         return sw
+
+    @staticmethod
+    def optional(path, fmt, what):
+        """The JSON at `path` (format `fmt`), or None when the file does not exist."""
+        if not os.path.exists(path):
+            return None
+        with open(path, encoding="utf-8") as f:
+            v = json.load(f)
+        if v.get("format") != fmt:
+            raise ValueError(f"{path}: format {v.get('format')!r} is not {what} ({fmt})")
+        return v
+
+    def stress(self):
+        return self.optional(self.stress_path, "miqp-stress/1", "a stress report")
+
+    def soak(self):
+        return self.optional(self.soak_path, "miqp-soak/1", "a soak report")
 
 
 # ---- number formatting ---------------------------------------------------------------------
@@ -373,6 +403,104 @@ def sweep_walking(src):
     return table(head, rows) + "\n\n" + swept_on(src, sw)
 
 
+# ---- the stress matrix and the soak (sim-bridge stress / soak, docs/stress.md) ------------------
+
+
+def missing(src, path, command):
+    return (f"Nothing is committed (`{src.label(path)}` is missing): run `sim-bridge {command}` "
+            "(docs/stress.md), copy its JSON there and run `bench/tables.py`.")
+
+
+def run_on(m, what):
+    commit = m.get("commit", "unknown") + (" with uncommitted changes" if m.get("dirty") else "")
+    return (f"{what} on {m.get('cpu_model', 'unknown')}, {m.get('cpus', '?')} CPUs, commit "
+            f"{commit}, {m.get('date', 'unknown')}")
+
+
+def stress_verdict(r):
+    if r.get("skipped"):
+        return r["skipped"]
+    if r.get("error"):
+        return f"error: {r['error']}"
+    if r["pass"]:
+        return "pass (may fall)" if r["fell"] else "pass"
+    return "FAIL: fell" if r["fell"] else "FAIL: unanswered states"
+
+
+def stress_matrix(src):
+    st = src.stress()
+    if st is None:
+        return missing(src, src.stress_path, "stress")
+    rows = []
+    for r in st["rows"]:
+        if r.get("skipped"):
+            rows.append([f"`{r['name']}`", r["description"]] + ["—"] * 8 + [r["skipped"]])
+            continue
+        lost = f" ({r['states_dropped']} lost)" if r["states_dropped"] else ""
+        rt = r.get("round_trip_p99_us")
+        rows.append([
+            f"`{r['name']}`", r["description"], r["ticks"], r["deadline_misses"],
+            f"{r['fallbacks_deadline']} / {r['fallbacks_watchdog']}", r["longest_fallback_run"],
+            f"{ms(r['solve_us'][0] / 1e3)} / {ms(r['solve_us'][1] / 1e3)}",
+            "—" if rt is None else ms(rt / 1e3),
+            f"{r['states_answered']}/{r['states_delivered']}{lost}",
+            "no" if not r["fell"] else f"at {r['fall_time_s']:.2f} s",
+            stress_verdict(r),
+        ])
+    head = ["row", "fault", "ticks", "misses", "fallbacks (deadline / watchdog)",
+            "longest fallback run", "solve p99 / max (ms)", "round trip p99 (ms)",
+            "states answered", "fell", "verdict"]
+    m, s = st["meta"], st["settings"]
+    quick = ", `--quick`" if st.get("quick") else ""
+    rt = f", bridge loop at SCHED_FIFO {m['rt_priority']}" if m.get("rt_priority") else ""
+    line = (f"`{src.label(src.stress_path)}`: `{m.get('scenario')}` with `{m.get('controller')}` "
+            f"(period {s['period_ms']:g} ms, solve deadline {s['deadline_ms']:g} ms, watchdog "
+            f"{s['hard_deadline_ms']:g} ms){quick}{rt}; "
+            f"{run_on(m, 'run')}: {st['failed_rows']} row(s) failed, {st['skipped_rows']} "
+            f"skipped, {st['elapsed_s']:.0f} s.")
+    return table(head, rows) + "\n\n" + line
+
+
+def soak_summary(src):
+    sk = src.soak()
+    if sk is None:
+        return missing(src, src.soak_path, "soak")
+    c = sk["counters"]
+
+    def grow(g):
+        return f"{g['start']} → {g['end']}"
+
+    def kib(v):
+        return "—" if v is None else f"{v / 1024:.1f}"
+
+    rss = sk["rss_kib"]
+    rows = [
+        ["simulated", f"{sk['simulated_s']:.0f} s in lockstep, {sk['ticks']} ticks, "
+                      f"{sk['steps']} steps"],
+        ["schedule", f"seed {sk['seed']}: {sk['pushes']} pushes up to {sk['push_max_n']:.1f} N "
+                     f"(at most {sk['push_fraction']:g} × the force the sweep recovered nearby), "
+                     f"{sk['velocity_commands']} velocity commands ({sk['stops']} stops)"],
+        ["fell", "no" if not sk["fell"] else f"at {sk['fall_time_s']:.3f} s"],
+        ["controller VmRSS start / middle / end (MiB)",
+         f"{kib(rss[0])} / {kib(rss[1])} / {kib(rss[2])} (tolerance "
+         f"{sk['rss_tolerance_kib']} KiB)"],
+        ["allocations per steady tick, max", grow(c["allocations_max_tick"])],
+        ["rejected states", grow(c["states_rejected"])],
+        ["fallbacks", grow(c["fallbacks"])],
+        ["deadline misses", grow(c["deadline_misses"])],
+        ["IPC errors (controller log)", "—" if c["ipc_errors"] is None else c["ipc_errors"]],
+        ["steady-state allocations from the system allocator (controller log)",
+         "—" if c.get("system_allocations") is None else c["system_allocations"]],
+        ["optimal ticks", f"{sk['optimal_ticks']}/{sk['ticks']}"],
+        ["solve p50 / p99 / max (ms)", " / ".join(ms(v / 1e3) for v in sk["solve_us"])],
+        ["verdict", "pass" if not sk["failures"] else "FAIL: " + "; ".join(sk["failures"])],
+    ]
+    line = (f"`{src.label(src.soak_path)}`: robot `{sk['robot']}`, controller "
+            f"`{sk['controller']}`, pushes bounded by `{sk['sweep']}`; "
+            f"{run_on(sk['meta'], 'run')}, {sk['elapsed_s'] / 60:.0f} min.")
+    return table(["soak", "measured"], rows) + "\n\n" + line
+
+
 TABLES = {
     "perf-summary": perf_summary,
     "perf-scenarios": perf_scenarios,
@@ -381,6 +509,8 @@ TABLES = {
     "sweep-standstill": sweep_standstill,
     "sweep-walking-pushes": sweep_walking_pushes,
     "sweep-walking": sweep_walking,
+    "stress-matrix": stress_matrix,
+    "soak-summary": soak_summary,
 }
 
 
@@ -430,15 +560,17 @@ def main(argv=None):
         description="Render the performance and robustness tables of Markdown files from "
         "bench/*.json.")
     p.add_argument("files", nargs="*", help="Markdown files (default: README.md, "
-                   "docs/performance.md, docs/robustness.md)")
+                   "docs/performance.md, docs/robustness.md, docs/stress.md)")
     p.add_argument("--check", action="store_true",
                    help="exit 1 with a diff when a block is not what the JSON renders")
     p.add_argument("--baseline", default=os.path.join(ROOT, DEFAULT_BASELINE))
     p.add_argument("--scaling", default=os.path.join(ROOT, DEFAULT_SCALING))
     p.add_argument("--sweep", default=os.path.join(ROOT, DEFAULT_SWEEP))
+    p.add_argument("--stress", default=os.path.join(ROOT, DEFAULT_STRESS))
+    p.add_argument("--soak", default=os.path.join(ROOT, DEFAULT_SOAK))
     a = p.parse_args(argv)
     files = a.files or [os.path.join(ROOT, f) for f in DEFAULT_FILES]
-    src = Sources(a.baseline, a.scaling, a.sweep)
+    src = Sources(a.baseline, a.scaling, a.sweep, a.stress, a.soak)
     stale = 0
     for path in files:
         name = os.path.relpath(path)

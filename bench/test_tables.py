@@ -105,6 +105,50 @@ SWEEP = {
     "elapsed_s": 76.4,
 }
 
+def stress_row(name, **kw):
+    r = {"name": name, "description": f"{name} fault", "skipped": None, "error": None,
+         "ticks": 60, "deadline_misses": 12, "fallbacks_deadline": 12, "fallbacks_watchdog": 0,
+         "longest_fallback_run": 1, "solve_us": [38800, 41000], "round_trip_p99_us": 78100.0,
+         "states_answered": 60, "states_delivered": 60, "states_dropped": 0, "fell": False,
+         "fall_time_s": None, "pass": True}
+    r.update(kw)
+    return r
+
+
+STRESS = {
+    "format": "miqp-stress/1",
+    "meta": dict(REPORT["meta"], scenario="config/scenarios/push_recovery_realtime.toml",
+                 controller="config/controller_realtime.toml", rt_priority=20),
+    "quick": False,
+    "settings": {"period_ms": 100.0, "deadline_ms": 60.0, "hard_deadline_ms": 90.0},
+    "rows": [stress_row("miss_1_in_5"),
+             stress_row("miss_1_in_2", ticks=17, fell=True, fall_time_s=1.606),
+             stress_row("burst_3", fell=True, fall_time_s=1.9, **{"pass": False}),
+             stress_row("dropped_states", states_answered=48, states_delivered=48,
+                        states_dropped=12, round_trip_p99_us=None),
+             stress_row("stress_ng", skipped="skipped: stress-ng not installed",
+                        **{"pass": False})],
+    "failed_rows": 1,
+    "skipped_rows": 1,
+    "elapsed_s": 61.7,
+}
+
+GROWTH = {"start": 2, "end": 2}
+SOAK = {
+    "format": "miqp-soak/1",
+    "meta": dict(REPORT["meta"], threads=2),
+    "robot": "config/robots/icub.toml", "controller": "config/controller.toml",
+    "sweep": "bench/sweep.json", "duration_s": 3600.0, "seed": 1, "push_fraction": 0.6,
+    "rss_tolerance_kib": 1024, "pushes": 800, "push_max_n": 74.21, "velocity_commands": 900,
+    "stops": 220, "fell": False, "fall_time_s": None, "simulated_s": 3600.0, "ticks": 36000,
+    "steps": 5000, "optimal_ticks": 36000, "solve_us": [18529, 134076, 223480],
+    "rss_kib": [33220, 33220, 33228],
+    "counters": {"allocations_max_tick": GROWTH, "states_rejected": {"start": 0, "end": 0},
+                 "fallbacks": {"start": 0, "end": 0}, "deadline_misses": {"start": 0, "end": 0},
+                 "ipc_errors": 0},
+    "samples": [], "failures": [], "elapsed_s": 1500.0,
+}
+
 BLOCK = "<!-- BEGIN GENERATED: {0} (bench/tables.py) -->\n{1}\n<!-- END GENERATED: {0} -->\n"
 
 
@@ -196,6 +240,36 @@ class Blocks(unittest.TestCase):
                       "on Test CPU, 4 CPUs, 2 jobs, commit abc1234, 2026-01-31T12:00:00Z: 239 "
                       "runs in 76 s.", text)
         self.write("sweep.json", json.dumps(dict(SWEEP, format="other")))
+        with self.assertRaises(ValueError):
+            tables.render(block, "x.md", self.src)
+
+    def test_stress_and_soak_blocks(self):
+        block = BLOCK.format("stress-matrix", "") + BLOCK.format("soak-summary", "")
+        self.src.stress_path = os.path.join(self.dir.name, "stress.json")
+        self.src.soak_path = os.path.join(self.dir.name, "soak.json")
+        self.assertEqual(tables.render(block, "x.md", self.src).count("Nothing is committed"), 2)
+        self.write("stress.json", json.dumps(STRESS))
+        self.write("soak.json", json.dumps(SOAK))
+        text = tables.render(block, "x.md", self.src)
+        self.assertIn("| `miss_1_in_5` | miss_1_in_5 fault | 60 | 12 | 12 / 0 | 1 | 39 / 41 | 78 | "
+                      "60/60 | no | pass |", text)
+        self.assertIn("| 60/60 | at 1.61 s | pass (may fall) |", text)
+        self.assertIn("| at 1.90 s | FAIL: fell |", text)
+        self.assertIn("| — | 48/48 (12 lost) | no | pass |", text)
+        self.assertIn("| `stress_ng` | stress_ng fault | — | — | — | — | — | — | — | — | "
+                      "skipped: stress-ng not installed |", text)
+        self.assertIn("watchdog 90 ms), bridge loop at SCHED_FIFO 20; run on Test CPU, 4 CPUs, "
+                      "commit abc1234, 2026-01-31T12:00:00Z: 1 row(s) failed, 1 skipped, 62 s.",
+                      text)
+        self.assertIn("| controller VmRSS start / middle / end (MiB) | 32.4 / 32.4 / 32.4 "
+                      "(tolerance 1024 KiB) |", text)
+        self.assertIn("| allocations per steady tick, max | 2 → 2 |", text)
+        self.assertIn("| solve p50 / p99 / max (ms) | 19 / 130 / 220 |", text)
+        self.assertIn("| verdict | pass |", text)
+        self.write("soak.json", json.dumps(dict(SOAK, failures=["the robot fell at t = 430 s"])))
+        self.assertIn("| verdict | FAIL: the robot fell at t = 430 s |",
+                      tables.render(block, "x.md", self.src))
+        self.write("stress.json", json.dumps(dict(STRESS, format="other")))
         with self.assertRaises(ValueError):
             tables.render(block, "x.md", self.src)
 

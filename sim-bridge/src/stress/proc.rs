@@ -245,6 +245,17 @@ impl Drop for Watch {
     }
 }
 
+/// The system allocations in steady state of the controller's final "controller stopped" line
+/// (`pool N / system M in steady state`); `None` when the line is missing.
+pub fn logged_system_allocations(log: &str) -> Option<u64> {
+    let line = log
+        .lines()
+        .rev()
+        .find(|l| l.contains("controller stopped:"))?;
+    let after = line.split(" / system ").nth(1)?;
+    after.split_whitespace().next()?.parse().ok()
+}
+
 /// A program run beside a stress run (`stress-ng`), killed and reaped after it.
 pub type Background = Guarded;
 
@@ -286,6 +297,10 @@ mod tests {
         let log = "INFO controller ready\nINFO controller stopped: 60 ticks, 3 warm-start \
                    resets, 0 MPC errors, 7 IPC errors\n";
         assert_eq!(logged_ipc_errors(log), Some(7));
+        let alloc = "INFO controller stopped: allocations per steady tick max 5 total 8612, pool \
+                     8670 / system 3 in steady state, 0 IPC errors";
+        assert_eq!(logged_system_allocations(alloc), Some(3));
+        assert_eq!(logged_system_allocations(log), None);
         assert_eq!(logged_ipc_errors("INFO controller ready\n"), None);
     }
 

@@ -28,7 +28,7 @@ use controller::config::{Override, RobotConfig, Role};
 use serde::Serialize;
 use shared_types::{Plan, RobotState, Telemetry};
 
-use super::proc::{logged_ipc_errors, vm_rss_kib};
+use super::proc::{logged_ipc_errors, logged_system_allocations, vm_rss_kib};
 use super::report::shown;
 use super::rng::Rng;
 use super::session::Session;
@@ -300,6 +300,9 @@ pub struct Counters {
     pub deadline_misses: Growth,
     /// IPC errors of the controller (its final log line; `null` when it has none).
     pub ipc_errors: Option<u64>,
+    /// Allocations of the steady state the system allocator served, not the real-time pool (the
+    /// final log line): must be 0.
+    pub system_allocations: Option<u64>,
 }
 
 /// Everything the soak measured (`soak.json`).
@@ -440,7 +443,11 @@ pub fn soak(opts: &SoakOptions, stop: &Arc<AtomicBool>) -> Result<SoakReport, St
     let run_io = |e: runner::RunError| StressError::Usage(e.to_string());
     run_report::write_summary(&opts.out.join("summary.json"), &summary).map_err(run_io)?;
     run_report::write_plans_csv(&opts.out.join("plans.csv"), &log).map_err(run_io)?;
-    let ipc = logged_ipc_errors(&std::fs::read_to_string(&log_path).unwrap_or_default());
+    let ctl_log = std::fs::read_to_string(&log_path).unwrap_or_default();
+    let ipc = (
+        logged_ipc_errors(&ctl_log),
+        logged_system_allocations(&ctl_log),
+    );
     let threads = scenario.controller.solver.threads;
     let report = build_report(
         opts, threads, &sched, &summary, samples, ipc, failures, start,
@@ -456,7 +463,7 @@ fn build_report(
     sched: &Schedule,
     s: &run_report::Summary,
     samples: Vec<Sample>,
-    ipc_errors: Option<u64>,
+    (ipc_errors, system_allocations): (Option<u64>, Option<u64>),
     mut failures: Vec<String>,
     start: Instant,
 ) -> SoakReport {
@@ -469,6 +476,7 @@ fn build_report(
         fallbacks: Growth::of(&samples, |t| t.fallbacks),
         deadline_misses: Growth::of(&samples, |t| t.deadline_misses),
         ipc_errors,
+        system_allocations,
     };
     if let Some(t) = s.fall_time_s {
         failures.push(format!("the robot fell at t = {t:.3} s"));
@@ -499,6 +507,11 @@ fn build_report(
         Some(0) => {}
         Some(k) => failures.push(format!("{k} IPC error(s) in the controller's log")),
         None => failures.push("the controller's log has no final counters line".into()),
+    }
+    if let Some(k) = system_allocations.filter(|&k| k > 0) {
+        failures.push(format!(
+            "{k} steady-state allocation(s) reached the system allocator"
+        ));
     }
     SoakReport {
         format: FORMAT,
@@ -589,12 +602,13 @@ pub fn text_of(r: &SoakReport) -> String {
     let _ = writeln!(
         out,
         "  counters (first -> last sample): allocations per steady tick max {}, rejected states \
-         {}, fallbacks {}, deadline misses {}; IPC errors {}",
+         {}, fallbacks {}, deadline misses {}; IPC errors {}, steady-state system allocations {}",
         g(c.allocations_max_tick),
         g(c.states_rejected),
         g(c.fallbacks),
         g(c.deadline_misses),
-        c.ipc_errors.map_or("?".into(), |v| v.to_string())
+        c.ipc_errors.map_or("?".into(), |v| v.to_string()),
+        c.system_allocations.map_or("?".into(), |v| v.to_string())
     );
     if r.failures.is_empty() {
         out.push_str("  PASS\n");
