@@ -86,6 +86,10 @@ pub struct SoakArgs {
     /// Pushes are at most this fraction of the force the sweep recovered nearby.
     #[arg(long, value_name = "F", default_value_t = 0.6)]
     push_fraction: f64,
+    /// Velocity commands are uniform in the box of this fraction of the robot's
+    /// limits.max_velocity_mps (1 = the limits).
+    #[arg(long, value_name = "F", default_value_t = 0.5)]
+    velocity_fraction: f64,
     /// Largest allowed growth of the controller's resident memory, first to last sample (KiB).
     #[arg(long, value_name = "KIB", default_value_t = 1024)]
     rss_tolerance_kib: u64,
@@ -199,6 +203,7 @@ pub fn soak(a: &SoakArgs) -> ExitCode {
         duration_s: a.duration_s,
         seed: a.seed,
         push_fraction: a.push_fraction,
+        velocity_fraction: a.velocity_fraction,
         rss_tolerance_kib: a.rss_tolerance_kib,
         controller_bin: bin,
         overrides: a.set.clone(),

@@ -2,11 +2,12 @@
 //! commands, watching the controller's resident memory and the counters that must not grow
 //! (docs/stress.md).
 //!
-//! The schedule ([`schedule`]) is drawn from the seed by [`super::rng::Rng`] and written as a
-//! scenario (`scenario.toml` in the output directory, so a run can be repeated with `sim-bridge
-//! --scenario`):
+//! The schedule ([`schedule`]) is drawn from the seed by a SplitMix64 generator (`rng.rs`) and
+//! written as a scenario (`scenario.toml` in the output directory, so a run can be repeated with
+//! `sim-bridge --scenario`):
 //! - velocity commands: 2 s standing, then segments of 2–6 s, each a stop (one in four) or a
-//!   command uniform in the box of the robot's `limits.max_velocity_mps`;
+//!   command uniform in the box of `velocity_fraction` times the robot's
+//!   `limits.max_velocity_mps`;
 //! - pushes of 0.1 s, the first at 3 s, then 3–6 s apart, in a uniform direction, of
 //!   `U(0.3, 1) × push_fraction` times the force the committed sweep (`bench/sweep.json`)
 //!   recovered in the nearest directions: the smallest of its pushes from standstill and while
@@ -62,6 +63,8 @@ pub struct SoakOptions {
     pub seed: u64,
     /// Pushes are at most this fraction of the recovered force.
     pub push_fraction: f64,
+    /// Velocity commands are within this fraction of the robot's largest velocity.
+    pub velocity_fraction: f64,
     /// Largest allowed growth of the controller's resident memory from the first sample to the
     /// last (KiB).
     pub rss_tolerance_kib: u64,
@@ -324,6 +327,10 @@ pub struct SoakReport {
     pub seed: u64,
     /// Pushes are at most this fraction of the recovered force.
     pub push_fraction: f64,
+    /// Velocity commands within this fraction of the robot's largest velocity.
+    pub velocity_fraction: f64,
+    /// The largest velocity command per axis (m/s).
+    pub velocity_max_mps: [f64; 2],
     /// RSS growth allowed (KiB).
     pub rss_tolerance_kib: u64,
     /// Pushes in the schedule.
@@ -373,6 +380,12 @@ fn load_inputs(opts: &SoakOptions) -> Result<(RobotConfig, Recovered), StressErr
             opts.duration_s
         )));
     }
+    if !(opts.velocity_fraction >= 0.0 && opts.velocity_fraction <= 1.0) {
+        return Err(StressError::Usage(format!(
+            "--velocity-fraction must be in [0, 1], got {}",
+            opts.velocity_fraction
+        )));
+    }
     if !(opts.push_fraction > 0.0 && opts.push_fraction <= 1.0) {
         return Err(StressError::Usage(format!(
             "--push-fraction must be in (0, 1], got {}",
@@ -389,10 +402,15 @@ fn load_inputs(opts: &SoakOptions) -> Result<(RobotConfig, Recovered), StressErr
 pub fn soak(opts: &SoakOptions, stop: &Arc<AtomicBool>) -> Result<SoakReport, StressError> {
     let start = Instant::now();
     let (robot, recovered) = load_inputs(opts)?;
+    let max = robot.limits.max_velocity();
+    let vmax = [
+        max[0] * opts.velocity_fraction,
+        max[1] * opts.velocity_fraction,
+    ];
     let sched = schedule(
         opts.seed,
         opts.duration_s,
-        robot.limits.max_velocity(),
+        vmax,
         &recovered,
         opts.push_fraction,
     )
@@ -450,7 +468,14 @@ pub fn soak(opts: &SoakOptions, stop: &Arc<AtomicBool>) -> Result<SoakReport, St
     );
     let threads = scenario.controller.solver.threads;
     let report = build_report(
-        opts, threads, &sched, &summary, samples, ipc, failures, start,
+        opts,
+        (threads, vmax),
+        &sched,
+        &summary,
+        samples,
+        ipc,
+        failures,
+        start,
     );
     write(&opts.out, &report)?;
     Ok(report)
@@ -459,7 +484,7 @@ pub fn soak(opts: &SoakOptions, stop: &Arc<AtomicBool>) -> Result<SoakReport, St
 #[allow(clippy::too_many_arguments)]
 fn build_report(
     opts: &SoakOptions,
-    threads: usize,
+    (threads, velocity_max_mps): (usize, [f64; 2]),
     sched: &Schedule,
     s: &run_report::Summary,
     samples: Vec<Sample>,
@@ -522,6 +547,8 @@ fn build_report(
         duration_s: opts.duration_s,
         seed: opts.seed,
         push_fraction: opts.push_fraction,
+        velocity_fraction: opts.velocity_fraction,
+        velocity_max_mps,
         rss_tolerance_kib: opts.rss_tolerance_kib,
         pushes: sched.pushes.len(),
         push_max_n: sched
@@ -569,7 +596,8 @@ pub fn text_of(r: &SoakReport) -> String {
     let c = &r.counters;
     let mut out = format!(
         "soak seed {}: {:.0} s simulated in lockstep ({} ticks, {} steps), {} pushes up to {:.1} N \
-         ({} × the recovered force at most), {} velocity commands ({} stops)\n",
+         ({} × the recovered force at most), {} velocity commands within [{}, {}] m/s ({} \
+         stops)\n",
         r.seed,
         r.simulated_s,
         r.ticks,
@@ -578,6 +606,8 @@ pub fn text_of(r: &SoakReport) -> String {
         r.push_max_n,
         r.push_fraction,
         r.velocity_commands,
+        r.velocity_max_mps[0],
+        r.velocity_max_mps[1],
         r.stops
     );
     let _ = writeln!(
