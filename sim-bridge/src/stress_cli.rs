@@ -83,7 +83,7 @@ pub struct SoakArgs {
     /// The sweep (sweep.json) whose recovered pushes bound the soak's.
     #[arg(long, value_name = "FILE.json", default_value = "bench/sweep.json")]
     sweep: PathBuf,
-    /// Pushes are at most this fraction of the force the sweep recovered nearby.
+    /// Pushes are at most this fraction of the force the sweep recovered nearby (0: no pushes).
     #[arg(long, value_name = "F", default_value_t = 0.6)]
     push_fraction: f64,
     /// Velocity commands are uniform in the box of this fraction of the robot's

@@ -160,7 +160,7 @@ pub fn schedule(
     }
     let mut pushes = Vec::new();
     let mut t = 3.0;
-    while t + PUSH_S < duration_s {
+    while push_fraction > 0.0 && t + PUSH_S < duration_s {
         let angle = rng.range(0.0, 360.0);
         let limit = recovered.near(angle).ok_or_else(|| {
             format!(
@@ -386,9 +386,9 @@ fn load_inputs(opts: &SoakOptions) -> Result<(RobotConfig, Recovered), StressErr
             opts.velocity_fraction
         )));
     }
-    if !(opts.push_fraction > 0.0 && opts.push_fraction <= 1.0) {
+    if !(opts.push_fraction >= 0.0 && opts.push_fraction <= 1.0) {
         return Err(StressError::Usage(format!(
-            "--push-fraction must be in (0, 1], got {}",
+            "--push-fraction must be in [0, 1] (0: no pushes), got {}",
             opts.push_fraction
         )));
     }
