@@ -453,6 +453,8 @@ def stress_matrix(src):
     m, s = st["meta"], st["settings"]
     quick = ", `--quick`" if st.get("quick") else ""
     rt = f", bridge loop at SCHED_FIFO {m['rt_priority']}" if m.get("rt_priority") else ""
+    if m.get("load_average"):
+        rt += f", load average {m['load_average'][0]:.1f} at the start"
     line = (f"`{src.label(src.stress_path)}`: `{m.get('scenario')}` with `{m.get('controller')}` "
             f"(period {s['period_ms']:g} ms, solve deadline {s['deadline_ms']:g} ms, watchdog "
             f"{s['hard_deadline_ms']:g} ms){quick}{rt}; "

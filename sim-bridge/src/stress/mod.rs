@@ -122,6 +122,7 @@ pub fn load_realtime(path: &std::path::Path, sets: &[Override]) -> Result<Scenar
 /// (SIGINT/SIGTERM) ends the row running and skips the others.
 pub fn stress(opts: &StressOptions, stop: &Arc<AtomicBool>) -> Result<StressReport, StressError> {
     let start = Instant::now();
+    let load = report::load_average();
     let base = load_realtime(&opts.scenario, &opts.overrides)?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let settings = matrix::Settings::of(&base, cores);
@@ -157,7 +158,7 @@ pub fn stress(opts: &StressOptions, stop: &Arc<AtomicBool>) -> Result<StressRepo
         }
         results.push(r);
     }
-    let report = StressReport::new(opts, &base, settings, results, start.elapsed());
+    let report = StressReport::new(opts, &base, settings, results, start.elapsed(), load);
     report::write(&opts.out, &report)?;
     Ok(report)
 }

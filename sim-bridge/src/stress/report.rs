@@ -168,6 +168,16 @@ pub struct StressMeta {
     pub controller: String,
     /// The bridge's loop ran under SCHED_FIFO at this priority.
     pub rt_priority: Option<i32>,
+    /// The machine's load averages over 1, 5 and 15 minutes when the matrix started
+    /// (`/proc/loadavg`; `null` where there is none): other work competing for the CPUs.
+    pub load_average: Option<[f64; 3]>,
+}
+
+/// The load averages of `/proc/loadavg`.
+pub fn load_average() -> Option<[f64; 3]> {
+    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
+    let mut it = text.split_whitespace().map(|v| v.parse::<f64>().ok());
+    Some([it.next()??, it.next()??, it.next()??])
 }
 
 /// Everything `sim-bridge stress` measured (`stress.json`).
@@ -213,6 +223,7 @@ impl StressReport {
         settings: Settings,
         rows: Vec<RowResult>,
         elapsed: Duration,
+        load_average: Option<[f64; 3]>,
     ) -> StressReport {
         StressReport {
             format: FORMAT,
@@ -221,6 +232,7 @@ impl StressReport {
                 scenario: shown(&opts.scenario),
                 controller: shown(&scenario.controller_path),
                 rt_priority: opts.rt_priority,
+                load_average,
             },
             quick: opts.quick,
             settings,
@@ -335,14 +347,18 @@ pub fn table(r: &StressReport) -> String {
     }
     let _ = writeln!(
         out,
-        "\n{} row(s) failed, {} skipped, in {:.0} s; commit {}{}, {}, {} CPUs.",
+        "\n{} row(s) failed, {} skipped, in {:.0} s; commit {}{}, {}, {} CPUs, load average {} \
+         at the start.",
         r.failed_rows,
         r.skipped_rows,
         r.elapsed_s,
         r.meta.machine.commit,
         if r.meta.machine.dirty { " (dirty)" } else { "" },
         r.meta.machine.cpu_model,
-        r.meta.machine.cpus
+        r.meta.machine.cpus,
+        r.meta
+            .load_average
+            .map_or("unknown".into(), |l| format!("{:.1}", l[0]))
     );
     out
 }
@@ -425,5 +441,6 @@ mod tests {
             progress_line(&s),
             "stress: r: skipped: stress-ng not installed"
         );
+        assert!(load_average().is_some_and(|l| l.iter().all(|v| *v >= 0.0)));
     }
 }
