@@ -88,7 +88,7 @@ pub struct SoakArgs {
     push_fraction: f64,
     /// Velocity commands are uniform in the box of this fraction of the robot's
     /// limits.max_velocity_mps (1 = the limits).
-    #[arg(long, value_name = "F", default_value_t = 0.5)]
+    #[arg(long, value_name = "F", default_value_t = 1.0)]
     velocity_fraction: f64,
     /// Largest allowed growth of the controller's resident memory, first to last sample (KiB).
     #[arg(long, value_name = "KIB", default_value_t = 1024)]

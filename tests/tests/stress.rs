@@ -181,6 +181,11 @@ fn a_soak_of_a_simulated_minute_keeps_memory_and_counters_flat() {
             "60",
             "--seed",
             "7",
+            // Commands within half the limits: at the limits, and after some minutes even within
+            // half of them, the robot falls (docs/stress.md, "The soak"); this minute checks the
+            // soak's measurements, and that this schedule is survived.
+            "--velocity-fraction",
+            "0.5",
             "--out",
             out.to_str().unwrap(),
             "--controller-bin",
