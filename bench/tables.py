@@ -473,7 +473,7 @@ def soak_summary(src):
         return f"{g['start']} → {g['end']}"
 
     def kib(v):
-        return "—" if v is None else f"{v / 1024:.1f}"
+        return "—" if v is None else str(v)
 
     rss = sk["rss_kib"]
     rows = [
@@ -481,9 +481,11 @@ def soak_summary(src):
                       f"{sk['steps']} steps"],
         ["schedule", f"seed {sk['seed']}: {sk['pushes']} pushes up to {sk['push_max_n']:.1f} N "
                      f"(at most {sk['push_fraction']:g} × the force the sweep recovered nearby), "
-                     f"{sk['velocity_commands']} velocity commands ({sk['stops']} stops)"],
+                     f"{sk['velocity_commands']} velocity commands within "
+                     f"[{sk['velocity_max_mps'][0]:g}, {sk['velocity_max_mps'][1]:g}] m/s "
+                     f"(`--velocity-fraction {sk['velocity_fraction']:g}`; {sk['stops']} stops)"],
         ["fell", "no" if not sk["fell"] else f"at {sk['fall_time_s']:.3f} s"],
-        ["controller VmRSS start / middle / end (MiB)",
+        ["controller VmRSS start / middle / end (KiB)",
          f"{kib(rss[0])} / {kib(rss[1])} / {kib(rss[2])} (tolerance "
          f"{sk['rss_tolerance_kib']} KiB)"],
         ["allocations per steady tick, max", grow(c["allocations_max_tick"])],
@@ -499,7 +501,7 @@ def soak_summary(src):
     ]
     line = (f"`{src.label(src.soak_path)}`: robot `{sk['robot']}`, controller "
             f"`{sk['controller']}`, pushes bounded by `{sk['sweep']}`; "
-            f"{run_on(sk['meta'], 'run')}, {sk['elapsed_s'] / 60:.0f} min.")
+            f"{run_on(sk['meta'], 'run')}, in {sk['elapsed_s']:.0f} s.")
     return table(["soak", "measured"], rows) + "\n\n" + line
 
 

@@ -139,6 +139,7 @@ SOAK = {
     "meta": dict(REPORT["meta"], threads=2),
     "robot": "config/robots/icub.toml", "controller": "config/controller.toml",
     "sweep": "bench/sweep.json", "duration_s": 3600.0, "seed": 1, "push_fraction": 0.6,
+    "velocity_fraction": 0.5, "velocity_max_mps": [0.15, 0.075],
     "rss_tolerance_kib": 1024, "pushes": 800, "push_max_n": 74.21, "velocity_commands": 900,
     "stops": 220, "fell": False, "fall_time_s": None, "simulated_s": 3600.0, "ticks": 36000,
     "steps": 5000, "optimal_ticks": 36000, "solve_us": [18529, 134076, 223480],
@@ -261,8 +262,10 @@ class Blocks(unittest.TestCase):
         self.assertIn("watchdog 90 ms), bridge loop at SCHED_FIFO 20; run on Test CPU, 4 CPUs, "
                       "commit abc1234, 2026-01-31T12:00:00Z: 1 row(s) failed, 1 skipped, 62 s.",
                       text)
-        self.assertIn("| controller VmRSS start / middle / end (MiB) | 32.4 / 32.4 / 32.4 "
+        self.assertIn("| controller VmRSS start / middle / end (KiB) | 33220 / 33220 / 33228 "
                       "(tolerance 1024 KiB) |", text)
+        self.assertIn("900 velocity commands within [0.15, 0.075] m/s (`--velocity-fraction 0.5`; "
+                      "220 stops) |", text)
         self.assertIn("| allocations per steady tick, max | 2 → 2 |", text)
         self.assertIn("| solve p50 / p99 / max (ms) | 19 / 130 / 220 |", text)
         self.assertIn("| verdict | pass |", text)
