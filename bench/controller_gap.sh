@@ -80,11 +80,11 @@ for mode in standing walking; do
             --out "$run" > /dev/null 2> "$tmp/bridge.log" &
         b=$!; pids+=("$b")
         sleep "$(python3 -c "print(3 + 0.13 * $k)")"
-        kill -9 "$c1"; wait "$c1" 2>/dev/null || true
+        kill -9 "$c1" 2>/dev/null || true; wait "$c1" 2>/dev/null || true
         sleep "$gap"
         controller "$prefix" "$tmp/c2.log"; c2=$!; pids+=("$c2")
         wait "$b" || true
-        kill -TERM "$c2"; wait "$c2" 2>/dev/null || true
+        kill -TERM "$c2" 2>/dev/null || true; wait "$c2" 2>/dev/null || true
         "$bin/controller" cleanup --ipc-prefix "$prefix" > /dev/null || true
         python3 - "$run/summary.json" "$mode" "$gap" "$k" >> "$rows" <<'EOF'
 import json, sys
