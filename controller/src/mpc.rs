@@ -375,14 +375,7 @@ impl Mpc {
         plan: &mut Plan,
         deadline: Option<Instant>,
     ) -> Result<TickReport, MpcError> {
-        check::check(state, &self.limits, self.last_accepted.map(|s| s.t))
-            .map_err(MpcError::BadState)?;
-        let time_jump = self
-            .last_accepted
-            .is_some_and(|last| state.t - last.t > self.max_time_jump);
-        if time_jump {
-            self.reset();
-        }
+        let time_jump = self.accept(state)?;
         let mut params = self.observe(state);
         params.pos_ref = self.advance_pos_ref(state, params.vel_ref);
         self.last_accepted = Some(*state);
@@ -492,6 +485,20 @@ impl Mpc {
             velocity_clamped: local.vel_ref != state.vel_ref,
             time_jump,
         })
+    }
+
+    /// Checks `state` ([`check::check`]); a time more than `runtime.max_time_jump_s` after the
+    /// last accepted state starts afresh ([`Mpc::reset`]). Returns whether it did.
+    fn accept(&mut self, state: &RobotState) -> Result<bool, MpcError> {
+        check::check(state, &self.limits, self.last_accepted.map(|s| s.t))
+            .map_err(MpcError::BadState)?;
+        let time_jump = self
+            .last_accepted
+            .is_some_and(|last| state.t - last.t > self.max_time_jump);
+        if time_jump {
+            self.reset();
+        }
+        Ok(time_jump)
     }
 
     /// Writes this tick's MIQP with the candidates its solve is given (`--dump-miqp`) as the
