@@ -23,7 +23,9 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::{LoanError, ReceiveError, SendError};
 use iceoryx2::prelude::*;
 use shared_types::protocol::controller_side::{self as side, update_connections};
-use shared_types::protocol::{plan_service, state_service, PubSubService};
+use shared_types::protocol::{
+    plan_event, plan_service, state_service, telemetry_service, EventService, PubSubService,
+};
 use shared_types::{Plan, PlanStatus, RobotState, Telemetry};
 
 use crate::watchdog::PlanSink;
@@ -129,8 +131,10 @@ pub struct ControllerPorts {
     // Service handles, for their peer counts.
     state_service: PubSubService<RobotState>,
     plan_service: PubSubService<Plan>,
-    /// (state publishers, plan subscribers) when the connections were last updated.
-    peers: std::cell::Cell<(usize, usize)>,
+    plan_event: EventService,
+    telemetry_service: PubSubService<Telemetry>,
+    /// The peer counts ([`ControllerPorts::peer_counts`]) when the connections were last updated.
+    peers: std::cell::Cell<[usize; 4]>,
     node: Node<Ipc>,
     cleaned: CleanupState,
 }
@@ -145,6 +149,8 @@ impl ControllerPorts {
         let telemetry = side::telemetry_publisher(&node, endpoint)?;
         let state_service = state_service(&node, endpoint)?;
         let plan_service = plan_service(&node, endpoint)?;
+        let plan_event = plan_event(&node, endpoint)?;
+        let telemetry_service = telemetry_service(&node, endpoint)?;
         let ports = ControllerPorts {
             states,
             state_event,
@@ -152,7 +158,9 @@ impl ControllerPorts {
             telemetry,
             state_service,
             plan_service,
-            peers: std::cell::Cell::new((0, 0)),
+            plan_event,
+            telemetry_service,
+            peers: std::cell::Cell::new([0; 4]),
             node,
             cleaned,
         };
@@ -179,16 +187,22 @@ impl ControllerPorts {
         update_connections(&self.telemetry, "telemetry publisher")
     }
 
-    fn peer_counts(&self) -> (usize, usize) {
-        (
+    /// The robot side's ports the controller's ports connect to: state publishers, plan
+    /// subscribers, plan-event listeners, telemetry subscribers.
+    fn peer_counts(&self) -> [usize; 4] {
+        [
             self.state_service.dynamic_config().number_of_publishers(),
             self.plan_service.dynamic_config().number_of_subscribers(),
-        )
+            self.plan_event.dynamic_config().number_of_listeners(),
+            self.telemetry_service
+                .dynamic_config()
+                .number_of_subscribers(),
+        ]
     }
 
-    /// Connects to a robot side that appeared since the last call, if one did (a changed count
-    /// of state publishers or plan subscribers), so that its first state's tick does not map
-    /// its memory. Returns whether it connected.
+    /// Connects to a robot side's ports that appeared (or lets go of those that left) since the
+    /// last call, if any did (a changed [`Self::peer_counts`]), so that a tick does not map a
+    /// new peer's memory. Returns whether it connected.
     pub fn connect_new_peers(&self) -> Result<bool, SetupError> {
         if self.peer_counts() == self.peers.get() {
             return Ok(false);

@@ -373,7 +373,9 @@ impl Runtime {
     /// its predecessor crashed is served at once.
     fn other_session(&mut self, state: &RobotState, publisher: u128) {
         if state.session != self.sessions.current()
-            && self.sessions.probe_for_other_due(Instant::now())
+            && self
+                .sessions
+                .probe_for_other_due(state.session, Instant::now())
         {
             if let Some(live) = self.sessions.live_publisher() {
                 let gone = self.ports.publisher_gone(live);

@@ -72,8 +72,8 @@ struct Live {
     ended: Option<EndReason>,
     /// Whether the dead-node check ran since the last state.
     probed: bool,
-    /// When the dead-node check last ran for another session's state.
-    probed_for_other: Option<Instant>,
+    /// When the dead-node check last ran for another session's state, and for which session.
+    probed_for_other: Option<(Instant, u64)>,
 }
 
 /// The session state machine (see the module documentation).
@@ -176,18 +176,19 @@ impl Sessions {
         })
     }
 
-    /// Whether a state of another session, arriving at `now` while one is live, should run the
-    /// dead-node check first (at most every half timeout): a robot side restarted right after
-    /// a crash is then served at once instead of after the timeout.
-    pub fn probe_for_other_due(&mut self, now: Instant) -> bool {
+    /// Whether a state of session `other`, arriving at `now` while one is live, should run the
+    /// dead-node check first (for each new session, then at most every half timeout for the
+    /// same one): a robot side restarted right after a crash is then served at once instead of
+    /// after the timeout.
+    pub fn probe_for_other_due(&mut self, other: u64, now: Instant) -> bool {
         let half = self.timeout / 2;
         match self.live.as_mut() {
             Some(l)
                 if l.ended.is_none()
                     && l.probed_for_other
-                        .is_none_or(|at| now.duration_since(at) >= half) =>
+                        .is_none_or(|(at, id)| id != other || now.duration_since(at) >= half) =>
             {
-                l.probed_for_other = Some(now);
+                l.probed_for_other = Some((now, other));
                 true
             }
             _ => false,
@@ -294,9 +295,10 @@ mod tests {
         assert_eq!(s.current(), 9);
         assert_eq!(s.live_publisher(), Some(9));
         // Another session's state runs the dead-node check at most every half timeout.
-        assert!(s.probe_for_other_due(ms(410)));
-        assert!(!s.probe_for_other_due(ms(450)));
-        assert!(s.probe_for_other_due(ms(510)));
+        assert!(s.probe_for_other_due(5, ms(410)));
+        assert!(!s.probe_for_other_due(5, ms(450)));
+        assert!(s.probe_for_other_due(6, ms(460)), "another new session");
+        assert!(s.probe_for_other_due(6, ms(560)));
         // A dead peer ends it at once.
         assert_eq!(s.peer_gone(true), Some(9));
         assert_eq!(s.live_publisher(), None);

@@ -316,7 +316,14 @@ mod tests {
         assert!(g.exited().is_none());
         let e = g.terminate().unwrap();
         assert_eq!(e.signal, Some(libc::SIGTERM));
+        // The leader is reaped; the other member (the background sleep, now init's child) may
+        // take a moment to be reaped by init: wait for the group to be gone, bounded.
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(5);
         // SAFETY: signal 0 only checks whether the group still has a member.
+        while unsafe { libc::kill(-pid, 0) } == 0 && std::time::Instant::now() < until {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        // SAFETY: as above.
         let alive = unsafe { libc::kill(-pid, 0) };
         assert_eq!(alive, -1, "group {pid} still exists");
         assert!(has_ended(pid as u32));
