@@ -10,6 +10,7 @@
 # printed and written as JSON.
 #
 #   bench/controller_gap.sh [--out FILE] [--gaps "0.25 0.5 1 2 4"] [--repeat N]
+#                           [--modes "standing walking"]
 #
 # --repeat N runs each gap N times, the kill 0.13 s later each time (another phase of the gait).
 # Builds the release binaries first. Each run takes about 11 s of wall clock. Exit code 2 on a
@@ -20,29 +21,38 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 out="out/controller_gap.json"
 gaps="0.25 0.5 1 2 4"
 repeat=1
+modes="standing walking"
 while [ $# -gt 0 ]; do
     case "$1" in
         --out) out="$2"; shift 2 ;;
         --gaps) gaps="$2"; shift 2 ;;
         --repeat) repeat="$2"; shift 2 ;;
-        -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
+        --modes) modes="$2"; shift 2 ;;
+        -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
         *) echo "controller_gap.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
 done
 [[ "$repeat" =~ ^[1-9][0-9]*$ ]] || { echo "controller_gap.sh: --repeat: $repeat is not a positive count" >&2; exit 2; }
+for m in $modes; do
+    [[ "$m" == standing || "$m" == walking ]] || { echo "controller_gap.sh: --modes: $m is not standing or walking" >&2; exit 2; }
+done
 for g in $gaps; do
     [[ "$g" =~ ^[0-9]+(\.[0-9]+)?$ ]] || { echo "controller_gap.sh: --gaps: $g is not a number of seconds" >&2; exit 2; }
 done
 
 (cd "$root" && cargo build --release -q -p controller -p sim-bridge) || exit 2
-bin="$root/target/release"
 tmp="$(mktemp -d)"
+# Copies of the binaries: a rebuild during the runs does not change what they run.
+bin="$tmp/bin"
+mkdir -p "$bin"
+cp "$root/target/release/controller" "$root/target/release/sim-bridge" "$bin/"
 pids=()
 cleanup() {
     for p in "${pids[@]}"; do kill -9 "$p" 2>/dev/null || true; done
     rm -rf "$tmp"
 }
-trap cleanup EXIT
+# Interrupted: end what runs and remove the temporary folder (at the end: below).
+trap 'cleanup; exit 130' INT TERM
 
 scenario() { # name vx
     cat > "$tmp/$1.toml" <<EOF
@@ -62,22 +72,26 @@ scenario standing 0.0
 scenario walking 0.2
 
 controller() { # prefix log: starts it in this shell (so that `wait` reaps it); pid in $!
-    "$bin/controller" run --config "$root/config/controller_realtime.toml" \
+    # The trap reset before the exec: a signal to the child before it execs must not run it.
+    (trap - INT TERM; exec "$bin/controller" run --config "$root/config/controller_realtime.toml" \
         --robot "$root/config/robots/icub.toml" --ipc-prefix "$1" \
-        --set controller.runtime.mlockall=false 2> "$2" > /dev/null &
+        --set controller.runtime.mlockall=false 2> "$2" > /dev/null) &
 }
 
 rows="$tmp/rows.jsonl"
 : > "$rows"
-for mode in standing walking; do
+# A run that fails (a process that would not start, a missing summary) is reported and skipped,
+# not the end of the measurement.
+set +e
+for mode in $modes; do
     for gap in $gaps; do
       for k in $(seq 0 $((repeat - 1))); do
         prefix="gap$$_${mode}_${gap//./_}_${k}_"
         run="$tmp/$mode-$gap-$k"
         controller "$prefix" "$tmp/c1.log"; c1=$!; pids+=("$c1")
         sleep 0.5
-        "$bin/sim-bridge" --scenario "$tmp/$mode.toml" --attach --ipc-prefix "$prefix" \
-            --out "$run" > /dev/null 2> "$tmp/bridge.log" &
+        (trap - INT TERM; exec "$bin/sim-bridge" --scenario "$tmp/$mode.toml" --attach \
+            --ipc-prefix "$prefix" --out "$run" > /dev/null 2> "$tmp/bridge.log") &
         b=$!; pids+=("$b")
         sleep "$(python3 -c "print(3 + 0.13 * $k)")"
         kill -9 "$c1" 2>/dev/null || true; wait "$c1" 2>/dev/null || true
@@ -86,6 +100,7 @@ for mode in standing walking; do
         wait "$b" || true
         kill -TERM "$c2" 2>/dev/null || true; wait "$c2" 2>/dev/null || true
         "$bin/controller" cleanup --ipc-prefix "$prefix" > /dev/null || true
+        [ -f "$run/summary.json" ] || { echo "run $mode $gap #$k: no summary (bridge log: $(tail -n 2 "$tmp/bridge.log"))" >&2; continue; }
         python3 - "$run/summary.json" "$mode" "$gap" "$k" >> "$rows" <<'EOF'
 import json, sys
 s = json.load(open(sys.argv[1]))
@@ -106,6 +121,7 @@ EOF
     done
 done
 
+set -e
 mkdir -p "$(dirname "$out")"
 python3 - "$rows" "$out" <<'EOF'
 import json, platform, subprocess, sys, datetime
@@ -137,3 +153,4 @@ for mode in ("standing", "walking"):
     print(f"{mode}: survived gaps {ok} s, fell at {bad} s")
 print(f"written {sys.argv[2]}")
 EOF
+cleanup

@@ -69,6 +69,7 @@ DEFAULT_SCALING = os.path.join("bench", "scaling.json")
 DEFAULT_SWEEP = os.path.join("bench", "sweep.json")
 DEFAULT_STRESS = os.path.join("bench", "stress.json")
 DEFAULT_SOAK = os.path.join("bench", "soak.json")
+DEFAULT_GAP = os.path.join("bench", "controller_gap.json")
 
 BEGIN = re.compile(r"^<!-- BEGIN GENERATED: ([A-Za-z0-9_-]+) \(bench/tables\.py\) -->$")
 END = re.compile(r"^<!-- END GENERATED: ([A-Za-z0-9_-]+) -->$")
@@ -137,6 +138,10 @@ class Sources:
 
     def soak(self):
         return self.optional(self.soak_path, "miqp-soak/1", "a soak report")
+
+    def gap(self):
+        return self.optional(os.path.join(ROOT, DEFAULT_GAP), "miqp-controller-gap/1",
+                             "a controller-gap report")
 
 
 # ---- number formatting ---------------------------------------------------------------------
@@ -505,7 +510,31 @@ def soak_summary(src):
     return table(["soak", "measured"], rows) + "\n\n" + line
 
 
+def controller_gap(src):
+    g = src.gap()
+    path = os.path.join(ROOT, DEFAULT_GAP)
+    if g is None:
+        return (f"Nothing is committed (`{src.label(path)}` is missing): run "
+                "`bench/controller_gap.sh --out bench/controller_gap.json` and `bench/tables.py`.")
+    groups = {}
+    for r in g["runs"]:
+        groups.setdefault((r["mode"], r["gap_s"]), []).append(r)
+    rows = []
+    for (mode, gap_s), runs in sorted(groups.items()):
+        silences = [r["longest_silence_s"] for r in runs if r["longest_silence_s"] is not None]
+        fell = sum(1 for r in runs if r["fell"])
+        rows.append([mode, f"{gap_s:g}",
+                     f"{min(silences):.2f} – {max(silences):.2f}" if silences else "—",
+                     f"{fell} of {len(runs)}"])
+    m = g["machine"]
+    line = (f"`{src.label(path)}`: commit {g.get('commit')}, {g.get('date')}, "
+            f"{m.get('cpu')}, {m.get('cores')} CPUs.")
+    return table(["robot", "restart after (s)", "silence seen by the bridge (s)", "fell"],
+                 rows) + "\n\n" + line
+
+
 TABLES = {
+    "controller-gap": controller_gap,
     "perf-summary": perf_summary,
     "perf-scenarios": perf_scenarios,
     "perf-scaling": perf_scaling,
