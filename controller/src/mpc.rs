@@ -187,6 +187,8 @@ pub struct Mpc {
     debug_delay: Duration,
     dump_dir: Option<PathBuf>,
     ticks: u64,
+    /// The model's parameters of the last tick that reached the model (local frame).
+    last_params: Option<TickParams>,
 }
 
 impl Mpc {
@@ -281,6 +283,7 @@ impl Mpc {
             debug_delay: Duration::from_secs_f64(cfg.runtime.debug_delay_ms.max(0.0) * 1e-3),
             dump_dir: None,
             ticks: 0,
+            last_params: None,
         })
     }
 
@@ -363,6 +366,12 @@ impl Mpc {
         &self.model
     }
 
+    /// The model's parameters of the last tick that reached the model (local frame), for
+    /// replaying a run's ticks through [`WalkingModel::update`] (tests, benchmarks).
+    pub fn last_tick_params(&self) -> Option<&TickParams> {
+        self.last_params.as_ref()
+    }
+
     /// Answers one state sample: fills `plan` and says how it was obtained. The solve budget
     /// (`solver.deadline_ms`) starts now.
     pub fn tick(&mut self, state: &RobotState, plan: &mut Plan) -> Result<TickReport, MpcError> {
@@ -396,6 +405,7 @@ impl Mpc {
         ];
         let local = to_local(&params, origin);
         self.model.update(&local);
+        self.last_params = Some(local);
         let (lo, hi) = self.model.row_bounds();
         self.solver
             .update_row_bounds(lo, hi)

@@ -42,6 +42,7 @@ mod hints;
 mod layout;
 mod preview;
 mod problem;
+mod record;
 mod terminal;
 mod terms;
 mod timing;

@@ -21,6 +21,7 @@ mod broken;
 mod feasible;
 mod objective;
 mod structure;
+mod tick_path;
 
 /// Tolerance of the violation checks on hand-built sequences.
 const TOL: f64 = 1e-7;
