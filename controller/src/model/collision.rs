@@ -1,13 +1,13 @@
 //! Collision avoidance: lateral separation in double support, no crossing of the feet (through
 //! the swing-foot memory) and, as an option, alternating feet.
 
-use super::expr::Emitter;
+use super::expr::Emit;
 use super::terms::prev;
 use super::{Bin, Expr, Family, TickParams, WalkingModel};
 
 impl WalkingModel {
     /// Collision avoidance: separation in double support, no crossing, alternation.
-    pub(super) fn emit_collision(&self, p: &TickParams, s: usize, em: &mut Emitter<'_>) {
+    pub(super) fn emit_collision<E: Emit>(&self, p: &TickParams, s: usize, em: &mut E) {
         let lay = self.layout;
         // a_y − b_y ≥ sep·γ.
         let mut e = Expr::new();

@@ -1,13 +1,13 @@
 //! The contact-state constraint families: the shape of the support box (paper, (15)–(19)), its
 //! admissibility (20)–(24) and the leg span (4).
 
-use super::expr::Emitter;
+use super::expr::Emit;
 use super::terms::prev;
 use super::{Bin, Expr, Family, TickParams, WalkingModel};
 
 impl WalkingModel {
     /// Shape constraints (15)–(19).
-    pub(super) fn emit_shape(&self, p: &TickParams, s: usize, em: &mut Emitter<'_>) {
+    pub(super) fn emit_shape<E: Emit>(&self, p: &TickParams, s: usize, em: &mut E) {
         let lay = self.layout;
         for axis in 0..2 {
             let (alpha, beta) = if axis == 0 {
@@ -62,7 +62,7 @@ impl WalkingModel {
     }
 
     /// Admissibility constraints (20)–(24).
-    pub(super) fn emit_admissibility(&self, p: &TickParams, s: usize, em: &mut Emitter<'_>) {
+    pub(super) fn emit_admissibility<E: Emit>(&self, p: &TickParams, s: usize, em: &mut E) {
         let g = self.gamma_at(p, Some(s));
         let g_prev = self.gamma_at(p, prev(s));
         // (20) single support ⇒ a = b: a_i − b_i ≤ M_i γ.
@@ -117,7 +117,7 @@ impl WalkingModel {
     }
 
     /// Leg span (4): `(a_x − b_x) + (a_y − b_y) ≤ span·γ` (the per-axis limits are in (20)).
-    pub(super) fn emit_leg_span(&self, s: usize, em: &mut Emitter<'_>) {
+    pub(super) fn emit_leg_span<E: Emit>(&self, s: usize, em: &mut E) {
         let lay = self.layout;
         let mut e = Expr::new();
         for axis in 0..2 {

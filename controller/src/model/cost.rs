@@ -1,7 +1,7 @@
 //! The CoP rows (paper, (2)) and the cost (13): balance, tracking and the regularisers, and the
 //! cost's floor over the binaries.
 
-use super::expr::Emitter;
+use super::expr::Emit;
 use super::terms::prev;
 use super::{Expr, Family, TickParams, WalkingModel};
 
@@ -16,7 +16,7 @@ impl WalkingModel {
     /// holds on the interval it closes and on the one it opens, so the support never changes
     /// under a CoP outside it. With the CoP input, the CoP of the period ending at `j` inside the
     /// box of the support over that period.
-    pub(super) fn emit_cop(&self, p: &TickParams, j: usize, em: &mut Emitter<'_>) {
+    pub(super) fn emit_cop<E: Emit>(&self, p: &TickParams, j: usize, em: &mut E) {
         let lay = self.layout;
         if self.k.cop_input {
             let support = self.interval_support(j);
@@ -57,7 +57,7 @@ impl WalkingModel {
     }
 
     /// Cost (13): `ω_b J_b + ω_w J_w + q`.
-    pub(super) fn emit_cost(&self, p: &TickParams, em: &mut Emitter<'_>) {
+    pub(super) fn emit_cost<E: Emit>(&self, p: &TickParams, em: &mut E) {
         let lay = self.layout;
         let k = self.k;
         for j in 1..=lay.steps {

@@ -1,28 +1,65 @@
-//! Affine expressions over the MIQP variables and the emitter that turns rows and cost terms into
+//! Affine expressions over the MIQP variables and the emitters that turn rows and cost terms into
 //! problem data.
 //!
 //! The model writes every row and cost term through one function, [`super::WalkingModel::emit`], in
-//! a fixed order. At set-up the [`Emitter`] records the structure (matrix coefficients, which
-//! never depend on the robot state); at every tick it only recomputes the numbers that do (row
-//! bounds, linear cost, constant), in place, without allocating.
+//! a fixed order, generic over an [`Emit`]. At set-up the [`Setup`] emitter records the structure
+//! (matrix coefficients and the cost terms' coefficients, which never depend on the robot state)
+//! from expressions that keep their terms ([`Kept`]). At every tick the [`Tick`] emitter only
+//! recomputes the numbers that do (row bounds, linear cost, constant), in place, without
+//! allocating, from expressions that drop their terms ([`Dropped`]: an expression is then its
+//! constant alone, and the compiler strips the term work); the cost terms' coefficients come from
+//! the set-up's record. Both paths compute every constant with the same operations in the same
+//! order, so the tick's numbers are those the full expressions would give, bit for bit.
 
-use heapless::Vec as HVec;
+use std::fmt::Debug;
 
-/// Most terms an expression can hold. The longest rows are the swing-velocity ones: four
-/// bounds and up to four binaries per slot of the preview; a CoP sample needs N jerks plus four
-/// bounds.
-pub const MAX_TERMS: usize = 4 * shared_types::MAX_PREVIEW + 32;
+/// The variable terms `(index, coefficient)` of an expression, or none.
+pub trait Terms: Clone + Debug + Default {
+    /// Whether the terms are kept (else every term operation is a no-op).
+    const KEPT: bool;
+    /// Appends `coef · x[var]`.
+    fn push(&mut self, var: usize, coef: f64);
+    /// The terms (empty when dropped).
+    fn as_slice(&self) -> &[(usize, f64)];
+}
+
+/// Terms kept (set-up and inspection; allocates).
+pub type Kept = Vec<(usize, f64)>;
+
+impl Terms for Kept {
+    const KEPT: bool = true;
+    fn push(&mut self, var: usize, coef: f64) {
+        Vec::push(self, (var, coef));
+    }
+    fn as_slice(&self) -> &[(usize, f64)] {
+        self
+    }
+}
+
+/// Terms dropped: a tick needs the constants only.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Dropped;
+
+impl Terms for Dropped {
+    const KEPT: bool = false;
+    #[inline(always)]
+    fn push(&mut self, _var: usize, _coef: f64) {}
+    #[inline(always)]
+    fn as_slice(&self) -> &[(usize, f64)] {
+        &[]
+    }
+}
 
 /// `Σ coef·x[var] + constant`.
 #[derive(Clone, Debug, Default)]
-pub struct Expr {
+pub struct Expr<T: Terms = Kept> {
     /// The variable terms `(index, coefficient)`; an index may appear more than once.
-    pub terms: HVec<(usize, f64), MAX_TERMS>,
+    pub terms: T,
     /// The constant part.
     pub constant: f64,
 }
 
-impl Expr {
+impl<T: Terms> Expr<T> {
     /// The zero expression.
     pub fn new() -> Self {
         Expr::default()
@@ -31,7 +68,7 @@ impl Expr {
     /// A constant.
     pub fn konst(c: f64) -> Self {
         Expr {
-            terms: HVec::new(),
+            terms: T::default(),
             constant: c,
         }
     }
@@ -44,10 +81,9 @@ impl Expr {
     }
 
     /// Adds `coef · x[var]` (kept even when `coef` is zero, so the structure never depends on data).
+    #[inline]
     pub fn add(&mut self, var: usize, coef: f64) -> &mut Self {
-        self.terms
-            .push((var, coef))
-            .expect("model expression exceeds MAX_TERMS");
+        self.terms.push(var, coef);
         self
     }
 
@@ -58,8 +94,9 @@ impl Expr {
     }
 
     /// Adds `scale · other`.
-    pub fn add_expr(&mut self, other: &Expr, scale: f64) -> &mut Self {
-        for &(v, c) in other.terms.iter() {
+    #[inline]
+    pub fn add_expr(&mut self, other: &Expr<T>, scale: f64) -> &mut Self {
+        for &(v, c) in other.terms.as_slice() {
             self.add(v, c * scale);
         }
         self.constant += scale * other.constant;
@@ -67,7 +104,8 @@ impl Expr {
     }
 
     /// `self + scale · other` as a new expression.
-    pub fn plus(&self, other: &Expr, scale: f64) -> Expr {
+    #[inline]
+    pub fn plus(&self, other: &Expr<T>, scale: f64) -> Expr<T> {
         let mut e = self.clone();
         e.add_expr(other, scale);
         e
@@ -75,7 +113,13 @@ impl Expr {
 
     /// Value at `x`.
     pub fn eval(&self, x: &[f64]) -> f64 {
-        self.constant + self.terms.iter().map(|&(v, c)| c * x[v]).sum::<f64>()
+        self.constant
+            + self
+                .terms
+                .as_slice()
+                .iter()
+                .map(|&(v, c)| c * x[v])
+                .sum::<f64>()
     }
 }
 
@@ -116,25 +160,160 @@ pub enum Family {
     TerminalDcm,
 }
 
-/// Where the emitted data goes.
-pub enum Emitter<'a> {
-    /// Set-up: record everything.
-    Setup(&'a mut Structure),
-    /// A tick: recompute bounds, linear cost and constant in place.
-    Tick {
-        /// Row lower bounds.
-        lower: &'a mut [f64],
-        /// Row upper bounds.
-        upper: &'a mut [f64],
-        /// Linear cost.
-        q: &'a mut [f64],
-        /// Constant cost.
-        r: &'a mut f64,
-        /// The part of `r` from linear terms ([`Emitter::linear`]).
-        r_linear: &'a mut f64,
-        /// Next row to write.
-        row: usize,
-    },
+/// Where the emitted data goes: [`Setup`] or [`Tick`]. Each emitter says which expressions it
+/// takes ([`Emit::Terms`]); the rows' helpers (`le`, `ge`, `eq`, `abs_le`) are written once here.
+pub trait Emit {
+    /// The expressions' terms: kept at set-up, dropped at a tick.
+    type Terms: Terms;
+
+    /// Emits `lo ≤ e ≤ hi` (either side may be infinite; which ones are must not depend on data).
+    fn row(&mut self, family: Family, e: &Expr<Self::Terms>, lo: f64, hi: f64);
+
+    /// Adds `w · e²` to the objective.
+    fn square(&mut self, w: f64, e: &Expr<Self::Terms>);
+
+    /// Adds `e` (linear) to the objective.
+    fn linear(&mut self, e: &Expr<Self::Terms>);
+
+    /// Emits `e ≤ hi`.
+    fn le(&mut self, family: Family, e: &Expr<Self::Terms>, hi: f64) {
+        self.row(family, e, f64::NEG_INFINITY, hi);
+    }
+
+    /// Emits `e ≥ lo`.
+    fn ge(&mut self, family: Family, e: &Expr<Self::Terms>, lo: f64) {
+        self.row(family, e, lo, f64::INFINITY);
+    }
+
+    /// Emits `e = v`.
+    fn eq(&mut self, family: Family, e: &Expr<Self::Terms>, v: f64) {
+        self.row(family, e, v, v);
+    }
+
+    /// Emits `|e| ≤ hi` as two rows (`-hi ≤ e ≤ hi` would be one row, but `hi` usually carries
+    /// variables: callers pass `e − hi_expr ≤ 0` and `e + hi_expr ≥ 0`).
+    fn abs_le(&mut self, family: Family, e: &Expr<Self::Terms>, bound: &Expr<Self::Terms>) {
+        self.le(family, &e.plus(bound, -1.0), 0.0);
+        self.ge(family, &e.plus(bound, 1.0), 0.0);
+    }
+}
+
+/// Set-up: records everything into a [`Structure`].
+pub struct Setup<'a>(pub &'a mut Structure);
+
+impl Emit for Setup<'_> {
+    type Terms = Kept;
+
+    fn row(&mut self, family: Family, e: &Expr, lo: f64, hi: f64) {
+        let s = &mut *self.0;
+        let r = s.lower.len();
+        for &(v, c) in &e.terms {
+            s.a.push((r, v, c));
+        }
+        s.lower.push(lo - e.constant);
+        s.upper.push(hi - e.constant);
+        s.family.push(family);
+    }
+
+    fn square(&mut self, w: f64, e: &Expr) {
+        let s = &mut *self.0;
+        s.negative_square |= w < 0.0;
+        // ½xᵀPx = w·(Σ c_t x_t)²: the full P has 2w·Σ c_t c_u over the ordered term pairs
+        // (t, u) landing on (v_t, v_u); keep the pairs with v_t ≤ v_u for the upper triangle.
+        for &(vi, ci) in &e.terms {
+            for &(vj, cj) in &e.terms {
+                if vi <= vj {
+                    s.p.push((vi, vj, 2.0 * w * ci * cj));
+                }
+            }
+        }
+        for &(v, c) in &e.terms {
+            s.q[v] += 2.0 * w * e.constant * c;
+        }
+        s.r += w * e.constant * e.constant;
+        s.cost_terms.extend_from_slice(&e.terms);
+        s.cost_ends.push(s.cost_terms.len());
+    }
+
+    fn linear(&mut self, e: &Expr) {
+        let s = &mut *self.0;
+        for &(v, c) in &e.terms {
+            s.q[v] += c;
+            s.linear_vars.push(v);
+        }
+        s.r += e.constant;
+        s.r_linear += e.constant;
+        s.cost_terms.extend_from_slice(&e.terms);
+        s.cost_ends.push(s.cost_terms.len());
+    }
+}
+
+/// A tick: recomputes bounds, linear cost and constant in place, from the expressions' constants
+/// and the cost terms recorded at set-up.
+pub struct Tick<'a> {
+    /// Row lower bounds.
+    pub lower: &'a mut [f64],
+    /// Row upper bounds.
+    pub upper: &'a mut [f64],
+    /// Linear cost (zero on entry).
+    pub q: &'a mut [f64],
+    /// Constant cost.
+    pub r: f64,
+    /// The part of `r` from linear terms ([`Emit::linear`]).
+    pub r_linear: f64,
+    /// The cost terms' coefficients recorded at set-up ([`Structure::cost_terms`], `cost_ends`).
+    pub cost_terms: &'a [(usize, f64)],
+    /// Where each cost term's coefficients end in `cost_terms`.
+    pub cost_ends: &'a [usize],
+    /// Next row to write.
+    pub row: usize,
+    /// Next cost term.
+    pub cost: usize,
+}
+
+impl<'a> Tick<'a> {
+    /// The coefficients of the next cost term (the same, in the same order, as at set-up).
+    fn next_cost_terms(&mut self) -> &'a [(usize, f64)] {
+        let start = if self.cost == 0 {
+            0
+        } else {
+            self.cost_ends[self.cost - 1]
+        };
+        let end = self.cost_ends[self.cost];
+        self.cost += 1;
+        let all: &'a [(usize, f64)] = self.cost_terms;
+        &all[start..end]
+    }
+}
+
+impl Emit for Tick<'_> {
+    type Terms = Dropped;
+
+    #[inline]
+    fn row(&mut self, _family: Family, e: &Expr<Dropped>, lo: f64, hi: f64) {
+        self.lower[self.row] = lo - e.constant;
+        self.upper[self.row] = hi - e.constant;
+        self.row += 1;
+    }
+
+    fn square(&mut self, w: f64, e: &Expr<Dropped>) {
+        let terms = self.next_cost_terms();
+        let q = &mut *self.q;
+        for &(v, c) in terms {
+            q[v] += 2.0 * w * e.constant * c;
+        }
+        self.r += w * e.constant * e.constant;
+    }
+
+    fn linear(&mut self, e: &Expr<Dropped>) {
+        let terms = self.next_cost_terms();
+        let q = &mut *self.q;
+        for &(v, c) in terms {
+            q[v] += c;
+        }
+        self.r += e.constant;
+        self.r_linear += e.constant;
+    }
 }
 
 /// The problem structure recorded at set-up (allocates; only used once).
@@ -160,100 +339,9 @@ pub struct Structure {
     pub linear_vars: Vec<usize>,
     /// Whether some square has a negative weight (then the cost is not a sum of squares).
     pub negative_square: bool,
-}
-
-impl Emitter<'_> {
-    /// Emits `lo ≤ e ≤ hi` (either side may be infinite; which ones are must not depend on data).
-    pub fn row(&mut self, family: Family, e: &Expr, lo: f64, hi: f64) {
-        let (lo, hi) = (lo - e.constant, hi - e.constant);
-        match self {
-            Emitter::Setup(s) => {
-                let r = s.lower.len();
-                for &(v, c) in e.terms.iter() {
-                    s.a.push((r, v, c));
-                }
-                s.lower.push(lo);
-                s.upper.push(hi);
-                s.family.push(family);
-            }
-            Emitter::Tick {
-                lower, upper, row, ..
-            } => {
-                lower[*row] = lo;
-                upper[*row] = hi;
-                *row += 1;
-            }
-        }
-    }
-
-    /// Emits `e ≤ hi`.
-    pub fn le(&mut self, family: Family, e: &Expr, hi: f64) {
-        self.row(family, e, f64::NEG_INFINITY, hi);
-    }
-
-    /// Emits `e ≥ lo`.
-    pub fn ge(&mut self, family: Family, e: &Expr, lo: f64) {
-        self.row(family, e, lo, f64::INFINITY);
-    }
-
-    /// Emits `e = v`.
-    pub fn eq(&mut self, family: Family, e: &Expr, v: f64) {
-        self.row(family, e, v, v);
-    }
-
-    /// Emits `|e| ≤ hi` as two rows (`-hi ≤ e ≤ hi` would be one row, but `hi` usually carries
-    /// variables: callers pass `e − hi_expr ≤ 0` and `e + hi_expr ≥ 0`).
-    pub fn abs_le(&mut self, family: Family, e: &Expr, bound: &Expr) {
-        self.le(family, &e.plus(bound, -1.0), 0.0);
-        self.ge(family, &e.plus(bound, 1.0), 0.0);
-    }
-
-    /// Adds `w · e²` to the objective.
-    pub fn square(&mut self, w: f64, e: &Expr) {
-        match self {
-            Emitter::Setup(s) => {
-                s.negative_square |= w < 0.0;
-                // ½xᵀPx = w·(Σ c_t x_t)²: the full P has 2w·Σ c_t c_u over the ordered term pairs
-                // (t, u) landing on (v_t, v_u); keep the pairs with v_t ≤ v_u for the upper triangle.
-                for &(vi, ci) in e.terms.iter() {
-                    for &(vj, cj) in e.terms.iter() {
-                        if vi <= vj {
-                            s.p.push((vi, vj, 2.0 * w * ci * cj));
-                        }
-                    }
-                }
-                for &(v, c) in e.terms.iter() {
-                    s.q[v] += 2.0 * w * e.constant * c;
-                }
-                s.r += w * e.constant * e.constant;
-            }
-            Emitter::Tick { q, r, .. } => {
-                for &(v, c) in e.terms.iter() {
-                    q[v] += 2.0 * w * e.constant * c;
-                }
-                **r += w * e.constant * e.constant;
-            }
-        }
-    }
-
-    /// Adds `e` (linear) to the objective.
-    pub fn linear(&mut self, e: &Expr) {
-        match self {
-            Emitter::Setup(s) => {
-                for &(v, c) in e.terms.iter() {
-                    s.q[v] += c;
-                    s.linear_vars.push(v);
-                }
-                s.r += e.constant;
-                s.r_linear += e.constant;
-            }
-            Emitter::Tick { q, r, r_linear, .. } => {
-                for &(v, c) in e.terms.iter() {
-                    q[v] += c;
-                }
-                **r += e.constant;
-                **r_linear += e.constant;
-            }
-        }
-    }
+    /// The coefficients of every cost term ([`Emit::square`], [`Emit::linear`]) in emission
+    /// order: what a tick's [`Tick`] emitter multiplies the terms' constants with.
+    pub cost_terms: Vec<(usize, f64)>,
+    /// Where each cost term's coefficients end in `cost_terms`.
+    pub cost_ends: Vec<usize>,
 }

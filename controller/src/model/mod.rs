@@ -47,10 +47,10 @@ mod terminal;
 mod terms;
 mod timing;
 
-pub use expr::{Expr, Family, Structure};
+pub use expr::{Dropped, Expr, Family, Kept, Structure, Terms};
 pub use layout::{Bin, Layout, BINS_PER_SLOT};
 
-use expr::Emitter;
+use expr::{Emit, Setup, Tick};
 
 use crate::config::{ControllerConfig, RobotConfig};
 
@@ -229,7 +229,7 @@ impl WalkingModel {
         };
         let params = TickParams::default();
         let mut s = std::mem::take(&mut model.structure);
-        model.emit(&params, &mut Emitter::Setup(&mut s));
+        model.emit(&params, &mut Setup(&mut s));
         let binary = |v: usize| layout.binaries().contains(&v);
         // The slacks' linear terms are ≥ 0 (σ ≥ 0, positive weight): the floor may leave them out.
         let slack = |v: usize| terminal && (v == layout.slack(0) || v == layout.slack(1));
@@ -285,33 +285,35 @@ impl WalkingModel {
         let mut upper = std::mem::take(&mut self.upper);
         let mut q = std::mem::take(&mut self.q);
         q.iter_mut().for_each(|v| *v = 0.0);
-        let mut r = 0.0;
-        let mut r_linear = 0.0;
-        {
-            let mut em = Emitter::Tick {
-                lower: &mut lower,
-                upper: &mut upper,
-                q: &mut q,
-                r: &mut r,
-                r_linear: &mut r_linear,
-                row: 0,
-            };
-            self.emit(params, &mut em);
-            if let Emitter::Tick { row, .. } = em {
-                debug_assert_eq!(row, lower.len(), "tick emitted a different number of rows");
-            }
-        }
+        let s = &self.structure;
+        let mut em = Tick {
+            lower: &mut lower,
+            upper: &mut upper,
+            q: &mut q,
+            r: 0.0,
+            r_linear: 0.0,
+            cost_terms: &s.cost_terms,
+            cost_ends: &s.cost_ends,
+            row: 0,
+            cost: 0,
+        };
+        self.emit(params, &mut em);
+        debug_assert_eq!(
+            em.row,
+            s.lower.len(),
+            "tick emitted a different number of rows"
+        );
+        debug_assert_eq!(em.cost, s.cost_ends.len(), "tick emitted a different cost");
+        (self.r, self.r_linear) = (em.r, em.r_linear);
         self.lower = lower;
         self.upper = upper;
         self.q = q;
-        self.r = r;
-        self.r_linear = r_linear;
         self.update_var_bounds(params);
     }
 
     /// Writes every row and cost term. The sequence and the coefficients must not depend on
     /// `p` (only constants may): the tick path relies on it.
-    fn emit(&self, p: &TickParams, em: &mut Emitter<'_>) {
+    fn emit<E: Emit>(&self, p: &TickParams, em: &mut E) {
         let lay = self.layout;
         let k = self.k;
         for s in 0..lay.slots {

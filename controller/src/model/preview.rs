@@ -2,24 +2,33 @@
 //! preview step as affine expressions of the inputs: the jerks of the paper's triple integrator,
 //! or the CoPs of the linear inverted pendulum (`horizon.input = "cop"`).
 
+use super::expr::Terms;
 use super::{Expr, TickParams, WalkingModel};
 
 impl WalkingModel {
     /// Component `c` (0 position, 1 velocity, 2 acceleration) of the CoM state of axis `axis` at
     /// continuous step `j` (0 = now).
-    pub fn com_expr(&self, params: &TickParams, j: usize, axis: usize, c: usize) -> Expr {
+    pub fn com_expr<T: Terms>(
+        &self,
+        params: &TickParams,
+        j: usize,
+        axis: usize,
+        c: usize,
+    ) -> Expr<T> {
         let x0 = &params.com[axis];
         let phi = &self.phi[j];
         let mut e = Expr::konst(phi[c][0] * x0[0] + phi[c][1] * x0[1] + phi[c][2] * x0[2]);
         let n = self.layout.steps;
-        for l in 1..=j {
-            e.add(self.layout.u(l, axis), self.gam[(j - 1) * n + (l - 1)][c]);
+        if T::KEPT {
+            for l in 1..=j {
+                e.add(self.layout.u(l, axis), self.gam[(j - 1) * n + (l - 1)][c]);
+            }
         }
         e
     }
 
     /// CoP `p = h − ḧ/ω²` of axis `axis` at continuous step `j`.
-    pub fn cop_expr(&self, params: &TickParams, j: usize, axis: usize) -> Expr {
+    pub fn cop_expr<T: Terms>(&self, params: &TickParams, j: usize, axis: usize) -> Expr<T> {
         let mut e = self.com_expr(params, j, axis, 0);
         e.add_expr(&self.com_expr(params, j, axis, 2), -1.0 / self.k.omega2);
         e

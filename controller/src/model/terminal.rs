@@ -11,12 +11,13 @@
 //! the condition can hold, and a positive slack means that no plan of the model captures the
 //! robot within the preview (docs/formulation.md).
 
-use super::expr::Emitter;
+use super::expr::Emit;
+use super::expr::Terms;
 use super::{Expr, Family, TickParams, WalkingModel};
 
 impl WalkingModel {
     /// `ξ` of axis `axis` at the end of the preview.
-    pub fn terminal_dcm_expr(&self, p: &TickParams, axis: usize) -> Expr {
+    pub fn terminal_dcm_expr<T: Terms>(&self, p: &TickParams, axis: usize) -> Expr<T> {
         let n = self.layout.steps;
         let mut e = self.com_expr(p, n, axis, 0);
         e.add_expr(&self.com_expr(p, n, axis, 1), 1.0 / self.k.omega);
@@ -24,7 +25,7 @@ impl WalkingModel {
     }
 
     /// The terminal DCM rows and the slacks' cost.
-    pub(super) fn emit_terminal_dcm(&self, p: &TickParams, em: &mut Emitter<'_>) {
+    pub(super) fn emit_terminal_dcm<E: Emit>(&self, p: &TickParams, em: &mut E) {
         let lay = self.layout;
         let last = Some(lay.slots - 1);
         for axis in 0..2 {

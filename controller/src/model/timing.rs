@@ -1,7 +1,7 @@
 //! The families that bound phases in time (paper, (4)–(5)): the minimum single and double support
 //! durations and the swing-foot velocity.
 
-use super::expr::Emitter;
+use super::expr::Emit;
 use super::terms::prev;
 use super::{Expr, Family, TickParams, WalkingModel};
 
@@ -16,7 +16,7 @@ impl WalkingModel {
     /// cut off the relaxation's half-steps that it lets through (fewer nodes on the benchmark,
     /// docs/performance.md); the pairwise rows stay for the propagation. Windows reaching into the history become variable bounds (see
     /// `update_var_bounds`).
-    pub(super) fn emit_min_durations(&self, p: &TickParams, em: &mut Emitter<'_>) {
+    pub(super) fn emit_min_durations<E: Emit>(&self, p: &TickParams, em: &mut E) {
         let lay = self.layout;
         for s2 in 0..lay.slots {
             let g2 = self.gamma_at(p, Some(s2));
@@ -63,7 +63,7 @@ impl WalkingModel {
     /// the last double support before a lift-off and the touchdown; it must not exceed
     /// `v̄ × single-support time`. Pairs (lift-off, touchdown) inside the preview, and the current
     /// single support (lift-off in the history) against each touchdown in the preview.
-    pub(super) fn emit_swing_velocity(&self, p: &TickParams, em: &mut Emitter<'_>) {
+    pub(super) fn emit_swing_velocity<E: Emit>(&self, p: &TickParams, em: &mut E) {
         let lay = self.layout;
         let k = self.k;
         for axis in 0..2 {

@@ -132,13 +132,13 @@ fn com_preview_matches_a_triple_integrator() {
             let sim = simulate(params.com[axis], &jerks, t);
             for (j, st) in sim.iter().enumerate() {
                 for (c, &want) in st.iter().enumerate() {
-                    let e = model.com_expr(&params, j, axis, c).eval(&x);
+                    let e = model.com_expr::<Kept>(&params, j, axis, c).eval(&x);
                     assert!(
                         (e - want).abs() <= 1e-12,
                         "axis {axis} step {j} component {c}: expr {e}, simulation {want}"
                     );
                 }
-                let cop = model.cop_expr(&params, j, axis).eval(&x);
+                let cop = model.cop_expr::<Kept>(&params, j, axis).eval(&x);
                 let want = st[0] - st[2] / omega2;
                 assert!(
                     (cop - want).abs() <= 1e-12,
@@ -178,14 +178,14 @@ fn com_preview_matches_the_pendulum_driven_by_its_cop() {
             let sim = simulate_pendulum(params.com[axis], &cops, model.k.period, robot.omega());
             for (j, st) in sim.iter().enumerate() {
                 for (c, &want) in st.iter().enumerate() {
-                    let e = model.com_expr(&params, j, axis, c).eval(&x);
+                    let e = model.com_expr::<Kept>(&params, j, axis, c).eval(&x);
                     assert!(
                         (e - want).abs() <= 1e-12,
                         "axis {axis} step {j} component {c}: expr {e}, pendulum {want}"
                     );
                 }
                 if j >= 1 {
-                    let cop = model.cop_expr(&params, j, axis).eval(&x);
+                    let cop = model.cop_expr::<Kept>(&params, j, axis).eval(&x);
                     assert!((cop - cops[j - 1]).abs() <= 1e-12, "step {j}: CoP {cop}");
                 }
             }
@@ -242,7 +242,7 @@ fn terminal_rows_bound_the_capture_point_to_their_region() {
         };
         model.update(&params);
         let mut x = vec![0.0; lay.n];
-        let xi = [0, 1].map(|i| model.terminal_dcm_expr(&params, i).eval(&x));
+        let xi = [0, 1].map(|i| model.terminal_dcm_expr::<Kept>(&params, i).eval(&x));
         let last = lay.slots - 1;
         let (f, margin) = (robot.foot_half(), cfg.constraints.terminal_dcm_margin_m);
         // A double-support box 0.2 m long and 0.16 m wide, placed so that the upper edge of
