@@ -339,8 +339,8 @@ pub struct Structure {
     pub linear_vars: Vec<usize>,
     /// Whether some square has a negative weight (then the cost is not a sum of squares).
     pub negative_square: bool,
-    /// The coefficients of every cost term ([`Emit::square`], [`Emit::linear`]) in emission
-    /// order: what a tick's [`Tick`] emitter multiplies the terms' constants with.
+    /// The coefficients of every cost term (squares and linear terms) in emission order: what
+    /// a tick's emitter multiplies the terms' constants with.
     pub cost_terms: Vec<(usize, f64)>,
     /// Where each cost term's coefficients end in `cost_terms`.
     pub cost_ends: Vec<usize>,

@@ -55,7 +55,7 @@ const MAX_COORD_M: f64 = 1e5;
 /// Largest CoM speed accepted per axis (m/s): a pushed robot moves well under it.
 const MAX_COM_SPEED_MPS: f64 = 10.0;
 
-/// The bounds of [`check`], from the robot file.
+/// The bounds of the state check (`check`), from the robot file.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StateLimits {
     /// The model's CoM height; a state's must lie within half of it.

@@ -2,7 +2,8 @@
 //! scenarios (`data/ticks.txt`, written by `system-tests::model_ticks::record_tick_params`) must
 //! give bit for bit the row bounds, variable bounds, `q`, `r` and `r_linear` recorded in
 //! `data/tick_hashes.txt` (written by this test with `MODEL_TICK_HASHES_RECORD=1`), for several
-//! model variants.
+//! model variants; and for any parameters, the tick (expressions without their terms) must give
+//! the numbers of the full expressions of the set-up path.
 
 use super::*;
 use crate::config::{PreviewInput, TerminalRegion};
@@ -27,11 +28,11 @@ pub(super) fn variants() -> Vec<(&'static str, WalkingModel)> {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../config");
     let (robot, cfg) = configs();
     let fast = ControllerConfig::load(&dir.join("controller_fast.toml")).expect("fast config");
-    let mut coarse = cfg.clone();
+    let mut coarse = cfg;
     coarse.horizon.binary_period_s = 2.0 * coarse.horizon.period_s;
     coarse.constraints.alternate_feet = false;
     coarse.constraints.terminal_dcm_region = TerminalRegion::Box;
-    let mut paper = cfg.clone();
+    let mut paper = cfg;
     paper.horizon.input = PreviewInput::Jerk;
     paper.constraints.collision_avoidance = false;
     paper.constraints.alternate_feet = false;
@@ -95,4 +96,53 @@ fn the_tick_writes_the_recorded_numbers() {
         lines.len(),
         &differ[..differ.len().min(5)]
     );
+}
+
+/// The numbers the full expressions give at `p` (terms kept, as at set-up).
+fn full_path(m: &WalkingModel, p: &TickParams) -> Structure {
+    let mut s = Structure {
+        q: vec![0.0; m.layout.n],
+        ..Structure::default()
+    };
+    m.emit(p, &mut super::expr::Setup(&mut s));
+    s
+}
+
+/// The recorded ticks and, from every seventh, variations of the contact history (phase,
+/// last event, support, swing foot) that the scenarios may not reach.
+fn varied_ticks() -> Vec<TickParams> {
+    let mut out: Vec<TickParams> = recorded_ticks().into_iter().map(|(_, p)| p).collect();
+    for (i, base) in out.clone().into_iter().enumerate().step_by(7) {
+        for k in 0..6u32 {
+            let mut p = base;
+            p.double_support = (i as u32 + k) % 2 == 0;
+            p.delta = k % 3 == 0;
+            p.phase_steps = [0, 1, 2, 5, 40, u32::MAX][k as usize];
+            p.last_event = [k & 1 != 0, k & 2 != 0, k & 4 != 0, k == 3];
+            p.last_swing_left = [None, Some(true), Some(false)][k as usize % 3];
+            out.push(p);
+        }
+    }
+    out
+}
+
+#[test]
+fn the_tick_gives_the_numbers_of_the_full_expressions() {
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    for (variant, mut model) in variants() {
+        for (i, p) in varied_ticks().iter().enumerate() {
+            model.update(p);
+            let full = full_path(&model, p);
+            let at = format!("{variant}, tick {i}");
+            assert_eq!(bits(&model.lower), bits(&full.lower), "lower, {at}");
+            assert_eq!(bits(&model.upper), bits(&full.upper), "upper, {at}");
+            assert_eq!(bits(&model.q), bits(&full.q), "q, {at}");
+            assert_eq!(model.r.to_bits(), full.r.to_bits(), "r, {at}");
+            assert_eq!(
+                model.r_linear.to_bits(),
+                full.r_linear.to_bits(),
+                "r_linear, {at}"
+            );
+        }
+    }
 }
