@@ -41,11 +41,6 @@ pub(crate) enum Propagation {
 
 /// Row-wise copy of `A` and the current bounds the propagation reasons with.
 pub(crate) struct Propagator {
-    row_ptr: Vec<usize>,
-    col_idx: Vec<usize>,
-    vals: Vec<f64>,
-    /// For each variable, its position in the binary list or [`CONTINUOUS`].
-    bin_pos: Vec<u32>,
     /// Row bounds (kept in sync with the solver's updates).
     pub(crate) lower: Vec<f64>,
     pub(crate) upper: Vec<f64>,
@@ -59,6 +54,11 @@ pub(crate) struct Propagator {
     /// every entry of the row (`Propagator::row` under `valgrind --tool=callgrind`).
     cont_min: Vec<f64>,
     cont_max: Vec<f64>,
+    /// Per row, its nonzero continuous entries (column, coefficient) in row order, CSR: what
+    /// `cont_min`/`cont_max` are summed over, without reading the binary and zero entries.
+    cont_ptr: Vec<usize>,
+    cont_j: Vec<u32>,
+    cont_a: Vec<f64>,
     bin_ptr: Vec<usize>,
     bin_k: Vec<u32>,
     bin_a: Vec<f64>,
@@ -144,17 +144,27 @@ impl Propagator {
             }
             bin_ptr[i + 1] = bin_k.len();
         }
+        let (mut cont_ptr, mut cont_j, mut cont_a) = (vec![0usize; m + 1], Vec::new(), Vec::new());
+        for i in 0..m {
+            for k in row_ptr[i]..row_ptr[i + 1] {
+                // The entries `continuous_activities` sums: not zero (NaN included), continuous.
+                if !(vals[k] == 0.0 || bin_pos[col_idx[k]] != CONTINUOUS) {
+                    cont_j.push(col_idx[k] as u32);
+                    cont_a.push(vals[k]);
+                }
+            }
+            cont_ptr[i + 1] = cont_j.len();
+        }
         let mut p = Propagator {
-            row_ptr,
-            col_idx,
-            vals,
-            bin_pos,
             lower: lower.to_vec(),
             upper: upper.to_vec(),
             var_lower: var_lower.to_vec(),
             var_upper: var_upper.to_vec(),
             cont_min: vec![0.0; m],
             cont_max: vec![0.0; m],
+            cont_ptr,
+            cont_j,
+            cont_a,
             bin_ptr,
             bin_k,
             bin_a,
@@ -177,6 +187,17 @@ impl Propagator {
         self.continuous_activities();
     }
 
+    /// [`Self::set_var_bounds`] for a propagator of the same problem, `done`, that already has
+    /// these bounds: its continuous activities are copied instead of recomputed.
+    pub(crate) fn set_var_bounds_as(&mut self, lower: &[f64], upper: &[f64], done: &Propagator) {
+        debug_assert!(done.var_lower == lower && done.var_upper == upper);
+        debug_assert!(done.cont_j == self.cont_j && done.cont_a == self.cont_a);
+        self.var_lower.copy_from_slice(lower);
+        self.var_upper.copy_from_slice(upper);
+        self.cont_min.copy_from_slice(&done.cont_min);
+        self.cont_max.copy_from_slice(&done.cont_max);
+    }
+
     /// The bounds of variable `j`.
     pub(crate) fn var_bounds(&self, j: usize) -> (f64, f64) {
         (self.var_lower[j], self.var_upper[j])
@@ -186,12 +207,12 @@ impl Propagator {
     fn continuous_activities(&mut self) {
         for i in 0..self.lower.len() {
             let (mut lo, mut hi) = (0.0f64, 0.0f64);
-            for k in self.row_ptr[i]..self.row_ptr[i + 1] {
-                let (a, j) = (self.vals[k], self.col_idx[k]);
-                if a == 0.0 || self.bin_pos[j] != CONTINUOUS {
-                    continue;
-                }
-                let (l, u) = (self.var_lower[j], self.var_upper[j]);
+            let entries = self.cont_ptr[i]..self.cont_ptr[i + 1];
+            for (&j, &a) in self.cont_j[entries.clone()]
+                .iter()
+                .zip(&self.cont_a[entries])
+            {
+                let (l, u) = (self.var_lower[j as usize], self.var_upper[j as usize]);
                 let (for_min, for_max) = if a > 0.0 { (l, u) } else { (u, l) };
                 lo = if for_min.is_finite() {
                     lo + a * for_min

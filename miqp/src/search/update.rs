@@ -329,8 +329,14 @@ impl BranchAndBound {
                 finiteness("var_lower", j, s.lower != NO_ROW, lower[j])?;
             }
         }
+        // The workers' propagators hold the same rows: the first computes the continuous
+        // activities, the others copy them.
+        let (first, rest) = self.workers.split_first_mut().expect("at least one worker");
+        first.prop.set_var_bounds(lower, upper);
+        for w in rest {
+            w.prop.set_var_bounds_as(lower, upper, &first.prop);
+        }
         for w in &mut self.workers {
-            w.prop.set_var_bounds(lower, upper);
             w.qp.set_continuous_bounds(lower, upper, is_binary);
             if let Some(d) = &mut w.dual {
                 for j in (0..n).filter(|&j| !is_binary[j]) {
