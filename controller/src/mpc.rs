@@ -404,22 +404,7 @@ impl Mpc {
             0.5 * (params.a0[1] + params.b0[1]),
         ];
         let local = to_local(&params, origin);
-        self.model.update(&local);
-        self.last_params = Some(local);
-        let (lo, hi) = self.model.row_bounds();
-        self.solver
-            .update_row_bounds(lo, hi)
-            .map_err(MpcError::Update)?;
-        let (vlo, vhi) = self.model.var_bounds();
-        self.solver
-            .update_var_bounds(vlo, vhi)
-            .map_err(MpcError::Update)?;
-        let (q, r) = self.model.cost();
-        self.solver.update_q(q).map_err(MpcError::Update)?;
-        self.solver.update_r(r).map_err(MpcError::Update)?;
-        self.solver
-            .update_objective_floor(self.model.objective_floor())
-            .map_err(MpcError::Update)?;
+        self.update_problem(&local)?;
         let tick = self.ticks;
         self.ticks += 1;
 
@@ -502,6 +487,27 @@ impl Mpc {
             velocity_clamped: local.vel_ref != state.vel_ref,
             time_jump,
         })
+    }
+
+    /// The model's numbers for `local`, then the solver's (row and variable bounds, cost, floor).
+    fn update_problem(&mut self, local: &TickParams) -> Result<(), MpcError> {
+        self.model.update(local);
+        self.last_params = Some(*local);
+        let (lo, hi) = self.model.row_bounds();
+        self.solver
+            .update_row_bounds(lo, hi)
+            .map_err(MpcError::Update)?;
+        let (vlo, vhi) = self.model.var_bounds();
+        self.solver
+            .update_var_bounds(vlo, vhi)
+            .map_err(MpcError::Update)?;
+        let (q, r) = self.model.cost();
+        self.solver.update_q(q).map_err(MpcError::Update)?;
+        self.solver.update_r(r).map_err(MpcError::Update)?;
+        self.solver
+            .update_objective_floor(self.model.objective_floor())
+            .map_err(MpcError::Update)?;
+        Ok(())
     }
 
     /// Writes this tick's MIQP with the candidates its solve is given (`--dump-miqp`) as the

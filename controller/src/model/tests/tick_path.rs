@@ -115,8 +115,8 @@ fn varied_ticks() -> Vec<TickParams> {
     for (i, base) in out.clone().into_iter().enumerate().step_by(7) {
         for k in 0..6u32 {
             let mut p = base;
-            p.double_support = (i as u32 + k) % 2 == 0;
-            p.delta = k % 3 == 0;
+            p.double_support = (i as u32 + k).is_multiple_of(2);
+            p.delta = k.is_multiple_of(3);
             p.phase_steps = [0, 1, 2, 5, 40, u32::MAX][k as usize];
             p.last_event = [k & 1 != 0, k & 2 != 0, k & 4 != 0, k == 3];
             p.last_swing_left = [None, Some(true), Some(false)][k as usize % 3];
