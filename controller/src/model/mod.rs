@@ -31,7 +31,8 @@
 //! `cost` (CoP rows and the cost), `terminal` (the stability condition on the DCM at the end
 //! of the preview, ours), `bounds` (the tick's variable bounds), `hints` (what the
 //! branch-and-bound is told beyond the data), `problem` (the generic problem and point checks),
-//! `expr` (expressions and the emitter). The whole formulation is in docs/formulation.md.
+//! `expr` (expressions and the emitters: set-up and tick), `record` (a tick's parameters as a
+//! line of text). The whole formulation is in docs/formulation.md.
 
 mod bounds;
 mod collision;
