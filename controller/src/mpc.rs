@@ -188,6 +188,8 @@ pub struct Mpc {
     debug_delay: Duration,
     dump_dir: Option<PathBuf>,
     ticks: u64,
+    /// The model's parameters of the last tick that reached the model (local frame).
+    last_params: Option<TickParams>,
 }
 
 impl Mpc {
@@ -277,6 +279,7 @@ impl Mpc {
             debug_delay: Duration::from_secs_f64(cfg.runtime.debug_delay_ms.max(0.0) * 1e-3),
             dump_dir: None,
             ticks: 0,
+            last_params: None,
         })
     }
 
@@ -359,6 +362,12 @@ impl Mpc {
         &self.model
     }
 
+    /// The model's parameters of the last tick that reached the model (local frame), for
+    /// replaying a run's ticks through [`WalkingModel::update`] (tests, benchmarks).
+    pub fn last_tick_params(&self) -> Option<&TickParams> {
+        self.last_params.as_ref()
+    }
+
     /// Answers one state sample: fills `plan` and says how it was obtained. The solve budget
     /// (`solver.deadline_ms`) starts now.
     pub fn tick(&mut self, state: &RobotState, plan: &mut Plan) -> Result<TickReport, MpcError> {
@@ -384,21 +393,7 @@ impl Mpc {
             0.5 * (params.a0[1] + params.b0[1]),
         ];
         let local = to_local(&params, origin);
-        self.model.update(&local);
-        let (lo, hi) = self.model.row_bounds();
-        self.solver
-            .update_row_bounds(lo, hi)
-            .map_err(MpcError::Update)?;
-        let (vlo, vhi) = self.model.var_bounds();
-        self.solver
-            .update_var_bounds(vlo, vhi)
-            .map_err(MpcError::Update)?;
-        let (q, r) = self.model.cost();
-        self.solver.update_q(q).map_err(MpcError::Update)?;
-        self.solver.update_r(r).map_err(MpcError::Update)?;
-        self.solver
-            .update_objective_floor(self.model.objective_floor())
-            .map_err(MpcError::Update)?;
+        self.update_problem(&local)?;
         let tick = self.ticks;
         self.ticks += 1;
 
@@ -499,6 +494,27 @@ impl Mpc {
             self.reset();
         }
         Ok(time_jump)
+    }
+
+    /// The model's numbers for `local`, then the solver's (row and variable bounds, cost, floor).
+    fn update_problem(&mut self, local: &TickParams) -> Result<(), MpcError> {
+        self.model.update(local);
+        self.last_params = Some(*local);
+        let (lo, hi) = self.model.row_bounds();
+        self.solver
+            .update_row_bounds(lo, hi)
+            .map_err(MpcError::Update)?;
+        let (vlo, vhi) = self.model.var_bounds();
+        self.solver
+            .update_var_bounds(vlo, vhi)
+            .map_err(MpcError::Update)?;
+        let (q, r) = self.model.cost();
+        self.solver.update_q(q).map_err(MpcError::Update)?;
+        self.solver.update_r(r).map_err(MpcError::Update)?;
+        self.solver
+            .update_objective_floor(self.model.objective_floor())
+            .map_err(MpcError::Update)?;
+        Ok(())
     }
 
     /// Writes this tick's MIQP with the candidates its solve is given (`--dump-miqp`) as the
