@@ -133,7 +133,7 @@ pub struct ControllerPorts {
     plan_service: PubSubService<Plan>,
     plan_event: EventService,
     telemetry_service: PubSubService<Telemetry>,
-    /// The peer counts ([`ControllerPorts::peer_counts`]) when the connections were last updated.
+    /// The peer counts (`peer_counts`) when the connections were last updated.
     peers: std::cell::Cell<[usize; 4]>,
     node: Node<Ipc>,
     cleaned: CleanupState,
@@ -201,7 +201,8 @@ impl ControllerPorts {
     }
 
     /// Connects to a robot side's ports that appeared (or lets go of those that left) since the
-    /// last call, if any did (a changed [`Self::peer_counts`]), so that a tick does not map a
+    /// last call, if any did (a changed count of state publishers, plan subscribers, plan-event
+    /// listeners or telemetry subscribers), so that a tick does not map a
     /// new peer's memory. Returns whether it connected.
     pub fn connect_new_peers(&self) -> Result<bool, SetupError> {
         if self.peer_counts() == self.peers.get() {
