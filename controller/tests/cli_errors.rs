@@ -3,24 +3,11 @@
 //! the file and the field; never a panic or a backtrace (RUST_BACKTRACE is set to show one if
 //! there were).
 
-use std::process::Command;
-
-use test_support::{config_dir, output, robot_file, scratch};
+use test_support::process::{assert_no_panic, run_for_errors};
+use test_support::{config_dir, robot_file, scratch};
 
 fn controller(args: &[&str]) -> (Option<i32>, String) {
-    let (code, _out, err) = output(
-        Command::new(env!("CARGO_BIN_EXE_controller"))
-            .env("RUST_BACKTRACE", "1")
-            .args(args),
-    );
-    (code, err)
-}
-
-fn assert_clean(err: &str) {
-    assert!(
-        !err.contains("panicked") && !err.contains("stack backtrace"),
-        "{err}"
-    );
+    run_for_errors(env!("CARGO_BIN_EXE_controller"), args)
 }
 
 #[test]
@@ -61,7 +48,7 @@ fn usage_errors_exit_2_and_name_the_argument() {
         let (code, err) = controller(args);
         assert_eq!(code, Some(2), "{args:?}: {err}");
         assert!(err.contains(needle), "{args:?}: {err}");
-        assert_clean(&err);
+        assert_no_panic(&err);
     }
 }
 
@@ -82,7 +69,7 @@ fn bad_files_exit_1_and_name_the_file_and_field() {
         err.contains("missing.toml") && err.contains("cannot read"),
         "{err}"
     );
-    assert_clean(&err);
+    assert_no_panic(&err);
     // A value out of range, given by a file that extends the shipped one.
     let bad = dir.join("bad.toml");
     let base = config_dir().join("controller.toml");
@@ -106,7 +93,7 @@ fn bad_files_exit_1_and_name_the_file_and_field() {
         err.contains("bad.toml") && err.contains("solver.deadline_ms") && err.contains("3.6e6"),
         "{err}"
     );
-    assert_clean(&err);
+    assert_no_panic(&err);
     // A robot the controller file does not fit: both files named.
     let (code, err) = controller(&[
         "run",
@@ -122,7 +109,7 @@ fn bad_files_exit_1_and_name_the_file_and_field() {
         err.contains("constraints.terminal_dcm_margin_m") && err.contains("icub.toml"),
         "{err}"
     );
-    assert_clean(&err);
+    assert_no_panic(&err);
     let (code, err) = controller(&[
         "bench",
         dir.join("none").to_str().unwrap(),
@@ -131,6 +118,6 @@ fn bad_files_exit_1_and_name_the_file_and_field() {
     ]);
     assert_eq!(code, Some(1), "{err}");
     assert!(err.contains("none"), "{err}");
-    assert_clean(&err);
+    assert_no_panic(&err);
     let _ = std::fs::remove_dir_all(dir);
 }

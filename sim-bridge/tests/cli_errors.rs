@@ -3,24 +3,11 @@
 //! code 1 and names the file and the field; never a panic or a backtrace (RUST_BACKTRACE is set
 //! to show one if there were). (Nothing here starts a controller.)
 
-use std::process::Command;
-
-use test_support::{config_dir, output, robot_file, scenario_file, scratch};
+use test_support::process::{assert_no_panic, run_for_errors};
+use test_support::{config_dir, robot_file, scenario_file, scratch};
 
 fn bridge(args: &[&str]) -> (Option<i32>, String) {
-    let (code, _out, err) = output(
-        Command::new(env!("CARGO_BIN_EXE_sim-bridge"))
-            .env("RUST_BACKTRACE", "1")
-            .args(args),
-    );
-    (code, err)
-}
-
-fn assert_clean(err: &str) {
-    assert!(
-        !err.contains("panicked") && !err.contains("stack backtrace"),
-        "{err}"
-    );
+    run_for_errors(env!("CARGO_BIN_EXE_sim-bridge"), args)
 }
 
 #[test]
@@ -84,7 +71,7 @@ fn usage_errors_exit_2_and_name_the_argument() {
         let (code, err) = bridge(&args);
         assert_eq!(code, Some(2), "{args:?}: {err}");
         assert!(err.contains(needle), "{args:?}: {err}");
-        assert_clean(&err);
+        assert_no_panic(&err);
     }
 }
 
@@ -106,7 +93,7 @@ fn bad_files_exit_1_and_name_the_file_and_field() {
         err.contains("missing.toml") && err.contains("cannot read"),
         "{err}"
     );
-    assert_clean(&err);
+    assert_no_panic(&err);
     let push = scenario_file("push_recovery.toml");
     for (line, field, range) in [
         ("duration_s = 1e300", "duration_s", "at most 86400"),
@@ -141,7 +128,7 @@ fn bad_files_exit_1_and_name_the_file_and_field() {
                 && err.contains(range),
             "{line}: {err}"
         );
-        assert_clean(&err);
+        assert_no_panic(&err);
     }
     let (code, err) = bridge(&[
         "sweep",
@@ -154,7 +141,7 @@ fn bad_files_exit_1_and_name_the_file_and_field() {
     ]);
     assert!(matches!(code, Some(1) | Some(2)), "{err}");
     assert!(err.contains("missing.toml"), "{err}");
-    assert_clean(&err);
+    assert_no_panic(&err);
     assert!(
         !std::path::Path::new(out).exists(),
         "no outputs without a run"

@@ -113,6 +113,21 @@ pub fn output(cmd: &mut Command) -> (Option<i32>, String, String) {
     )
 }
 
+/// Runs the executable `bin` with `args` and `RUST_BACKTRACE=1` (so that a panic would show a
+/// backtrace) and returns its exit code and stderr: for the tests of bad command lines and files.
+pub fn run_for_errors(bin: &str, args: &[&str]) -> (Option<i32>, String) {
+    let (code, _out, err) = output(Command::new(bin).env("RUST_BACKTRACE", "1").args(args));
+    (code, err)
+}
+
+/// Panics when `stderr` shows a panic or a backtrace.
+pub fn assert_no_panic(stderr: &str) {
+    assert!(
+        !stderr.contains("panicked") && !stderr.contains("stack backtrace"),
+        "{stderr}"
+    );
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -72,7 +72,11 @@ pub struct ControllerProcess {
     exit: Option<ControllerExit>,
 }
 
-fn exit_record(status: ExitStatus, exit_ms: Option<f64>, killed: bool) -> ControllerExit {
+pub(crate) fn exit_record(
+    status: ExitStatus,
+    exit_ms: Option<f64>,
+    killed: bool,
+) -> ControllerExit {
     ControllerExit {
         code: status.code(),
         signal: status.signal(),

@@ -55,6 +55,7 @@ use crate::report::ControllerExit;
 use crate::runner::{PlanSource, PlanSourceError, RealtimeLink, RunLog};
 
 use child::describe;
+pub(crate) use child::exit_record;
 pub use child::{default_controller_bin, ControllerCommand, ControllerProcess};
 pub use link::{release_domain, Link};
 pub use shared_types::protocol::leftovers;

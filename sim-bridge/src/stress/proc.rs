@@ -5,13 +5,14 @@
 //! of a process ([`vm_rss_kib`]).
 
 use std::fs::File;
-use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use crate::coprocess::exit_record;
 use crate::report::ControllerExit;
 
 /// How long a child has to exit after SIGTERM before its group is killed.
@@ -22,15 +23,6 @@ pub struct Guarded {
     child: Option<Child>,
     what: String,
     exit: Option<ControllerExit>,
-}
-
-fn record(status: std::process::ExitStatus, exit_ms: Option<f64>, killed: bool) -> ControllerExit {
-    ControllerExit {
-        code: status.code(),
-        signal: status.signal(),
-        exit_ms,
-        killed,
-    }
 }
 
 impl Guarded {
@@ -73,7 +65,7 @@ impl Guarded {
         if self.exit.is_none() {
             let child = self.child.as_mut()?;
             if let Ok(Some(status)) = child.try_wait() {
-                self.exit = Some(record(status, None, false));
+                self.exit = Some(exit_record(status, None, false));
                 self.child = None;
             }
         }
@@ -97,7 +89,7 @@ impl Guarded {
             match child.try_wait() {
                 Ok(Some(status)) => {
                     let ms = sent.elapsed().as_secs_f64() * 1e3;
-                    self.exit = Some(record(status, Some(ms), false));
+                    self.exit = Some(exit_record(status, Some(ms), false));
                     break;
                 }
                 Ok(None) if sent.elapsed() < GRACE => std::thread::sleep(Duration::from_millis(2)),
@@ -110,7 +102,7 @@ impl Guarded {
                     let _ = child.kill();
                     let status = child.wait();
                     let ms = sent.elapsed().as_secs_f64() * 1e3;
-                    self.exit = status.ok().map(|s| record(s, Some(ms), true));
+                    self.exit = status.ok().map(|s| exit_record(s, Some(ms), true));
                     break;
                 }
             }

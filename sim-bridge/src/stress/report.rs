@@ -14,6 +14,7 @@ use super::{StressError, StressOptions};
 use crate::report::{ControllerExit, Summary};
 use crate::scenario::Scenario;
 use crate::sweep::meta::Meta;
+use crate::sweep::report::render;
 
 /// The `format` of `stress.json`.
 pub const FORMAT: &str = "miqp-stress/1";
@@ -361,28 +362,6 @@ pub fn table(r: &StressReport) -> String {
             .map_or("unknown".into(), |l| format!("{:.1}", l[0]))
     );
     out
-}
-
-/// Left-aligned columns, two spaces apart.
-fn render(out: &mut String, header: &[&str], rows: &[Vec<String>]) {
-    let mut width: Vec<usize> = header.iter().map(|h| h.chars().count()).collect();
-    for r in rows {
-        for (w, c) in width.iter_mut().zip(r) {
-            *w = (*w).max(c.chars().count());
-        }
-    }
-    let line = |out: &mut String, cells: &mut dyn Iterator<Item = &str>| {
-        let mut s = String::new();
-        for (c, w) in cells.zip(&width) {
-            let _ = write!(s, "{c:<w$}  ");
-        }
-        out.push_str(s.trim_end());
-        out.push('\n');
-    };
-    line(out, &mut header.iter().copied());
-    for r in rows {
-        line(out, &mut r.iter().map(String::as_str));
-    }
 }
 
 /// One line per finished row, for the progress on stderr.

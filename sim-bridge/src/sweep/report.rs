@@ -286,8 +286,8 @@ pub fn write(dir: &Path, report: &SweepReport) -> Result<(), SweepError> {
     std::fs::write(&txt, table(report)).map_err(io(&txt))
 }
 
-/// Left-aligned columns, two spaces apart.
-fn render(out: &mut String, header: &[&str], rows: &[Vec<String>]) {
+/// Left-aligned columns, two spaces apart (the sweep's and the stress command's tables).
+pub(crate) fn render(out: &mut String, header: &[&str], rows: &[Vec<String>]) {
     let mut width: Vec<usize> = header.iter().map(|h| h.chars().count()).collect();
     for r in rows {
         for (w, c) in width.iter_mut().zip(r) {
