@@ -14,12 +14,14 @@
 //! - [`ipc`]: the iceoryx2 services and ports of the co-process contract;
 //! - [`alloc`]: the counting global allocator and the real-time pool of the steady state;
 //! - [`rt`]: mlockall, SCHED_FIFO and CPU affinity, with warnings when not permitted;
+//! - [`check_rt`]: `controller check-rt`, whether this machine grants what `[runtime]` asks;
 //! - [`logging`]: `tracing` with `RUST_LOG` and a non-blocking writer thread.
 
 // Per-axis loops over `[f64; 2]` arrays read best with an index.
 #![allow(clippy::needless_range_loop)]
 
 pub mod alloc;
+pub mod check_rt;
 pub mod config;
 pub mod ipc;
 pub mod logging;

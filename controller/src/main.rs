@@ -8,8 +8,11 @@
 //! - `controller bench`: solves every tick of `--dump-miqp` directories cold and warm-started
 //!   and prints time and node statistics per scenario, see the binary's `bench` module.
 //! - `controller cleanup`: removes what crashed runs of one iceoryx2 prefix left behind.
+//! - `controller check-rt`: whether this machine grants what the files' `[runtime]` asks, see
+//!   `controller::check_rt`.
 //!
-//! Exit codes: 0 success, 1 the command failed, 2 usage errors.
+//! Exit codes: 0 success, 1 the command failed, 2 usage errors. `check-rt` reserves 1 for its
+//! verdict (the configuration cannot be honoured), so a file it cannot use is a usage error (2).
 //!
 //! The process's global allocator is [`CountingAllocator`]: it counts every allocation and, once
 //! `controller run` is in its steady state, serves them from the real-time pool.
@@ -76,6 +79,33 @@ enum Command {
     /// cleaned and the command exits with code 1, naming the running processes. A start with the
     /// same prefix also cleans dead nodes; this is the on-demand version.
     Cleanup(CleanupArgs),
+    /// Check whether this machine grants what the controller file's [runtime] asks.
+    ///
+    /// Loads the files as `controller run` does, then checks locked memory, SCHED_FIFO at the
+    /// configured priorities (tried on a throwaway thread), RT throttling, the CPUs of
+    /// cpu_affinity (online, pinning, isolation, governor), the clock source, the kernel's
+    /// preemption model, room in /dev/shm, and whether logind removes the user's shared memory.
+    /// Prints one line per check (ok, warning or fail) with a fix under each that is not ok.
+    /// Exit codes: 0 everything the configuration asks is granted (warnings allowed), 1 something
+    /// it asks is not, 2 usage errors or a file that cannot be used.
+    #[command(name = "check-rt", after_help = PATH_RULE_HELP)]
+    CheckRt(FileArgs),
+}
+
+/// The robot and controller files and their overrides, as `controller run` reads them.
+#[derive(Args, Debug)]
+struct FileArgs {
+    /// The controller file.
+    #[arg(long, value_name = "FILE", default_value = "config/controller.toml")]
+    config: PathBuf,
+    /// The robot file.
+    #[arg(long, value_name = "FILE", default_value = "config/robots/icub.toml")]
+    robot: PathBuf,
+    /// Override one value of the controller or robot file (repeatable), e.g.
+    /// controller.solver.threads=1 or robot.limits.max_step_length_m=0.25. The value is a TOML
+    /// value; a bare word is taken as a string.
+    #[arg(long = "set", value_name = "ROLE.KEY=VALUE", value_parser = controller_or_robot)]
+    set: Vec<Override>,
 }
 
 /// The options of `controller cleanup`.
@@ -90,12 +120,8 @@ struct CleanupArgs {
 /// The options of `controller run`.
 #[derive(Args, Debug)]
 struct RunArgs {
-    /// The controller file.
-    #[arg(long, value_name = "FILE", default_value = "config/controller.toml")]
-    config: PathBuf,
-    /// The robot file.
-    #[arg(long, value_name = "FILE", default_value = "config/robots/icub.toml")]
-    robot: PathBuf,
+    #[command(flatten)]
+    files: FileArgs,
     /// iceoryx2 file prefix (default: iceoryx2's own).
     #[arg(long, value_name = "P")]
     ipc_prefix: Option<String>,
@@ -105,11 +131,6 @@ struct RunArgs {
     /// Write every tick's MIQP there (miqp-instance/1 files; allocates on every tick).
     #[arg(long, value_name = "DIR")]
     dump_miqp: Option<PathBuf>,
-    /// Override one value of the controller or robot file (repeatable), e.g.
-    /// controller.solver.threads=1 or robot.limits.max_step_length_m=0.25. The value is a TOML
-    /// value; a bare word is taken as a string.
-    #[arg(long = "set", value_name = "ROLE.KEY=VALUE", value_parser = controller_or_robot)]
-    set: Vec<Override>,
 }
 
 /// The options of `controller solve`.
@@ -209,15 +230,16 @@ fn non_negative(text: &str) -> Result<f64, String> {
 fn main() -> ExitCode {
     match Cli::parse().command {
         Command::Run(a) => run(&RunOptions {
-            controller: a.config,
-            robot: a.robot,
+            controller: a.files.config,
+            robot: a.files.robot,
             endpoint: Endpoint {
                 prefix: a.ipc_prefix,
                 service_root: a.service_root,
             },
             dump_miqp: a.dump_miqp,
-            overrides: a.set,
+            overrides: a.files.set,
         }),
+        Command::CheckRt(a) => check_rt(&a),
         Command::Solve(a) => solve(&a),
         Command::Cleanup(a) => cleanup(&a),
         Command::Bench(a) => match bench::main(&a.options()) {
@@ -308,6 +330,34 @@ fn cleanup(a: &CleanupArgs) -> ExitCode {
         ExitCode::from(1)
     } else {
         ExitCode::SUCCESS
+    }
+}
+
+/// `controller check-rt`: the files loaded as `controller run` loads them, then the report;
+/// exit code 1 when the configuration cannot be honoured, 2 when a file cannot be used.
+fn check_rt(a: &FileArgs) -> ExitCode {
+    use controller::config::{ControllerConfig, RobotConfig};
+    let loaded = RobotConfig::load_with(&a.robot, &a.set).and_then(|robot| {
+        ControllerConfig::load_for_robot(&a.config, &a.set, &robot, &a.robot)
+    });
+    let cfg = match loaded {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("controller check-rt: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let report = controller::check_rt::Report::of_machine(&cfg);
+    let _ = writeln!(
+        std::io::stdout().lock(),
+        "check-rt: controller file {}, robot file {}\n{report}",
+        a.config.display(),
+        a.robot.display()
+    );
+    if report.honoured() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
     }
 }
 

@@ -37,7 +37,7 @@ fn errno_text() -> String {
 }
 
 /// Capability number `bit` is in the effective set (Linux; false when unknown).
-fn has_capability(bit: u32) -> bool {
+pub(crate) fn has_capability(bit: u32) -> bool {
     let Ok(status) = std::fs::read_to_string("/proc/self/status") else {
         return false;
     };
@@ -48,22 +48,31 @@ fn has_capability(bit: u32) -> bool {
         .is_some_and(|caps| caps >> bit & 1 == 1)
 }
 
-const CAP_IPC_LOCK: u32 = 14;
+/// `CAP_IPC_LOCK`: lock any amount of memory.
+pub(crate) const CAP_IPC_LOCK: u32 = 14;
+/// `CAP_SYS_NICE`: real-time priorities beyond `RLIMIT_RTPRIO`.
+pub(crate) const CAP_SYS_NICE: u32 = 23;
 
-/// The soft `RLIMIT_MEMLOCK` (bytes), `None` when unlimited.
-fn memlock_limit() -> Option<u64> {
+/// The soft limit of `resource` (`RLIMIT_MEMLOCK` in bytes, `RLIMIT_RTPRIO` a priority), `None`
+/// when unlimited; 0 when it cannot be read.
+pub(crate) fn soft_limit(resource: libc::__rlimit_resource_t) -> Option<u64> {
     let mut r = libc::rlimit {
         rlim_cur: 0,
         rlim_max: 0,
     };
     // SAFETY: `r` is a valid out-pointer.
-    if unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut r) } != 0 {
+    if unsafe { libc::getrlimit(resource, &mut r) } != 0 {
         return Some(0);
     }
     // `rlim_t` is `u64` on the 64-bit targets we build for, `u32` on some 32-bit ones.
     #[allow(clippy::useless_conversion)]
     let cur = u64::from(r.rlim_cur);
     (r.rlim_cur != libc::RLIM_INFINITY).then_some(cur)
+}
+
+/// The soft `RLIMIT_MEMLOCK` (bytes), `None` when unlimited.
+fn memlock_limit() -> Option<u64> {
+    soft_limit(libc::RLIMIT_MEMLOCK)
 }
 
 /// Locks the process's memory (`mlockall`), so that no page fault happens on the control tick.
