@@ -337,9 +337,8 @@ fn cleanup(a: &CleanupArgs) -> ExitCode {
 /// exit code 1 when the configuration cannot be honoured, 2 when a file cannot be used.
 fn check_rt(a: &FileArgs) -> ExitCode {
     use controller::config::{ControllerConfig, RobotConfig};
-    let loaded = RobotConfig::load_with(&a.robot, &a.set).and_then(|robot| {
-        ControllerConfig::load_for_robot(&a.config, &a.set, &robot, &a.robot)
-    });
+    let loaded = RobotConfig::load_with(&a.robot, &a.set)
+        .and_then(|robot| ControllerConfig::load_for_robot(&a.config, &a.set, &robot, &a.robot));
     let cfg = match loaded {
         Ok(c) => c,
         Err(e) => {

@@ -59,7 +59,10 @@ fn parse_report(out: &str) -> Vec<(String, String)> {
             .iter()
             .find(|n| rest.trim_start().starts_with(*n))
             .unwrap_or_else(|| panic!("unknown check in `{line}`"));
-        assert!(rest.trim_start().len() > name.len() + 1, "no detail: {line}");
+        assert!(
+            rest.trim_start().len() > name.len() + 1,
+            "no detail: {line}"
+        );
         checks.push((name.to_string(), verdict.to_string()));
     }
     // Every check that is not ok has its fix on the next line.
@@ -96,7 +99,11 @@ fn check_rt_reports_every_check_and_its_exit_code_follows_the_failures() {
     let fails = checks.iter().filter(|c| c.1 == "fail").count();
     assert_eq!(code, Some(if fails == 0 { 0 } else { 1 }), "{out}\n{err}");
     assert!(
-        out.contains(if fails == 0 { "grants what" } else { "does NOT grant" }),
+        out.contains(if fails == 0 {
+            "grants what"
+        } else {
+            "does NOT grant"
+        }),
         "{out}"
     );
 }
@@ -108,7 +115,10 @@ fn a_cpu_this_machine_lacks_fails_with_exit_code_1() {
     assert_no_panic(&err);
     assert_eq!(code, Some(1), "{out}\n{err}");
     let checks = parse_report(&out);
-    assert!(checks.contains(&("CPU affinity".into(), "fail".into())), "{out}");
+    assert!(
+        checks.contains(&("CPU affinity".into(), "fail".into())),
+        "{out}"
+    );
     assert!(out.contains("CPU 1023 not online"), "{out}");
 }
 
@@ -119,7 +129,10 @@ fn check_rt_usage_and_file_errors_exit_2() {
     let (base, robot) = (config_dir().join("controller.toml"), robot_file());
     let cases: &[(&[&str], &str)] = &[
         (&["check-rt", "--frobnicate"], "--frobnicate"),
-        (&["check-rt", "--set", "scenario.duration_s=1"], "no scenario file"),
+        (
+            &["check-rt", "--set", "scenario.duration_s=1"],
+            "no scenario file",
+        ),
         (
             &[
                 "check-rt",
@@ -181,7 +194,10 @@ fn the_shm_estimate_covers_the_services_at_their_most_publishers() {
     assert_no_leftovers(&prefix);
     let estimate = shm_estimate();
     assert!(used > 0, "no file of {prefix} under /dev/shm");
-    assert!(estimate >= used, "estimate {estimate} below the {used} B used");
+    assert!(
+        estimate >= used,
+        "estimate {estimate} below the {used} B used"
+    );
     assert!(
         estimate <= 2 * used,
         "estimate {estimate} more than twice the {used} B used"

@@ -34,23 +34,37 @@ fn mode(path: &Path) -> u32 {
 /// The value of `Key=` in a unit file (the last one).
 fn unit_value(unit: &str, key: &str) -> String {
     unit.lines()
-        .filter_map(|l| l.strip_prefix(key)?.strip_prefix('='))
-        .last()
+        .rev()
+        .find_map(|l| l.strip_prefix(key)?.strip_prefix('='))
         .unwrap_or_else(|| panic!("no {key}= in\n{unit}"))
         .to_string()
 }
 
 fn cpus(text: &str) -> Vec<i64> {
-    text.split_whitespace().map(|c| c.parse().unwrap()).collect()
+    text.split_whitespace()
+        .map(|c| c.parse().unwrap())
+        .collect()
 }
 
 #[test]
 fn install_stages_every_file_in_its_place_and_the_configuration_agrees_with_the_units() {
     let dest = scratch("deploy-destdir");
     let d = dest.to_str().unwrap();
-    let (code, out, err) = install(&["--destdir", d, "--priority", "70", "--control-cpus", "1,3", "--bridge-cpus", "2"]);
+    let (code, out, err) = install(&[
+        "--destdir",
+        d,
+        "--priority",
+        "70",
+        "--control-cpus",
+        "1,3",
+        "--bridge-cpus",
+        "2",
+    ]);
     assert_eq!(code, Some(0), "{out}\n{err}");
-    assert!(out.contains("useradd --system"), "says how to create the user: {out}");
+    assert!(
+        out.contains("useradd --system"),
+        "says how to create the user: {out}"
+    );
     let at = |p: &str| dest.join(p.trim_start_matches('/'));
     for (file, m) in [
         ("usr/local/bin/controller", 0o755),
@@ -68,7 +82,10 @@ fn install_stages_every_file_in_its_place_and_the_configuration_agrees_with_the_
     ] {
         assert_eq!(mode(&at(file)), m, "{file}");
     }
-    assert!(!at("etc/systemd/logind.conf.d").exists(), "a system user needs no logind drop-in");
+    assert!(
+        !at("etc/systemd/logind.conf.d").exists(),
+        "a system user needs no logind drop-in"
+    );
     let controller_unit = read(&at("etc/systemd/system/miqp-walk-controller.service"));
     let bridge_unit = read(&at("etc/systemd/system/miqp-walk-bridge.service"));
     let env = read(&at("etc/miqp-walk/miqp-walk.env"));
@@ -86,7 +103,10 @@ fn install_stages_every_file_in_its_place_and_the_configuration_agrees_with_the_
             .unwrap_or_else(|| panic!("no {key} in\n{env}"))
             .to_string()
     };
-    let (config, robot) = (at(&env_path("MIQP_CONTROLLER")), at(&env_path("MIQP_ROBOT")));
+    let (config, robot) = (
+        at(&env_path("MIQP_CONTROLLER")),
+        at(&env_path("MIQP_ROBOT")),
+    );
     assert!(at(&env_path("MIQP_SCENARIO")).is_file(), "{env}");
     // The installed configuration loads (its `extends` resolve in /etc/miqp-walk) and asks what
     // the options said, within the limits the controller's unit grants.
@@ -94,15 +114,25 @@ fn install_stages_every_file_in_its_place_and_the_configuration_agrees_with_the_
     let cfg = ControllerConfig::load_for_robot(&config, &[], &robot_cfg, &robot).unwrap();
     assert_eq!(cfg.runtime.sched_fifo_priority, 70);
     assert_eq!(cfg.runtime.cpu_affinity.as_slice(), [1, 3]);
-    assert!(cfg.runtime.mlockall && cfg.runtime.hard_deadline_ms > 0.0, "extends the realtime file");
+    assert!(
+        cfg.runtime.mlockall && cfg.runtime.hard_deadline_ms > 0.0,
+        "extends the realtime file"
+    );
     let rtprio: i32 = unit_value(&controller_unit, "LimitRTPRIO").parse().unwrap();
     assert_eq!(rtprio, 71, "the watchdog's priority");
     assert_eq!(unit_value(&controller_unit, "LimitMEMLOCK"), "infinity");
     for unit in [&controller_unit, &bridge_unit] {
         let pinned = cpus(&unit_value(unit, "CPUAffinity"));
-        assert!(!pinned.iter().any(|c| [1, 3].contains(c)), "{pinned:?} takes a control CPU");
+        assert!(
+            !pinned.iter().any(|c| [1, 3].contains(c)),
+            "{pinned:?} takes a control CPU"
+        );
         assert_eq!(unit_value(unit, "CPUSchedulingPolicy"), "other");
-        assert_eq!(unit_value(unit, "PrivateTmp"), "no", "iceoryx2 shares /tmp/iceoryx2");
+        assert_eq!(
+            unit_value(unit, "PrivateTmp"),
+            "no",
+            "iceoryx2 shares /tmp/iceoryx2"
+        );
     }
     // The installed binary takes the installed files (0: granted, 1: not on this machine).
     let (code, out, err) = output(
@@ -115,15 +145,33 @@ fn install_stages_every_file_in_its_place_and_the_configuration_agrees_with_the_
     assert!(matches!(code, Some(0 | 1)), "{out}\n{err}");
     assert!(out.contains("summary: "), "{out}");
 
-    // Again, with the site's own environment file: it stays, the new one goes next to it.
-    let env_file = at("etc/miqp-walk/miqp-walk.env");
-    std::fs::write(&env_file, format!("{env}RUST_LOG=debug\n")).unwrap();
-    let (code, out, err) = install(&["--destdir", d, "--priority", "70", "--control-cpus", "1,3", "--bridge-cpus", "2"]);
+    let _ = std::fs::remove_dir_all(dest);
+}
+
+#[test]
+fn a_file_the_site_changed_is_kept_and_the_new_one_goes_next_to_it() {
+    let dest = scratch("deploy-site-file");
+    let d = dest.to_str().unwrap();
+    let (code, out, err) = install(&["--destdir", d]);
     assert_eq!(code, Some(0), "{out}\n{err}");
-    assert!(out.contains("unchanged: /etc/miqp-walk/robots/icub.toml"), "{out}");
-    assert!(out.contains("keeping the changed /etc/miqp-walk/miqp-walk.env"), "{out}");
+    let env_file = dest.join("etc/miqp-walk/miqp-walk.env");
+    let env = read(&env_file);
+    std::fs::write(&env_file, format!("{env}RUST_LOG=debug\n")).unwrap();
+    let (code, out, err) = install(&["--destdir", d]);
+    assert_eq!(code, Some(0), "{out}\n{err}");
+    assert!(
+        out.contains("unchanged: /etc/miqp-walk/robots/icub.toml"),
+        "{out}"
+    );
+    assert!(
+        out.contains("keeping the changed /etc/miqp-walk/miqp-walk.env"),
+        "{out}"
+    );
     assert!(read(&env_file).ends_with("RUST_LOG=debug\n"));
-    assert_eq!(read(&PathBuf::from(format!("{}.dist", env_file.display()))), env);
+    assert_eq!(
+        read(&PathBuf::from(format!("{}.dist", env_file.display()))),
+        env
+    );
     let _ = std::fs::remove_dir_all(dest);
 }
 
@@ -146,7 +194,8 @@ fn a_dry_run_changes_nothing_and_says_what_it_would_do() {
     ] {
         let line = format!("{}{target}", dest.display());
         assert!(
-            out.lines().any(|l| l.starts_with("would: install") && l.ends_with(&line)),
+            out.lines()
+                .any(|l| l.starts_with("would: install") && l.ends_with(&line)),
             "{target} not announced:\n{out}"
         );
     }
@@ -160,7 +209,10 @@ fn install_usage_errors_exit_2_and_name_the_option() {
         (&["--frobnicate"], "--frobnicate"),
         (&["--prefix"], "--prefix needs a value"),
         (&["--control-cpus", "2-3"], "--control-cpus `2-3`"),
-        (&["--control-cpus", "0,2", "--housekeeping-cpus", "0"], "share CPU(s) 0"),
+        (
+            &["--control-cpus", "0,2", "--housekeeping-cpus", "0"],
+            "share CPU(s) 0",
+        ),
         (&["--bridge-cpus", "3"], "--bridge-cpus share CPU(s) 3"),
         (&["--priority", "99"], "--priority `99`"),
         (&["--bridge-priority", "x"], "--bridge-priority `x`"),
@@ -173,7 +225,12 @@ fn install_usage_errors_exit_2_and_name_the_option() {
         assert!(err.contains(needle), "{args:?}: {err}");
     }
     let dest = scratch("deploy-no-bins");
-    let (code, _, err) = install(&["--destdir", dest.to_str().unwrap(), "--bin-dir", "/nonexistent"]);
+    let (code, _, err) = install(&[
+        "--destdir",
+        dest.to_str().unwrap(),
+        "--bin-dir",
+        "/nonexistent",
+    ]);
     assert_eq!(code, Some(1), "{err}");
     assert!(err.contains("/nonexistent/controller is missing"), "{err}");
     let _ = std::fs::remove_dir_all(dest);
@@ -181,7 +238,11 @@ fn install_usage_errors_exit_2_and_name_the_option() {
 
 #[test]
 fn the_installed_units_pass_systemd_analyze_verify() {
-    if Command::new("systemd-analyze").arg("--version").output().is_err() {
+    if Command::new("systemd-analyze")
+        .arg("--version")
+        .output()
+        .is_err()
+    {
         eprintln!("systemd-analyze is not installed: the units are not verified here");
         return;
     }
@@ -206,6 +267,9 @@ fn the_installed_units_pass_systemd_analyze_verify() {
     );
     assert_eq!(code, Some(0), "{out}\n{err}");
     // verify exits 0 on settings it ignores, but names them.
-    assert!(out.trim().is_empty() && err.trim().is_empty(), "{out}\n{err}");
+    assert!(
+        out.trim().is_empty() && err.trim().is_empty(),
+        "{out}\n{err}"
+    );
     let _ = std::fs::remove_dir_all(root);
 }

@@ -148,10 +148,10 @@ fn try_on_thread(priorities: Vec<i32>, cpus: Vec<usize>) -> TrialResults {
             })
             .collect();
         let pin = (!cpus.is_empty()).then(|| {
-            // SAFETY: an all-zero cpu_set_t is the empty set; the indices are below
-            // CPU_SETSIZE (checked by the configuration).
+            // SAFETY: an all-zero cpu_set_t is the empty set.
             let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
             for &c in &cpus {
+                // SAFETY: `c` is below CPU_SETSIZE (checked by the configuration).
                 unsafe { libc::CPU_SET(c, &mut set) };
             }
             // SAFETY: this thread (0) and a valid set of the right size.
@@ -165,7 +165,10 @@ fn try_on_thread(priorities: Vec<i32>, cpus: Vec<usize>) -> TrialResults {
         });
         (fifo, pin)
     };
-    match std::thread::Builder::new().name("check-rt".into()).spawn(run) {
+    match std::thread::Builder::new()
+        .name("check-rt".into())
+        .spawn(run)
+    {
         Ok(h) => h.join().unwrap_or_else(|_| (Vec::new(), None)),
         Err(e) => {
             let e = format!("cannot start the trial thread: {e}");
@@ -197,7 +200,11 @@ fn uname() -> (String, String) {
         return (String::new(), String::new());
     }
     let text = |f: &[libc::c_char]| {
-        let bytes: Vec<u8> = f.iter().take_while(|&&c| c != 0).map(|&c| c as u8).collect();
+        let bytes: Vec<u8> = f
+            .iter()
+            .take_while(|&&c| c != 0)
+            .map(|&c| c as u8)
+            .collect();
         String::from_utf8_lossy(&bytes).into_owned()
     };
     (text(&u.release), text(&u.version))
@@ -205,14 +212,17 @@ fn uname() -> (String, String) {
 
 fn logind_files() -> Vec<String> {
     let mut files: Vec<String> = read("/etc/systemd/logind.conf").into_iter().collect();
-    let mut dropins: Vec<_> = ["/usr/lib/systemd/logind.conf.d", "/etc/systemd/logind.conf.d"]
-        .iter()
-        .filter_map(|d| std::fs::read_dir(d).ok())
-        .flatten()
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|x| x == "conf"))
-        .collect();
+    let mut dropins: Vec<_> = [
+        "/usr/lib/systemd/logind.conf.d",
+        "/etc/systemd/logind.conf.d",
+    ]
+    .iter()
+    .filter_map(|d| std::fs::read_dir(d).ok())
+    .flatten()
+    .filter_map(Result::ok)
+    .map(|e| e.path())
+    .filter(|p| p.extension().is_some_and(|x| x == "conf"))
+    .collect();
     // logind reads the drop-ins of all directories sorted by file name.
     dropins.sort_by(|a, b| a.file_name().cmp(&b.file_name()));
     files.extend(dropins.iter().filter_map(read));
@@ -248,7 +258,12 @@ impl Facts {
             .unwrap_or_default();
         let governors = online_set
             .iter()
-            .map(|&c| (c, read(format!("{sys}/cpu/cpu{c}/cpufreq/scaling_governor"))))
+            .map(|&c| {
+                (
+                    c,
+                    read(format!("{sys}/cpu/cpu{c}/cpufreq/scaling_governor")),
+                )
+            })
             .collect();
         let (release, version) = uname();
         Facts {

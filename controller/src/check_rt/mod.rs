@@ -204,7 +204,8 @@ const MANAGEMENT: u64 = 256 * 1024;
 /// The bytes of `/dev/shm` the five services of one controller and its robot side take: every
 /// publisher's data segment holds `max_subscribers × (subscriber buffer + borrowed samples) +
 /// loaned samples` samples (iceoryx2's rule, with its default settings, which the protocol
-/// keeps but for the buffer and the publisher counts), plus [`MANAGEMENT`].
+/// keeps but for the buffer and the publisher counts), plus an allowance for the management
+/// segments, the event services and the nodes.
 pub fn shm_estimate() -> u64 {
     use shared_types::services::{PLAN_PUBLISHERS, STATE_PUBLISHERS, SUBSCRIBER_BUFFER};
     let d = iceoryx2::config::Config::default()

@@ -73,8 +73,8 @@ pub fn cpu_mask(text: &str) -> Result<BTreeSet<usize>, ParseError> {
 pub fn cmdline_value<'a>(cmdline: &'a str, key: &str) -> Option<&'a str> {
     cmdline
         .split_whitespace()
-        .filter_map(|w| w.strip_prefix(key)?.strip_prefix('='))
-        .last()
+        .rev()
+        .find_map(|w| w.strip_prefix(key)?.strip_prefix('='))
 }
 
 /// The CPUs of `isolcpus=`, whose value may start with flags (`isolcpus=nohz,domain,2-3`).
@@ -95,11 +95,11 @@ pub fn sys_uid_max(login_defs: Option<&str>) -> u32 {
     login_defs
         .into_iter()
         .flat_map(str::lines)
-        .filter_map(|l| {
+        .rev()
+        .find_map(|l| {
             let mut w = l.split_whitespace();
             (w.next() == Some("SYS_UID_MAX")).then(|| w.next()?.parse().ok())?
         })
-        .last()
         .unwrap_or(999)
 }
 

@@ -83,10 +83,18 @@ fn a_well_set_up_machine_passes_every_check() {
     assert_eq!(r.checks.len(), 10);
     let text = r.to_string();
     assert!(
-        text.ends_with("summary: 10 ok, 0 warning, 0 fail: this machine grants what the configuration asks"),
+        text.ends_with(
+            "summary: 10 ok, 0 warning, 0 fail: this machine grants what the configuration asks"
+        ),
         "{text}"
     );
-    assert!(text.lines().next().unwrap().starts_with("ok       memory lock"), "{text}");
+    assert!(
+        text.lines()
+            .next()
+            .unwrap()
+            .starts_with("ok       memory lock"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -117,22 +125,34 @@ fn a_finite_memlock_limit_fails_mlockall_and_off_is_only_a_warning() {
 fn a_refused_priority_fails_with_the_limit_to_grant() {
     let (mut a, mut f) = good();
     f.sched.rtprio_limit = Some(0);
-    f.sched.trials = vec![(80, Err("Operation not permitted".into())), (81, Err("x".into()))];
+    f.sched.trials = vec![
+        (80, Err("Operation not permitted".into())),
+        (81, Err("x".into())),
+    ];
     let c = fifo(&a, &f.sched);
     assert_eq!(c.verdict, Verdict::Fail);
     assert!(c.detail.contains("80: Operation not permitted"), "{c:?}");
-    assert!(c.fix.as_deref().unwrap().contains("LimitRTPRIO=81"), "{c:?}");
+    assert!(
+        c.fix.as_deref().unwrap().contains("LimitRTPRIO=81"),
+        "{c:?}"
+    );
     // The limit allows it and still refused: the cgroup's real-time runtime.
     f.sched.rtprio_limit = Some(99);
     let c = fifo(&a, &f.sched);
-    assert!(c.fix.as_deref().unwrap().contains("cpu.rt_runtime_us"), "{c:?}");
+    assert!(
+        c.fix.as_deref().unwrap().contains("cpu.rt_runtime_us"),
+        "{c:?}"
+    );
     // Only the watchdog's priority refused (limit one too low).
     f.sched.rtprio_limit = Some(80);
     f.sched.trials = vec![(80, Ok(())), (81, Err("Operation not permitted".into()))];
     let c = fifo(&a, &f.sched);
     assert_eq!(c.verdict, Verdict::Fail);
     assert!(!c.detail.contains("80:"), "{c:?}");
-    assert!(c.fix.as_deref().unwrap().contains("LimitRTPRIO=81"), "{c:?}");
+    assert!(
+        c.fix.as_deref().unwrap().contains("LimitRTPRIO=81"),
+        "{c:?}"
+    );
     a.priority = 0;
     assert_eq!(fifo(&a, &f.sched).verdict, Verdict::Warning);
 }
@@ -184,10 +204,26 @@ fn isolation_names_each_missing_kernel_option() {
     f.cpus.default_irq_affinity = s("f\n");
     let c = isolation(&a, &f.cpus, &f.kernel);
     assert_eq!(c.verdict, Verdict::Warning);
-    assert!(c.detail.contains("2-3 not isolated (isolated: none)"), "{c:?}");
-    assert!(c.detail.contains("2-3 still take the scheduler tick (nohz_full: none)"), "{c:?}");
-    assert!(c.detail.contains("2-3 in the default IRQ affinity"), "{c:?}");
-    assert!(c.fix.as_deref().unwrap().contains("isolcpus=domain,managed_irq,2-3"), "{c:?}");
+    assert!(
+        c.detail.contains("2-3 not isolated (isolated: none)"),
+        "{c:?}"
+    );
+    assert!(
+        c.detail
+            .contains("2-3 still take the scheduler tick (nohz_full: none)"),
+        "{c:?}"
+    );
+    assert!(
+        c.detail.contains("2-3 in the default IRQ affinity"),
+        "{c:?}"
+    );
+    assert!(
+        c.fix
+            .as_deref()
+            .unwrap()
+            .contains("isolcpus=domain,managed_irq,2-3"),
+        "{c:?}"
+    );
     // A kernel without NO_HZ_FULL has no nohz_full file.
     f.cpus.isolated = s("2-3");
     f.cpus.nohz_full = None;
@@ -222,7 +258,10 @@ fn clock_sources_without_a_fast_read_warn() {
     f.cpus.available_clocksources = s("tsc hpet acpi_pm \n");
     let c = clock_source(&f.cpus);
     assert_eq!(c.verdict, Verdict::Warning);
-    assert!(c.fix.as_deref().unwrap().contains("clocksource=tsc"), "{c:?}");
+    assert!(
+        c.fix.as_deref().unwrap().contains("clocksource=tsc"),
+        "{c:?}"
+    );
     f.cpus.available_clocksources = s("hpet acpi_pm\n");
     let c = clock_source(&f.cpus);
     assert!(c.fix.as_deref().unwrap().contains("dmesg"), "{c:?}");
@@ -240,13 +279,45 @@ fn the_preemption_model_is_read_from_the_version_debugfs_or_command_line() {
     };
     assert_eq!(preemption(&f.kernel).verdict, Verdict::Ok);
     let cases = [
-        (k("#1 SMP PREEMPT_RT Tue", None, ""), Verdict::Ok, "PREEMPT_RT"),
+        (
+            k("#1 SMP PREEMPT_RT Tue", None, ""),
+            Verdict::Ok,
+            "PREEMPT_RT",
+        ),
         (k("#1 SMP PREEMPT Tue", None, ""), Verdict::Ok, "full"),
-        (k("#1 SMP PREEMPT_DYNAMIC", Some("none voluntary (full) lazy\n"), ""), Verdict::Ok, "full"),
-        (k("#1 SMP PREEMPT_DYNAMIC", Some("none (voluntary) full\n"), "preempt=full"), Verdict::Warning, "voluntary"),
-        (k("#1 SMP PREEMPT_DYNAMIC", None, "ro preempt=full"), Verdict::Ok, "full"),
-        (k("#1 SMP PREEMPT_DYNAMIC", None, "ro"), Verdict::Warning, "unknown"),
-        (k("#1 SMP Debian", None, ""), Verdict::Warning, "no full preemption"),
+        (
+            k(
+                "#1 SMP PREEMPT_DYNAMIC",
+                Some("none voluntary (full) lazy\n"),
+                "",
+            ),
+            Verdict::Ok,
+            "full",
+        ),
+        (
+            k(
+                "#1 SMP PREEMPT_DYNAMIC",
+                Some("none (voluntary) full\n"),
+                "preempt=full",
+            ),
+            Verdict::Warning,
+            "voluntary",
+        ),
+        (
+            k("#1 SMP PREEMPT_DYNAMIC", None, "ro preempt=full"),
+            Verdict::Ok,
+            "full",
+        ),
+        (
+            k("#1 SMP PREEMPT_DYNAMIC", None, "ro"),
+            Verdict::Warning,
+            "unknown",
+        ),
+        (
+            k("#1 SMP Debian", None, ""),
+            Verdict::Warning,
+            "no full preemption",
+        ),
     ];
     for (kernel, verdict, needle) in cases {
         let c = preemption(&kernel);
@@ -258,13 +329,21 @@ fn the_preemption_model_is_read_from_the_version_debugfs_or_command_line() {
 #[test]
 fn shm_needs_the_estimate_and_warns_within_the_margin() {
     let (_, mut f) = good();
-    let at = |free: Result<u64, String>| shm(&ShmFacts { available: free, needed: 1 << 20 });
+    let at = |free: Result<u64, String>| {
+        shm(&ShmFacts {
+            available: free,
+            needed: 1 << 20,
+        })
+    };
     assert_eq!(at(Ok(1 << 30)).verdict, Verdict::Ok);
     assert_eq!(at(Ok(3 << 20)).verdict, Verdict::Warning);
     let c = at(Ok(512 << 10));
     assert_eq!(c.verdict, Verdict::Fail);
     assert_eq!(c.detail, "512 KiB free, the services need about 1024 KiB");
-    assert_eq!(at(Err("No such file or directory".into())).verdict, Verdict::Fail);
+    assert_eq!(
+        at(Err("No such file or directory".into())).verdict,
+        Verdict::Fail
+    );
     f.shm.needed = super::shm_estimate();
     assert!(f.shm.needed > 1 << 20, "{}", f.shm.needed);
 }
@@ -290,7 +369,10 @@ fn logind_removes_a_login_users_ipc_unless_told_not_to() {
 
 #[test]
 fn the_kernel_text_formats_parse() {
-    assert_eq!(cpu_list("0-3,6,8-9\n").unwrap(), set(&[0, 1, 2, 3, 6, 8, 9]));
+    assert_eq!(
+        cpu_list("0-3,6,8-9\n").unwrap(),
+        set(&[0, 1, 2, 3, 6, 8, 9])
+    );
     assert_eq!(cpu_list("").unwrap(), set(&[]));
     assert_eq!(cpu_list("(null)\n").unwrap(), set(&[]));
     for bad in ["3-1", "a", "1,,2", "0-7:2", "5000"] {
@@ -303,7 +385,10 @@ fn the_kernel_text_formats_parse() {
     assert_eq!(isolcpus(cmdline).unwrap(), set(&[2, 3, 5]));
     assert_eq!(cmdline_value(cmdline, "rcu_nocbs"), Some("2-3"));
     assert_eq!(cmdline_value(cmdline, "nohz"), None);
-    assert_eq!(active_preempt_model("none voluntary (full) lazy"), Some("full"));
+    assert_eq!(
+        active_preempt_model("none voluntary (full) lazy"),
+        Some("full")
+    );
     assert_eq!(sys_uid_max(None), 999);
     assert_eq!(format_cpus(&set(&[0, 1, 2, 5, 7, 8])), "0-2,5,7-8");
     assert_eq!(format_cpus(&set(&[])), "none");
@@ -318,7 +403,10 @@ fn a_failure_anywhere_makes_the_report_not_honoured() {
     assert!(verdicts(&r).contains(&("/dev/shm", Verdict::Fail)));
     let text = r.to_string();
     assert!(text.contains("fix: mount -o remount"), "{text}");
-    assert!(text.ends_with("1 fail: this machine does NOT grant what the configuration asks"), "{text}");
+    assert!(
+        text.ends_with("1 fail: this machine does NOT grant what the configuration asks"),
+        "{text}"
+    );
     // Every fix line follows the line of its check.
     let lines: Vec<&str> = text.lines().collect();
     for (i, l) in lines.iter().enumerate() {

@@ -102,7 +102,10 @@ pub fn fifo(asked: &Asked, s: &SchedFacts) -> Check {
         } else {
             format!("priority {p} (control, solver helpers)")
         };
-        return Check::ok(NAME, format!("{what} permitted (tried on a throwaway thread)"));
+        return Check::ok(
+            NAME,
+            format!("{what} permitted (tried on a throwaway thread)"),
+        );
     }
     let limit_allows = s.cap_sys_nice || s.rtprio_limit.is_none_or(|l| l >= top as u64);
     let fix = if limit_allows {
@@ -157,11 +160,7 @@ pub fn throttling(asked: &Asked, s: &SchedFacts) -> Check {
             fix,
         )
     } else if share < 0.5 {
-        Check::warning(
-            NAME,
-            format!("{detail}: a long tick is throttled"),
-            fix,
-        )
+        Check::warning(NAME, format!("{detail}: a long tick is throttled"), fix)
     } else {
         Check::ok(NAME, detail)
     }
@@ -281,10 +280,7 @@ pub fn isolation(asked: &Asked, c: &CpuFacts, k: &KernelFacts) -> Check {
     if let Some(Ok(irq)) = c.default_irq_affinity.as_deref().map(parse::cpu_mask) {
         let hit: BTreeSet<usize> = cpus.intersection(&irq).copied().collect();
         if !hit.is_empty() {
-            problems.push(format!(
-                "{} in the default IRQ affinity",
-                format_cpus(&hit)
-            ));
+            problems.push(format!("{} in the default IRQ affinity", format_cpus(&hit)));
         }
     }
     if problems.is_empty() {
