@@ -41,6 +41,7 @@ fn good() -> (Asked, Facts) {
             online: s("0-3\n"),
             isolated: s("2-3\n"),
             nohz_full: s("2-3\n"),
+            // CPUs 0 and 1.
             default_irq_affinity: s("3\n"),
             pin_trial: Some(Ok(())),
             governors: (0..4).map(|c| (c, s("performance\n"))).collect(),
@@ -204,18 +205,10 @@ fn isolation_names_each_missing_kernel_option() {
     f.cpus.default_irq_affinity = s("f\n");
     let c = isolation(&a, &f.cpus, &f.kernel);
     assert_eq!(c.verdict, Verdict::Warning);
-    assert!(
-        c.detail.contains("2-3 not isolated (isolated: none)"),
-        "{c:?}"
-    );
-    assert!(
-        c.detail
-            .contains("2-3 still take the scheduler tick (nohz_full: none)"),
-        "{c:?}"
-    );
-    assert!(
-        c.detail.contains("2-3 in the default IRQ affinity"),
-        "{c:?}"
+    assert_eq!(
+        c.detail,
+        "CPUs 2-3: not isolated (isolated: none); still take the scheduler tick (nohz_full: \
+         none); in the default IRQ affinity"
     );
     assert!(
         c.fix
@@ -227,10 +220,14 @@ fn isolation_names_each_missing_kernel_option() {
     // A kernel without NO_HZ_FULL has no nohz_full file.
     f.cpus.isolated = s("2-3");
     f.cpus.nohz_full = None;
-    f.cpus.default_irq_affinity = s("3");
+    // Mask 9: CPUs 0 and 3.
+    f.cpus.default_irq_affinity = s("9");
     let c = isolation(&a, &f.cpus, &f.kernel);
-    assert!(c.detail.contains("nohz_full: not built in"), "{c:?}");
-    assert!(!c.detail.contains("not isolated"), "{c:?}");
+    assert_eq!(
+        c.detail,
+        "CPUs 2-3: still take the scheduler tick (nohz_full: not built in); CPU 3 in the \
+         default IRQ affinity"
+    );
 }
 
 #[test]

@@ -258,20 +258,28 @@ pub fn isolation(asked: &Asked, c: &CpuFacts, k: &KernelFacts) -> Check {
     let isolated = set(&c.isolated);
     let nohz = set(&c.nohz_full);
     let list = format_cpus(&cpus);
+    // The CPUs a problem concerns, left out when it is all of them (the line names them).
+    let which = |sub: &BTreeSet<usize>| {
+        if *sub == cpus {
+            String::new()
+        } else {
+            format!("{} ", cpus_named(sub))
+        }
+    };
     let mut problems = Vec::new();
     let not_isolated: BTreeSet<usize> = cpus.difference(&isolated).copied().collect();
     if !not_isolated.is_empty() {
         problems.push(format!(
-            "{} not isolated (isolated: {})",
-            format_cpus(&not_isolated),
+            "{}not isolated (isolated: {})",
+            which(&not_isolated),
             format_cpus(&isolated)
         ));
     }
     let ticking: BTreeSet<usize> = cpus.difference(&nohz).copied().collect();
     if !ticking.is_empty() {
         problems.push(format!(
-            "{} still take the scheduler tick (nohz_full: {})",
-            format_cpus(&ticking),
+            "{}still take the scheduler tick (nohz_full: {})",
+            which(&ticking),
             c.nohz_full
                 .as_deref()
                 .map_or("not built in".to_string(), |_| format_cpus(&nohz))
@@ -280,7 +288,7 @@ pub fn isolation(asked: &Asked, c: &CpuFacts, k: &KernelFacts) -> Check {
     if let Some(Ok(irq)) = c.default_irq_affinity.as_deref().map(parse::cpu_mask) {
         let hit: BTreeSet<usize> = cpus.intersection(&irq).copied().collect();
         if !hit.is_empty() {
-            problems.push(format!("{} in the default IRQ affinity", format_cpus(&hit)));
+            problems.push(format!("{}in the default IRQ affinity", which(&hit)));
         }
     }
     if problems.is_empty() {
