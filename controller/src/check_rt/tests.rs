@@ -207,7 +207,7 @@ fn isolation_names_each_missing_kernel_option() {
     assert_eq!(c.verdict, Verdict::Warning);
     assert_eq!(
         c.detail,
-        "CPUs 2-3: not isolated (isolated: none); still take the scheduler tick (nohz_full: \
+        "CPUs 2-3: not isolated (isolated: none); the scheduler tick still runs (nohz_full: \
          none); in the default IRQ affinity"
     );
     assert!(
@@ -225,7 +225,7 @@ fn isolation_names_each_missing_kernel_option() {
     let c = isolation(&a, &f.cpus, &f.kernel);
     assert_eq!(
         c.detail,
-        "CPUs 2-3: still take the scheduler tick (nohz_full: not built in); CPU 3 in the \
+        "CPUs 2-3: the scheduler tick still runs (nohz_full: not built in); CPU 3 in the \
          default IRQ affinity"
     );
 }
@@ -243,7 +243,7 @@ fn governors_other_than_performance_or_unknown_warn() {
     f.cpus.governors = (0..2).map(|c| (c, None)).collect();
     let c = governor(&a, &f.cpus);
     assert_eq!(c.verdict, Verdict::Warning);
-    assert!(c.detail.starts_with("no cpufreq for CPU(s) 0-1"), "{c:?}");
+    assert!(c.detail.starts_with("no cpufreq for CPUs 0-1"), "{c:?}");
 }
 
 #[test]

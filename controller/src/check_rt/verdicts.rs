@@ -278,7 +278,7 @@ pub fn isolation(asked: &Asked, c: &CpuFacts, k: &KernelFacts) -> Check {
     let ticking: BTreeSet<usize> = cpus.difference(&nohz).copied().collect();
     if !ticking.is_empty() {
         problems.push(format!(
-            "{}still take the scheduler tick (nohz_full: {})",
+            "{}the scheduler tick still runs (nohz_full: {})",
             which(&ticking),
             c.nohz_full
                 .as_deref()
@@ -355,9 +355,9 @@ pub fn governor(asked: &Asked, c: &CpuFacts) -> Check {
         return Check::warning(
             NAME,
             format!(
-                "no cpufreq for CPU(s) {}: the frequency is up to the firmware or hypervisor, \
-                 it cannot be checked here",
-                format_cpus(&absent)
+                "no cpufreq for {}: the frequency is up to the firmware or hypervisor, it \
+                 cannot be checked here",
+                cpus_named(&absent)
             ),
             "make sure the firmware keeps the control CPUs at a fixed frequency",
         );
