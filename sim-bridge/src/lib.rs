@@ -38,8 +38,8 @@ pub use runner::{PlanSource, PlanSourceError, RealtimeLink, RunError};
 pub use scenario::Scenario;
 
 /// Runs `scenario` in lockstep against `source` and writes `summary.json`, `log.csv`,
-/// `plans.csv`, `top_view.png` and `timeseries.png` into `out_dir` (created if needed). A fall is
-/// a result, not an error.
+/// `plans.csv`, `top_view.png` and `timeseries.png` (the plots with the `plots` feature) into
+/// `out_dir` (created if needed). A fall is a result, not an error.
 pub fn run_scenario(
     scenario: &Scenario,
     source: &mut dyn PlanSource,

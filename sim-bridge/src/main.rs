@@ -525,8 +525,13 @@ fn sweep(a: &SweepArgs) -> ExitCode {
         Ok(report) => {
             print!("{}", sim_bridge::sweep::report::table(&report));
             say!(
-                "outputs in {}: sweep.json, sweep.txt, polar.png",
-                a.out.display()
+                "outputs in {}: sweep.json, sweep.txt{}",
+                a.out.display(),
+                if sim_bridge::report::PLOTS {
+                    ", polar.png"
+                } else {
+                    " (built without plots)"
+                }
             );
             if report.run_errors > 0 {
                 eprintln!(
@@ -620,8 +625,13 @@ fn print_summary(s: &Summary, out: &Path) {
         );
     }
     say!(
-        "  outputs in {}: summary.json, log.csv, plans.csv, top_view.png, timeseries.png",
-        out.display()
+        "  outputs in {}: summary.json, log.csv, plans.csv{}",
+        out.display(),
+        if sim_bridge::report::PLOTS {
+            ", top_view.png, timeseries.png"
+        } else {
+            " (built without plots)"
+        }
     );
 }
 

@@ -202,7 +202,7 @@ fn summary_of_a_synthetic_run() {
 
 /// `write_all` writes every output of the synthetic run: `summary.json` with every contract
 /// field and read back to the same summary, `log.csv` and `plans.csv` with their columns, and
-/// both plots.
+/// both plots (none without the `plots` feature).
 #[test]
 fn files_of_a_synthetic_run() {
     let log = synthetic_log();
@@ -266,7 +266,12 @@ fn files_of_a_synthetic_run() {
     );
     assert!(lines[1].ends_with(",1100.0,100.0,,,,"), "{}", lines[1]);
     for png in ["top_view.png", "timeseries.png"] {
-        assert!(std::fs::metadata(dir.join(png)).unwrap().len() > 10_000);
+        let written = std::fs::metadata(dir.join(png)).map(|m| m.len());
+        if PLOTS {
+            assert!(written.unwrap() > 10_000, "{png}");
+        } else {
+            assert!(written.is_err(), "{png} written without the plots feature");
+        }
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -12,7 +12,8 @@
 //!
 //! Files: the orchestration here, the bound in [`capture`], the cases and their scenarios in
 //! [`cases`], the measurements in [`metrics`], the force search in [`search`], the cases' runs
-//! in `run`, the outputs in [`report`] (`sweep.json`, the table) and [`plot`] (`polar.png`).
+//! in `run`, the outputs in [`report`] (`sweep.json`, the table) and `plot` (`polar.png`, with
+//! the `plots` feature).
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -30,6 +31,7 @@ use crate::scenario::Scenario;
 pub mod capture;
 pub mod cases;
 pub mod metrics;
+#[cfg(feature = "plots")]
 pub mod plot;
 pub mod report;
 mod run;
@@ -207,7 +209,8 @@ pub fn pool<T: Sync, R: Send>(jobs: usize, tasks: &[T], f: impl Fn(&T) -> R + Sy
         .collect()
 }
 
-/// Runs the sweep of `opts` and writes `sweep.json`, `sweep.txt` and `polar.png` into its `out`.
+/// Runs the sweep of `opts` and writes `sweep.json`, `sweep.txt` and (with the `plots` feature)
+/// `polar.png` into its `out`.
 /// A fall is a result; a run that failed is recorded in its case (see
 /// [`SweepReport::run_errors`]).
 pub fn sweep(opts: &SweepOptions) -> Result<SweepReport, SweepError> {
@@ -224,10 +227,13 @@ pub fn sweep(opts: &SweepOptions) -> Result<SweepReport, SweepError> {
     report.runs = ctx.runs();
     report.elapsed_s = start.elapsed().as_secs_f64();
     report::write(&opts.out, &report)?;
-    let png = opts.out.join("polar.png");
-    plot::polar(&png, &report).map_err(|e| SweepError::Plot {
-        path: png.clone(),
-        message: e.to_string(),
-    })?;
+    #[cfg(feature = "plots")]
+    {
+        let png = opts.out.join("polar.png");
+        plot::polar(&png, &report).map_err(|e| SweepError::Plot {
+            path: png.clone(),
+            message: e.to_string(),
+        })?;
+    }
     Ok(report)
 }
