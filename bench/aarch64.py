@@ -37,6 +37,7 @@ import sys
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TARGET_DIR = os.path.abspath(os.environ.get("CARGO_TARGET_DIR") or os.path.join(ROOT, "target"))
 TARGET = "aarch64-unknown-linux-gnu"
 SYSROOT = "/usr/aarch64-linux-gnu"
 QEMU = ["qemu-aarch64", "-L", SYSROOT]
@@ -181,7 +182,7 @@ def build(out):
     stripped = os.path.join(out, "bin")
     run([os.path.join(ROOT, "deploy", "build-aarch64.sh"), "--out", stripped],
         "deploy/build-aarch64.sh", capture=False)
-    built = os.path.join(ROOT, "target", TARGET, "release")
+    built = os.path.join(TARGET_DIR, TARGET, "release")
     return [{"name": b, "bytes": os.path.getsize(os.path.join(built, b)),
              "stripped_bytes": os.path.getsize(os.path.join(stripped, b))}
             for b in ("controller", "sim-bridge")]
@@ -193,11 +194,11 @@ def unit_tests():
 
 
 def native_bin(name):
-    return os.path.join(ROOT, "target", "release", name)
+    return os.path.join(TARGET_DIR, "release", name)
 
 
 def aarch64_bin(name):
-    return os.path.join(ROOT, "target", TARGET, "release", name)
+    return os.path.join(TARGET_DIR, TARGET, "release", name)
 
 
 def scenario(name):
@@ -376,6 +377,8 @@ def main(argv=None):
         p.error("--stride must be at least 1, --lockstep-s positive, the tolerances ≥ 0")
     out = os.path.abspath(a.out)
     os.makedirs(out, exist_ok=True)
+    if os.environ.get("CARGO_TARGET_DIR"):
+        os.environ["CARGO_TARGET_DIR"] = TARGET_DIR  # cargo runs from the root: make it absolute
     start = time.monotonic()
     try:
         check_tools()

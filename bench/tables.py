@@ -29,6 +29,9 @@ Tables:
                   the solve deadline and by the watchdog, longest run of fallbacks, solve p99 and
                   max, round trip p99, states answered, fell, verdict)
   soak-summary    bench/soak.json: the soak's fall, resident memory and counters
+  cross-aarch64   bench/aarch64.json (bench/aarch64.py): binary sizes, `controller solve` and
+                  the lockstep run under qemu against x86-64, the qemu/native solve-time ratio,
+                  the CI step's durations
   (each says so when its file is missing)
 
 Times are in ms with 2 significant digits (values of 10 ms and more rounded to the ms), counts
@@ -39,7 +42,7 @@ machine is, and a re-run does not rewrite every digit.
                     [--stress FILE] [--soak FILE] [FILE.md ...]
 
   FILE.md          the files to rewrite (default: README.md, docs/performance.md,
-                   docs/robustness.md and docs/stress.md)
+                   docs/robustness.md, docs/stress.md and docs/cross-build.md)
   --check          rewrite nothing; exit 1 with a diff when a block differs from what the
                    committed JSON renders (CI runs this)
   --baseline FILE  default bench/baseline.json
@@ -63,13 +66,15 @@ import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DEFAULT_FILES = ["README.md", os.path.join("docs", "performance.md"),
-                 os.path.join("docs", "robustness.md"), os.path.join("docs", "stress.md")]
+                 os.path.join("docs", "robustness.md"), os.path.join("docs", "stress.md"),
+                 os.path.join("docs", "cross-build.md")]
 DEFAULT_BASELINE = os.path.join("bench", "baseline.json")
 DEFAULT_SCALING = os.path.join("bench", "scaling.json")
 DEFAULT_SWEEP = os.path.join("bench", "sweep.json")
 DEFAULT_STRESS = os.path.join("bench", "stress.json")
 DEFAULT_SOAK = os.path.join("bench", "soak.json")
 DEFAULT_GAP = os.path.join("bench", "controller_gap.json")
+DEFAULT_AARCH64 = os.path.join("bench", "aarch64.json")
 
 BEGIN = re.compile(r"^<!-- BEGIN GENERATED: ([A-Za-z0-9_-]+) \(bench/tables\.py\) -->$")
 END = re.compile(r"^<!-- END GENERATED: ([A-Za-z0-9_-]+) -->$")
@@ -88,6 +93,7 @@ class Sources:
         self.sweep_path = sweep or os.path.join(ROOT, DEFAULT_SWEEP)
         self.stress_path = stress or os.path.join(ROOT, DEFAULT_STRESS)
         self.soak_path = soak or os.path.join(ROOT, DEFAULT_SOAK)
+        self.aarch64_path = os.path.join(ROOT, DEFAULT_AARCH64)
         self._baseline = None
 
     @staticmethod
@@ -142,6 +148,9 @@ class Sources:
     def gap(self):
         return self.optional(os.path.join(ROOT, DEFAULT_GAP), "miqp-controller-gap/1",
                              "a controller-gap report")
+
+    def aarch64(self):
+        return self.optional(self.aarch64_path, "miqp-aarch64/1", "an aarch64 report")
 
 
 # ---- number formatting ---------------------------------------------------------------------
@@ -533,8 +542,48 @@ def controller_gap(src):
                  rows) + "\n\n" + line
 
 
+def mib(n):
+    return f"{n / 2**20:.1f} MiB"
+
+
+def cross_aarch64(src):
+    """bench/aarch64.json: the aarch64 build under qemu against x86-64."""
+    path = src.aarch64_path
+    a = src.aarch64()
+    if a is None:
+        return (f"Nothing is committed (`{src.label(path)}` is missing): run `bench/aarch64.py`, "
+                "copy its aarch64.json there and run `bench/tables.py`.")
+    sv, ls, d = a["solves"], a["lockstep"], a["durations_s"]
+    n = len(sv["instances"])
+    agree = sum(1 for r in sv["instances"] if r["rel_diff"] <= sv["obj_rtol"])
+    rows = [[f"`{b['name']}` binary", f"{mib(b['bytes'])} as built (with debug information), "
+             f"{mib(b['stripped_bytes'])} stripped"] for b in a["binaries"]]
+    rows += [
+        ["`controller solve`", f"{n} MIQPs of {', '.join(sv['scenarios'])} (one tick "
+         f"in {sv['stride']}): {agree} with the x86-64 optimum to {sv['obj_rtol']:g} "
+         f"relative, {sv['bitwise_equal']} bitwise equal (objective and solution); largest "
+         f"relative difference {sv['max_rel_diff']:.1g}"],
+        ["solve time qemu / native", f"{sv['time_ratio']['sum']:.0f}× over all instances, "
+         f"{sv['time_ratio']['median']:.0f}× per instance (median): an emulator's figure"],
+        [f"lockstep co-process `{ls['scenario']}`, {ls['duration_s']:g} s, threads = "
+         f"{ls['threads']}", f"{ls['footsteps']} footsteps, largest difference "
+         f"{ls['max_footstep_diff_m']:.1g} m; contact sequence equal over {ls['log_rows']} "
+         f"steps, {ls['plans']} plan statuses equal; log.csv "
+         f"{'byte-identical' if ls['log_csv_identical'] else 'not byte-identical'}; "
+         f"wall {ls['wall_s']['x86_64']:.0f} s native, {ls['wall_s']['aarch64']:.0f} s qemu"],
+        ["CI step (s)", f"build {d['build']:.0f}, solver tests {d['unit_tests']:.0f}, solves "
+         f"{d['solves']:.0f}, lockstep run {d['lockstep']:.0f}, total {d['total']:.0f}"],
+        ["verdict", "pass" if not a["problems"] else "FAIL: " + "; ".join(a["problems"])],
+    ]
+    m = a["meta"]
+    line = (f"`{src.label(path)}`: {m.get('qemu')}, {m.get('rustc')}; "
+            f"{run_on(m, 'run')}.")
+    return table(["aarch64 under qemu against x86-64", "measured"], rows) + "\n\n" + line
+
+
 TABLES = {
     "controller-gap": controller_gap,
+    "cross-aarch64": cross_aarch64,
     "perf-summary": perf_summary,
     "perf-scenarios": perf_scenarios,
     "perf-scaling": perf_scaling,
@@ -593,7 +642,8 @@ def main(argv=None):
         description="Render the performance and robustness tables of Markdown files from "
         "bench/*.json.")
     p.add_argument("files", nargs="*", help="Markdown files (default: README.md, "
-                   "docs/performance.md, docs/robustness.md, docs/stress.md)")
+                   "docs/performance.md, docs/robustness.md, docs/stress.md, "
+                   "docs/cross-build.md)")
     p.add_argument("--check", action="store_true",
                    help="exit 1 with a diff when a block is not what the JSON renders")
     p.add_argument("--baseline", default=os.path.join(ROOT, DEFAULT_BASELINE))

@@ -153,6 +153,27 @@ SOAK = {
 BLOCK = "<!-- BEGIN GENERATED: {0} (bench/tables.py) -->\n{1}\n<!-- END GENERATED: {0} -->\n"
 
 
+
+AARCH64 = {
+    "format": "miqp-aarch64/1",
+    "meta": {"commit": "abc1234", "dirty": False, "date": "2026-01-31T12:00:00Z",
+             "cpu_model": "Test CPU", "cpus": 4, "qemu": "qemu-aarch64 version 7.2",
+             "rustc": "rustc 1.92"},
+    "target": "aarch64-unknown-linux-gnu",
+    "binaries": [{"name": "controller", "bytes": 48333664, "stripped_bytes": 5976448}],
+    "solves": {
+        "scenarios": ["push_recovery", "walk_forward"], "stride": 6, "obj_rtol": 1e-9,
+        "max_rel_diff": 2e-6, "bitwise_equal": 1, "time_ratio": {"sum": 21.9, "median": 21.2},
+        "instances": [{"rel_diff": 0.0}, {"rel_diff": 2e-6}],
+    },
+    "lockstep": {"scenario": "walk_forward", "duration_s": 3.0, "threads": 1, "footsteps": 5,
+                 "max_footstep_diff_m": 0.0, "log_rows": 3000, "plans": 30,
+                 "log_csv_identical": True, "wall_s": {"x86_64": 1.1, "aarch64": 19.6}},
+    "durations_s": {"build": 1.0, "unit_tests": 36.9, "solves": 70.5, "lockstep": 20.9,
+                    "total": 134.1},
+    "problems": ["a: objective differs"],
+}
+
 class Formatting(unittest.TestCase):
     def test_times_have_two_significant_digits(self):
         cases = {0: "0", 1.234: "1.2", 0.0996: "0.10", 0.512: "0.51", 9.96: "10", 12.34: "12",
@@ -273,6 +294,31 @@ class Blocks(unittest.TestCase):
         self.assertIn("| verdict | FAIL: the robot fell at t = 430 s |",
                       tables.render(block, "x.md", self.src))
         self.write("stress.json", json.dumps(dict(STRESS, format="other")))
+        with self.assertRaises(ValueError):
+            tables.render(block, "x.md", self.src)
+
+    def test_aarch64_block(self):
+        block = BLOCK.format("cross-aarch64", "")
+        self.src.aarch64_path = os.path.join(self.dir.name, "aarch64.json")
+        self.assertIn("Nothing is committed", tables.render(block, "x.md", self.src))
+        self.write("aarch64.json", json.dumps(AARCH64))
+        text = tables.render(block, "x.md", self.src)
+        self.assertIn("| `controller` binary | 46.1 MiB as built (with debug information), "
+                      "5.7 MiB stripped |", text)
+        self.assertIn("| `controller solve` | 2 MIQPs of push_recovery, walk_forward (one tick in "
+                      "6): 1 with the x86-64 optimum to 1e-09 relative, 1 bitwise equal "
+                      "(objective and solution); largest relative difference 2e-06 |", text)
+        self.assertIn("| solve time qemu / native | 22× over all instances, 21× per instance "
+                      "(median): an emulator's figure |", text)
+        self.assertIn("| lockstep co-process `walk_forward`, 3 s, threads = 1 | 5 footsteps, "
+                      "largest difference 0 m; contact sequence equal over 3000 steps, 30 plan "
+                      "statuses equal; log.csv byte-identical; wall 1 s native, 20 s qemu |", text)
+        self.assertIn("| CI step (s) | build 1, solver tests 37, solves 70, lockstep run 21, "
+                      "total 134 |", text)
+        self.assertIn("| verdict | FAIL: a: objective differs |", text)
+        self.assertIn("`aarch64.json`: qemu-aarch64 version 7.2, rustc 1.92; run on Test CPU, "
+                      "4 CPUs, commit abc1234, 2026-01-31T12:00:00Z.", text)
+        self.write("aarch64.json", json.dumps(dict(AARCH64, format="other")))
         with self.assertRaises(ValueError):
             tables.render(block, "x.md", self.src)
 

@@ -8,8 +8,8 @@
 # without its PNG plots (`--no-default-features`: no fontconfig or freetype for the target, and
 # none needed on the robot; a run there writes summary.json, log.csv and plans.csv). The linker
 # and the qemu runner come from .cargo/config.toml. The binaries are left in
-# target/aarch64-unknown-linux-gnu/release/; with --out DIR stripped copies (no debug
-# information: what goes onto the robot) are written to DIR as well.
+# target/aarch64-unknown-linux-gnu/release/ (under $CARGO_TARGET_DIR when set); with --out DIR
+# stripped copies (no debug information: what goes onto the robot) are written to DIR as well.
 #
 # Needs the Rust standard library for the target (`rustup target add aarch64-unknown-linux-gnu`,
 # unless the toolchain already has it) and the Debian packages gcc-aarch64-linux-gnu and
@@ -52,7 +52,9 @@ fi
 cd "$root"
 cargo build --release --target "$target" -p controller -p sim-bridge --no-default-features \
     --bin controller --bin sim-bridge || exit 1
-bin="$root/target/$target/release"
+target_dir="${CARGO_TARGET_DIR:-$root/target}"
+case "$target_dir" in /*) ;; *) target_dir="$here/$target_dir" ;; esac
+bin="$target_dir/$target/release"
 if [ -n "$out" ]; then
     mkdir -p "$out"
     for b in controller sim-bridge; do
