@@ -308,6 +308,18 @@ pub struct LimitsConfig {
     /// references (scenarios, live commands) are clamped to it.
     #[serde(default)]
     pub max_velocity_mps: Option<[f64; 2]>,
+    /// Largest horizontal offset, per axis, of the CoM from its support (the sole in single
+    /// support, the box of both soles in double support) that the legs reach (m). Optional: by
+    /// default the plan does not bound it (the cart-table model has no legs); with a value, every
+    /// CoM of the preview stays within it, softened by the terminal condition's slack
+    /// (docs/formulation.md, "CoM reach").
+    #[serde(default)]
+    pub max_com_offset_m: Option<f64>,
+    /// Longest single-support phase (s). Optional: by default a single support may last as long
+    /// as the plan likes; with a value, a foot in the air lands within it (docs/formulation.md,
+    /// "Longest single support"). Must exceed `min_single_support_s`.
+    #[serde(default)]
+    pub max_single_support_s: Option<f64>,
 }
 
 impl LimitsConfig {
@@ -425,6 +437,21 @@ impl RobotConfig {
                     l.max_step_width_m, l.min_lateral_separation_m
                 ),
             ));
+        }
+        if let Some(r) = l.max_com_offset_m {
+            c.within("limits.max_com_offset_m", r, 1e-3, 10.0)?;
+        }
+        if let Some(m) = l.max_single_support_s {
+            c.within("limits.max_single_support_s", m, 1e-3, 60.0)?;
+            if m <= l.min_single_support_s {
+                return Err(c.err(
+                    "limits.max_single_support_s",
+                    format!(
+                        "must exceed limits.min_single_support_s = {}, got {m}",
+                        l.min_single_support_s
+                    ),
+                ));
+            }
         }
         if let Some(v) = l.max_velocity_mps {
             let limit = l.gait_velocity_limit();
@@ -588,6 +615,11 @@ pub struct ConstraintsConfig {
     /// corners of the bounding box where there is no foot).
     #[serde(default)]
     pub terminal_dcm_region: TerminalRegion,
+    /// In double support the CoP stays off the two corners of the support box that have no foot
+    /// under them, by cuts valid for every stance the limits admit (docs/formulation.md, "Support
+    /// cuts"; needs collision avoidance, which bounds the stagger). `false` is the paper's box.
+    #[serde(default = "default_true")]
+    pub support_cuts: bool,
 }
 
 /// Where the terminal DCM condition keeps the capture point ([`ConstraintsConfig::terminal_dcm_region`]).

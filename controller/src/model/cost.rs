@@ -15,7 +15,8 @@ impl WalkingModel {
     /// CoP (2) at continuous step `j`. With the jerk input: inside the box of the support that
     /// holds on the interval it closes and on the one it opens, so the support never changes
     /// under a CoP outside it. With the CoP input, the CoP of the period ending at `j` inside the
-    /// box of the support over that period.
+    /// box of the support over that period. In double support, off the box's empty corners too
+    /// (`cuts`).
     pub(super) fn emit_cop<E: Emit>(&self, p: &TickParams, j: usize, em: &mut E) {
         let lay = self.layout;
         if self.k.cop_input {
@@ -34,6 +35,8 @@ impl WalkingModel {
                     -fh,
                 );
             }
+            let cop = [self.cop_expr(p, j, 0), self.cop_expr(p, j, 1)];
+            self.emit_support_cuts(p, [&cop[0], &cop[1]], support, em);
             return;
         }
         let s = lay.slot_of(j);
@@ -53,6 +56,11 @@ impl WalkingModel {
                 em.le(Family::Cop, &cop.plus(&self.a_at(p, slot, axis), -1.0), fh);
                 em.ge(Family::Cop, &cop.plus(&self.b_at(p, slot, axis), -1.0), -fh);
             }
+        }
+        let cop = [self.cop_expr(p, j, 0), self.cop_expr(p, j, 1)];
+        self.emit_support_cuts(p, [&cop[0], &cop[1]], Some(s), em);
+        if before != Some(s) {
+            self.emit_support_cuts(p, [&cop[0], &cop[1]], before, em);
         }
     }
 

@@ -144,10 +144,14 @@ pub enum Family {
     DeltaCoupling,
     /// (2): CoP inside the support bounding box.
     Cop,
+    /// Ours: the CoP of a double support off the bounding box's two empty corners.
+    SupportCut,
     /// (4): leg span.
     LegSpan,
     /// (4): minimum single/double support durations.
     MinDuration,
+    /// Ours: the longest single support.
+    MaxSingleSupport,
     /// (4)–(5): swing-foot velocity (step size ≤ v̄ × single-support time).
     SwingVelocity,
     /// Ours: lateral separation of the feet in double support.
@@ -158,6 +162,8 @@ pub enum Family {
     AlternateFeet,
     /// Ours: the DCM at the end of the preview lies inside the last support box (softened).
     TerminalDcm,
+    /// Ours: every CoM of the preview within the legs' reach of its support (softened).
+    ComReach,
 }
 
 /// Where the emitted data goes: [`Setup`] or [`Tick`]. Each emitter says which expressions it

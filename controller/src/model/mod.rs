@@ -28,8 +28,9 @@
 //! `layout` (where each variable lives), `preview` (the CoM preview), `terms` (the contact-state
 //! quantities the rows are written in), one file per group of constraint families (`contact`:
 //! shape, admissibility, leg span; `collision`; `timing`: minimum durations, swing velocity),
-//! `cost` (CoP rows and the cost), `terminal` (the stability condition on the DCM at the end
-//! of the preview, ours), `bounds` (the tick's variable bounds), `hints` (what the
+//! `cost` (CoP rows and the cost), `cuts` (the CoP of a double support off its box's empty
+//! corners), `terminal` (the stability condition on the DCM at the end
+//! of the preview, ours), `reach` (the CoM within the legs' reach of its support, ours), `bounds` (the tick's variable bounds), `hints` (what the
 //! branch-and-bound is told beyond the data), `problem` (the generic problem and point checks),
 //! `expr` (expressions and the emitters: set-up and tick), `record` (a tick's parameters as a
 //! line of text). The whole formulation is in docs/formulation.md.
@@ -38,11 +39,13 @@ mod bounds;
 mod collision;
 mod contact;
 mod cost;
+mod cuts;
 mod expr;
 mod hints;
 mod layout;
 mod preview;
 mod problem;
+mod reach;
 mod record;
 mod terminal;
 mod terms;
@@ -117,6 +120,8 @@ struct Consts {
     /// Shortest phases, in continuous steps.
     min_ss: usize,
     min_ds: usize,
+    /// Longest single support, in continuous steps, when bounded.
+    max_ss: Option<usize>,
     collision: bool,
     alternate: bool,
     /// `ω = sqrt(g / z_c)`.
@@ -135,6 +140,10 @@ struct Consts {
     /// The preview's input is the CoP (else the jerk), and its rate regulariser.
     cop_input: bool,
     w_cop_rate: f64,
+    /// The CoP of a double support off its box's empty corners (`cuts`).
+    support_cuts: bool,
+    /// The CoM's largest offset from its support, when bounded (`reach`).
+    com_reach: Option<f64>,
     w_ss: f64,
     w_step: f64,
 }
@@ -184,6 +193,9 @@ impl WalkingModel {
             swing_vel: l.max_swing_velocity_mps,
             min_ss: steps_of(l.min_single_support_s),
             min_ds: steps_of(l.min_double_support_s),
+            max_ss: l
+                .max_single_support_s
+                .map(|m| ((m / t) + 1e-9).floor().max(1.0) as usize),
             collision,
             alternate: cfg.constraints.alternate_feet,
             omega: robot.omega(),
@@ -200,6 +212,8 @@ impl WalkingModel {
             w_jerk: w.jerk,
             cop_input: cfg.horizon.input == crate::config::PreviewInput::Cop,
             w_cop_rate: w.cop_rate,
+            support_cuts: cfg.constraints.support_cuts,
+            com_reach: l.max_com_offset_m,
             w_ss: w.single_support,
             w_step: w.step,
         };
@@ -326,6 +340,7 @@ impl WalkingModel {
             }
         }
         self.emit_min_durations(p, em);
+        self.emit_max_single_support(p, em);
         self.emit_swing_velocity(p, em);
         for j in 1..=lay.steps {
             self.emit_cop(p, j, em);
@@ -333,6 +348,7 @@ impl WalkingModel {
         if lay.terminal {
             self.emit_terminal_dcm(p, em);
         }
+        self.emit_com_reach(p, em);
         self.emit_cost(p, em);
     }
 }

@@ -59,6 +59,41 @@ impl WalkingModel {
         }
     }
 
+    /// Longest single support (ours, when the robot file bounds it): no `K + 1` steps of single
+    /// support in a row. Inside the preview, every window of `⌊K/ratio⌋ + 1` slots holds a double
+    /// support, `Σ γ_s ≥ 1`. For the present single support, `n` steps old, the foot in the air
+    /// lands at a slot whose phase length `n + j_s` is at most `K`: `Σ_{s ≤ k} γ_s ≥ 1` for the
+    /// last such slot `k`, or at slot 0 if there is none. Those rows exist for every `k`; a tick
+    /// makes the one it needs bind and leaves the others at 0 (redundant), and they bind
+    /// nothing when the phase may legally last past the preview.
+    pub(super) fn emit_max_single_support<E: Emit>(&self, p: &TickParams, em: &mut E) {
+        let Some(max_ss) = self.k.max_ss else {
+            return;
+        };
+        let lay = self.layout;
+        let window = max_ss / lay.ratio + 1;
+        for s0 in 0..lay.slots.saturating_sub(window - 1) {
+            let mut e = Expr::new();
+            for s in s0..s0 + window {
+                e.add_expr(&self.gamma_at(p, Some(s)), 1.0);
+            }
+            em.ge(Family::MaxSingleSupport, &e, 1.0);
+        }
+        // The present single support: the last slot it may still end at.
+        let binding = (!p.double_support && p.phase_steps != u32::MAX).then(|| {
+            let n = p.phase_steps as usize;
+            let fits = |s: usize| n + lay.slot_start(s) <= max_ss;
+            let past_preview = (0..lay.slots).all(fits);
+            (!past_preview).then(|| (0..lay.slots).rev().find(|&s| fits(s)).unwrap_or(0))
+        });
+        let mut e = Expr::new();
+        for k in 0..lay.slots {
+            e.add_expr(&self.gamma_at(p, Some(k)), 1.0);
+            let lo = if binding == Some(Some(k)) { 1.0 } else { 0.0 };
+            em.ge(Family::MaxSingleSupport, &e, lo);
+        }
+    }
+
     /// Swing-foot velocity (4)–(5): the swing foot moves `(a + b)` by its displacement between
     /// the last double support before a lift-off and the touchdown; it must not exceed
     /// `v̄ × single-support time`. Pairs (lift-off, touchdown) inside the preview, and the current

@@ -123,13 +123,15 @@ fn feasible_long_step_with_long_single_support() {
 
 /// Every double/single support pattern of the preview that keeps the minimum durations (single
 /// support ≥ `min_ss` steps, double support ≥ `min_ds`, a phase cut by the end of the preview
-/// excepted), as `true` = double support per slot, starting from double support.
-fn support_patterns(lay: &Layout, min_ss: usize, min_ds: usize) -> Vec<Vec<bool>> {
+/// excepted) and the longest single support (`max_ss` steps), as `true` = double support per
+/// slot, starting from double support.
+fn support_patterns(lay: &Layout, min_ss: usize, min_ds: usize, max_ss: usize) -> Vec<Vec<bool>> {
     fn grow(
         p: &mut Vec<bool>,
         slots: usize,
         ratio: usize,
         min: [usize; 2],
+        max_ss: usize,
         out: &mut Vec<Vec<bool>>,
     ) {
         if p.len() == slots {
@@ -144,12 +146,14 @@ fn support_patterns(lay: &Layout, min_ss: usize, min_ds: usize) -> Vec<Vec<bool>
         // support has no history: it may end at once).
         if run == p.len() && double || run * ratio >= min_run {
             p.push(!double);
-            grow(p, slots, ratio, min, out);
+            grow(p, slots, ratio, min, max_ss, out);
             p.pop();
         }
-        p.push(double);
-        grow(p, slots, ratio, min, out);
-        p.pop();
+        if double || (run + 1) * ratio <= max_ss {
+            p.push(double);
+            grow(p, slots, ratio, min, max_ss, out);
+            p.pop();
+        }
     }
     let mut out = Vec::new();
     grow(
@@ -157,6 +161,7 @@ fn support_patterns(lay: &Layout, min_ss: usize, min_ds: usize) -> Vec<Vec<bool>
         lay.slots,
         lay.ratio,
         [min_ss, min_ds],
+        max_ss,
         &mut out,
     );
     out
@@ -202,7 +207,7 @@ fn walk(pattern: &[bool], long: bool, swing_per_slot: f64) -> (Contact, Vec<Cont
 }
 
 /// The rows are valid inequalities for every gait: no walking pattern that keeps the minimum
-/// durations breaks a contact row or a variable bound (the aggregated minimum-duration rows cut
+/// durations (and the longest single support) breaks a contact row or a variable bound (the aggregated minimum-duration rows cut
 /// off only fractional points; the long steps meet the swing-velocity rows at their limit), on
 /// the control grid, on a 0.2 s binary grid, and with a double support of at least 0.2 s (so
 /// that the touchdown rows exist); on the control grid the solver also finds CoP-feasible jerks
@@ -223,7 +228,7 @@ fn every_gait_that_keeps_the_minimum_durations_is_feasible() {
         let lay = *model.layout();
         let k = model.k;
         let (min_ss, min_ds) = (k.min_ss, k.min_ds);
-        let patterns = support_patterns(&lay, min_ss, min_ds);
+        let patterns = support_patterns(&lay, min_ss, min_ds, k.max_ss.unwrap_or(usize::MAX));
         // Lift-offs inside the preview.
         let steps = |p: &[bool]| p.windows(2).filter(|w| w[0] && !w[1]).count();
         let swing_per_slot = k.swing_vel * k.period * lay.ratio as f64;

@@ -21,6 +21,7 @@ mod broken;
 mod feasible;
 mod objective;
 mod structure;
+mod support;
 mod tick_path;
 
 /// Tolerance of the violation checks on hand-built sequences.
@@ -174,13 +175,21 @@ fn model_for(case: &Case) -> WalkingModel {
     model
 }
 
-/// Violations of every family but the CoP and the terminal DCM (zero jerks do not put the CoP on
-/// the feet, nor the capture point in the last support).
+/// Violations of every family but those of the CoP and the CoM (box, cuts; terminal DCM,
+/// reach): zero jerks do not put the CoP on the feet, nor the capture point in the last support.
 fn contact_violations(model: &WalkingModel, x: &[f64]) -> Vec<(usize, Family, f64)> {
     model
         .violations(x, TOL)
         .into_iter()
-        .filter(|v| !matches!(v.1, Family::Cop | Family::TerminalDcm))
+        .filter(|v| {
+            !matches!(
+                v.1,
+                Family::Cop
+                    | Family::SupportCut
+                    | Family::TerminalDcm
+                    | Family::ComReach
+            )
+        })
         .collect()
 }
 
