@@ -184,10 +184,7 @@ fn contact_violations(model: &WalkingModel, x: &[f64]) -> Vec<(usize, Family, f6
         .filter(|v| {
             !matches!(
                 v.1,
-                Family::Cop
-                    | Family::SupportCut
-                    | Family::TerminalDcm
-                    | Family::ComReach
+                Family::Cop | Family::SupportCut | Family::TerminalDcm | Family::ComReach
             )
         })
         .collect()
