@@ -29,6 +29,8 @@ Tables:
                   the solve deadline and by the watchdog, longest run of fallbacks, solve p99 and
                   max, round trip p99, states answered, fell, verdict)
   soak-summary    bench/soak.json: the soak's fall, resident memory and counters
+  soak-walking    bench/soak_walking.json (bench/soak_walking.py): walking soaks of the shipped
+                  model and of the paper's support box, seed by seed
   (each says so when its file is missing)
 
 Times are in ms with 2 significant digits (values of 10 ms and more rounded to the ms), counts
@@ -70,6 +72,7 @@ DEFAULT_SWEEP = os.path.join("bench", "sweep.json")
 DEFAULT_STRESS = os.path.join("bench", "stress.json")
 DEFAULT_SOAK = os.path.join("bench", "soak.json")
 DEFAULT_GAP = os.path.join("bench", "controller_gap.json")
+DEFAULT_SOAK_WALKING = os.path.join("bench", "soak_walking.json")
 
 BEGIN = re.compile(r"^<!-- BEGIN GENERATED: ([A-Za-z0-9_-]+) \(bench/tables\.py\) -->$")
 END = re.compile(r"^<!-- END GENERATED: ([A-Za-z0-9_-]+) -->$")
@@ -138,6 +141,10 @@ class Sources:
 
     def soak(self):
         return self.optional(self.soak_path, "miqp-soak/1", "a soak report")
+
+    def soak_walking(self):
+        return self.optional(os.path.join(ROOT, DEFAULT_SOAK_WALKING), "miqp-soak-walking/1",
+                             "a walking-soak report")
 
     def gap(self):
         return self.optional(os.path.join(ROOT, DEFAULT_GAP), "miqp-controller-gap/1",
@@ -533,6 +540,32 @@ def controller_gap(src):
                  rows) + "\n\n" + line
 
 
+def soak_walking(src):
+    w = src.soak_walking()
+    path = os.path.join(ROOT, DEFAULT_SOAK_WALKING)
+    if w is None:
+        return (f"Nothing is committed (`{src.label(path)}` is missing): run "
+                "`bench/soak_walking.py --out bench/soak_walking.json` and `bench/tables.py`.")
+    rows = []
+    variants = []
+    for r in w["runs"]:
+        if r["variant"] not in variants:
+            variants.append(r["variant"])
+    for v in variants:
+        runs = [r for r in w["runs"] if r["variant"] == v]
+        ends = ", ".join(f"{r['fall_time_s']:.0f}" if r["fell"] else "—" for r in runs)
+        p99 = sorted(r["solve_us"][1] for r in runs)[len(runs) // 2]
+        rows.append([v, " ".join(str(r["seed"]) for r in runs),
+                     f"{sum(1 for r in runs if r['fell'])} of {len(runs)}", ends,
+                     f"{sum(r['simulated_s'] for r in runs):.0f}", ms(p99 / 1e3)])
+    m = w["machine"]
+    line = (f"`{src.label(path)}`: {w['duration_s']:g} s per run at `--velocity-fraction "
+            f"{w['velocity_fraction']:g} --push-fraction {w['push_fraction']:g}`; commit "
+            f"{w.get('commit')}, {w.get('date')}, {m.get('cpu')}, {m.get('cores')} CPUs.")
+    return table(["model", "seeds", "fell", "fall times, per seed (s)",
+                  "simulated in all (s)", "solve p99, median run (ms)"], rows) + "\n\n" + line
+
+
 TABLES = {
     "controller-gap": controller_gap,
     "perf-summary": perf_summary,
@@ -544,6 +577,7 @@ TABLES = {
     "sweep-walking": sweep_walking,
     "stress-matrix": stress_matrix,
     "soak-summary": soak_summary,
+    "soak-walking": soak_walking,
 }
 
 

@@ -170,6 +170,12 @@ fn robot_invariants(r: &RobotConfig) -> Result<(), TestCaseError> {
             finite_non_negative(&v) && v[0] <= limit[0] + 1e-12 && v[1] <= limit[1] + 1e-12
         );
     }
+    if let Some(reach) = l.max_com_offset_m {
+        prop_assert!(positive(reach) && reach <= 10.0);
+    }
+    if let Some(m) = l.max_single_support_s {
+        prop_assert!(positive(m) && m <= 60.0 && m > l.min_single_support_s);
+    }
     Ok(())
 }
 

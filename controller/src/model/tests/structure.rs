@@ -213,15 +213,17 @@ fn problem_size_at_the_default_configuration() {
     let prob = model.problem();
     assert_eq!(prob.n, 133, "variables");
     assert_eq!(prob.binary.len(), 60, "binaries");
-    // 4 CoP rows per period (the CoP input is boxed once, in the support over its period).
-    assert_eq!(model.rows(), 622, "rows");
+    // 4 CoP rows and 4 support cuts per period (the CoP input is boxed once, in the support over
+    // its period), 4 CoM-reach rows per period, 2 + 10 rows for the longest single support.
+    assert_eq!(model.rows(), 714, "rows");
     assert_eq!(
         prob.lower.len(),
-        622,
+        714,
         "rows of the problem handed to the solver"
     );
-    // The jerk input boxes the CoP at a slot start in both supports: 4 more rows per slot.
-    assert_eq!(jerk_model().rows(), 662, "rows with the jerk input");
+    // The jerk input boxes and cuts the CoP at a slot start in both supports: 8 more rows per
+    // slot.
+    assert_eq!(jerk_model().rows(), 794, "rows with the jerk input");
 }
 
 /// The terminal DCM rows, read directly: with the last slot's box given and the inputs zero, the
