@@ -49,6 +49,10 @@ differs from it.";
 /// (Longer ones overflowed the conversion to a `Duration` or the deadline's `Instant`.)
 pub const MAX_DURATION_MS: f64 = 3_600_000.0;
 
+/// Longest `runtime.spin_wait_us` (10 ms): a spin is meant to bridge the short gap between a
+/// plan and the next state, not to replace the blocking wait.
+pub const MAX_SPIN_WAIT_US: f64 = 10_000.0;
+
 /// Longest control period, `horizon.period_s` (s).
 pub const MAX_PERIOD_S: f64 = 1.0;
 
@@ -845,6 +849,11 @@ impl ControllerConfig {
                 ),
             ));
         }
+        c.non_negative_at_most(
+            "runtime.spin_wait_us",
+            r.spin_wait_us,
+            MAX_SPIN_WAIT_US,
+        )?;
         c.positive("runtime.session_timeout_ms", r.session_timeout_ms)?;
         c.positive("runtime.max_time_jump_s", r.max_time_jump_s)?;
         let min_kib = crate::alloc::MIN_POOL_BYTES / 1024;

@@ -232,13 +232,39 @@ impl ControllerPorts {
         !found
     }
 
-    /// Waits up to `timeout` for a `STATE_EVENT` notification (collecting all pending ones).
-    /// Returns whether one arrived. A signal interrupting the wait is an [`IpcError::Wait`].
-    pub fn wait_for_state(&self, timeout: Duration) -> Result<bool, IpcError> {
+    /// Waits for a state: polls the subscriber for up to `spin` (no system call, the CPU kept
+    /// busy), then waits up to `timeout` for a `STATE_EVENT` notification (collecting all
+    /// pending ones). Returns whether a state (or a notification) arrived. A signal interrupting
+    /// the wait is an [`IpcError::Wait`].
+    pub fn wait_for_state(&self, spin: Duration, timeout: Duration) -> Result<bool, IpcError> {
+        if !spin.is_zero() && self.spin_for_state(spin) {
+            return Ok(true);
+        }
         self.state_event
             .timed_wait(|_| {}, timeout)
             .map(|n| n > 0)
             .map_err(|_| IpcError::Wait)
+    }
+
+    /// Polls the subscriber for up to `spin`; true when a sample is there.
+    ///
+    /// The pending notifications are consumed first: a state found by a poll leaves its
+    /// notification behind, which would otherwise end the next blocking wait at once. Taking
+    /// them before polling loses nothing, since a publisher sends its sample before it
+    /// notifies: the sample of every notification taken here is seen by the poll.
+    fn spin_for_state(&self, spin: Duration) -> bool {
+        let _ = self.state_event.try_wait(|_| {});
+        let start = std::time::Instant::now();
+        loop {
+            // An error (a publisher not connected yet) is left to the blocking path.
+            if self.states.has_samples().unwrap_or(false) {
+                return true;
+            }
+            if start.elapsed() >= spin {
+                return false;
+            }
+            std::hint::spin_loop();
+        }
     }
 
     /// Drains the state subscriber: the newest sample of session `live` (with `None`, of the

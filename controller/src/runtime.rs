@@ -222,6 +222,10 @@ struct Runtime {
     scratch: Box<Plan>,
     /// Bound on one wait for a state.
     wait: Duration,
+    /// How long to poll for the next state after a tick (`runtime.spin_wait_us`).
+    spin: Duration,
+    /// A tick ran since the last wait: the next state may come at once (lockstep).
+    state_expected: bool,
     c: Counters,
     /// IPC errors already logged.
     logged_errors: u64,
@@ -297,6 +301,8 @@ impl Runtime {
             watchdog,
             scratch: Box::new(Plan::default()),
             wait: Duration::from_secs_f64(rtc.wait_timeout_ms * 1e-3),
+            spin: Duration::from_secs_f64(rtc.spin_wait_us * 1e-6),
+            state_expected: false,
             c: Counters::default(),
             logged_errors: 0,
             sessions: Sessions::new(Duration::from_secs_f64(rtc.session_timeout_ms * 1e-3)),
@@ -344,13 +350,20 @@ impl Runtime {
     fn step(&mut self) {
         let wait = self.sessions.wait_bound(self.wait, Instant::now());
         // A signal interrupting the wait is a wake-up like any other.
-        let notified = self.ports.wait_for_state(wait).unwrap_or(true);
+        // Poll first only right after a tick: an idle controller does not spin.
+        let spin = if self.state_expected {
+            self.spin
+        } else {
+            Duration::ZERO
+        };
+        let notified = self.ports.wait_for_state(spin, wait).unwrap_or(true);
         // Outside the tick: a new peer's memory is mapped here, not in its first state's tick.
         let _ = self.ports.connect_new_peers();
         let before = alloc::thread_counts().allocations;
         let live = self.sessions.is_live().then(|| self.sessions.current());
         match self.ports.take_states(live) {
             Ok(d) => {
+                self.state_expected = d.main.is_some() || d.other.is_some();
                 if let Some((state, publisher)) = d.main {
                     self.tick(&state, publisher, d.skipped, before);
                 }

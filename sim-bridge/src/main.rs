@@ -30,7 +30,7 @@ use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 use controller::config::{Override, OverrideError, Role, PATH_RULE_HELP};
 use sim_bridge::coprocess::{
     default_controller_bin, unique_prefix, ControllerCommand, Coprocess, CoprocessError,
-    CoprocessOptions, IpcNames,
+    CoprocessOptions, IpcNames, SPIN_PRIORITY,
 };
 use sim_bridge::report::{self, ControllerExit, Summary};
 use sim_bridge::runner::{self, RunError, RunLog};
@@ -147,6 +147,12 @@ struct Args {
     /// controller child does not inherit it) [default: off].
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99))]
     rt_priority: Option<i32>,
+    /// Lockstep, with --rt-priority: after sending a state, poll for the plan for up to this
+    /// long (µs) at SCHED_FIFO priority 1 (below the controller's threads, which must run under
+    /// SCHED_FIFO: they preempt the poll) before blocking on the plan event: the plan is seen
+    /// within a microsecond instead of after a wake-up [default: 0, block at once].
+    #[arg(long, value_name = "US", value_parser = clap::value_parser!(u64).range(0..=1_000_000))]
+    spin_wait_us: Option<u64>,
     /// The controller writes every tick's MIQP there (miqp-instance/1 files).
     #[arg(long, value_name = "DIR")]
     dump_miqp: Option<PathBuf>,
@@ -263,6 +269,7 @@ impl Args {
                 (self.plan_timeout_ms.is_some(), "--plan-timeout-ms"),
                 (self.ready_timeout_ms.is_some(), "--ready-timeout-ms"),
                 (self.rt_priority.is_some(), "--rt-priority"),
+                (self.spin_wait_us.is_some(), "--spin-wait-us"),
             ] {
                 if set {
                     return Err(format!(
@@ -270,6 +277,13 @@ impl Args {
                     ));
                 }
             }
+        }
+        if self.spin_wait_us.is_some_and(|us| us > 0) && self.rt_priority.is_none() {
+            return Err(
+                "--spin-wait-us needs --rt-priority: a poll at normal priority would take the \
+                 solver's CPU"
+                    .into(),
+            );
         }
         if self.mode() == Mode::Attach {
             if self.controller_bin.is_some() {
@@ -439,6 +453,10 @@ fn run_coprocess(
     scenario: &Scenario,
     stop: &Arc<AtomicBool>,
 ) -> Result<(Result<RunLog, RunError>, Option<ControllerExit>), ExitCode> {
+    if let Err(e) = check_spin(args, scenario) {
+        eprintln!("sim-bridge: {e}");
+        return Err(ExitCode::from(2));
+    }
     let mut cp = match start_coprocess(args, scenario, stop) {
         Ok(cp) => cp,
         Err(e) if stop.load(Ordering::Relaxed) => {
@@ -467,6 +485,29 @@ fn run_coprocess(
     Ok((log, exit))
 }
 
+/// `--spin-wait-us` polls in the lockstep wait only, below the controller's threads: a child
+/// controller must run under `SCHED_FIFO` above [`SPIN_PRIORITY`] (an attached one is the
+/// user's to start so).
+fn check_spin(args: &Args, scenario: &Scenario) -> Result<(), String> {
+    if args.spin_wait_us.is_none_or(|us| us == 0) {
+        return Ok(());
+    }
+    if scenario.clock != Clock::Lockstep {
+        return Err("--spin-wait-us polls in the lockstep wait for a plan: not with the \
+                    realtime clock"
+            .into());
+    }
+    let prio = scenario.controller.runtime.sched_fifo_priority;
+    if args.mode() == Mode::Child && prio <= SPIN_PRIORITY {
+        return Err(format!(
+            "--spin-wait-us needs the controller under SCHED_FIFO above priority \
+             {SPIN_PRIORITY}, so that it preempts the poll (--set \
+             controller.runtime.sched_fifo_priority=50), got {prio}"
+        ));
+    }
+    Ok(())
+}
+
 /// Opens the link and starts the controller as a child, or attaches to a running one.
 fn start_coprocess(
     args: &Args,
@@ -486,6 +527,9 @@ fn start_coprocess(
     }
     if let Some(ms) = args.ready_timeout_ms {
         opts.ready_timeout = Duration::from_millis(ms);
+    }
+    if let Some(us) = args.spin_wait_us {
+        opts.spin_wait = Duration::from_micros(us);
     }
     if args.mode() == Mode::Attach {
         return Coprocess::attach(&opts, stop.clone());
@@ -750,5 +794,13 @@ mod tests {
         assert!(with(&["--rt-priority", "0"])
             .unwrap_err()
             .contains("1..=99"));
+        assert!(with(&["--spin-wait-us", "100"])
+            .unwrap_err()
+            .contains("needs --rt-priority"));
+        assert!(with(&["--in-process", "--spin-wait-us", "100"])
+            .unwrap_err()
+            .contains("--spin-wait-us needs the co-process mode"));
+        let a = with(&["--spin-wait-us", "100", "--rt-priority", "60"]).unwrap();
+        assert_eq!(a.spin_wait_us, Some(100));
     }
 }

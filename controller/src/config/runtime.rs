@@ -96,6 +96,11 @@ pub struct RuntimeConfig {
     /// Longest wait for a state before the loop checks for shutdown (ms); ≤ 500 so that a
     /// SIGTERM ends the process within a second.
     pub wait_timeout_ms: f64,
+    /// After answering a state, poll for the next one for up to this long (µs) before blocking
+    /// on `STATE_EVENT`; 0 = block at once. A robot side that answers a plan at once (lockstep)
+    /// then wakes the controller without a scheduler wake-up; a spin that finds nothing costs
+    /// this much CPU once per tick.
+    pub spin_wait_us: f64,
     /// A session whose states stopped for longer than this is over (ms): the controller then
     /// accepts another robot side's session. It also notices a dead or closed robot side
     /// (iceoryx2's dead-node detection, its state publisher gone) while states are missing.
@@ -125,6 +130,7 @@ impl Default for RuntimeConfig {
             hard_deadline_ms: 0.0,
             reset_warm_start_after: 3,
             wait_timeout_ms: 100.0,
+            spin_wait_us: 250.0,
             session_timeout_ms: 200.0,
             max_time_jump_s: 1.0,
             alloc_pool_kib: 8192,

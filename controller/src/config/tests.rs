@@ -112,6 +112,11 @@ fn runtime_fields_parse() {
     assert_eq!(r.reset_warm_start_after, 5);
     assert_eq!((r.debug_delay_every, r.debug_delay_ms), (2, 20.0));
     assert_eq!(r.wait_timeout_ms, RuntimeConfig::default().wait_timeout_ms);
+    assert_eq!(r.spin_wait_us, RuntimeConfig::default().spin_wait_us);
+    let text = runtime_section("spin_wait_us = 0.0");
+    let cfg: ControllerConfig = parse_toml(Path::new("c.toml"), &text).unwrap();
+    cfg.validate(Path::new("c.toml")).unwrap();
+    assert_eq!(cfg.runtime.spin_wait_us, 0.0);
 }
 
 #[test]
@@ -153,6 +158,9 @@ fn bad_runtime_values_name_the_field() {
         ),
         ("wait_timeout_ms = 0.0", "runtime.wait_timeout_ms"),
         ("wait_timeout_ms = 2000.0", "runtime.wait_timeout_ms"),
+        ("spin_wait_us = -1.0", "runtime.spin_wait_us"),
+        ("spin_wait_us = 20000.0", "runtime.spin_wait_us"),
+        ("spin_wait_us = nan", "runtime.spin_wait_us"),
         ("alloc_pool_kib = 1", "runtime.alloc_pool_kib"),
         ("debug_delay_ms = nan", "runtime.debug_delay_ms"),
     ];

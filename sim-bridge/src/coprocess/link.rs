@@ -134,6 +134,24 @@ impl Link {
             .map_err(|e| format!("cannot receive telemetry: {e}"))
     }
 
+    /// Polls the plan subscriber for up to `limit`; true when a sample is there. The pending
+    /// `PLAN_EVENT` notifications are consumed first (a publisher sends before it notifies, so
+    /// every one taken has its sample seen by the poll), so that a plan found by polling does not
+    /// leave a notification that would end the next blocking wait at once.
+    pub fn spin_for_plan(&self, limit: Duration) -> bool {
+        let _ = self.ports.plan_listener.try_wait(|_| {});
+        let start = std::time::Instant::now();
+        loop {
+            if self.ports.plan_subscriber.has_samples().unwrap_or(false) {
+                return true;
+            }
+            if start.elapsed() >= limit {
+                return false;
+            }
+            std::hint::spin_loop();
+        }
+    }
+
     /// Waits at most `timeout` for a `PLAN_EVENT` notification (all pending ones are consumed).
     ///
     /// `ppoll` on the listener's file descriptor, not the listener's own timed wait: that one is

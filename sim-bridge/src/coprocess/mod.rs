@@ -40,6 +40,7 @@
 
 mod child;
 mod link;
+mod spin;
 mod telemetry;
 #[cfg(test)]
 mod tests;
@@ -58,6 +59,7 @@ use child::describe;
 pub(crate) use child::exit_record;
 pub use child::{default_controller_bin, ControllerCommand, ControllerProcess};
 pub use link::{release_domain, Link};
+pub use spin::SPIN_PRIORITY;
 pub use shared_types::protocol::leftovers;
 pub use telemetry::TelemetryTracker;
 
@@ -134,6 +136,10 @@ pub struct CoprocessOptions {
     pub plan_timeout: Duration,
     /// How long the child has to exit after SIGTERM.
     pub grace: Duration,
+    /// Lockstep: poll for the plan for up to this long after sending a state, at
+    /// [`SPIN_PRIORITY`], before blocking on `PLAN_EVENT` (`--spin-wait-us`; zero = block at
+    /// once). Only when the bridge runs under `SCHED_FIFO` (module `spin`).
+    pub spin_wait: Duration,
 }
 
 impl CoprocessOptions {
@@ -144,6 +150,7 @@ impl CoprocessOptions {
             ready_timeout: DEFAULT_READY_TIMEOUT,
             plan_timeout: DEFAULT_PLAN_TIMEOUT,
             grace: DEFAULT_GRACE,
+            spin_wait: Duration::ZERO,
         }
     }
 }
@@ -158,6 +165,7 @@ pub struct Coprocess {
     telemetry: TelemetryTracker,
     stop: Arc<AtomicBool>,
     plan_timeout: Duration,
+    spin_wait: Duration,
     incoming: Box<Plan>,
     round_trip: Option<Duration>,
     received_ns: Option<u64>,
@@ -202,6 +210,7 @@ impl Coprocess {
             telemetry: TelemetryTracker::default(),
             stop,
             plan_timeout: opts.plan_timeout,
+            spin_wait: opts.spin_wait,
             incoming: Box::default(),
             round_trip: None,
             received_ns: None,
@@ -328,6 +337,12 @@ impl PlanSource for Coprocess {
         self.poll_telemetry().map_err(dis)?;
         let sent = Instant::now();
         self.link.send_state(state).map_err(dis)?;
+        // Restored when this returns, after the plan's receipt is stamped.
+        let spin = (!self.spin_wait.is_zero()).then(spin::LoweredPriority::new);
+        let spin_wait = match &spin {
+            Some(g) if g.lowered() => self.spin_wait,
+            _ => Duration::ZERO,
+        };
         loop {
             while self.link.receive_plan(&mut self.incoming).map_err(dis)? {
                 let got = Instant::now();
@@ -351,6 +366,10 @@ impl PlanSource for Coprocess {
                 });
             }
             let slice = (self.plan_timeout - waited).min(WAIT_SLICE);
+            let poll = spin_wait.saturating_sub(waited).min(slice);
+            if !poll.is_zero() && self.link.spin_for_plan(poll) {
+                continue;
+            }
             self.link.wait_plan_event(slice).map_err(dis)?;
         }
     }
