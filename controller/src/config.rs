@@ -849,11 +849,7 @@ impl ControllerConfig {
                 ),
             ));
         }
-        c.non_negative_at_most(
-            "runtime.spin_wait_us",
-            r.spin_wait_us,
-            MAX_SPIN_WAIT_US,
-        )?;
+        c.non_negative_at_most("runtime.spin_wait_us", r.spin_wait_us, MAX_SPIN_WAIT_US)?;
         c.positive("runtime.session_timeout_ms", r.session_timeout_ms)?;
         c.positive("runtime.max_time_jump_s", r.max_time_jump_s)?;
         let min_kib = crate::alloc::MIN_POOL_BYTES / 1024;

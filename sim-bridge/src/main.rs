@@ -493,9 +493,11 @@ fn check_spin(args: &Args, scenario: &Scenario) -> Result<(), String> {
         return Ok(());
     }
     if scenario.clock != Clock::Lockstep {
-        return Err("--spin-wait-us polls in the lockstep wait for a plan: not with the \
+        return Err(
+            "--spin-wait-us polls in the lockstep wait for a plan: not with the \
                     realtime clock"
-            .into());
+                .into(),
+        );
     }
     let prio = scenario.controller.runtime.sched_fifo_priority;
     if args.mode() == Mode::Child && prio <= SPIN_PRIORITY {

@@ -76,11 +76,19 @@ pub(crate) struct QpResult {
 }
 
 /// The clarabel solver plus the bookkeeping to update its `b` and `q` in place.
+///
+/// clarabel is the fallback node solver (most nodes are the dense solver's), so a new problem's
+/// `b` and `q` are only written here and sent to clarabel when it next solves
+/// ([`QpWorkspace::flush`]): the tick before the solve does not pay clarabel's updates (its
+/// equilibration scaling of both vectors) for every worker.
 pub(crate) struct QpWorkspace {
     solver: DefaultSolver<f64>,
-    /// Unscaled copy of clarabel's `b`, the values last sent.
+    /// Unscaled copy of clarabel's `b`: the values sent, or to be sent when `b_stale`.
     b: Vec<f64>,
     q: Vec<f64>,
+    /// `b` (all of it) / `q` changed since they were last sent.
+    b_stale: bool,
+    q_stale: bool,
     rows: Vec<RowSlots>,
     vars: Vec<VarSlots>,
     /// Scratch for partial `b` updates (capacity fixed at set-up).
@@ -135,6 +143,8 @@ impl QpWorkspace {
             solver,
             b: ws_b,
             q: problem.q.clone(),
+            b_stale: false,
+            q_stale: false,
             rows,
             vars,
             idx: Vec::with_capacity(2 * n_bin),
@@ -337,20 +347,17 @@ impl QpWorkspace {
         self.b.len()
     }
 
-    /// Replaces `q` (already checked: same length, finite).
+    /// Replaces `q` (already checked: same length, finite); sent at the next flush.
     pub(crate) fn set_q(&mut self, q: &[f64]) {
         self.q.copy_from_slice(q);
-        self.solver
-            .update_q(&self.q)
-            .expect("clarabel accepts q updates (presolve and dropzeros are off)");
+        self.q_stale = true;
     }
 
-    /// Rewrites the `b` entries of all rows of `A` (bounds already checked against the slots).
+    /// Rewrites the `b` entries of all rows of `A` (bounds already checked against the slots);
+    /// sent at the next flush.
     pub(crate) fn set_row_bounds(&mut self, lower: &[f64], upper: &[f64]) {
         Self::fill_row_b(&self.rows, lower, upper, &mut self.b);
-        self.solver
-            .update_b(&self.b)
-            .expect("clarabel accepts b updates");
+        self.b_stale = true;
     }
 
     /// Rewrites the `b` entries of the continuous variables' bound rows (binaries are skipped:
@@ -373,9 +380,7 @@ impl QpWorkspace {
                 self.b[s.lower as usize] = -lower[j];
             }
         }
-        self.solver
-            .update_b(&self.b)
-            .expect("clarabel accepts b updates");
+        self.b_stale = true;
     }
 
     /// Queues new bounds `[lo, hi]` for the bound rows of variable `j` (both rows must exist,
@@ -392,9 +397,23 @@ impl QpWorkspace {
         }
     }
 
-    /// Sends the queued bound changes to clarabel as one partial update.
+    /// Sends what changed to clarabel: `q` and all of `b` when a new problem's data came since
+    /// the last flush, else the queued bound changes as one partial update.
     pub(crate) fn flush(&mut self) {
-        if !self.idx.is_empty() {
+        if self.q_stale {
+            self.solver
+                .update_q(&self.q)
+                .expect("clarabel accepts q updates (presolve and dropzeros are off)");
+            self.q_stale = false;
+        }
+        if self.b_stale {
+            self.solver
+                .update_b(&self.b)
+                .expect("clarabel accepts b updates");
+            self.b_stale = false;
+            self.idx.clear();
+            self.val.clear();
+        } else if !self.idx.is_empty() {
             self.solver
                 .update_b(&zip(self.idx.iter(), self.val.iter()))
                 .expect("clarabel accepts partial b updates");
@@ -415,8 +434,9 @@ impl QpWorkspace {
         self.deadline_ns.store(ns, Ordering::Relaxed);
     }
 
-    /// Solves the QP with the current data.
+    /// Solves the QP with the current data (flushed first).
     pub(crate) fn solve(&mut self) -> QpResult {
+        self.flush();
         self.solver.solve();
         let info = &self.solver.info;
         let status = match info.status {

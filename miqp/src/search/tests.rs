@@ -950,10 +950,17 @@ fn refused_updates_leave_the_solver_unchanged() {
     assert!((rep.objective - 0.87).abs() < 1e-6);
 }
 
+/// Updates reach either node solver (clarabel's data is sent when it next solves).
 #[test]
 fn valid_updates_change_the_optimum() {
+    for node_solver in [NodeSolver::DualActiveSet, NodeSolver::Clarabel] {
+        valid_updates_change_the_optimum_with(Settings::default().node_solver(node_solver));
+    }
+}
+
+fn valid_updates_change_the_optimum_with(settings: Settings) {
     let p = toy(&[0.9, 0.8, 0.9, 0.1], 2.0);
-    let mut bnb = BranchAndBound::new(&p, Settings::default()).unwrap();
+    let mut bnb = BranchAndBound::new(&p, settings).unwrap();
     let mut vl = p.var_lower.clone();
     let mut vu = p.var_upper.clone();
     vu[4] = 10.0;

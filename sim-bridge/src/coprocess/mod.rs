@@ -59,8 +59,8 @@ use child::describe;
 pub(crate) use child::exit_record;
 pub use child::{default_controller_bin, ControllerCommand, ControllerProcess};
 pub use link::{release_domain, Link};
-pub use spin::SPIN_PRIORITY;
 pub use shared_types::protocol::leftovers;
+pub use spin::SPIN_PRIORITY;
 pub use telemetry::TelemetryTracker;
 
 /// Default bound on the wait for the controller's "ready" telemetry.

@@ -25,7 +25,8 @@ impl LoweredPriority {
         let mut policy = 0;
         let mut param = libc::sched_param { sched_priority: 0 };
         // SAFETY: valid out-pointers for the calling thread's own handle.
-        let r = unsafe { libc::pthread_getschedparam(libc::pthread_self(), &mut policy, &mut param) };
+        let r =
+            unsafe { libc::pthread_getschedparam(libc::pthread_self(), &mut policy, &mut param) };
         if r != 0 || policy != libc::SCHED_FIFO || param.sched_priority <= SPIN_PRIORITY {
             return LoweredPriority { previous: None };
         }
