@@ -70,6 +70,7 @@ DEFAULT_SWEEP = os.path.join("bench", "sweep.json")
 DEFAULT_STRESS = os.path.join("bench", "stress.json")
 DEFAULT_SOAK = os.path.join("bench", "soak.json")
 DEFAULT_GAP = os.path.join("bench", "controller_gap.json")
+DEFAULT_ROUND_TRIP = os.path.join("bench", "round_trip.json")
 
 BEGIN = re.compile(r"^<!-- BEGIN GENERATED: ([A-Za-z0-9_-]+) \(bench/tables\.py\) -->$")
 END = re.compile(r"^<!-- END GENERATED: ([A-Za-z0-9_-]+) -->$")
@@ -83,11 +84,12 @@ class MarkerError(Exception):
 class Sources:
     """The JSON files, read on first use (a file with no generated block needs none)."""
 
-    def __init__(self, baseline, scaling, sweep=None, stress=None, soak=None):
+    def __init__(self, baseline, scaling, sweep=None, stress=None, soak=None, round_trip=None):
         self.baseline_path, self.scaling_path = baseline, scaling
         self.sweep_path = sweep or os.path.join(ROOT, DEFAULT_SWEEP)
         self.stress_path = stress or os.path.join(ROOT, DEFAULT_STRESS)
         self.soak_path = soak or os.path.join(ROOT, DEFAULT_SOAK)
+        self.round_trip_path = round_trip or os.path.join(ROOT, DEFAULT_ROUND_TRIP)
         self._baseline = None
 
     @staticmethod
@@ -142,6 +144,9 @@ class Sources:
     def gap(self):
         return self.optional(os.path.join(ROOT, DEFAULT_GAP), "miqp-controller-gap/1",
                              "a controller-gap report")
+
+    def round_trip(self):
+        return self.optional(self.round_trip_path, "miqp-round-trip/1", "a round-trip report")
 
 
 # ---- number formatting ---------------------------------------------------------------------
@@ -533,8 +538,58 @@ def controller_gap(src):
                  rows) + "\n\n" + line
 
 
+def us(v):
+    """A time in µs, one decimal."""
+    return f"{v:.1f}"
+
+
+def round_trip(src):
+    rt = src.round_trip()
+    path = src.round_trip_path
+    if rt is None:
+        return (f"Nothing is committed (`{src.label(path)}` is missing): run "
+                "`bench/round_trip.sh --out bench/round_trip.json` and `bench/tables.py`.")
+    modes = rt["modes"]
+    names = ["off", "on"]
+    legs = [("to_controller", "bridge publishes the state → controller takes it"),
+            ("before_solve", "→ solve starts (state check, session, model and solver update)"),
+            ("after_solve", "solve ends → plan about to be sent"),
+            ("to_bridge", "→ bridge has the plan"),
+            ("total", "**outside the solve**")]
+    rows = []
+    for key, what in legs:
+        row = [f"`{key}`" if key != "total" else "total", what]
+        for m in names:
+            st = modes[m]["steady"][key]
+            row += [us(st["p50"]), us(st["p99"]), us(st["max"])]
+        rows.append(row)
+    row = ["total, all ticks", "with each run's first tick"]
+    for m in names:
+        st = modes[m]["all"]["total"]
+        row += [us(st["p50"]), us(st["p99"]), us(st["max"])]
+    rows.append(row)
+    row = ["solve", "the solve itself (ms)"]
+    for m in names:
+        st = modes[m]["steady"]["solve"]
+        row += [ms(st["p50"] / 1e3), ms(st["p99"] / 1e3), ms(st["max"] / 1e3)]
+    rows.append(row)
+    head = ["leg", "from → to"] + [f"{m} {q}" for m in names for q in ("p50", "p99", "max")]
+    s = rt["settings"]
+    loads = [v for m in names for v in modes[m]["load_average"]]
+    n = modes["on"]["steady"]["total"]["n"]
+    line = (f"`{src.label(path)}`: `{rt['scenario']}`, lockstep co-process, "
+            f"{rt['runs_per_mode']} runs per mode interleaved ({n} steady plans from a solve per "
+            f"mode), bridge at SCHED_FIFO {s['bridge_priority']}, controller at "
+            f"{s['controller_priority']}; off: `runtime.spin_wait_us = 0`, no `--spin-wait-us`; "
+            f"on: `runtime.spin_wait_us = {s['controller_spin_us']:g}`, `--spin-wait-us "
+            f"{s['bridge_spin_us']}`; load average {min(loads):.1f}–{max(loads):.1f} at the "
+            f"runs' starts; {run_on(rt['meta'], 'run')}.")
+    return table(head, rows) + "\n\n" + line
+
+
 TABLES = {
     "controller-gap": controller_gap,
+    "round-trip": round_trip,
     "perf-summary": perf_summary,
     "perf-scenarios": perf_scenarios,
     "perf-scaling": perf_scaling,
@@ -601,9 +656,10 @@ def main(argv=None):
     p.add_argument("--sweep", default=os.path.join(ROOT, DEFAULT_SWEEP))
     p.add_argument("--stress", default=os.path.join(ROOT, DEFAULT_STRESS))
     p.add_argument("--soak", default=os.path.join(ROOT, DEFAULT_SOAK))
+    p.add_argument("--round-trip", default=os.path.join(ROOT, DEFAULT_ROUND_TRIP))
     a = p.parse_args(argv)
     files = a.files or [os.path.join(ROOT, f) for f in DEFAULT_FILES]
-    src = Sources(a.baseline, a.scaling, a.sweep, a.stress, a.soak)
+    src = Sources(a.baseline, a.scaling, a.sweep, a.stress, a.soak, a.round_trip)
     stale = 0
     for path in files:
         name = os.path.relpath(path)

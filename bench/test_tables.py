@@ -153,6 +153,28 @@ SOAK = {
 BLOCK = "<!-- BEGIN GENERATED: {0} (bench/tables.py) -->\n{1}\n<!-- END GENERATED: {0} -->\n"
 
 
+def _rt_mode(scale):
+    def st(p50, p99, mx, n=118):
+        return {"p50": p50 * scale, "p99": p99 * scale, "max": mx * scale, "n": n}
+    legs = {"to_controller": st(20, 40, 45), "before_solve": st(20, 45, 50),
+            "after_solve": st(1, 5, 6), "to_bridge": st(25, 50, 60), "total": st(70, 130, 140),
+            "solve": st(800, 9000, 9500)}
+    return {"args": [], "load_average": [1.5, 2.5], "all": dict(legs, total=st(71, 150, 160)),
+            "steady": legs, "runs": []}
+
+
+ROUND_TRIP = {
+    "format": "miqp-round-trip/1",
+    "meta": {"commit": "abc1234", "dirty": False, "date": "2026-01-31T12:00:00Z",
+             "cpu_model": "Test CPU", "cpus": 4, "threads": 2},
+    "scenario": "config/scenarios/push_recovery.toml",
+    "runs_per_mode": 2,
+    "settings": {"bridge_priority": 60, "controller_priority": 50, "controller_spin_us": 250.0,
+                 "bridge_spin_us": 100000},
+    "modes": {"off": _rt_mode(1.0), "on": _rt_mode(0.5)},
+}
+
+
 class Formatting(unittest.TestCase):
     def test_times_have_two_significant_digits(self):
         cases = {0: "0", 1.234: "1.2", 0.0996: "0.10", 0.512: "0.51", 9.96: "10", 12.34: "12",
@@ -273,6 +295,25 @@ class Blocks(unittest.TestCase):
         self.assertIn("| verdict | FAIL: the robot fell at t = 430 s |",
                       tables.render(block, "x.md", self.src))
         self.write("stress.json", json.dumps(dict(STRESS, format="other")))
+        with self.assertRaises(ValueError):
+            tables.render(block, "x.md", self.src)
+
+    def test_round_trip_block(self):
+        block = BLOCK.format("round-trip", "")
+        self.src.round_trip_path = os.path.join(self.dir.name, "round_trip.json")
+        self.assertIn("Nothing is committed", tables.render(block, "x.md", self.src))
+        self.write("round_trip.json", json.dumps(ROUND_TRIP))
+        text = tables.render(block, "x.md", self.src)
+        self.assertIn("| total | **outside the solve** | 70.0 | 130.0 | 140.0 | 35.0 | 65.0 | "
+                      "70.0 |", text)
+        self.assertIn("| total, all ticks | with each run's first tick | 71.0 | 150.0 | 160.0 |",
+                      text)
+        self.assertIn("| solve | the solve itself (ms) | 0.80 | 9.0 | 9.5 | 0.40 | 4.5 | 4.8 |",
+                      text)
+        self.assertIn("2 runs per mode interleaved (118 steady plans from a solve per mode)", text)
+        self.assertIn("load average 1.5–2.5 at the runs' starts; run on Test CPU, 4 CPUs, commit "
+                      "abc1234, 2026-01-31T12:00:00Z.", text)
+        self.write("round_trip.json", json.dumps(dict(ROUND_TRIP, format="other")))
         with self.assertRaises(ValueError):
             tables.render(block, "x.md", self.src)
 

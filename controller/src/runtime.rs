@@ -9,8 +9,10 @@
 //!
 //! The loop, per state sample (the data flow per tick and the co-process protocol are in
 //! `docs/design.md`):
-//! 1. wait on `STATE_EVENT` with a timeout (`runtime.wait_timeout_ms`: no busy spin, and the stop
-//!    flag set by SIGINT/SIGTERM is seen within that time);
+//! 1. right after a tick, poll the state subscriber for up to `runtime.spin_wait_us` (in lockstep
+//!    the next state comes within tens of µs, and the poll saves the wake-up); then wait on
+//!    `STATE_EVENT` with a timeout (`runtime.wait_timeout_ms`, so that the stop flag set by
+//!    SIGINT/SIGTERM is seen within that time). An idle controller does not poll;
 //! 2. drain the subscriber, keep the newest sample (the skipped ones count as received), note
 //!    when it was received and open it in the [`AnswerSlot`] (the watchdog now guards it);
 //! 3. loan the plan sample and tick the MPC into it in place, with the solve deadline

@@ -18,8 +18,9 @@
 //! - [`TelemetryTracker`] (`telemetry.rs`): the controller's counters as the bridge sees them.
 //! - [`Coprocess`]: link + optional child, the plan source of both clock modes. Lockstep
 //!   ([`PlanSource`]): publish state k, notify, wait on `PLAN_EVENT` (timed waits in short slices,
-//!   watching the stop flag and the child) for the plan with `state_seq == k`, ignoring older
-//!   ones, until `--plan-timeout-ms`. Realtime ([`RealtimeLink`]): publish and notify, never wait
+//!   watching the stop flag and the child; with `--spin-wait-us`, polls at the lowest
+//!   `SCHED_FIFO` priority first, module `spin`) for the plan with `state_seq == k`, ignoring
+//!   older ones, until `--plan-timeout-ms`. Realtime ([`RealtimeLink`]): publish and notify, never wait
 //!   for a plan; plans are taken as they come.
 //!
 //! When the last node of the prefix is gone (the child reaped, the bridge's node dropped), the
