@@ -187,17 +187,6 @@ impl Propagator {
         self.continuous_activities();
     }
 
-    /// [`Self::set_var_bounds`] for a propagator of the same problem, `done`, that already has
-    /// these bounds: its continuous activities are copied instead of recomputed.
-    pub(crate) fn set_var_bounds_as(&mut self, lower: &[f64], upper: &[f64], done: &Propagator) {
-        debug_assert!(done.var_lower == lower && done.var_upper == upper);
-        debug_assert!(done.cont_j == self.cont_j && done.cont_a == self.cont_a);
-        self.var_lower.copy_from_slice(lower);
-        self.var_upper.copy_from_slice(upper);
-        self.cont_min.copy_from_slice(&done.cont_min);
-        self.cont_max.copy_from_slice(&done.cont_max);
-    }
-
     /// The bounds of variable `j`.
     pub(crate) fn var_bounds(&self, j: usize) -> (f64, f64) {
         (self.var_lower[j], self.var_upper[j])

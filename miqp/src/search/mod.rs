@@ -96,6 +96,12 @@ struct Core {
     /// `A` as given (to recognise problems with the same matrices).
     a: SparseMatrix,
     q: Vec<f64>,
+    /// The current row and variable bounds, which a helper's worker takes over when it first
+    /// runs in a solve (`Worker::stale`, [`Core::sync_helper`]).
+    row_lower: Vec<f64>,
+    row_upper: Vec<f64>,
+    var_lower: Vec<f64>,
+    var_upper: Vec<f64>,
     r: f64,
     /// `c₀` of [`BranchAndBound::update_objective_floor`] (`-∞`: none), and whether `P` leaves
     /// the binaries out (needed for a floor).
@@ -240,6 +246,10 @@ impl BranchAndBound {
             p: problem.p.clone(),
             a: problem.a.clone(),
             q: problem.q.clone(),
+            row_lower: problem.lower.clone(),
+            row_upper: problem.upper.clone(),
+            var_lower: problem.var_lower.clone(),
+            var_upper: problem.var_upper.clone(),
             r: problem.r,
             floor: f64::NEG_INFINITY,
             binaries_linear,

@@ -101,7 +101,13 @@ impl BranchAndBound {
         } else {
             let mut jobs: heapless::Vec<_, MAX_THREADS> = rest
                 .iter_mut()
-                .map(|w| move || core.work(shared, w, deadline, None))
+                .map(|w| {
+                    move || {
+                        // The problem's new data, taken over on the helper's own thread.
+                        core.sync_helper(w);
+                        core.work(shared, w, deadline, None)
+                    }
+                })
                 .collect();
             let leases: heapless::Vec<Lease<'_>, MAX_THREADS> = self
                 .helpers

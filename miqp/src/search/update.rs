@@ -3,6 +3,7 @@
 
 use std::sync::PoisonError;
 
+use super::{Core, Worker};
 use crate::problem::{binary_bounds, check_binary_bounds, check_bounds};
 use crate::relax::clarabel::{RowSlots, NO_ROW};
 use crate::{Bits, BranchAndBound, DifferenceBox, Shift, UpdateError};
@@ -54,11 +55,10 @@ impl BranchAndBound {
         }
         self.core.q.copy_from_slice(q);
         self.compute_indifferent();
-        for w in &mut self.workers {
-            w.qp.set_q(q);
-            if let Some(d) = &mut w.dual {
-                d.set_q(q);
-            }
+        let w = self.own_worker_and_stale_helpers();
+        w.qp.set_q(q);
+        if let Some(d) = &mut w.dual {
+            d.set_q(q);
         }
         Ok(())
     }
@@ -111,6 +111,7 @@ impl BranchAndBound {
     /// or inverted) or one that leaves a free coordinate without curvature changes nothing and
     /// is an error. Replaces any earlier list.
     pub fn set_difference_boxes(&mut self, pairs: &[DifferenceBox]) -> Result<(), UpdateError> {
+        self.sync_helpers();
         for w in &mut self.workers {
             if let Some(d) = &mut w.dual {
                 // Every worker's solver is the same, so the first one decides for all.
@@ -289,13 +290,14 @@ impl BranchAndBound {
                 }
             }
         }
-        for w in &mut self.workers {
-            w.prop.lower.copy_from_slice(lower);
-            w.prop.upper.copy_from_slice(upper);
-            w.qp.set_row_bounds(lower, upper);
-            if let Some(d) = &mut w.dual {
-                d.set_row_bounds(lower, upper);
-            }
+        self.core.row_lower.copy_from_slice(lower);
+        self.core.row_upper.copy_from_slice(upper);
+        let w = self.own_worker_and_stale_helpers();
+        w.prop.lower.copy_from_slice(lower);
+        w.prop.upper.copy_from_slice(upper);
+        w.qp.set_row_bounds(lower, upper);
+        if let Some(d) = &mut w.dual {
+            d.set_row_bounds(lower, upper);
         }
         Ok(())
     }
@@ -329,23 +331,70 @@ impl BranchAndBound {
                 finiteness("var_lower", j, s.lower != NO_ROW, lower[j])?;
             }
         }
-        // The workers' propagators hold the same rows: the first computes the continuous
-        // activities, the others copy them.
+        self.core.var_lower.copy_from_slice(lower);
+        self.core.var_upper.copy_from_slice(upper);
         let (first, rest) = self.workers.split_first_mut().expect("at least one worker");
-        first.prop.set_var_bounds(lower, upper);
         for w in rest {
-            w.prop.set_var_bounds_as(lower, upper, &first.prop);
+            w.stale = true;
         }
-        for w in &mut self.workers {
-            w.qp.set_continuous_bounds(lower, upper, is_binary);
-            if let Some(d) = &mut w.dual {
-                for j in (0..n).filter(|&j| !is_binary[j]) {
-                    d.set_var_bounds(j, lower[j], upper[j]);
-                }
-            }
-        }
+        set_var_bounds(first, lower, upper, &self.core.is_binary);
         self.compute_root_fixings();
         Ok(())
+    }
+}
+
+impl BranchAndBound {
+    /// The calling thread's worker, after marking every helper's worker stale (it takes the
+    /// new data over when it next runs, [`Core::sync_helper`]).
+    fn own_worker_and_stale_helpers(&mut self) -> &mut Worker {
+        let (first, rest) = self.workers.split_first_mut().expect("at least one worker");
+        for w in rest {
+            w.stale = true;
+        }
+        first
+    }
+
+    /// Brings every helper's worker up to date now (before changes that are not deferred).
+    pub(super) fn sync_helpers(&mut self) {
+        let (_, rest) = self.workers.split_first_mut().expect("at least one worker");
+        for w in rest {
+            self.core.sync_helper(w);
+        }
+    }
+}
+
+impl Core {
+    /// Gives a helper's worker the problem's current bounds and `q` if it is stale (called on
+    /// the helper's thread as its job starts, or between solves): what the `update_*` calls did
+    /// to the calling thread's worker, with its own continuous activities.
+    pub(super) fn sync_helper(&self, w: &mut Worker) {
+        if !w.stale {
+            return;
+        }
+        w.prop.lower.copy_from_slice(&self.row_lower);
+        w.prop.upper.copy_from_slice(&self.row_upper);
+        w.qp.set_row_bounds(&self.row_lower, &self.row_upper);
+        if let Some(d) = &mut w.dual {
+            d.set_row_bounds(&self.row_lower, &self.row_upper);
+        }
+        set_var_bounds(w, &self.var_lower, &self.var_upper, &self.is_binary);
+        w.qp.set_q(&self.q);
+        if let Some(d) = &mut w.dual {
+            d.set_q(&self.q);
+        }
+        w.stale = false;
+    }
+}
+
+/// A worker's variable bounds (checked already): its propagator's (with the continuous
+/// activities), clarabel's bound rows of the continuous variables, the dense solver's.
+fn set_var_bounds(w: &mut Worker, lower: &[f64], upper: &[f64], is_binary: &[bool]) {
+    w.prop.set_var_bounds(lower, upper);
+    w.qp.set_continuous_bounds(lower, upper, is_binary);
+    if let Some(d) = &mut w.dual {
+        for j in (0..lower.len()).filter(|&j| !is_binary[j]) {
+            d.set_var_bounds(j, lower[j], upper[j]);
+        }
     }
 }
 

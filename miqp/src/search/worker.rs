@@ -28,6 +28,10 @@ pub(super) struct Worker {
     pub(super) seq: u32,
     /// Runs on a helper thread (not the calling one).
     pub(super) helper: bool,
+    /// A helper's data (bounds, `q`) are older than the problem's: the `update_*` calls apply
+    /// them to the calling thread's worker only, and a helper takes them over on its own thread
+    /// when it first runs in a solve ([`Core::sync_helper`]), off the path before the solve.
+    pub(super) stale: bool,
     pub(super) work_x: Vec<f64>,
     /// A hint converted for the dense solver.
     pub(super) hint_rows: Vec<usize>,
@@ -149,6 +153,7 @@ impl Worker {
             dual_seq: u32::MAX,
             seq: u32::MAX,
             helper: false,
+            stale: false,
             work_x: vec![0.0; n],
             hint_rows: Vec::with_capacity(n),
             hint_mus: Vec::with_capacity(n),
