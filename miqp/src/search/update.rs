@@ -414,3 +414,6 @@ pub(super) fn finiteness(
         })
     }
 }
+
+#[cfg(test)]
+mod tests;
