@@ -805,4 +805,33 @@ mod tests {
         let a = with(&["--spin-wait-us", "100", "--rt-priority", "60"]).unwrap();
         assert_eq!(a.spin_wait_us, Some(100));
     }
+
+    #[test]
+    fn the_bridge_spins_only_in_lockstep_below_a_fifo_controller() {
+        let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../config/scenarios/push_recovery.toml");
+        let mut sc = Scenario::load(&file).unwrap();
+        let args = |extra: &[&str]| {
+            let mut v = vec!["--scenario", "s", "--out", "o", "--rt-priority", "60"];
+            v.extend_from_slice(extra);
+            Args::try_parse_from(std::iter::once("sim-bridge").chain(v)).unwrap()
+        };
+        let spin = args(&["--spin-wait-us", "1000"]);
+        assert!(check_spin(&args(&[]), &sc).is_ok());
+        assert!(check_spin(&args(&["--spin-wait-us", "0"]), &sc).is_ok());
+        // The shipped controller file leaves SCHED_FIFO off.
+        let e = check_spin(&spin, &sc).unwrap_err();
+        assert!(
+            e.contains("sched_fifo_priority=50") && e.contains("got 0"),
+            "{e}"
+        );
+        sc.controller.runtime.sched_fifo_priority = 50;
+        assert!(check_spin(&spin, &sc).is_ok());
+        // An attached controller is the user's to start under SCHED_FIFO.
+        sc.controller.runtime.sched_fifo_priority = 0;
+        assert!(check_spin(&args(&["--spin-wait-us", "1000", "--attach"]), &sc).is_ok());
+        sc.clock = Clock::Realtime;
+        let e = check_spin(&spin, &sc).unwrap_err();
+        assert!(e.contains("realtime clock"), "{e}");
+    }
 }

@@ -66,7 +66,13 @@ fn run_bridge(args: &[&str], limit: Duration) -> ExitStatus {
 
 /// Runs `scenario` with the overrides `sets` in process and as a co-process (lockstep), and
 /// compares what the robot did.
-fn lockstep_matches_in_process(test: &str, scenario: &Path, sets: &[&str], limit: Duration) {
+fn lockstep_matches_in_process(
+    test: &str,
+    scenario: &Path,
+    sets: &[&str],
+    bridge_args: &[&str],
+    limit: Duration,
+) {
     let dir = scratch(test);
     let pre = unique_prefix(test);
     let (inp, cop) = (dir.join("in_process"), dir.join("coprocess"));
@@ -102,6 +108,7 @@ fn lockstep_matches_in_process(test: &str, scenario: &Path, sets: &[&str], limit
                 &pre,
             ],
             &set_args(sets)[..],
+            bridge_args,
         ]
         .concat(),
         limit,
@@ -178,6 +185,26 @@ fn lockstep_push_recovery_coprocess_gives_the_in_process_footsteps() {
         "pushls",
         &scenario_file("push_recovery.toml"),
         &["controller.solver.threads=1"],
+        &[],
+        Duration::from_secs(300),
+    );
+}
+
+/// The same with both processes under `SCHED_FIFO` and both spin-waits on (the controller's
+/// `runtime.spin_wait_us` is on by default; the bridge polls for the plan at priority 1): the
+/// same plans, bit for bit. Where `SCHED_FIFO` is not permitted both processes warn and block
+/// instead of polling, and the plans are still the same. In the realtime group: its processes
+/// take both cores for the run.
+#[test]
+fn realtime_priority_lockstep_with_the_spin_waits_gives_the_in_process_footsteps() {
+    lockstep_matches_in_process(
+        "pushspin",
+        &scenario_file("push_recovery.toml"),
+        &[
+            "controller.solver.threads=1",
+            "controller.runtime.sched_fifo_priority=50",
+        ],
+        &["--rt-priority", "60", "--spin-wait-us", "100000"],
         Duration::from_secs(300),
     );
 }
@@ -192,6 +219,7 @@ fn lockstep_walk_coprocess_gives_the_in_process_footsteps() {
         "walkls",
         &scenario_file("walk_forward.toml"),
         &["controller.solver.threads=1", "scenario.duration_s=3.0"],
+        &[],
         Duration::from_secs(600),
     );
 }
