@@ -18,8 +18,9 @@
 //! - [`TelemetryTracker`] (`telemetry.rs`): the controller's counters as the bridge sees them.
 //! - [`Coprocess`]: link + optional child, the plan source of both clock modes. Lockstep
 //!   ([`PlanSource`]): publish state k, notify, wait on `PLAN_EVENT` (timed waits in short slices,
-//!   watching the stop flag and the child) for the plan with `state_seq == k`, ignoring older
-//!   ones, until `--plan-timeout-ms`. Realtime ([`RealtimeLink`]): publish and notify, never wait
+//!   watching the stop flag and the child; with `--spin-wait-us`, polls at the lowest
+//!   `SCHED_FIFO` priority first, module `spin`) for the plan with `state_seq == k`, ignoring
+//!   older ones, until `--plan-timeout-ms`. Realtime ([`RealtimeLink`]): publish and notify, never wait
 //!   for a plan; plans are taken as they come.
 //!
 //! When the last node of the prefix is gone (the child reaped, the bridge's node dropped), the
@@ -40,6 +41,7 @@
 
 mod child;
 mod link;
+mod spin;
 mod telemetry;
 #[cfg(test)]
 mod tests;
@@ -59,6 +61,7 @@ pub(crate) use child::exit_record;
 pub use child::{default_controller_bin, ControllerCommand, ControllerProcess};
 pub use link::{release_domain, Link};
 pub use shared_types::protocol::leftovers;
+pub use spin::SPIN_PRIORITY;
 pub use telemetry::TelemetryTracker;
 
 /// Default bound on the wait for the controller's "ready" telemetry.
@@ -134,6 +137,10 @@ pub struct CoprocessOptions {
     pub plan_timeout: Duration,
     /// How long the child has to exit after SIGTERM.
     pub grace: Duration,
+    /// Lockstep: poll for the plan for up to this long after sending a state, at
+    /// [`SPIN_PRIORITY`], before blocking on `PLAN_EVENT` (`--spin-wait-us`; zero = block at
+    /// once). Only when the bridge runs under `SCHED_FIFO` (module `spin`).
+    pub spin_wait: Duration,
 }
 
 impl CoprocessOptions {
@@ -144,6 +151,7 @@ impl CoprocessOptions {
             ready_timeout: DEFAULT_READY_TIMEOUT,
             plan_timeout: DEFAULT_PLAN_TIMEOUT,
             grace: DEFAULT_GRACE,
+            spin_wait: Duration::ZERO,
         }
     }
 }
@@ -158,6 +166,7 @@ pub struct Coprocess {
     telemetry: TelemetryTracker,
     stop: Arc<AtomicBool>,
     plan_timeout: Duration,
+    spin_wait: Duration,
     incoming: Box<Plan>,
     round_trip: Option<Duration>,
     received_ns: Option<u64>,
@@ -202,6 +211,7 @@ impl Coprocess {
             telemetry: TelemetryTracker::default(),
             stop,
             plan_timeout: opts.plan_timeout,
+            spin_wait: opts.spin_wait,
             incoming: Box::default(),
             round_trip: None,
             received_ns: None,
@@ -328,6 +338,12 @@ impl PlanSource for Coprocess {
         self.poll_telemetry().map_err(dis)?;
         let sent = Instant::now();
         self.link.send_state(state).map_err(dis)?;
+        // Restored when this returns, after the plan's receipt is stamped.
+        let spin = (!self.spin_wait.is_zero()).then(spin::LoweredPriority::new);
+        let spin_wait = match &spin {
+            Some(g) if g.lowered() => self.spin_wait,
+            _ => Duration::ZERO,
+        };
         loop {
             while self.link.receive_plan(&mut self.incoming).map_err(dis)? {
                 let got = Instant::now();
@@ -351,6 +367,10 @@ impl PlanSource for Coprocess {
                 });
             }
             let slice = (self.plan_timeout - waited).min(WAIT_SLICE);
+            let poll = spin_wait.saturating_sub(waited).min(slice);
+            if !poll.is_zero() && self.link.spin_for_plan(poll) {
+                continue;
+            }
             self.link.wait_plan_event(slice).map_err(dis)?;
         }
     }
