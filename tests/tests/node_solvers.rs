@@ -149,7 +149,12 @@ fn compare(dir: &Path) {
     let _ = std::fs::remove_dir_all(dir.parent().unwrap());
 }
 
+/// Opt-in (`cargo nextest run --release -p system-tests --run-ignored all -E
+/// 'test(node_solvers_agree_on_walking_ticks)'`): since the support cuts, a cold walking tick
+/// with every node solved by clarabel takes minutes, too long for CI; the push-recovery ticks
+/// below keep the comparison in the suite.
 #[test]
+#[ignore = "long (minutes): clarabel on every node of cold walking ticks"]
 fn node_solvers_agree_on_walking_ticks() {
     compare(&dump("walk_forward.toml", 2.0));
 }
