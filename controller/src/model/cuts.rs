@@ -13,8 +13,8 @@
 //! `sep = min_lateral_separation_m` apart laterally and at most `span_x = max_step_length_m`
 //! apart along x, so the stagger `|Δx| / Δy` is at most `t = span_x / sep`, and the normals
 //! `(±1, ±t)` into the empty corners have a known winner: the cut through the corner of the
-//! foot further along `n` (the larger `n·c`). So four rows per CoP sample, valid for every admissible stance
-//! (none cuts the true hull), each for one value of δ and relaxed for the other by a big-M
+//! foot further along `n` (the larger `n·c`). So four rows per CoP sample, valid for every
+//! admissible stance (none cuts the true hull), each for one value of δ and relaxed for the other by a big-M
 //! (`span_x`, the most a row can exceed its bound on the box). They cut each empty triangle
 //! along a line through a sole's corner, removing the fraction `(|Δx|/Δy)/t` of it: all of it at
 //! the largest stagger, none with the feet side by side, where the box is the hull.
