@@ -36,6 +36,8 @@ import subprocess
 import sys
 import time
 
+from provenance import cpu_model, git
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TARGET_DIR = os.path.abspath(os.environ.get("CARGO_TARGET_DIR") or os.path.join(ROOT, "target"))
 TARGET = "aarch64-unknown-linux-gnu"
@@ -276,25 +278,8 @@ def lockstep(out, seconds, tol):
 # ---- the report -----------------------------------------------------------------------------
 
 
-def git(*args):
-    try:
-        r = subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True)
-        return r.stdout.strip() if r.returncode == 0 else None
-    except OSError:
-        return None
-
-
 def meta():
-    cpu = "unknown"
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                key, _, value = line.partition(":")
-                if key.strip() == "model name" and value.strip():
-                    cpu = value.strip()
-                    break
-    except OSError:
-        pass
+    cpu = cpu_model()
     commit = git("rev-parse", "--short", "HEAD") or "unknown"
     qemu = run(["qemu-aarch64", "--version"], "qemu-aarch64 --version").splitlines()[0]
     return {

@@ -24,28 +24,11 @@ import subprocess
 import sys
 import tempfile
 
+from provenance import cpu_model, git
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ROBOT = os.path.join("config", "robots", "icub.toml")
 OPTIONAL_LIMITS = ("max_com_offset_m", "max_single_support_s")
-
-
-def git(*args):
-    try:
-        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
-
-
-def cpu_model():
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return None
 
 
 def paper_robot(scratch):
