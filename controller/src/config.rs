@@ -48,6 +48,11 @@ differs from it.";
 /// `runtime.hard_deadline_ms`, `runtime.debug_delay_ms`, `controller solve --time-limit-ms`.
 /// (Longer ones overflowed the conversion to a `Duration` or the deadline's `Instant`.)
 pub const MAX_DURATION_MS: f64 = 3_600_000.0;
+/// Longest `runtime.command_timeout_ms` (a minute): a robot must not walk on for longer after
+/// its joystick went silent.
+pub const MAX_COMMAND_TIMEOUT_MS: f64 = 60_000.0;
+/// Longest `runtime.stop_timeout_s` (ten minutes; systemd's stop timeout must exceed it).
+pub const MAX_STOP_TIMEOUT_S: f64 = 600.0;
 
 /// Longest `runtime.spin_wait_us` (10 ms): a spin is meant to bridge the short gap between a
 /// plan and the next state, not to replace the blocking wait.
@@ -884,6 +889,12 @@ impl ControllerConfig {
         c.non_negative_at_most("runtime.spin_wait_us", r.spin_wait_us, MAX_SPIN_WAIT_US)?;
         c.positive("runtime.session_timeout_ms", r.session_timeout_ms)?;
         c.positive("runtime.max_time_jump_s", r.max_time_jump_s)?;
+        c.positive_at_most(
+            "runtime.command_timeout_ms",
+            r.command_timeout_ms,
+            MAX_COMMAND_TIMEOUT_MS,
+        )?;
+        c.non_negative_at_most("runtime.stop_timeout_s", r.stop_timeout_s, MAX_STOP_TIMEOUT_S)?;
         let min_kib = crate::alloc::MIN_POOL_BYTES / 1024;
         if !(min_kib..=4 * 1024 * 1024).contains(&r.alloc_pool_kib) {
             return Err(c.err(

@@ -24,9 +24,12 @@ use iceoryx2::port::{LoanError, ReceiveError, SendError};
 use iceoryx2::prelude::*;
 use shared_types::protocol::controller_side::{self as side, update_connections};
 use shared_types::protocol::{
-    plan_event, plan_service, state_service, telemetry_service, EventService, PubSubService,
+    plan_event, plan_service, state_service, telemetry_service, velocity_command_service,
+    EventService, PubSubService,
 };
-use shared_types::{Plan, PlanStatus, RobotState, Telemetry};
+use shared_types::{Plan, PlanStatus, RobotState, Telemetry, VelocityCommand};
+
+use crate::command::CommandDrain;
 
 use crate::watchdog::PlanSink;
 
@@ -40,6 +43,8 @@ pub use shared_types::services::{PLAN_PUBLISHERS, SUBSCRIBER_BUFFER};
 pub enum IpcError {
     /// Receiving a state sample failed.
     Receive(ReceiveError),
+    /// Receiving a velocity command failed.
+    ReceiveCommand(ReceiveError),
     /// No sample could be loaned for a plan or telemetry.
     Loan(LoanError),
     /// Sending a sample failed.
@@ -54,6 +59,7 @@ impl fmt::Display for IpcError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             IpcError::Receive(e) => write!(f, "receiving a state: {e}"),
+            IpcError::ReceiveCommand(e) => write!(f, "receiving a velocity command: {e}"),
             IpcError::Loan(e) => write!(f, "loaning a sample: {e}"),
             IpcError::Send(e) => write!(f, "sending a sample: {e}"),
             IpcError::Notify(e) => write!(f, "notifying the plan event: {e}"),
@@ -128,13 +134,15 @@ pub struct ControllerPorts {
     state_event: Listener<Ipc>,
     plans: PlanPorts,
     telemetry: Publisher<Ipc, Telemetry, ()>,
+    commands: Subscriber<Ipc, VelocityCommand, ()>,
     // Service handles, for their peer counts.
     state_service: PubSubService<RobotState>,
     plan_service: PubSubService<Plan>,
     plan_event: EventService,
     telemetry_service: PubSubService<Telemetry>,
+    command_service: PubSubService<VelocityCommand>,
     /// The peer counts (`peer_counts`) when the connections were last updated.
-    peers: std::cell::Cell<[usize; 4]>,
+    peers: std::cell::Cell<[usize; 5]>,
     node: Node<Ipc>,
     cleaned: CleanupState,
 }
@@ -151,16 +159,20 @@ impl ControllerPorts {
         let plan_service = plan_service(&node, endpoint)?;
         let plan_event = plan_event(&node, endpoint)?;
         let telemetry_service = telemetry_service(&node, endpoint)?;
+        let commands = side::command_subscriber(&node, endpoint)?;
+        let command_service = velocity_command_service(&node, endpoint)?;
         let ports = ControllerPorts {
             states,
             state_event,
             plans,
             telemetry,
+            commands,
             state_service,
             plan_service,
             plan_event,
             telemetry_service,
-            peers: std::cell::Cell::new([0; 4]),
+            command_service,
+            peers: std::cell::Cell::new([0; 5]),
             node,
             cleaned,
         };
@@ -184,12 +196,13 @@ impl ControllerPorts {
         self.peers.set(self.peer_counts());
         update_connections(&self.states, "state subscriber")?;
         self.plans.update_connections()?;
-        update_connections(&self.telemetry, "telemetry publisher")
+        update_connections(&self.telemetry, "telemetry publisher")?;
+        update_connections(&self.commands, "velocity command subscriber")
     }
 
-    /// The robot side's ports the controller's ports connect to: state publishers, plan
-    /// subscribers, plan-event listeners, telemetry subscribers.
-    fn peer_counts(&self) -> [usize; 4] {
+    /// The peers' ports the controller's ports connect to: state publishers, plan subscribers,
+    /// plan-event listeners, telemetry subscribers, velocity command publishers.
+    fn peer_counts(&self) -> [usize; 5] {
         [
             self.state_service.dynamic_config().number_of_publishers(),
             self.plan_service.dynamic_config().number_of_subscribers(),
@@ -197,13 +210,14 @@ impl ControllerPorts {
             self.telemetry_service
                 .dynamic_config()
                 .number_of_subscribers(),
+            self.command_service.dynamic_config().number_of_publishers(),
         ]
     }
 
     /// Connects to a robot side's ports that appeared (or lets go of those that left) since the
     /// last call, if any did (a changed count of state publishers, plan subscribers, plan-event
-    /// listeners or telemetry subscribers), so that a tick does not map a
-    /// new peer's memory. Returns whether it connected.
+    /// listeners, telemetry subscribers or velocity command publishers), so that a tick does not
+    /// map a new peer's memory. Returns whether it connected.
     pub fn connect_new_peers(&self) -> Result<bool, SetupError> {
         if self.peer_counts() == self.peers.get() {
             return Ok(false);
@@ -284,6 +298,16 @@ impl ControllerPorts {
             if slot.replace(s).is_some() {
                 d.skipped += 1;
             }
+        }
+        Ok(d)
+    }
+
+    /// Drains the velocity command subscriber (every publisher): the newest velocity or release
+    /// command and any stop asked ([`CommandDrain`]).
+    pub fn take_commands(&self) -> Result<CommandDrain, IpcError> {
+        let mut d = CommandDrain::default();
+        while let Some(sample) = self.commands.receive().map_err(IpcError::ReceiveCommand)? {
+            d.add(&sample);
         }
         Ok(d)
     }

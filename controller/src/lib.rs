@@ -11,6 +11,8 @@
 //! The control process (`controller run`):
 //! - [`runtime`]: start-up and the control loop;
 //! - [`session`]: which robot side is served (sessions start, end, and refuse a second one);
+//! - [`command`]: live velocity commands (override, clamp, time-out, release) and the rest
+//!   criterion of the controlled stop;
 //! - [`ipc`]: the iceoryx2 services and ports of the co-process contract;
 //! - [`alloc`]: the counting global allocator and the real-time pool of the steady state;
 //! - [`rt`]: mlockall, SCHED_FIFO and CPU affinity, with warnings when not permitted;
@@ -22,6 +24,7 @@
 
 pub mod alloc;
 pub mod check_rt;
+pub mod command;
 pub mod config;
 pub mod ipc;
 pub mod logging;

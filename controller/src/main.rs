@@ -20,7 +20,7 @@
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 use bench::BenchOptions;
@@ -36,8 +36,8 @@ mod bench;
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
 
-/// Set by the SIGINT/SIGTERM handler; the control loop polls it.
-static STOP: AtomicBool = AtomicBool::new(false);
+/// SIGINT/SIGTERM received, counted by the handler; the control loop polls it.
+static SIGNALS: AtomicU32 = AtomicU32::new(0);
 
 /// `--version`: the crate version and the git commit it was built from.
 const VERSION: &str = concat!(
@@ -261,14 +261,17 @@ fn run(opts: &RunOptions) -> ExitCode {
     let log = controller::logging::init();
     let cancel = miqp::CancelToken::new();
     let solver_cancel = cancel.clone();
+    // The first signal starts the controlled stop (the solves go on); the second one ends the
+    // loop at once and cancels a solve in progress.
     if let Err(e) = ctrlc::set_handler(move || {
-        STOP.store(true, Ordering::Relaxed);
-        cancel.cancel();
+        if SIGNALS.fetch_add(1, Ordering::Relaxed) >= 1 {
+            cancel.cancel();
+        }
     }) {
         eprintln!("controller run: cannot install the SIGINT/SIGTERM handler: {e}");
         return ExitCode::from(1);
     }
-    let code = match runtime::run(opts, &STOP, &solver_cancel) {
+    let code = match runtime::run(opts, &SIGNALS, &solver_cancel) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("controller run: {e}");

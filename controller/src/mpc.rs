@@ -464,6 +464,8 @@ impl Mpc {
             f64::NAN
         };
         if ok {
+            // A fallback keeps the reference of the plan it re-samples.
+            plan.vel_ref = local.vel_ref;
             self.last_valid.store(plan);
         }
         Ok(TickReport {

@@ -32,7 +32,7 @@
 //! (`runtime.log_every_ticks`) and IPC errors.
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -40,12 +40,15 @@ use shared_types::{monotonic_ns, Plan, PlanStatus, RobotState, Telemetry};
 use tracing::{debug, info, warn};
 
 use crate::alloc;
+use crate::command::Commands;
 use crate::config::{ControllerConfig, CpuList, RobotConfig, RuntimeConfig};
 use crate::ipc::{remove_domain_if_empty, ControllerPorts, Endpoint, IpcError, WatchdogPorts};
 use crate::mpc::{Mpc, MpcError, TickReport};
 use crate::rt::{self, RtOutcome};
 use crate::session::{Admission, Sessions};
 use crate::watchdog::{AnswerSlot, Watchdog};
+
+mod live;
 
 /// States at the start of a run whose ticks are not counted as steady state in the allocation
 /// maximum and total (the first one connects to the peer's memory, on iceoryx2's first receive).
@@ -157,6 +160,8 @@ struct TickOutcome {
     failed: bool,
     published_status: Option<PlanStatus>,
     late: bool,
+    /// Touchdowns the published plan plans.
+    footsteps: u32,
 }
 
 /// Why a state was rejected.
@@ -195,18 +200,19 @@ impl Counters {
     }
 }
 
-/// Runs the controller until `stop` is set (by the SIGINT/SIGTERM handler, which also cancels
-/// `cancel`, the token that stops a solve in progress). Returns the final counters, or the
-/// start-up error.
+/// Runs the controller until it stops: `signals` counts the SIGINT/SIGTERM received (by the
+/// handler, which on the second one also cancels `cancel`, the token that stops a solve in
+/// progress); the first one, or a `stop` command, starts the controlled stop (module `live`).
+/// Returns the final counters, or the start-up error.
 pub fn run(
     opts: &RunOptions,
-    stop: &AtomicBool,
+    signals: &AtomicU32,
     cancel: &miqp::CancelToken,
 ) -> Result<RunSummary, RunError> {
     let mut runtime = Runtime::start(opts, cancel)?;
     alloc::enter_steady_state();
     runtime.publish_idle();
-    while !stop.load(Ordering::Relaxed) {
+    while runtime.keep_running(signals.load(Ordering::Relaxed)) {
         runtime.step();
     }
     Ok(runtime.shutdown())
@@ -237,6 +243,9 @@ struct Runtime {
     logged_rejections: u64,
     rejections_logged_at: Option<Instant>,
     last_rejection: Option<Rejection>,
+    /// Live velocity commands, and the controlled stop.
+    cmd: Commands,
+    stop: live::StopState,
 }
 
 impl Runtime {
@@ -311,6 +320,11 @@ impl Runtime {
             logged_rejections: 0,
             rejections_logged_at: None,
             last_rejection: None,
+            cmd: Commands::new(
+                Duration::from_secs_f64(rtc.command_timeout_ms * 1e-3),
+                robot.limits.max_velocity(),
+            ),
+            stop: live::StopState::default(),
         };
         runtime.apply_realtime_settings();
         Ok(runtime)
@@ -361,6 +375,7 @@ impl Runtime {
         let notified = self.ports.wait_for_state(spin, wait).unwrap_or(true);
         // Outside the tick: a new peer's memory is mapped here, not in its first state's tick.
         let _ = self.ports.connect_new_peers();
+        self.take_commands();
         let before = alloc::thread_counts().allocations;
         let live = self.sessions.is_live().then(|| self.sessions.current());
         match self.ports.take_states(live) {
@@ -467,6 +482,7 @@ impl Runtime {
             } => {
                 // A new robot side: nothing learnt from the previous one holds.
                 self.mpc.reset();
+                self.cmd.new_session();
                 let t = &mut self.c.telemetry;
                 t.sessions_started += 1;
                 if ends_previous {
@@ -486,7 +502,9 @@ impl Runtime {
         };
         let steady = self.c.taken >= WARM_UP_TICKS;
         self.c.taken += 1;
-        let out = self.answer(state, received, received_ns, rejected);
+        let (state, source) = self.commanded(state, received);
+        let out = self.answer(&state, received, received_ns, rejected);
+        self.note_velocity(&state, &out, source);
         self.count(&out, skipped);
         self.publish_telemetry(before, steady);
     }
@@ -542,6 +560,7 @@ impl Runtime {
                 plan.timing.received_ns = received_ns;
                 plan.timing.published_ns = monotonic_ns();
                 out.published_status = Some(plan.status);
+                out.footsteps = plan.footstep_count;
                 true
             } else {
                 out.late = true;
@@ -625,6 +644,7 @@ impl Runtime {
     /// Between ticks: new IPC errors, and the periodic debug summary of the counters.
     fn log_between_ticks(&mut self) {
         self.log_sessions();
+        self.log_commands();
         let c = &self.c;
         if c.ipc_errors > self.logged_errors {
             if let Some(e) = c.last_ipc_error {

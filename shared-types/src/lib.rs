@@ -277,6 +277,10 @@ pub struct Plan {
     /// plan of the model does, i.e. a fall is unavoidable within the model; NaN for a fallback
     /// plan or without the condition.
     pub terminal_slack: f64,
+    /// The CoM velocity reference the plan tracks (m/s, world frame): the state's
+    /// [`RobotState::vel_ref`] or the live [`VelocityCommand`] that overrides it, clamped to the
+    /// robot's largest velocity.
+    pub vel_ref: [f64; 2],
     /// The samples; only the first `len` are valid.
     pub samples: [PlanSample; MAX_PREVIEW + 1],
     /// Touchdowns in the preview; only the first `footstep_count` are valid.
@@ -305,6 +309,7 @@ impl Default for Plan {
             qp_solves: 0,
             clarabel_solves: 0,
             terminal_slack: f64::NAN,
+            vel_ref: [0.0; 2],
             samples: [PlanSample::default(); MAX_PREVIEW + 1],
             footsteps: [Footstep::default(); MAX_FOOTSTEPS],
         }
@@ -368,6 +373,94 @@ pub struct Telemetry {
     pub allocations_total: u64,
     /// Solve time of the last tick (µs).
     pub last_solve_us: u64,
+    /// The velocity reference of the last tick (m/s, world frame, clamped): what the MPC tracked.
+    pub vel_ref: [f64; 2],
+    /// Where `vel_ref` came from.
+    pub vel_source: VelocitySource,
+    /// [`VelocityCommand`] samples received (all publishers, all kinds).
+    pub commands_received: u64,
+    /// Velocity commands above the robot's `limits.max_velocity` on an axis, clamped to it.
+    pub commands_clamped: u64,
+    /// Times the live command timed out (`runtime.command_timeout_ms`) and the reference fell to
+    /// zero.
+    pub command_timeouts: u64,
+    /// [`VelocityCommand::sent_ns`] of the newest command taken (0 = none yet).
+    pub last_command_sent_ns: u64,
+}
+
+/// Where the controller's velocity reference comes from ([`Telemetry::vel_source`]).
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ZeroCopySend)]
+pub enum VelocitySource {
+    /// The robot side's [`RobotState::vel_ref`] (no live command, or released).
+    #[default]
+    RobotSide = 0,
+    /// A live [`VelocityCommand`].
+    Command = 1,
+    /// Zero: the live command stopped for longer than `runtime.command_timeout_ms`.
+    TimedOut = 2,
+    /// Zero: the controller is bringing the robot to rest before it exits.
+    Stopping = 3,
+}
+
+impl VelocitySource {
+    /// Lower-case name, as written in logs and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            VelocitySource::RobotSide => "robot side",
+            VelocitySource::Command => "live command",
+            VelocitySource::TimedOut => "command timed out",
+            VelocitySource::Stopping => "stopping",
+        }
+    }
+}
+
+/// What a [`VelocityCommand`] asks for.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, ZeroCopySend)]
+pub enum CommandKind {
+    /// Track [`VelocityCommand::vel`] instead of the robot side's reference, until the command
+    /// times out (repeat it to keep it live).
+    #[default]
+    Velocity = 0,
+    /// Hand the reference back to the robot side's [`RobotState::vel_ref`].
+    Release = 1,
+    /// Bring the robot to rest (reference zero, double support), then exit.
+    Stop = 2,
+    /// Exit at once, wherever the robot is.
+    StopNow = 3,
+}
+
+impl CommandKind {
+    /// Lower-case name, as written in logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            CommandKind::Velocity => "velocity",
+            CommandKind::Release => "release",
+            CommandKind::Stop => "stop",
+            CommandKind::StopNow => "stop now",
+        }
+    }
+}
+
+/// A live command to the controller (`<root>/velocity_command`), as a joystick node or
+/// `controller cmd` publishes it. Any number of publishers may exist; the controller takes the
+/// newest sample at its next tick.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Default, ZeroCopySend)]
+pub struct VelocityCommand {
+    /// Sequence number, increasing by one per sample of one publisher.
+    pub seq: u64,
+    /// When the sample was published ([`monotonic_ns`]): the newest of one drain wins.
+    pub sent_ns: u64,
+    /// The CoM velocity reference (m/s, world frame like [`RobotState::vel_ref`]); used with
+    /// [`CommandKind::Velocity`].
+    pub vel: [f64; 2],
+    /// What the command asks for.
+    pub kind: CommandKind,
 }
 
 /// What the controller did with state samples that are not usable as they are, per kind

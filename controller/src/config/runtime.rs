@@ -108,6 +108,13 @@ pub struct RuntimeConfig {
     /// A state whose time lies more than this after the last accepted one starts the tick
     /// afresh (contact history, warm start, last valid plan), counted as a time jump (s).
     pub max_time_jump_s: f64,
+    /// A live velocity command ([`shared_types::VelocityCommand`]) not repeated for longer than
+    /// this (ms) times out: the velocity reference falls to zero (a lost joystick stops the
+    /// robot) and stays zero until the next command.
+    pub command_timeout_ms: f64,
+    /// A controlled stop (SIGTERM, SIGINT, `controller cmd --stop`) waits at most this long
+    /// for the robot to come to rest before the process exits anyway (s); 0 = exit at once.
+    pub stop_timeout_s: f64,
     /// Size of the real-time allocation pool that serves the steady state (KiB).
     pub alloc_pool_kib: usize,
     /// Log a debug summary of the counters every this many ticks (outside the tick); 0 = never.
@@ -133,6 +140,8 @@ impl Default for RuntimeConfig {
             spin_wait_us: 250.0,
             session_timeout_ms: 200.0,
             max_time_jump_s: 1.0,
+            command_timeout_ms: 500.0,
+            stop_timeout_s: 5.0,
             alloc_pool_kib: 8192,
             log_every_ticks: 0,
             debug_delay_every: 0,

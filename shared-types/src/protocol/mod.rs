@@ -5,9 +5,9 @@
 //!
 //! - where the services live: an [`Endpoint`] (the iceoryx2 `global.prefix` that isolates the
 //!   files of one deployment, and the root of the service names) and its iceoryx2 [`Config`];
-//! - the five service names ([`services`]) and their settings: one function per service
-//!   ([`state_service`], [`plan_service`], [`telemetry_service`], [`state_event`],
-//!   [`plan_event`]), which both sides call;
+//! - the six service names ([`services`]) and their settings: one function per service
+//!   ([`state_service`], [`plan_service`], [`telemetry_service`],
+//!   [`velocity_command_service`], [`state_event`], [`plan_event`]), which both sides call;
 //! - node creation ([`create_node`]: iceoryx2's signal handling disabled, because the
 //!   applications handle SIGINT/SIGTERM themselves; stale resources of dead nodes cleaned);
 //! - the ports of each side: [`RobotPorts`] (what a robot or the simulator bridge opens) and
@@ -21,7 +21,8 @@
 //! a peer built from another version is refused ([`ProtocolError::VersionMismatch`]). Every publish–subscribe service has a
 //! subscriber buffer of [`services::SUBSCRIBER_BUFFER`] samples with safe overflow (the newest
 //! samples win) and history 0; `PLAN` allows [`services::PLAN_PUBLISHERS`] publishers (the
-//! controller's control thread and its watchdog thread), `STATE` and `TELEMETRY` one. The event
+//! controller's control thread and its watchdog thread), `VELOCITY_COMMAND`
+//! [`services::COMMAND_PUBLISHERS`], `STATE` two and `TELEMETRY` one. The event
 //! services and every port keep iceoryx2's defaults.
 //!
 //! Everything here runs at set-up and allocates; the ports it returns are used on the tick path
@@ -44,7 +45,7 @@ use iceoryx2::service::builder::publish_subscribe::{
 };
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
-use crate::{Plan, RobotState, Telemetry};
+use crate::{Plan, RobotState, Telemetry, VelocityCommand};
 
 pub use cleanup::{cleanup, cleanup_in, CleanupReport, LiveNode, IPC_DIRS};
 pub use error::{OpenError, PortError, ProtocolError};
@@ -75,6 +76,10 @@ pub mod services {
     /// Controller → anyone: [`crate::Telemetry`] (publish–subscribe).
     pub const TELEMETRY: &str = "telemetry";
 
+    /// Anyone → controller: [`crate::VelocityCommand`] (publish–subscribe, up to
+    /// [`COMMAND_PUBLISHERS`] publishers: joystick nodes, `controller cmd`).
+    pub const VELOCITY_COMMAND: &str = "velocity_command";
+
     /// Subscriber buffer of every publish–subscribe service (samples; safe overflow, history 0).
     /// Both sides open the services with the same settings, or iceoryx2 refuses the second one.
     pub const SUBSCRIBER_BUFFER: usize = 4;
@@ -84,6 +89,8 @@ pub mod services {
     /// controller refuses with a clear answer while the first one's session is live (a third
     /// robot side cannot open its publisher: [`crate::protocol::ProtocolError::StateTaken`]).
     pub const STATE_PUBLISHERS: usize = 2;
+    /// Publishers of [`VELOCITY_COMMAND`] at once.
+    pub const COMMAND_PUBLISHERS: usize = 8;
 
     /// `root/name`, the full service name.
     pub fn full_name(root: &str, name: &str) -> String {
@@ -267,6 +274,20 @@ pub fn telemetry_service(
     endpoint: &Endpoint,
 ) -> Result<PubSubService<Telemetry>, ProtocolError> {
     pub_sub(node, endpoint, services::TELEMETRY, 1)
+}
+
+/// The `VELOCITY_COMMAND` service (anyone → controller; [`services::COMMAND_PUBLISHERS`]
+/// publishers).
+pub fn velocity_command_service(
+    node: &Node<Ipc>,
+    endpoint: &Endpoint,
+) -> Result<PubSubService<VelocityCommand>, ProtocolError> {
+    pub_sub(
+        node,
+        endpoint,
+        services::VELOCITY_COMMAND,
+        services::COMMAND_PUBLISHERS,
+    )
 }
 
 /// The `STATE_EVENT` event (the robot notifies after each state).

@@ -10,10 +10,11 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
 use super::{
-    plan_event, plan_service, state_event, state_service, telemetry_service, Endpoint,
-    EventService, Ipc, PortError, ProtocolError, PubSubService,
+    plan_event, plan_service, state_event, state_service, telemetry_service,
+    velocity_command_service, Endpoint, EventService, Ipc, PortError, ProtocolError,
+    PubSubService,
 };
-use crate::{Plan, RobotState, Telemetry};
+use crate::{Plan, RobotState, Telemetry, VelocityCommand};
 
 fn port_err<E>(port: &'static str, wrap: fn(E) -> PortError) -> impl FnOnce(E) -> ProtocolError {
     move |e| ProtocolError::CreatePort {
@@ -132,6 +133,17 @@ pub mod controller_side {
             .subscriber_builder()
             .create()
             .map_err(port_err("state subscriber", PortError::Subscriber))
+    }
+
+    /// The `VELOCITY_COMMAND` subscriber (control thread).
+    pub fn command_subscriber(
+        node: &Node<Ipc>,
+        endpoint: &Endpoint,
+    ) -> Result<Subscriber<Ipc, VelocityCommand, ()>, ProtocolError> {
+        velocity_command_service(node, endpoint)?
+            .subscriber_builder()
+            .create()
+            .map_err(port_err("velocity command subscriber", PortError::Subscriber))
     }
 
     /// The `STATE_EVENT` listener (control thread).

@@ -8,11 +8,12 @@ use core::mem::{align_of, offset_of, size_of};
 
 use crate::{
     FootState, Footstep, Plan, PlanSample, PlanTiming, RobotState, StateRejections, Telemetry,
+    VelocityCommand,
 };
 
 /// The protocol's version: bumped by hand when the meaning of a field changes without its
 /// layout changing (a layout change alone changes [`LAYOUT_HASH`]).
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;
 
 /// The service attribute that carries [`protocol_id`].
 pub const ATTRIBUTE_KEY: &str = "miqp_walk.protocol";
@@ -57,15 +58,17 @@ pub const LAYOUT_HASH: u64 = {
     let h = layout!(h, Plan;
         seq, session, state_seq, live_session, timing, t_start, period, com_height, input, len,
         footstep_count, status, solve_time_us, gap, objective, nodes, qp_solves,
-        clarabel_solves, terminal_slack, samples, footsteps);
+        clarabel_solves, terminal_slack, vel_ref, samples, footsteps);
     let h = layout!(h, StateRejections;
         non_finite, out_of_range, time_backwards, seq_not_increasing, contact_inconsistent,
         no_contact, no_session, seq_gaps, time_jumps);
+    let h = layout!(h, VelocityCommand; seq, sent_ns, vel, kind);
     layout!(h, Telemetry;
         plan_seq, states_received, states_rejected, rejections, session, sessions_started,
         sessions_ended, sessions_refused, ticks, deadline_misses, fallbacks, watchdog_fallbacks,
         optimal_ticks, allocations_last_tick, allocations_max_tick, allocations_total,
-        last_solve_us)
+        last_solve_us, vel_ref, vel_source, commands_received, commands_clamped,
+        command_timeouts, last_command_sent_ns)
 };
 
 /// The value of [`ATTRIBUTE_KEY`]: `v<version>-<layout hash in hex>`.
