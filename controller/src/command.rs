@@ -232,7 +232,12 @@ impl Commands {
 
     /// Samples received, velocity commands clamped, time-outs, and the newest `sent_ns`.
     pub fn counts(&self) -> (u64, u64, u64, u64) {
-        (self.received, self.clamped, self.timeouts, self.last_sent_ns)
+        (
+            self.received,
+            self.clamped,
+            self.timeouts,
+            self.last_sent_ns,
+        )
     }
 
     /// The events since the last call (for the log).

@@ -894,7 +894,11 @@ impl ControllerConfig {
             r.command_timeout_ms,
             MAX_COMMAND_TIMEOUT_MS,
         )?;
-        c.non_negative_at_most("runtime.stop_timeout_s", r.stop_timeout_s, MAX_STOP_TIMEOUT_S)?;
+        c.non_negative_at_most(
+            "runtime.stop_timeout_s",
+            r.stop_timeout_s,
+            MAX_STOP_TIMEOUT_S,
+        )?;
         let min_kib = crate::alloc::MIN_POOL_BYTES / 1024;
         if !(min_kib..=4 * 1024 * 1024).contains(&r.alloc_pool_kib) {
             return Err(c.err(

@@ -2,7 +2,8 @@
 //! `controller <command> --help` give the usage; this file is where it is written.
 //!
 //! - `controller run`: the control process, talking to the robot (or `sim-bridge`) over iceoryx2
-//!   until SIGINT/SIGTERM (exit code 0), see `controller::runtime`.
+//!   until SIGINT/SIGTERM (exit code 0), see `controller::runtime`: the first signal brings the
+//!   robot to rest first (bounded by `runtime.stop_timeout_s`), a second one exits at once.
 //! - `controller solve`: solves one `miqp-instance/1` file (docs/outputs.md) with our
 //!   branch-and-bound and prints the result JSON.
 //! - `controller bench`: solves every tick of `--dump-miqp` directories cold and warm-started
@@ -10,6 +11,8 @@
 //! - `controller cleanup`: removes what crashed runs of one iceoryx2 prefix left behind.
 //! - `controller check-rt`: whether this machine grants what the files' `[runtime]` asks, see
 //!   `controller::check_rt`.
+//! - `controller cmd`: live velocity commands and the controlled stop for a running controller,
+//!   see the binary's `cmd` module.
 //!
 //! Exit codes: 0 success, 1 the command failed, 2 usage errors. `check-rt` reserves 1 for its
 //! verdict (the configuration cannot be honoured), so a file it cannot use is a usage error (2).
@@ -32,6 +35,7 @@ use controller::runtime::{self, RunOptions};
 use miqp::{BranchAndBound, Settings};
 
 mod bench;
+mod cmd;
 
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
@@ -59,7 +63,9 @@ struct Cli {
 enum Command {
     /// Run the controller over iceoryx2 until SIGINT/SIGTERM.
     ///
-    /// RUST_LOG sets the log filter (default info).
+    /// The first SIGINT/SIGTERM (or `controller cmd --stop`) brings the robot to rest in double
+    /// support, at most runtime.stop_timeout_s, then exits with code 0; a second signal (or
+    /// `cmd --stop --now`) exits at once. RUST_LOG sets the log filter (default info).
     #[command(after_help = PATH_RULE_HELP)]
     Run(RunArgs),
     /// Solve a miqp-instance/1 file and print the result as JSON.
@@ -90,6 +96,16 @@ enum Command {
     /// it asks is not, 2 usage errors or a file that cannot be used.
     #[command(name = "check-rt", after_help = PATH_RULE_HELP)]
     CheckRt(FileArgs),
+    /// Send live velocity commands (or a stop) to a running controller, like a joystick node.
+    ///
+    /// --vel VX VY publishes at --rate Hz until Ctrl-C or --for seconds (--once: one command):
+    /// the controller tracks it (clamped to the robot's limits.max_velocity) instead of the robot
+    /// side's vel_ref, and falls back to zero once commands stop for runtime.command_timeout_ms.
+    /// --release hands the reference back to the robot side. --stop brings the robot to rest,
+    /// then the controller exits (--now: at once). Prints what the controller did, from its
+    /// telemetry. Exit codes: 0 done, 1 no controller answered under the prefix and root (or it
+    /// did not exit after --stop), 2 usage errors.
+    Cmd(cmd::CmdArgs),
 }
 
 /// The robot and controller files and their overrides, as `controller run` reads them.
@@ -240,6 +256,7 @@ fn main() -> ExitCode {
             overrides: a.files.set,
         }),
         Command::CheckRt(a) => check_rt(&a),
+        Command::Cmd(a) => cmd::main(&a),
         Command::Solve(a) => solve(&a),
         Command::Cleanup(a) => cleanup(&a),
         Command::Bench(a) => match bench::main(&a.options()) {

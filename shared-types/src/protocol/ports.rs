@@ -11,8 +11,7 @@ use iceoryx2::prelude::*;
 
 use super::{
     plan_event, plan_service, state_event, state_service, telemetry_service,
-    velocity_command_service, Endpoint, EventService, Ipc, PortError, ProtocolError,
-    PubSubService,
+    velocity_command_service, Endpoint, EventService, Ipc, PortError, ProtocolError, PubSubService,
 };
 use crate::{Plan, RobotState, Telemetry, VelocityCommand};
 
@@ -143,7 +142,10 @@ pub mod controller_side {
         velocity_command_service(node, endpoint)?
             .subscriber_builder()
             .create()
-            .map_err(port_err("velocity command subscriber", PortError::Subscriber))
+            .map_err(port_err(
+                "velocity command subscriber",
+                PortError::Subscriber,
+            ))
     }
 
     /// The `STATE_EVENT` listener (control thread).

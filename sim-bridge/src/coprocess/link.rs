@@ -24,7 +24,8 @@ pub struct Link {
     session: u64,
     /// Plans of other sessions seen (answers to another robot side), skipped.
     foreign_plans: Cell<u64>,
-    ports: RobotPorts,
+    /// `None` once the session is ended ([`Link::end_session`]).
+    ports: Option<RobotPorts>,
     // Dropped after every port and service.
     node: Node<Ipc>,
     // Declared last: runs once the node is gone.
@@ -42,7 +43,7 @@ impl Link {
             names: names.clone(),
             session: protocol::new_session_id(),
             foreign_plans: Cell::new(0),
-            ports,
+            ports: Some(ports),
             node,
             _domain: DomainRelease(names.prefix.clone()),
         })
@@ -68,9 +69,25 @@ impl Link {
         &self.names
     }
 
+    /// The ports, or the error of a link whose session was ended.
+    fn ports(&self) -> Result<&RobotPorts, String> {
+        self.ports
+            .as_ref()
+            .ok_or_else(|| "the bridge ended its session (ports closed)".to_string())
+    }
+
+    /// Ends the session: closes the ports (the node stays until the link drops). The controller
+    /// then sees this robot side gone (its state publisher closed): a controlled stop it was
+    /// asked for ends at once instead of waiting for states that will not come. Every later
+    /// send or receive fails with an error that says so.
+    pub fn end_session(&mut self) {
+        self.ports = None;
+    }
+
     /// Connects every port to the peers present now (done again implicitly on send/receive).
     pub fn update_connections(&self) -> Result<(), CoprocessError> {
-        self.ports
+        self.ports()
+            .map_err(err)?
             .update_connections()
             .map_err(|e| err(e.to_string()))
     }
@@ -78,14 +95,14 @@ impl Link {
     /// Whether the controller's ports are there: a state subscriber and listener, a plan
     /// publisher and a telemetry publisher.
     pub fn controller_present(&self) -> bool {
-        self.ports.controller_present()
+        self.ports.as_ref().is_some_and(|p| p.controller_present())
     }
 
     /// Publishes `state` with this link's session and the publish instant, and notifies
     /// `STATE_EVENT`.
     pub fn send_state(&self, state: &RobotState) -> Result<(), String> {
-        let sample = self
-            .ports
+        let ports = self.ports()?;
+        let sample = ports
             .state_publisher
             .loan_uninit()
             .map_err(|e| format!("cannot loan a state sample: {e}"))?;
@@ -97,7 +114,7 @@ impl Link {
             })
             .send()
             .map_err(|e| format!("cannot send the state: {e}"))?;
-        self.ports
+        ports
             .state_notifier
             .notify()
             .map_err(|e| format!("cannot notify the state event: {e}"))?;
@@ -108,7 +125,7 @@ impl Link {
     /// none. Plans of other sessions are skipped; a refusal is an error that says why.
     pub fn receive_plan(&self, out: &mut Plan) -> Result<bool, String> {
         loop {
-            match self.ports.plan_subscriber.receive() {
+            match self.ports()?.plan_subscriber.receive() {
                 Ok(Some(sample)) if sample.session != self.session => {
                     self.foreign_plans.set(self.foreign_plans.get() + 1);
                 }
@@ -127,7 +144,7 @@ impl Link {
 
     /// The oldest telemetry sample not yet taken.
     pub fn receive_telemetry(&self) -> Result<Option<Telemetry>, String> {
-        self.ports
+        self.ports()?
             .telemetry_subscriber
             .receive()
             .map(|s| s.map(|s| *s))
@@ -139,10 +156,13 @@ impl Link {
     /// every one taken has its sample seen by the poll), so that a plan found by polling does not
     /// leave a notification that would end the next blocking wait at once.
     pub fn spin_for_plan(&self, limit: Duration) -> bool {
-        let _ = self.ports.plan_listener.try_wait(|_| {});
+        let Some(ports) = self.ports.as_ref() else {
+            return false;
+        };
+        let _ = ports.plan_listener.try_wait(|_| {});
         let start = std::time::Instant::now();
         loop {
-            if self.ports.plan_subscriber.has_samples().unwrap_or(false) {
+            if ports.plan_subscriber.has_samples().unwrap_or(false) {
                 return true;
             }
             if start.elapsed() >= limit {
@@ -158,7 +178,7 @@ impl Link {
     /// a socket receive timeout, rounded up to the kernel's tick, far too coarse to pace 1 ms
     /// steps; `ppoll` sleeps on a high-resolution timer.
     pub fn wait_plan_event(&self, timeout: Duration) -> Result<(), String> {
-        let listener = &self.ports.plan_listener;
+        let listener = &self.ports()?.plan_listener;
         // SAFETY: the descriptor stays open as long as the listener, which outlives this call.
         let fd = unsafe { listener.file_descriptor().native_handle() };
         let mut pfd = libc::pollfd {

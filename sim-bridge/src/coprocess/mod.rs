@@ -157,8 +157,8 @@ impl CoprocessOptions {
 }
 
 /// The controller over iceoryx2, as a child of the bridge or attached: the plan source of both
-/// clock modes. Dropping it ends the child first (so it can release its side), then closes the
-/// bridge's ports and node.
+/// clock modes. Dropping it ends the session first (closes the bridge's ports, so that a
+/// controller asked to stop exits at once), then the child, then drops the node.
 pub struct Coprocess {
     // Declared first, so it is terminated (in `Drop`) before the link's node goes away.
     child: Option<ControllerProcess>,
@@ -286,8 +286,10 @@ impl Coprocess {
         Ok(())
     }
 
-    /// Ends the child (if any) and returns how it ended; the link closes when `self` drops.
+    /// Ends the session (closes the bridge's ports: the controller sees its robot side gone),
+    /// then the child (if any), and returns how it ended; the node goes when `self` drops.
     pub fn shutdown(&mut self) -> Option<ControllerExit> {
+        self.link.end_session();
         self.child.as_mut()?.terminate()
     }
 
@@ -324,7 +326,9 @@ impl Coprocess {
 
 impl Drop for Coprocess {
     fn drop(&mut self) {
-        // The child first: the link (declared after it) is dropped after this body.
+        // The session first (a child asked to stop then exits at once), then the child; the
+        // link's node (declared after it) is dropped after this body.
+        self.link.end_session();
         if let Some(c) = self.child.as_mut() {
             c.terminate();
         }

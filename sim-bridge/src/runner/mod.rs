@@ -454,8 +454,10 @@ impl<'a> Closed<'a> {
     }
 
     /// One 1 ms step executing `plan`, logged; applies the plan's contact event at the instant
-    /// the step reaches.
+    /// the step reaches. The log's velocity reference is the one the plan tracks (a live command
+    /// may have overridden the scenario's `vel_ref`); before the first plan, the scenario's.
     fn step(&mut self, plan: &Plan, vel_ref: [f64; 2]) {
+        let vel_ref = if plan.len > 0 { plan.vel_ref } else { vel_ref };
         let sim = &mut self.sim;
         let t = sim.t();
         let (com_pos, com_vel) = (sim.com_pos(), sim.com_vel());

@@ -8,8 +8,9 @@
 //! count of its final line, the soak's check) and its process id (its resident memory). A
 //! [`Watch`] raises the session's stop flag when the child ends, so that no wait outlives it.
 //!
-//! Closing ([`Session::close`]) ends the child first (SIGTERM, reaped), then drops the link, whose
-//! node is the prefix's last: the prefix's last file goes with it.
+//! Closing ([`Session::close`]) ends the bridge's session (its ports), then the child (SIGTERM,
+//! reaped), then drops the link, whose node is the prefix's last: the prefix's last file goes
+//! with it.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -99,13 +100,18 @@ impl Session {
         self.watch.ended()
     }
 
-    /// Ends the controller (SIGTERM, reaped) and closes the link; returns how the controller
-    /// ended and its log file.
+    /// Ends the bridge's session (its ports closed: the controller's controlled stop ends at
+    /// once), then the controller (SIGTERM, reaped), and closes the link; returns how the
+    /// controller ended and its log file.
     pub fn close(self) -> (Option<ControllerExit>, PathBuf) {
         let Session {
-            cp, mut ctl, watch, ..
+            mut cp,
+            mut ctl,
+            watch,
+            ..
         } = self;
         drop(watch);
+        cp.shutdown();
         let exit = ctl.proc.terminate();
         drop(cp);
         (exit, ctl.log.clone())
