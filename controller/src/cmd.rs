@@ -54,7 +54,7 @@ pub struct CmdArgs {
     now: bool,
     /// Send one velocity command and exit (the controller holds it until its
     /// runtime.command_timeout_ms).
-    #[arg(long, requires = "vel", conflicts_with = "for_s")]
+    #[arg(long, conflicts_with_all = ["release", "stop", "for_s"])]
     once: bool,
     /// Commands per second while repeating.
     #[arg(long, value_name = "HZ", default_value_t = 20.0, value_parser = rate)]

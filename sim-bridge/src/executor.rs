@@ -14,13 +14,22 @@
 //!   at `k = 0` would only hold the DCM error constant);
 //! - contact events happen at sample instants `j ≥ 1` and take sample `j`'s contact flags (sample 0
 //!   is the state the plan starts from);
-//! - past the last sample the last sample's contacts are kept and the CoP is commanded at the
-//!   centre of the support (a safe stand);
+//! - past the last sample (and before the first plan) the last sample's contacts are kept and
+//!   the robot stands on its own, as a robot's low-level balance does when its planner is silent
+//!   (a controller that exited, crashed or stalls): the CoP steers the DCM to the centre of the
+//!   support `c`, `p_cmd = ξ + (k_s/ω)(ξ − c)`, so that `ξ − c` decays as `e^{−k_s t}`
+//!   ([`STAND_GAIN_PER_S`]; the simulator keeps the CoP inside the support). A CoP held at `c`
+//!   would let a CoM left off the centre run away;
 //! - a swinging foot heads for its landing position in the plan: its first entry in
 //!   `plan.footsteps()`, else its position in the plan's last sample.
 
 use controller::config::RobotConfig;
 use shared_types::{Foot, Plan, PlanInput, PlanSample};
+
+/// `k_s` of the stand past a plan's end (1/s): the DCM reaches the centre of the support with
+/// the time constant `1/k_s`, slower than the pendulum's own `1/ω`, so that the CoP seldom
+/// saturates at the support's edge.
+pub const STAND_GAIN_PER_S: f64 = 2.0;
 
 /// Tolerance when deciding which interval an instant falls in, in units of the plan period.
 const T_EPS: f64 = 1e-9;
@@ -126,7 +135,11 @@ impl Executor {
         support_centre: [f64; 2],
     ) -> [f64; 2] {
         let Some(ps) = self.planned_at(plan, t) else {
-            return support_centre;
+            let k = STAND_GAIN_PER_S / self.omega;
+            return [0, 1].map(|i| {
+                let xi = com_pos[i] + com_vel[i] / self.omega;
+                xi + k * (xi - support_centre[i])
+            });
         };
         if self.dcm_gain == 0.0 {
             return ps.cop;

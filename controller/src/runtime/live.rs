@@ -25,12 +25,23 @@ pub(super) struct StopState {
 }
 
 impl Runtime {
-    /// Drains the velocity command subscriber into the command state.
+    /// Drains the velocity command subscriber into the command state, and its counters into
+    /// the telemetry (published with the next tick, or the idle heartbeat).
     pub(super) fn take_commands(&mut self) {
         match self.ports.take_commands() {
             Ok(d) if d.received > 0 => self.cmd.take(&d, Instant::now()),
-            Ok(_) => {}
-            Err(e) => self.c.ipc_error(e),
+            Ok(_) => return,
+            Err(e) => return self.c.ipc_error(e),
+        }
+        let t = &mut self.c.telemetry;
+        let (received, clamped, timeouts, sent_ns) = self.cmd.counts();
+        t.commands_received = received;
+        t.commands_clamped = clamped;
+        t.command_timeouts = timeouts;
+        t.last_command_sent_ns = sent_ns;
+        if self.cmd.stop() != StopRequest::None {
+            t.vel_ref = [0.0; 2];
+            t.vel_source = VelocitySource::Stopping;
         }
     }
 
@@ -56,11 +67,7 @@ impl Runtime {
         let t = &mut self.c.telemetry;
         t.vel_ref = self.cmd.clamped(state.vel_ref);
         t.vel_source = source;
-        let (received, clamped, timeouts, sent_ns) = self.cmd.counts();
-        t.commands_received = received;
-        t.commands_clamped = clamped;
-        t.command_timeouts = timeouts;
-        t.last_command_sent_ns = sent_ns;
+        t.command_timeouts = self.cmd.counts().2;
         let rest = out.published_status.is_some()
             && out.rejected.is_none()
             && at_rest(state, out.footsteps);
@@ -74,8 +81,10 @@ impl Runtime {
             info!("stop: a second signal: exiting at once");
             return false;
         }
-        if signals == 1 {
+        if signals == 1 && self.cmd.stop() == StopRequest::None {
             self.cmd.request_stop(StopRequest::Controlled);
+            self.c.telemetry.vel_ref = [0.0; 2];
+            self.c.telemetry.vel_source = VelocitySource::Stopping;
         }
         match self.cmd.stop() {
             StopRequest::None => true,
