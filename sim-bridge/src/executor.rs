@@ -358,10 +358,17 @@ mod tests {
             [0.5, 0.5],
         );
         assert_eq!(p0, [0.0, 0.0]);
-        assert_eq!(
-            e.command(&plan, 1.3, [0.01, 0.0], [0.0, 0.0], [0.5, 0.5]),
-            [0.5, 0.5]
-        );
+        // Past the end: the CoP steers the DCM to the support centre c, p = ξ + (k_s/ω)(ξ − c),
+        // so ξ̇ = ω(ξ − p) = −k_s(ξ − c).
+        let (com, vel, c) = ([0.01, 0.0], [0.02, -0.01], [0.5, 0.5]);
+        let p = e.command(&plan, 1.3, com, vel, c);
+        for i in 0..2 {
+            let xi = com[i] + vel[i] / w;
+            assert!((p[i] - (xi + STAND_GAIN_PER_S / w * (xi - c[i]))).abs() < 1e-12);
+            assert!((w * (xi - p[i]) + STAND_GAIN_PER_S * (xi - c[i])).abs() < 1e-12);
+        }
+        // At rest over the centre: the CoP stays there.
+        assert_eq!(e.command(&plan, 1.3, c, [0.0; 2], c), c);
     }
 
     #[test]

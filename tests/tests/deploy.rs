@@ -121,6 +121,16 @@ fn install_stages_every_file_in_its_place_and_the_configuration_agrees_with_the_
     let rtprio: i32 = unit_value(&controller_unit, "LimitRTPRIO").parse().unwrap();
     assert_eq!(rtprio, 71, "the watchdog's priority");
     assert_eq!(unit_value(&controller_unit, "LimitMEMLOCK"), "infinity");
+    // systemd waits longer than the controlled stop may take before it kills the controller.
+    let stop_s: f64 = unit_value(&controller_unit, "TimeoutStopSec")
+        .trim_end_matches('s')
+        .parse()
+        .unwrap();
+    assert!(
+        stop_s >= cfg.runtime.stop_timeout_s + 2.0 * cfg.runtime.wait_timeout_ms * 1e-3,
+        "TimeoutStopSec={stop_s}s, runtime.stop_timeout_s = {}",
+        cfg.runtime.stop_timeout_s
+    );
     for unit in [&controller_unit, &bridge_unit] {
         let pinned = cpus(&unit_value(unit, "CPUAffinity"));
         assert!(

@@ -201,13 +201,16 @@ const CHUNK_OVERHEAD: u64 = 256;
 /// Allowance for the services' management segments, the event services and the nodes (bytes).
 const MANAGEMENT: u64 = 256 * 1024;
 
-/// The bytes of `/dev/shm` the five services of one controller and its robot side take: every
+/// The bytes of `/dev/shm` the six services of one controller and its robot side take (with
+/// every velocity command publisher there may be): every
 /// publisher's data segment holds `max_subscribers × (subscriber buffer + borrowed samples) +
 /// loaned samples` samples (iceoryx2's rule, with its default settings, which the protocol
 /// keeps but for the buffer and the publisher counts), plus an allowance for the management
 /// segments, the event services and the nodes.
 pub fn shm_estimate() -> u64 {
-    use shared_types::services::{PLAN_PUBLISHERS, STATE_PUBLISHERS, SUBSCRIBER_BUFFER};
+    use shared_types::services::{
+        COMMAND_PUBLISHERS, PLAN_PUBLISHERS, STATE_PUBLISHERS, SUBSCRIBER_BUFFER,
+    };
     let d = iceoryx2::config::Config::default()
         .defaults
         .publish_subscribe;
@@ -219,5 +222,6 @@ pub fn shm_estimate() -> u64 {
     segment(size_of::<Plan>(), PLAN_PUBLISHERS)
         + segment(size_of::<RobotState>(), STATE_PUBLISHERS)
         + segment(size_of::<Telemetry>(), 1)
+        + segment(size_of::<shared_types::VelocityCommand>(), COMMAND_PUBLISHERS)
         + MANAGEMENT
 }
