@@ -222,6 +222,9 @@ pub fn shm_estimate() -> u64 {
     segment(size_of::<Plan>(), PLAN_PUBLISHERS)
         + segment(size_of::<RobotState>(), STATE_PUBLISHERS)
         + segment(size_of::<Telemetry>(), 1)
-        + segment(size_of::<shared_types::VelocityCommand>(), COMMAND_PUBLISHERS)
+        + segment(
+            size_of::<shared_types::VelocityCommand>(),
+            COMMAND_PUBLISHERS,
+        )
         + MANAGEMENT
 }
