@@ -16,6 +16,9 @@
 //! - [`rt`]: mlockall, SCHED_FIFO and CPU affinity, with warnings when not permitted;
 //! - [`check_rt`]: `controller check-rt`, whether this machine grants what `[runtime]` asks;
 //! - [`logging`]: `tracing` with `RUST_LOG` and a non-blocking writer thread.
+//!
+//! [`progress`]: the progress line of long commands on a terminal (`controller bench`, the
+//! bridge's runs).
 
 // Per-axis loops over `[f64; 2]` arrays read best with an index.
 #![allow(clippy::needless_range_loop)]
@@ -27,6 +30,7 @@ pub mod ipc;
 pub mod logging;
 pub mod model;
 pub mod mpc;
+pub mod progress;
 pub mod rt;
 pub mod runtime;
 pub mod session;

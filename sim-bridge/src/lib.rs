@@ -9,6 +9,7 @@
 //!   [`RealtimeLink`] trait (realtime) the controller plugs into.
 //! - [`report`]: `summary.json`, `log.csv`, `plans.csv` and the plots.
 //! - [`in_process`]: the controller running in this process (lockstep only, deterministic).
+//! - [`progress`]: the progress line of a run on a terminal.
 //! - [`coprocess`]: the controller as another process over iceoryx2 (the default), started as a
 //!   child or attached to.
 //! - [`sweep`]: `sim-bridge sweep`, the robustness sweep (pushes and walks, in process) and the
@@ -23,6 +24,7 @@ use std::path::Path;
 pub mod coprocess;
 pub mod executor;
 pub mod in_process;
+pub mod progress;
 pub mod report;
 pub mod runner;
 pub mod scenario;

@@ -32,6 +32,7 @@ use sim_bridge::coprocess::{
     default_controller_bin, unique_prefix, ControllerCommand, Coprocess, CoprocessError,
     CoprocessOptions, IpcNames, SPIN_PRIORITY,
 };
+use sim_bridge::progress::RunWatch;
 use sim_bridge::report::{self, ControllerExit, Summary};
 use sim_bridge::runner::{self, RunError, RunLog};
 use sim_bridge::scenario::{Backend, Clock, Scenario};
@@ -308,7 +309,7 @@ impl Args {
 
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
+        .with_writer(controller::progress::LogWriter)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
@@ -442,7 +443,12 @@ fn run_in_process(
         }
     };
     source.set_cancel_token(cancel.clone());
-    Ok(runner::run_lockstep_until(scenario, &mut source, stop))
+    let (_bar, watch) = RunWatch::for_scenario(scenario);
+    Ok(runner::run_lockstep_until(
+        scenario,
+        &mut watch.watch(&mut source),
+        stop,
+    ))
 }
 
 /// The run with the controller in another process (started as a child, or attached to), then
@@ -475,10 +481,12 @@ fn run_coprocess(
             Err(e) => eprintln!("sim-bridge: warning: {e}"),
         }
     }
+    let (bar, watch) = RunWatch::for_scenario(scenario);
     let log = match scenario.clock {
-        Clock::Lockstep => runner::run_lockstep_until(scenario, &mut cp, stop),
-        Clock::Realtime => runner::run_realtime(scenario, &mut cp, stop),
+        Clock::Lockstep => runner::run_lockstep_until(scenario, &mut watch.watch(&mut cp), stop),
+        Clock::Realtime => runner::run_realtime(scenario, &mut watch.watch(&mut cp), stop),
     };
+    drop((watch, bar));
     // End the child before writing (the outputs record how it ended).
     let exit = cp.shutdown();
     drop(cp);

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use controller::config::ControllerConfig;
+use controller::progress::Progress;
 use miqp::instance::{self, Instance};
 use miqp::{BranchAndBound, NodeSolver, Settings, UpdateError};
 
@@ -166,13 +167,15 @@ fn solve_scenario(
     sc: Loaded,
     solver: Settings,
     settings: &SolverSettings,
+    progress: &Progress,
 ) -> Result<ScenarioRecord, BenchError> {
-    eprintln!(
+    progress.note(&format!(
         "bench: {} ({} instances, {})",
         sc.name,
         sc.files.len(),
         sc.dir.display()
-    );
+    ));
+    progress.set_message(sc.name.clone());
     let started = Instant::now();
     let mut ticks = Vec::with_capacity(sc.files.len());
     // Warm: one solver for the whole run, as in the controller (it keeps what it learnt on the
@@ -193,12 +196,13 @@ fn solve_scenario(
             cold,
             warm,
         });
+        progress.inc(1);
     }
-    eprintln!(
+    progress.note(&format!(
         "bench: {} done in {:.1} s",
         sc.name,
         started.elapsed().as_secs_f64()
-    );
+    ));
     Ok(ScenarioRecord {
         name: sc.name,
         ticks,
@@ -206,7 +210,8 @@ fn solve_scenario(
 }
 
 /// Reads the config and every instance, then solves each instance cold and warm. Progress goes
-/// to stderr (one line per scenario).
+/// to stderr: a line per scenario started and done, and on a terminal a progress line of the
+/// instances solved.
 pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     let config = &opts.config;
     let mut cfg =
@@ -228,10 +233,13 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport, BenchError> {
     let solver = cfg.solver.settings();
     let loaded = load_all(&opts.dirs)?;
     let meta = Meta::collect(settings.threads);
+    let total = loaded.iter().map(|l| l.files.len() as u64).sum();
+    let progress = Progress::new(total, "bench: ticks solved");
     let scenarios = loaded
         .into_iter()
-        .map(|sc| solve_scenario(sc, solver, &settings))
+        .map(|sc| solve_scenario(sc, solver, &settings, &progress))
         .collect::<Result<Vec<_>, _>>()?;
+    drop(progress);
     Ok(report(
         meta,
         config_label(&opts.config),
