@@ -128,6 +128,11 @@ impl ProgressLine {
     pub fn position(&self) -> u64 {
         self.bar.position()
     }
+
+    /// Units in all.
+    pub fn length(&self) -> u64 {
+        self.bar.length().unwrap_or(0)
+    }
 }
 
 impl Drop for Progress {

@@ -24,7 +24,9 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use controller::config::{ConfigError, Override, Role};
+use controller::progress::Progress;
 
+use crate::progress::RunWatch;
 use crate::report as run_report;
 use crate::runner;
 use crate::scenario::{Clock, Scenario};
@@ -148,16 +150,23 @@ pub fn stress(opts: &StressOptions, stop: &Arc<AtomicBool>) -> Result<StressRepo
         error,
     })?;
     let mut results = Vec::with_capacity(rows.len());
+    let bar = if opts.progress {
+        Progress::new(rows.len() as u64, "stress: rows")
+    } else {
+        Progress::hidden(rows.len() as u64)
+    };
     for spec in &rows {
         if stop.load(Ordering::Relaxed) {
             break;
         }
-        let r = run_row(opts, spec, &settings, stop);
+        let r = run_row(opts, spec, &settings, stop, &bar);
         if opts.progress {
-            eprintln!("{}", report::progress_line(&r));
+            bar.note(&report::progress_line(&r));
         }
+        bar.inc(1);
         results.push(r);
     }
+    drop(bar);
     let report = StressReport::new(opts, &base, settings, results, start.elapsed(), load);
     report::write(&opts.out, &report)?;
     Ok(report)
@@ -174,19 +183,20 @@ fn child_sets(opts: &StressOptions, spec: &RowSpec) -> Vec<String> {
         .collect()
 }
 
-/// Runs one row; every failure is recorded in its result.
+/// Runs one row, its progress the message of `bar`; every failure is recorded in its result.
 fn run_row(
     opts: &StressOptions,
     spec: &RowSpec,
     settings: &matrix::Settings,
     stop: &Arc<AtomicBool>,
+    bar: &Progress,
 ) -> RowResult {
     let mut result = RowResult::new(spec);
     if spec.stress_ng && !proc::on_path("stress-ng") {
         result.skipped = Some("skipped: stress-ng not installed".into());
         return result;
     }
-    match run_row_inner(opts, spec, settings, stop, &mut result) {
+    match run_row_inner(opts, spec, settings, stop, &mut result, bar) {
         Ok(()) => {}
         Err(e) => result.error = Some(e),
     }
@@ -200,6 +210,7 @@ fn run_row_inner(
     settings: &matrix::Settings,
     stop: &Arc<AtomicBool>,
     result: &mut RowResult,
+    bar: &Progress,
 ) -> Result<(), String> {
     let mut sets = opts.overrides.clone();
     for s in &spec.sets {
@@ -233,7 +244,15 @@ fn run_row_inner(
         &dir.join("controller.log"),
         stop,
     )?;
-    let (ran, record, session) = run_realtime_row(opts, spec, &scenario, session);
+    let watch = RunWatch::new(
+        bar.line(),
+        bar.is_shown(),
+        scenario.duration_s,
+        scenario.controller.solver.deadline_ms / 1000.0,
+        Some(&spec.name),
+    );
+    let (ran, record, session) = run_realtime_row(opts, spec, &scenario, session, &watch);
+    drop(watch);
     let ended = session.controller_ended();
     let interrupted = stop.load(Ordering::Relaxed);
     let (exit, _) = session.close();
@@ -266,6 +285,7 @@ fn run_realtime_row(
     spec: &RowSpec,
     scenario: &Scenario,
     mut session: Session,
+    watch: &RunWatch,
 ) -> (
     Result<runner::RunLog, runner::RunError>,
     LinkRecord,
@@ -276,7 +296,7 @@ fn run_realtime_row(
         .map(|p| runner::set_fifo_priority(p).map_err(|e| eprintln!("sim-bridge stress: {e}")));
     let stop = session.stop.clone();
     let mut link = FaultLink::new(&mut session.cp, spec.state_fault);
-    let ran = runner::run_realtime(scenario, &mut link, &stop);
+    let ran = runner::run_realtime(scenario, &mut watch.watch(&mut link), &stop);
     let record = link.record.clone();
     drop(link);
     if matches!(fifo, Some(Ok(()))) {

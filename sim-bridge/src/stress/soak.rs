@@ -36,6 +36,7 @@ use super::session::Session;
 use super::StressError;
 use crate::coprocess::Coprocess;
 use crate::report as run_report;
+use crate::progress::RunWatch;
 use crate::runner::{self, PlanSource, PlanSourceError, RunLog};
 use crate::scenario::{Push, Scenario, VelocityStep};
 use crate::sweep::meta::Meta;
@@ -440,7 +441,9 @@ pub fn soak(opts: &SoakOptions, stop: &Arc<AtomicBool>) -> Result<SoakReport, St
         samples: Vec::with_capacity(64),
     };
     let session_stop = session.stop.clone();
-    let ran = runner::run_lockstep_until(&scenario, &mut source, &session_stop);
+    let (bar, watch) = RunWatch::for_scenario(&scenario);
+    let ran = runner::run_lockstep_until(&scenario, &mut watch.watch(&mut source), &session_stop);
+    drop((watch, bar));
     let samples = std::mem::take(&mut source.samples);
     let ended = session.controller_ended();
     let (exit, _) = session.close();

@@ -46,24 +46,44 @@ pub fn search_settings(quick: bool) -> SearchSettings {
     }
 }
 
-/// One line on stderr per finished case.
+/// One line on stderr per finished case, above a progress line of the cases done on a terminal.
 struct Progress {
     on: bool,
     done: AtomicUsize,
-    total: usize,
+    bar: controller::progress::Progress,
     start: Instant,
 }
 
 impl Progress {
+    fn new(on: bool, total: usize) -> Progress {
+        let total = total as u64;
+        Progress {
+            on,
+            done: AtomicUsize::new(0),
+            bar: if on {
+                controller::progress::Progress::new(total, "sweep: cases")
+            } else {
+                controller::progress::Progress::hidden(total)
+            },
+            start: Instant::now(),
+        }
+    }
+
     fn case(&self, name: &str, what: &str) {
         if self.on {
             let k = self.done.fetch_add(1, Ordering::Relaxed) + 1;
-            eprintln!(
+            self.bar.inc(1);
+            self.bar.note(&format!(
                 "sweep: [{k}/{}] {name}: {what} ({:.0} s)",
-                self.total,
+                self.total(),
                 self.start.elapsed().as_secs_f64()
-            );
+            ));
+            self.bar.set_message(format!("last: {name}"));
         }
+    }
+
+    fn total(&self) -> u64 {
+        self.bar.line().length()
     }
 
     fn push(&self, c: &PushCase) {
@@ -380,12 +400,7 @@ pub(super) fn run_all(ctx: &Context, opts: &SweepOptions) -> SweepReport {
     );
     tasks.extend(walks.iter().map(Task::Walk));
     let walking_pushes = if quick { 0 } else { 12 };
-    let progress = Progress {
-        on: opts.progress,
-        done: AtomicUsize::new(0),
-        total: tasks.len() + walking_pushes,
-        start: Instant::now(),
-    };
+    let progress = Progress::new(opts.progress, tasks.len() + walking_pushes);
     let t = targets(ctx);
     let done = pool(opts.jobs, &tasks, |task| match *task {
         Task::Reference => {
