@@ -125,7 +125,19 @@ impl Executor {
         com_vel: [f64; 2],
         support_centre: [f64; 2],
     ) -> [f64; 2] {
-        let Some(ps) = self.planned_at(plan, t) else {
+        self.command_from(self.planned_at(plan, t), com_pos, com_vel, support_centre)
+    }
+
+    /// [`Executor::command`] from the planned state at that instant (`None`: past the plan's end,
+    /// the CoP at the support centre).
+    pub fn command_from(
+        &self,
+        planned: Option<PlannedState>,
+        com_pos: [f64; 2],
+        com_vel: [f64; 2],
+        support_centre: [f64; 2],
+    ) -> [f64; 2] {
+        let Some(ps) = planned else {
             return support_centre;
         };
         if self.dcm_gain == 0.0 {

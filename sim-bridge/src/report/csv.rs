@@ -8,7 +8,8 @@ use std::path::Path;
 use super::{io_err, ipc_us};
 use crate::runner::{RunError, RunLog};
 
-/// Writes `log.csv` (one row per 1 ms step).
+/// Writes `log.csv` (one row per 1 ms step). New columns go at the end (scripts read older
+/// files by column name); `cop_plan_*` are empty when no planned state covers the step.
 pub fn write_csv(path: &Path, log: &RunLog) -> Result<(), RunError> {
     let mut w = BufWriter::new(File::create(path).map_err(io_err(path))?);
     let mut write = || -> std::io::Result<()> {
@@ -16,13 +17,21 @@ pub fn write_csv(path: &Path, log: &RunLog) -> Result<(), RunError> {
             w,
             "t,com_x,com_y,com_vx,com_vy,cop_x,cop_y,cop_cmd_x,cop_cmd_y,left_x,left_y,\
              left_contact,right_x,right_y,right_contact,force_x,force_y,vel_ref_x,vel_ref_y,\
-             plan_seq,plan_status"
+             plan_seq,plan_status,cop_plan_x,cop_plan_y"
         )?;
+        let mut plan_cop = String::with_capacity(32);
         for r in &log.rows {
+            plan_cop.clear();
+            if let Some(p) = r.cop_plan {
+                use std::fmt::Write as _;
+                let _ = write!(plan_cop, "{:.7},{:.7}", p[0], p[1]);
+            } else {
+                plan_cop.push(',');
+            }
             writeln!(
                 w,
                 "{:.3},{:.7},{:.7},{:.7},{:.7},{:.7},{:.7},{:.7},{:.7},{:.7},{:.7},{},{:.7},{:.7},\
-                 {},{:.4},{:.4},{:.4},{:.4},{},{}",
+                 {},{:.4},{:.4},{:.4},{:.4},{},{},{}",
                 r.t,
                 r.com_pos[0],
                 r.com_pos[1],
@@ -43,7 +52,8 @@ pub fn write_csv(path: &Path, log: &RunLog) -> Result<(), RunError> {
                 r.vel_ref[0],
                 r.vel_ref[1],
                 r.plan_seq,
-                r.plan_status.name()
+                r.plan_status.name(),
+                plan_cop
             )?;
         }
         w.flush()

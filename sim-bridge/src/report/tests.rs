@@ -12,6 +12,7 @@ fn row(t: f64, vx: f64, feet: [[f64; 2]; 2], contact: [bool; 2]) -> LogRow {
         com_vel: [vx, 0.0],
         cop: [0.0; 2],
         cop_cmd: [0.0; 2],
+        cop_plan: None,
         feet,
         contact,
         force: [0.0; 2],
@@ -76,6 +77,7 @@ fn synthetic_log() -> RunLog {
     step_late_us[5] = 1500.0;
     step_late_us[6] = 500.0;
     RunLog {
+        planned_footsteps: Vec::new(),
         rows,
         ticks,
         touchdowns: vec![Touchdown {
@@ -205,7 +207,11 @@ fn summary_of_a_synthetic_run() {
 /// both plots (none without the `plots` feature).
 #[test]
 fn files_of_a_synthetic_run() {
-    let log = synthetic_log();
+    let mut log = synthetic_log();
+    // A planned CoP from the 100th step on (none before: the robot stood with no plan).
+    for r in log.rows.iter_mut().skip(100) {
+        r.cop_plan = Some([r.t * 0.01, -0.02]);
+    }
     let s = summarize("synthetic", &log);
     let dir = std::env::temp_dir().join(format!("sim-bridge-report-{}", std::process::id()));
     write_all(&dir, &log, &s).unwrap();
@@ -251,9 +257,19 @@ fn files_of_a_synthetic_run() {
     let csv = std::fs::read_to_string(dir.join("log.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), 3001);
-    assert_eq!(lines[0].split(',').count(), 21);
+    // The columns of before the planned CoP, in their order, then the new ones at the end.
+    assert!(lines[0].starts_with(
+        "t,com_x,com_y,com_vx,com_vy,cop_x,cop_y,cop_cmd_x,cop_cmd_y,left_x,left_y,\
+         left_contact,right_x,right_y,right_contact,force_x,force_y,vel_ref_x,vel_ref_y,\
+         plan_seq,plan_status,"
+    ));
+    assert!(lines[0].ends_with(",plan_status,cop_plan_x,cop_plan_y"));
+    assert_eq!(lines[0].split(',').count(), 23);
+    assert!(lines.iter().all(|l| l.split(',').count() == 23));
     assert_eq!(lines[1600].split(',').nth(11), Some("0"));
-    assert!(lines[1600].ends_with(",0,optimal"));
+    assert!(lines[1601].ends_with(",0,optimal,0.0160000,-0.0200000"));
+    assert!(lines[100].ends_with(",0,optimal,,"), "{}", lines[100]);
+    assert!(lines[101].ends_with(",0,optimal,0.0010000,-0.0200000"));
     let plans = std::fs::read_to_string(dir.join("plans.csv")).unwrap();
     let lines: Vec<&str> = plans.lines().collect();
     assert_eq!(lines.len(), 31);

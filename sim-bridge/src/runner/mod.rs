@@ -37,7 +37,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use controller::config::ConfigError;
-use shared_types::{Foot, Plan, PlanStatus, RobotState, Telemetry, MAX_FOOTSTEPS, MAX_PREVIEW};
+use shared_types::{
+    Foot, Footstep, Plan, PlanStatus, RobotState, Telemetry, MAX_FOOTSTEPS, MAX_PREVIEW,
+};
 
 use crate::executor::Executor;
 use crate::scenario::{Backend, Clock, Scenario};
@@ -204,6 +206,9 @@ pub struct LogRow {
     pub cop: [f64; 2],
     /// Commanded CoP (m).
     pub cop_cmd: [f64; 2],
+    /// The plan's CoP at `t` (m), before the DCM feedback: `None` when no planned state covers
+    /// `t` (before the first plan, past the end of the plan executed).
+    pub cop_plan: Option<[f64; 2]>,
     /// Sole centres, indexed by [`Foot`] (m).
     pub feet: [[f64; 2]; 2],
     /// Contact flags, indexed by [`Foot`].
@@ -329,6 +334,9 @@ pub struct RunLog {
     pub ticks: Vec<TickRecord>,
     /// Every touchdown, in order.
     pub touchdowns: Vec<Touchdown>,
+    /// The footsteps of the last plan adopted that land after the end of the run (planned, never
+    /// executed), in the plan's order.
+    pub planned_footsteps: Vec<Footstep>,
     /// Sole centres at the start, indexed by [`Foot`] (m).
     pub initial_feet: [[f64; 2]; 2],
     /// Half-size of the sole along x and y (m).
@@ -397,6 +405,7 @@ impl<'a> Closed<'a> {
             rows: Vec::with_capacity(total_steps as usize),
             ticks: Vec::with_capacity((total_steps / steps_per_tick + 1) as usize),
             touchdowns: Vec::new(),
+            planned_footsteps: Vec::with_capacity(MAX_FOOTSTEPS),
             initial_feet: scenario.initial.feet,
             foot_half: robot.foot_half(),
             fall_time_s: sim.fall_time(),
@@ -447,6 +456,9 @@ impl<'a> Closed<'a> {
     }
 
     fn adopt(&mut self, plan: &Plan) {
+        // Within the capacity reserved: no allocation in the loop.
+        self.log.planned_footsteps.clear();
+        self.log.planned_footsteps.extend_from_slice(plan.footsteps());
         for foot in [Foot::Left, Foot::Right] {
             self.sim
                 .set_swing_target(foot, Executor::swing_target(plan, foot));
@@ -459,12 +471,13 @@ impl<'a> Closed<'a> {
         let sim = &mut self.sim;
         let t = sim.t();
         let (com_pos, com_vel) = (sim.com_pos(), sim.com_vel());
-        if Executor::interval(plan, t).is_none() {
+        let planned = self.exec.planned_at(plan, t);
+        if planned.is_none() {
             self.log.stand_steps += 1;
         }
         let cop_cmd = self
             .exec
-            .command(plan, t, com_pos, com_vel, sim.support_centre());
+            .command_from(planned, com_pos, com_vel, sim.support_centre());
         let force = self.scenario.force_at(t);
         let (lf, rf) = (sim.foot(Foot::Left), sim.foot(Foot::Right));
         let cop = sim.step(cop_cmd, force);
@@ -474,6 +487,7 @@ impl<'a> Closed<'a> {
             com_vel,
             cop,
             cop_cmd,
+            cop_plan: planned.map(|p| p.cop),
             feet: [lf.pos, rf.pos],
             contact: [lf.in_contact != 0, rf.in_contact != 0],
             force,
@@ -489,6 +503,8 @@ impl<'a> Closed<'a> {
     fn into_log(mut self) -> RunLog {
         self.log.fall_time_s = self.sim.fall_time();
         self.log.touchdowns = self.sim.touchdowns().to_vec();
+        let end = self.sim.t();
+        self.log.planned_footsteps.retain(|f| f.t > end + 1e-9);
         self.log.refused_liftoffs = self.sim.refused_liftoffs();
         self.log
     }

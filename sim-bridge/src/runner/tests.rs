@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::test_support::{scenario, StandSource};
+use shared_types::Footstep;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -291,4 +292,63 @@ fn realtime_rejects_plans_for_states_never_sent() {
     }
     let e = run_realtime(&scenario(0.3), &mut Liar, &AtomicBool::new(false)).unwrap_err();
     assert!(e.to_string().contains("never sent"), "{e}");
+}
+
+/// The first plan moves the CoM with a constant jerk over its first interval, the later ones are
+/// single samples (stand); every plan lists a footstep inside the run and one after its end.
+struct JerkThenStand(StandSource);
+
+impl PlanSource for JerkThenStand {
+    fn plan(&mut self, state: &RobotState, plan: &mut Plan) -> Result<(), PlanSourceError> {
+        self.0.plan(state, plan)?;
+        if state.seq == 0 {
+            plan.samples[1].jerk = [0.5, -0.3];
+        } else {
+            plan.len = 1;
+        }
+        plan.footsteps[0] = Footstep {
+            t: 0.15,
+            foot: Foot::Left,
+            pos: [0.1, 0.08],
+        };
+        plan.footsteps[1] = Footstep {
+            t: 0.5,
+            foot: Foot::Right,
+            pos: [0.3, -0.08],
+        };
+        plan.footstep_count = 2;
+        Ok(())
+    }
+}
+
+#[test]
+fn the_planned_cop_of_each_step_and_the_footsteps_left_unexecuted() {
+    let mut sc = scenario(0.3);
+    sc.pushes.clear();
+    let log = run_lockstep(&sc, &mut JerkThenStand(StandSource::new(0.1))).unwrap();
+    assert_eq!(log.rows.len(), 300);
+    let (zg, h0) = (
+        sc.robot.com_height_m / sc.robot.gravity_mps2,
+        log.rows[0].com_pos,
+    );
+    // Over the first interval, from rest: h = h0 + u τ³/6, ḧ = u τ, p = h − (z_c/g) ḧ.
+    for r in &log.rows[..100] {
+        let p = r.cop_plan.expect("a planned state");
+        for (i, u) in [0.5, -0.3].into_iter().enumerate() {
+            let want = h0[i] + u * r.t.powi(3) / 6.0 - zg * u * r.t;
+            assert!((p[i] - want).abs() < 1e-12, "t = {}: {p:?}", r.t);
+        }
+    }
+    // Single-sample plans: no planned state, a stand at the support centre.
+    assert!(log.rows[100..].iter().all(|r| r.cop_plan.is_none()));
+    assert_eq!(log.stand_steps, 200);
+    // Of the last plan's footsteps, the one after the end of the run is left.
+    assert_eq!(
+        log.planned_footsteps,
+        [Footstep {
+            t: 0.5,
+            foot: Foot::Right,
+            pos: [0.3, -0.08],
+        }]
+    );
 }

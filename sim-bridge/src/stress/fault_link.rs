@@ -234,6 +234,7 @@ mod tests {
 
     fn empty_log() -> RunLog {
         RunLog {
+            planned_footsteps: Vec::new(),
             rows: Vec::new(),
             ticks: Vec::new(),
             touchdowns: Vec::new(),

@@ -261,6 +261,7 @@ mod tests {
                     com_vel: v(t),
                     cop: [0.0; 2],
                     cop_cmd: [0.0; 2],
+                    cop_plan: None,
                     feet: [[0.0, 0.08], [0.0, -0.08]],
                     contact: c(t),
                     force: [0.0; 2],
@@ -271,6 +272,7 @@ mod tests {
             })
             .collect();
         RunLog {
+            planned_footsteps: Vec::new(),
             rows,
             ticks: Vec::new(),
             // Alternating, the right foot first.
