@@ -39,7 +39,11 @@ impl Progress {
     /// A bar of `total` units named `label`, the count done shown as `done/total`; shown only
     /// when stderr is a terminal and no other bar is shown.
     pub fn new(total: u64, label: &str) -> Progress {
-        Progress::styled(total, label, "{prefix} {pos}/{len} {msg} [{wide_bar}] {elapsed}")
+        Progress::styled(
+            total,
+            label,
+            "{prefix} {pos}/{len} {msg} [{wide_bar}] {elapsed}",
+        )
     }
 
     /// A bar like [`Progress::new`] without the count: the message says how far it is.

@@ -142,8 +142,10 @@ impl RunWatch {
 
     fn saw_state(&self, state: &RobotState, contacts: &mut Option<[bool; 2]>) {
         let c = &self.counters;
-        c.t_ms
-            .store((state.t * 1000.0).round().max(0.0) as u64, Ordering::Relaxed);
+        c.t_ms.store(
+            (state.t * 1000.0).round().max(0.0) as u64,
+            Ordering::Relaxed,
+        );
         let now = [state.feet[0].in_contact != 0, state.feet[1].in_contact != 0];
         if let Some(before) = *contacts {
             let landed = (0..2).filter(|&i| now[i] && !before[i]).count() as u64;
@@ -250,11 +252,18 @@ mod tests {
         let mut sc = scenario(0.6);
         sc.pushes.clear();
         let (bar, watch) = RunWatch::run_bar("test", sc.duration_s, 0.1);
-        assert!(!bar.is_shown(), "the test harness's stderr is not a terminal");
+        assert!(
+            !bar.is_shown(),
+            "the test harness's stderr is not a terminal"
+        );
         assert!(watch.thread.is_none());
         let mut stand = StandSource::new(0.1);
         stand.solve_us = vec![10, 150_000];
-        stand.status = vec![PlanStatus::Optimal, PlanStatus::Optimal, PlanStatus::Fallback];
+        stand.status = vec![
+            PlanStatus::Optimal,
+            PlanStatus::Optimal,
+            PlanStatus::Fallback,
+        ];
         let mut source = LiftOnce(stand);
         let log = run_lockstep(&sc, &mut watch.watch(&mut source)).unwrap();
         let (t_ms, steps, misses, fallbacks) = watch.counters().get();

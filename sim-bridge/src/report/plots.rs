@@ -22,6 +22,8 @@ const CMD_COLOUR: RGBColor = RGBColor(148, 103, 189);
 const REF_COLOUR: RGBColor = RGBColor(44, 160, 44);
 const REF_Y_COLOUR: RGBColor = RGBColor(150, 215, 150);
 const SUPPORT_COLOUR: RGBColor = RGBColor(150, 150, 150);
+const PLAN_COLOUR: RGBColor = RGBColor(23, 120, 90);
+const PLANNED_STEP_COLOUR: RGBColor = RGBColor(110, 110, 110);
 
 fn foot_colour(foot: Foot) -> RGBColor {
     match foot {
@@ -120,8 +122,30 @@ pub fn plot_top_view(path: &Path, log: &RunLog, title: &str) -> PlotResult {
             thin_out(&log.rows).map(|r| (r.cop[0], r.cop[1])),
             COP_COLOUR.stroke_width(2),
         ))?
-        .label("CoP (applied)")
+        .label("CoP executed (the simulator's)")
         .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], COP_COLOUR.stroke_width(3)));
+    for (k, (a, b)) in runs(&log.rows, |r| r.cop_plan.is_some())
+        .into_iter()
+        .enumerate()
+    {
+        let path: Vec<(f64, f64)> = thin_out(&log.rows)
+            .filter(|r| r.t >= a && r.t < b)
+            .filter_map(|r| r.cop_plan.map(|p| (p[0], p[1])))
+            .collect();
+        let s = chart.draw_series(DashedLineSeries::new(
+            path,
+            6,
+            4,
+            PLAN_COLOUR.stroke_width(2),
+        ))?;
+        if k == 0 {
+            s.label("CoP planned (dashed)").legend(|(x, y)| {
+                EmptyElement::at((x, y))
+                    + PathElement::new([(0, 0), (7, 0)], PLAN_COLOUR.stroke_width(3))
+                    + PathElement::new([(12, 0), (20, 0)], PLAN_COLOUR.stroke_width(3))
+            });
+        }
+    }
     chart
         .draw_series(LineSeries::new(
             thin_out(&log.rows).map(|r| (r.com_pos[0], r.com_pos[1])),
@@ -153,7 +177,7 @@ pub fn plot_top_view(path: &Path, log: &RunLog, title: &str) -> PlotResult {
 /// The x and y ranges of the top view: the CoM and CoP paths and every sole, padded.
 fn top_view_spans(log: &RunLog) -> (Span, Span) {
     let half = log.foot_half;
-    let mut feet: Vec<(Foot, [f64; 2])> = log.touchdowns.iter().map(|t| (t.foot, t.pos)).collect();
+    let mut feet: Vec<(Foot, [f64; 2])> = footprints(log).iter().map(|f| (f.foot, f.pos)).collect();
     feet.push((Foot::Left, log.initial_feet[0]));
     feet.push((Foot::Right, log.initial_feet[1]));
     let xs = log
@@ -178,27 +202,126 @@ fn top_view_spans(log: &RunLog) -> (Span, Span) {
     )
 }
 
-/// Footprints at touchdown, numbered in order, then the initial feet as outlines.
+/// A footprint of the top view: a touchdown, or a footstep of the last plan that the run did not
+/// reach.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Footprint {
+    /// 1 for the first touchdown; the planned footsteps go on from the last touchdown's number.
+    pub number: usize,
+    pub foot: Foot,
+    pub pos: [f64; 2],
+    pub executed: bool,
+}
+
+/// The touchdowns in order, then the planned footsteps left unexecuted, numbered on.
+pub(crate) fn footprints(log: &RunLog) -> Vec<Footprint> {
+    let done = log.touchdowns.iter().map(|t| (t.foot, t.pos, true));
+    let planned = log.planned_footsteps.iter().map(|f| (f.foot, f.pos, false));
+    done.chain(planned)
+        .enumerate()
+        .map(|(k, (foot, pos, executed))| Footprint {
+            number: k + 1,
+            foot,
+            pos,
+            executed,
+        })
+        .collect()
+}
+
+/// Font size of the footprint numbers (px).
+const LABEL_FONT: f64 = 26.0;
+
+/// Width of a footprint number's box (px): a 26 px digit is about 15 px wide.
+fn label_width(number: usize) -> i32 {
+    15 * number.to_string().len() as i32 + 8
+}
+
+/// Height of a footprint number's box (px).
+const LABEL_HEIGHT: i32 = 28;
+
+/// Pixel offsets that keep labels of widths `widths` centred at `anchors` (px) from overlapping:
+/// each label, in order, stays at its anchor if it overlaps no label placed before, else moves
+/// down or up by one label height at a time (alternating, up to 4 heights), else stays.
+pub(crate) fn spread_labels(
+    anchors: &[(i32, i32)],
+    widths: &[i32],
+    height: i32,
+) -> Vec<(i32, i32)> {
+    let mut placed: Vec<(i32, i32, i32)> = Vec::with_capacity(anchors.len());
+    let mut offsets = Vec::with_capacity(anchors.len());
+    for (&(x, y), &w) in anchors.iter().zip(widths) {
+        let free = |dy: i32| {
+            placed.iter().all(|&(px, py, pw)| {
+                (px - x).abs() * 2 >= pw + w || (py - (y + dy)).abs() >= height
+            })
+        };
+        let dy = [0, 1, -1, 2, -2, 3, -3, 4, -4]
+            .into_iter()
+            .map(|k| k * height)
+            .find(|&dy| free(dy))
+            .unwrap_or(0);
+        placed.push((x, y + dy, w));
+        offsets.push((0, dy));
+    }
+    offsets
+}
+
+/// Footprints at touchdown and the planned ones left (dashed), numbered in order without
+/// overlapping numbers, then the initial feet as outlines.
 fn draw_footprints<'a: 'b, 'b>(chart: &mut Chart<'a, 'b>, log: &RunLog) -> PlotResult {
     let half = log.foot_half;
-    for (k, td) in log.touchdowns.iter().enumerate() {
-        let c = foot_colour(td.foot);
-        chart.draw_series([
-            Rectangle::new(sole(td.pos, half), c.mix(0.18).filled()),
-            Rectangle::new(sole(td.pos, half), c.stroke_width(2)),
-        ])?;
-        chart.draw_series(std::iter::once(Text::new(
-            format!("{}", k + 1),
-            (td.pos[0], td.pos[1]),
-            ("sans-serif", 22)
-                .into_font()
-                .style(FontStyle::Bold)
-                .color(&c)
-                .pos(plotters::style::text_anchor::Pos::new(
-                    plotters::style::text_anchor::HPos::Center,
-                    plotters::style::text_anchor::VPos::Center,
-                )),
-        )))?;
+    let prints = footprints(log);
+    for f in &prints {
+        let c = foot_colour(f.foot);
+        let [lo, hi] = sole(f.pos, half);
+        if f.executed {
+            chart.draw_series([
+                Rectangle::new([lo, hi], c.mix(0.18).filled()),
+                Rectangle::new([lo, hi], c.stroke_width(2)),
+            ])?;
+        } else {
+            let outline = [lo, (hi.0, lo.1), hi, (lo.0, hi.1), lo];
+            chart.draw_series(DashedLineSeries::new(outline, 6, 4, c.stroke_width(2)))?;
+        }
+    }
+    let anchors: Vec<(i32, i32)> = prints
+        .iter()
+        .map(|f| chart.backend_coord(&(f.pos[0], f.pos[1])))
+        .collect();
+    let widths: Vec<i32> = prints.iter().map(|f| label_width(f.number)).collect();
+    let offsets = spread_labels(&anchors, &widths, LABEL_HEIGHT);
+    let centre = plotters::style::text_anchor::Pos::new(
+        plotters::style::text_anchor::HPos::Center,
+        plotters::style::text_anchor::VPos::Center,
+    );
+    for ((f, (dx, dy)), w) in prints.iter().zip(offsets).zip(&widths) {
+        let c = if f.executed {
+            foot_colour(f.foot)
+        } else {
+            PLANNED_STEP_COLOUR
+        };
+        let style = if f.executed {
+            FontStyle::Bold
+        } else {
+            FontStyle::Italic
+        };
+        let (hw, hh) = (w / 2, LABEL_HEIGHT / 2 - 1);
+        chart.draw_series(std::iter::once(
+            EmptyElement::at((f.pos[0], f.pos[1]))
+                + Rectangle::new(
+                    [(dx - hw, dy - hh), (dx + hw, dy + hh)],
+                    WHITE.mix(0.75).filled(),
+                )
+                + Text::new(
+                    f.number.to_string(),
+                    (dx, dy),
+                    ("sans-serif", LABEL_FONT)
+                        .into_font()
+                        .style(style)
+                        .color(&c)
+                        .pos(centre),
+                ),
+        ))?;
     }
     for foot in [Foot::Left, Foot::Right] {
         let c = foot_colour(foot);
@@ -219,6 +342,18 @@ fn draw_footprints<'a: 'b, 'b>(chart: &mut Chart<'a, 'b>, log: &RunLog) -> PlotR
         .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())?
         .label("initial feet: thick outline")
         .legend(|(x, y)| Rectangle::new([(x, y - 7), (x + 20, y + 7)], BLACK.stroke_width(3)));
+    if prints.iter().any(|f| !f.executed) {
+        chart
+            .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())?
+            .label("planned, not reached: dashed outline, grey number")
+            .legend(|(x, y)| {
+                EmptyElement::at((x, y))
+                    + PathElement::new([(0, -7), (8, -7)], PLANNED_STEP_COLOUR.stroke_width(2))
+                    + PathElement::new([(12, -7), (20, -7)], PLANNED_STEP_COLOUR.stroke_width(2))
+                    + PathElement::new([(0, 7), (8, 7)], PLANNED_STEP_COLOUR.stroke_width(2))
+                    + PathElement::new([(12, 7), (20, 7)], PLANNED_STEP_COLOUR.stroke_width(2))
+            });
+    }
     Ok(())
 }
 
@@ -406,25 +541,27 @@ fn mark_events<'a: 'b, 'b>(
 
 /// `timeseries.png`: stacked panels against time, legends in a column on the right.
 pub fn plot_timeseries(path: &Path, log: &RunLog, title: &str) -> PlotResult {
-    let root = BitMapBackend::new(path, (1400, 900)).into_drawing_area();
+    let root = BitMapBackend::new(path, (1400, 1100)).into_drawing_area();
     root.fill(&WHITE)?;
     let area = root.titled(title, ("sans-serif", 24))?;
     let (w, _) = area.dim_in_pixel();
-    let cells = area.split_by_breakpoints([w as i32 - LEGEND_WIDTH], [215, 430, 630, 715]);
+    let cells = area.split_by_breakpoints([w as i32 - LEGEND_WIDTH], [215, 430, 590, 790, 890]);
     // Row-major: (plot, legend) per panel.
     let panels: Vec<(&Panel<'_>, &Panel<'_>)> = cells.chunks(2).map(|c| (&c[0], &c[1])).collect();
     let t_end = log.rows.last().map_or(1.0, |r| r.t + DT_S);
     for (axis, name) in [(0usize, "x"), (1, "y")] {
         position_panel(panels[axis], log, t_end, axis, name)?;
     }
-    velocity_panel(panels[2], log, t_end)?;
-    contact_panel(panels[3], log, t_end)?;
-    push_panel(panels[4], log, t_end)?;
+    cop_error_panel(panels[2], log, t_end)?;
+    velocity_panel(panels[3], log, t_end)?;
+    contact_panel(panels[4], log, t_end)?;
+    push_panel(panels[5], log, t_end)?;
     root.present()?;
     Ok(())
 }
 
-/// The CoM, the applied and commanded CoP and the extent of the soles in contact along `axis`.
+/// The CoM, the executed (applied), planned and commanded CoP and the extent of the soles in
+/// contact along `axis`.
 fn position_panel(
     (plot, legend): (&Panel<'_>, &Panel<'_>),
     log: &RunLog,
@@ -469,17 +606,68 @@ fn position_panel(
         rows.iter().map(|r| (r.t, r.cop[axis])),
         COP_COLOUR.stroke_width(2),
     ))?;
+    for (a, b) in runs(rows, |r| r.cop_plan.is_some()) {
+        let planned: Vec<(f64, f64)> = rows
+            .iter()
+            .filter(|r| r.t >= a && r.t < b)
+            .filter_map(|r| r.cop_plan.map(|p| (r.t, p[axis])))
+            .collect();
+        chart.draw_series(DashedLineSeries::new(
+            planned,
+            6,
+            4,
+            PLAN_COLOUR.stroke_width(2),
+        ))?;
+    }
     chart.draw_series(LineSeries::new(
         rows.iter().map(|r| (r.t, r.com_pos[axis])),
         COM_COLOUR.stroke_width(2),
     ))?;
     keys.extend([
         (format!("CoM {name}"), Key::Line(COM_COLOUR)),
-        (format!("CoP {name} applied"), Key::Line(COP_COLOUR)),
+        (format!("CoP {name} executed"), Key::Line(COP_COLOUR)),
+        (format!("CoP {name} planned"), Key::Dashed(PLAN_COLOUR)),
         (format!("CoP {name} commanded"), Key::Line(CMD_COLOUR)),
         (
             "support: soles in contact".to_string(),
             Key::Line(SUPPORT_COLOUR),
+        ),
+    ]);
+    side_legend(legend, &keys)
+}
+
+/// The executed CoP minus the planned one, both axes (mm); a gap where no plan covers the step.
+fn cop_error_panel(
+    (plot, legend): (&Panel<'_>, &Panel<'_>),
+    log: &RunLog,
+    t_end: f64,
+) -> PlotResult {
+    let rows = &log.rows;
+    let err = |r: &LogRow, axis: usize| r.cop_plan.map(|p| (r.cop[axis] - p[axis]) * 1e3);
+    let values = rows.iter().flat_map(|r| [err(r, 0), err(r, 1)]).flatten();
+    let span = Span::of(values.chain([0.0])).padded(0.1, 2.0);
+    let mut chart = panel(plot, t_end, span, "CoP − plan [mm]", "")?;
+    let mut keys = mark_events(&mut chart, log, span)?;
+    chart.draw_series(LineSeries::new(
+        [(0.0, 0.0), (t_end, 0.0)],
+        SUPPORT_COLOUR.stroke_width(1),
+    ))?;
+    for (a, b) in runs(rows, |r| r.cop_plan.is_some()) {
+        for (axis, c) in [(0usize, COM_COLOUR), (1, LEFT_COLOUR)] {
+            chart.draw_series(LineSeries::new(
+                rows.iter()
+                    .filter(|r| r.t >= a && r.t < b)
+                    .filter_map(|r| err(r, axis).map(|e| (r.t, e))),
+                c.stroke_width(2),
+            ))?;
+        }
+    }
+    keys.extend([
+        ("x: executed − planned".to_string(), Key::Line(COM_COLOUR)),
+        ("y: executed − planned".to_string(), Key::Line(LEFT_COLOUR)),
+        (
+            "(gap: no planned state)".to_string(),
+            Key::Band(WHITE.mix(0.0)),
         ),
     ]);
     side_legend(legend, &keys)
@@ -547,23 +735,62 @@ fn contact_panel((plot, legend): (&Panel<'_>, &Panel<'_>), log: &RunLog, t_end: 
         })
         .draw()?;
     mark_events(&mut chart, log, Span { lo: 0.0, hi: 2.0 })?;
+    let px_per_s = f64::from(chart.plotting_area().dim_in_pixel().0) / t_end;
+    let font = ("sans-serif", 15)
+        .into_font()
+        .style(FontStyle::Bold)
+        .color(&WHITE)
+        .pos(plotters::style::text_anchor::Pos::new(
+            plotters::style::text_anchor::HPos::Left,
+            plotters::style::text_anchor::VPos::Center,
+        ));
     for foot in [Foot::Left, Foot::Right] {
         let i = foot as usize;
         let base = if foot == Foot::Left { 1.0 } else { 0.0 };
         let c = foot_colour(foot);
+        let bars = runs(&log.rows, |r| r.contact[i]);
         chart.draw_series(
-            runs(&log.rows, |r| r.contact[i])
-                .into_iter()
-                .map(|(a, b)| Rectangle::new([(a, base + 0.15), (b, base + 0.85)], c.filled())),
+            bars.iter()
+                .map(|&(a, b)| Rectangle::new([(a, base + 0.15), (b, base + 0.85)], c.filled())),
         )?;
+        for (number, t, len_s) in bar_numbers(log, foot, &bars) {
+            let text = number.to_string();
+            if len_s * px_per_s < f64::from(9 * text.len() as i32 + 8) {
+                continue;
+            }
+            chart.draw_series(std::iter::once(
+                EmptyElement::at((t, base + 0.5)) + Text::new(text, (4, 0), font.clone()),
+            ))?;
+        }
     }
     side_legend(
         legend,
-        &[(
-            "bars: foot in contact".to_string(),
-            Key::Band(SUPPORT_COLOUR.mix(1.0)),
-        )],
+        &[
+            (
+                "bars: foot in contact".to_string(),
+                Key::Band(SUPPORT_COLOUR.mix(1.0)),
+            ),
+            (
+                "n: touchdown n (top view)".to_string(),
+                Key::Band(WHITE.mix(0.0)),
+            ),
+        ],
     )
+}
+
+/// The touchdowns of `foot` that start one of its contact `bars` (`(start, end)` s): the
+/// touchdown's number (as in the top view), the bar's start and its length (s).
+pub(crate) fn bar_numbers(log: &RunLog, foot: Foot, bars: &[(f64, f64)]) -> Vec<(usize, f64, f64)> {
+    log.touchdowns
+        .iter()
+        .enumerate()
+        .filter(|(_, td)| td.foot == foot)
+        .filter_map(|(k, td)| {
+            bars.iter()
+                .find(|&&(a, _)| (a - td.t).abs() <= 1.5 * DT_S)
+                .map(|&(a, b)| (k + 1, a, b - a))
+        })
+        .collect()
 }
 
 /// The push force, both axes.

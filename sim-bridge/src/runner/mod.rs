@@ -458,7 +458,9 @@ impl<'a> Closed<'a> {
     fn adopt(&mut self, plan: &Plan) {
         // Within the capacity reserved: no allocation in the loop.
         self.log.planned_footsteps.clear();
-        self.log.planned_footsteps.extend_from_slice(plan.footsteps());
+        self.log
+            .planned_footsteps
+            .extend_from_slice(plan.footsteps());
         for foot in [Foot::Left, Foot::Right] {
             self.sim
                 .set_swing_target(foot, Executor::swing_target(plan, foot));
