@@ -104,6 +104,13 @@ fn bench_prints_a_row_per_scenario_and_writes_json() {
     ]);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     assert!(stdout.contains(", 1 thread, no deadline"), "{stdout}");
+    // A piped stderr gets no progress line: only a line per scenario started and done.
+    assert!(
+        !stderr.contains('\r') && !stderr.contains('\x1b'),
+        "{stderr:?}"
+    );
+    assert_eq!(stderr.lines().count(), 4, "{stderr}");
+    assert!(stderr.lines().all(|l| l.starts_with("bench: ")), "{stderr}");
     let row = |scenario: &str, mode: &str| {
         stdout.lines().any(|l| {
             let mut w = l.split_whitespace();

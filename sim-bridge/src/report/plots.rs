@@ -745,10 +745,9 @@ fn contact_panel((plot, legend): (&Panel<'_>, &Panel<'_>), log: &RunLog, t_end: 
             plotters::style::text_anchor::VPos::Center,
         ));
     for foot in [Foot::Left, Foot::Right] {
-        let i = foot as usize;
         let base = if foot == Foot::Left { 1.0 } else { 0.0 };
         let c = foot_colour(foot);
-        let bars = runs(&log.rows, |r| r.contact[i]);
+        let bars = contact_bars(&log.rows, foot);
         chart.draw_series(
             bars.iter()
                 .map(|&(a, b)| Rectangle::new([(a, base + 0.15), (b, base + 0.85)], c.filled())),
@@ -776,6 +775,11 @@ fn contact_panel((plot, legend): (&Panel<'_>, &Panel<'_>), log: &RunLog, t_end: 
             ),
         ],
     )
+}
+
+/// The intervals `(start, end)` (s) in which `foot` is in contact.
+pub(crate) fn contact_bars(rows: &[LogRow], foot: Foot) -> Vec<(f64, f64)> {
+    runs(rows, |r| r.contact[foot as usize])
 }
 
 /// The touchdowns of `foot` that start one of its contact `bars` (`(start, end)` s): the

@@ -291,3 +291,77 @@ fn files_of_a_synthetic_run() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The footprints of the top view: the touchdowns numbered from 1 in order, then the planned
+/// footsteps the run did not reach numbered on; the contact bars carry the same numbers.
+#[cfg(feature = "plots")]
+#[test]
+fn footprints_are_numbered_in_order_and_bars_carry_the_numbers() {
+    use super::plots::{bar_numbers, footprints, Footprint};
+    use shared_types::Footstep;
+    let mut log = synthetic_log();
+    log.planned_footsteps = vec![
+        Footstep {
+            t: 3.5,
+            foot: Foot::Right,
+            pos: [0.4, -0.08],
+        },
+        Footstep {
+            t: 3.9,
+            foot: Foot::Left,
+            pos: [0.6, 0.08],
+        },
+    ];
+    let f = footprints(&log);
+    let want = [
+        (1, Foot::Left, [0.2, 0.05], true),
+        (2, Foot::Right, [0.4, -0.08], false),
+        (3, Foot::Left, [0.6, 0.08], false),
+    ]
+    .map(|(number, foot, pos, executed)| Footprint {
+        number,
+        foot,
+        pos,
+        executed,
+    });
+    assert_eq!(f, want);
+    // The left foot is in contact until 1.5 s, lifted, and down again from its touchdown at 2 s
+    // to the end (3 s): the second bar is touchdown 1's. The right foot never landed.
+    let bars = super::plots::contact_bars(&log.rows, Foot::Left);
+    assert_eq!(bars.len(), 2);
+    let numbered = bar_numbers(&log, Foot::Left, &bars);
+    assert_eq!(numbered.len(), 1);
+    let (n, t, len) = numbered[0];
+    assert_eq!(n, 1);
+    assert!(
+        (t - 2.0).abs() < 1e-9 && (len - 1.0).abs() < 1e-9,
+        "{t} {len}"
+    );
+    let right = super::plots::contact_bars(&log.rows, Foot::Right);
+    assert!(bar_numbers(&log, Foot::Right, &right).is_empty());
+}
+
+/// Footprint numbers never overlap: labels at the same spot are stacked, distant ones stay put.
+#[cfg(feature = "plots")]
+#[test]
+fn footprint_numbers_are_moved_apart_only_when_they_would_overlap() {
+    use super::plots::spread_labels;
+    let h = 28;
+    let anchors = [(100, 100), (100, 100), (105, 95), (400, 100), (100, 100)];
+    let widths = [23, 23, 38, 23, 38];
+    let off = spread_labels(&anchors, &widths, h);
+    assert_eq!(off[0], (0, 0));
+    assert_eq!(off[3], (0, 0), "a label far away stays at its anchor");
+    let boxes: Vec<(i32, i32, i32)> = anchors
+        .iter()
+        .zip(&off)
+        .zip(&widths)
+        .map(|((a, o), &w)| (a.0 + o.0, a.1 + o.1, w))
+        .collect();
+    for (i, a) in boxes.iter().enumerate() {
+        for b in &boxes[i + 1..] {
+            let apart = (a.0 - b.0).abs() * 2 >= a.2 + b.2 || (a.1 - b.1).abs() >= h;
+            assert!(apart, "{a:?} overlaps {b:?}");
+        }
+    }
+}
