@@ -36,6 +36,7 @@ import subprocess
 import sys
 import time
 
+from progress import Progress
 from provenance import cpu_model, git
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -228,10 +229,11 @@ def solve(cmd, path, what):
     return json.loads(run(cmd + ["solve", path], f"{what} on {path}"))
 
 
-def solves(files, rtol):
+def solves(files, rtol, progress):
     """Solves every file natively and under qemu: (records, problems)."""
     records, problems = [], []
-    for path in files:
+    for k, path in enumerate(files):
+        progress.update(what=f"solves under qemu {k}/{len(files)}")
         name = os.path.relpath(path, os.path.dirname(os.path.dirname(path)))
         a = solve([native_bin("controller")], path, "controller solve (x86-64)")
         b = solve(QEMU + [aarch64_bin("controller")], path, "controller solve (aarch64)")
@@ -319,12 +321,24 @@ def summary_lines(doc):
 
 
 def measure(a, out):
+    with Progress("aarch64.py: steps", 5) as progress:
+        return measure_steps(a, out, progress)
+
+
+def measure_steps(a, out, progress):
     durations, problems = {}, []
-    binaries = timed(durations, "build", build, out)
-    timed(durations, "unit_tests", unit_tests)
+    progress.update(0, "build")
+    with progress.quiet():
+        binaries = timed(durations, "build", build, out)
+    progress.update(1, "unit tests under qemu")
+    with progress.quiet():
+        timed(durations, "unit_tests", unit_tests)
+    progress.update(2, "dumping the native runs' MIQPs")
     files = dump_instances(out, a.stride)
-    records, p = timed(durations, "solves", solves, files, a.obj_rtol)
+    progress.update(3, "solves")
+    records, p = timed(durations, "solves", solves, files, a.obj_rtol, progress)
     problems += p
+    progress.update(4, "the lockstep co-process runs")
     p, facts = timed(durations, "lockstep", lockstep, out, a.lockstep_s, a.step_tol)
     problems += p
     doc = {

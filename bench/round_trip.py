@@ -28,6 +28,7 @@ import subprocess
 import sys
 import tempfile
 
+from progress import Progress
 from provenance import cpu_model, git
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -91,10 +92,12 @@ def main(argv=None):
                "--spin-wait-us", str(a.bridge_spin_us)],
     }
     runs = {m: [] for m in modes}
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, \
+            Progress("round_trip: runs", a.runs * len(modes)) as progress:
         for i in range(a.runs):
             for m, extra in modes.items():
                 out = os.path.join(tmp, f"{m}_{i}")
+                progress.update(done=sum(map(len, runs.values())), what=f"spin {m}, run {i}")
                 la = load_average()
                 r = subprocess.run([a.bin, *common, "--out", out, *extra], capture_output=True,
                                    text=True)
@@ -108,9 +111,9 @@ def main(argv=None):
                     return 1
                 runs[m].append({"load_average": la, "rows": rows})
                 s = summarise(rows)
-                print(f"{m:3s} run {i}: load {la[0]:4.1f}  " + "  ".join(
+                progress.say(f"{m:3s} run {i}: load {la[0]:4.1f}  " + "  ".join(
                     f"{k} {s[k]['p50']:.1f}/{s[k]['p99']:.1f}" for k in LEGS + ["total"])
-                    + f"  solve p50 {s['solve']['p50']:.0f}", flush=True)
+                    + f"  solve p50 {s['solve']['p50']:.0f}")
     threads = None
     try:
         import tomllib

@@ -24,6 +24,7 @@ import subprocess
 import sys
 import tempfile
 
+from progress import Progress
 from provenance import cpu_model, git
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -75,7 +76,8 @@ def main(argv=None):
         return 2
     started = datetime.datetime.now(datetime.timezone.utc)
     runs = []
-    with tempfile.TemporaryDirectory(prefix="soak_walking_") as scratch:
+    with tempfile.TemporaryDirectory(prefix="soak_walking_") as scratch, \
+            Progress("soak_walking: runs", 2 * len(seeds)) as progress:
         variants = {
             "shipped": [],
             "paper box": ["--robot", paper_robot(scratch),
@@ -84,15 +86,17 @@ def main(argv=None):
         for seed in seeds:
             for name, extra in variants.items():
                 out = os.path.join(scratch, f"{name.replace(' ', '_')}_{seed}")
+                progress.update(what=f"seed {seed} {name} ({a.duration_s:g} s simulated)")
                 s = soak(bridge, out, seed, a, extra)
+                progress.update(done=len(runs) + 1)
                 runs.append({"variant": name, "seed": seed, "simulated_s": s["simulated_s"],
                              "fell": s["fell"], "fall_time_s": s["fall_time_s"],
                              "steps": s["steps"], "pushes": s["pushes"],
                              "unavoidable": s.get("unavoidable_fall_ticks"),
                              "solve_us": s["solve_us"]})
                 fell = f"fell at {s['fall_time_s']:.1f} s" if s["fell"] else "no fall"
-                print(f"seed {seed} {name}: {fell}, {s['steps']} steps, solve p99 "
-                      f"{s['solve_us'][1] / 1e3:.0f} ms", flush=True)
+                progress.say(f"seed {seed} {name}: {fell}, {s['steps']} steps, solve p99 "
+                             f"{s['solve_us'][1] / 1e3:.0f} ms")
     report = {
         "format": "miqp-soak-walking/1",
         "commit": git("rev-parse", "--short", "HEAD"),
