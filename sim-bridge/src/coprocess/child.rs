@@ -70,6 +70,28 @@ pub struct ControllerProcess {
     child: Option<Child>,
     grace: Duration,
     exit: Option<ControllerExit>,
+    /// The thread that forwards the child's stderr (a terminal's bridge only, see
+    /// [`ControllerProcess::spawn`]); joined once the child has ended.
+    log_forward: Option<std::thread::JoinHandle<()>>,
+}
+
+/// Copies the child's stderr to ours line by line through the progress-aware writer.
+fn forward_log(from: std::process::ChildStderr) -> Option<std::thread::JoinHandle<()>> {
+    use std::io::{BufRead, Write};
+    use tracing_subscriber::fmt::MakeWriter;
+    std::thread::Builder::new()
+        .name("controller-log".into())
+        .spawn(move || {
+            let mut lines = std::io::BufReader::new(from);
+            let mut line = Vec::with_capacity(512);
+            while lines.read_until(b'\n', &mut line).is_ok_and(|n| n > 0) {
+                let _ = controller::progress::LogWriter
+                    .make_writer()
+                    .write_all(&line);
+                line.clear();
+            }
+        })
+        .ok()
 }
 
 pub(crate) fn exit_record(
@@ -97,7 +119,8 @@ impl ControllerProcess {
     /// Starts `cmd` with inherited stdout/stderr, in its own process group (a terminal's
     /// Ctrl-C reaches only the bridge, which then ends the child in order) and with SIGTERM as
     /// its parent-death signal. Must be called from a thread that lives as long as the child
-    /// (the death signal follows the spawning thread).
+    /// (the death signal follows the spawning thread). When our stderr is a terminal the child's
+    /// goes through a pipe instead, each line printed above the bridge's progress line.
     pub fn spawn(cmd: &ControllerCommand, grace: Duration) -> Result<Self, CoprocessError> {
         if !cmd.program.is_file() {
             return Err(err(format!(
@@ -125,17 +148,23 @@ impl ControllerProcess {
                 Ok(())
             });
         }
-        let child = command.spawn().map_err(|e| {
+        let terminal = std::io::IsTerminal::is_terminal(&std::io::stderr());
+        if terminal {
+            command.stderr(Stdio::piped());
+        }
+        let mut child = command.spawn().map_err(|e| {
             err(format!(
                 "cannot start the controller {}: {e}",
                 cmd.program.display()
             ))
         })?;
+        let log_forward = child.stderr.take().and_then(forward_log);
         tracing::info!(pid = child.id(), args = ?cmd.args(), "controller started");
         Ok(ControllerProcess {
             child: Some(child),
             grace,
             exit: None,
+            log_forward,
         })
     }
 
@@ -151,6 +180,7 @@ impl ControllerProcess {
             if let Ok(Some(status)) = child.try_wait() {
                 self.exit = Some(exit_record(status, None, false));
                 self.child = None;
+                self.join_log();
             }
         }
         self.exit
@@ -197,6 +227,7 @@ impl ControllerProcess {
                 }
             }
         }
+        self.join_log();
         if let Some(e) = &self.exit {
             tracing::info!(
                 status = describe(e),
@@ -205,6 +236,16 @@ impl ControllerProcess {
             );
         }
         self.exit
+    }
+}
+
+impl ControllerProcess {
+    /// Waits for the last lines of an ended child's stderr (its pipe is closed: the thread ends
+    /// at once unless something else the child started still holds the pipe).
+    fn join_log(&mut self) {
+        if let Some(t) = self.log_forward.take() {
+            let _ = t.join();
+        }
     }
 }
 
