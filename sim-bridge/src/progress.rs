@@ -1,6 +1,6 @@
 //! The progress line of a run: [`RunWatch`] wraps the run's [`PlanSource`] or [`RealtimeLink`]
 //! and counts, from the states and plans that pass through it, the simulated time, the
-//! touchdowns, the solves over budget and the fallbacks; a drawing thread shows them on a
+//! touchdowns, the misses (plans not certified within the solve budget) and the fallbacks; a drawing thread shows them on a
 //! [`controller::progress`] bar [`REFRESH_HZ`] times per second.
 //!
 //! The run's loop only stores counters (a few relaxed atomic stores per control tick, no lock, no
@@ -25,7 +25,8 @@ pub struct Counters {
     t_ms: AtomicU64,
     /// Touchdowns seen in the states (a foot going from swing to contact).
     steps: AtomicU64,
-    /// Plans whose solve took longer than the budget (fallbacks not counted).
+    /// Plans not certified in time: a solve longer than the budget, or stopped uncertified
+    /// (`feasible`); fallbacks are counted apart.
     misses: AtomicU64,
     /// Fallback plans.
     fallbacks: AtomicU64,
@@ -158,9 +159,11 @@ impl RunWatch {
 
     fn saw_plan(&self, plan: &Plan) {
         let c = &self.counters;
+        let late =
+            plan.status == PlanStatus::Feasible || plan.solve_time_us as f64 > self.budget_us;
         if plan.status == PlanStatus::Fallback {
             c.fallbacks.fetch_add(1, Ordering::Relaxed);
-        } else if plan.solve_time_us as f64 > self.budget_us {
+        } else if late {
             c.misses.fetch_add(1, Ordering::Relaxed);
         }
     }
@@ -263,6 +266,9 @@ mod tests {
             PlanStatus::Optimal,
             PlanStatus::Optimal,
             PlanStatus::Fallback,
+            PlanStatus::Optimal,
+            PlanStatus::Feasible,
+            PlanStatus::Fallback,
         ];
         let mut source = LiftOnce(stand);
         let log = run_lockstep(&sc, &mut watch.watch(&mut source)).unwrap();
@@ -271,11 +277,12 @@ mod tests {
         assert_eq!(t_ms, (last_state * 1000.0).round() as u64);
         assert_eq!(steps, log.touchdowns.len() as u64);
         assert_eq!(steps, 1);
-        // Ticks 0..6: 150 ms solves at 1, 3, 5; fallbacks at 2 and 5 (not also a miss).
-        assert_eq!((misses, fallbacks), (2, 2));
+        // Ticks 0..6: 150 ms solves at 1, 3, 5, stopped uncertified at 4; fallbacks at 2 and 5
+        // (not also misses).
+        assert_eq!((misses, fallbacks), (3, 2));
         assert_eq!(
             message(watch.counters(), sc.duration_s),
-            "0.5/0.6 s, 1 steps, 2 misses, 2 fallbacks"
+            "0.5/0.6 s, 1 steps, 3 misses, 2 fallbacks"
         );
     }
 }
