@@ -153,6 +153,7 @@ pub fn plot_top_view(path: &Path, log: &RunLog, title: &str) -> PlotResult {
         ))?
         .label("CoM")
         .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], COM_COLOUR.stroke_width(3)));
+    draw_footprint_numbers(&mut chart, log)?;
     if let (Some(t), Some(last)) = (log.fall_time_s, log.rows.last()) {
         chart
             .draw_series([Cross::new(
@@ -239,35 +240,39 @@ fn label_width(number: usize) -> i32 {
 /// Height of a footprint number's box (px).
 const LABEL_HEIGHT: i32 = 28;
 
-/// Pixel offsets that keep labels of widths `widths` centred at `anchors` (px) from overlapping:
-/// each label, in order, stays at its anchor if it overlaps no label placed before, else moves
-/// down or up by one label height at a time (alternating, up to 4 heights), else stays.
+/// Pixel offsets that keep labels of widths `widths` centred at `anchors` (px) from overlapping.
+/// Each label, in order, takes the first free place of: its anchor; just outside its sole on the
+/// right, then on the left (`side[k]` px from the anchor, the sole's half width plus half the
+/// label's and a margin); then one, two, three label heights below or above its anchor; else
+/// it stays at its anchor.
 pub(crate) fn spread_labels(
     anchors: &[(i32, i32)],
     widths: &[i32],
+    side: &[i32],
     height: i32,
 ) -> Vec<(i32, i32)> {
     let mut placed: Vec<(i32, i32, i32)> = Vec::with_capacity(anchors.len());
     let mut offsets = Vec::with_capacity(anchors.len());
-    for (&(x, y), &w) in anchors.iter().zip(widths) {
-        let free = |dy: i32| {
+    for ((&(x, y), &w), &sx) in anchors.iter().zip(widths).zip(side) {
+        let free = |(dx, dy): (i32, i32)| {
             placed.iter().all(|&(px, py, pw)| {
-                (px - x).abs() * 2 >= pw + w || (py - (y + dy)).abs() >= height
+                (px - (x + dx)).abs() * 2 >= pw + w || (py - (y + dy)).abs() >= height
             })
         };
-        let dy = [0, 1, -1, 2, -2, 3, -3, 4, -4]
+        let vertical = [1, -1, 2, -2, 3, -3].map(|k| (0, k * height));
+        let off = [(0, 0), (sx, 0), (-sx, 0)]
             .into_iter()
-            .map(|k| k * height)
-            .find(|&dy| free(dy))
-            .unwrap_or(0);
-        placed.push((x, y + dy, w));
-        offsets.push((0, dy));
+            .chain(vertical)
+            .find(|&o| free(o))
+            .unwrap_or((0, 0));
+        placed.push((x + off.0, y + off.1, w));
+        offsets.push(off);
     }
     offsets
 }
 
-/// Footprints at touchdown and the planned ones left (dashed), numbered in order without
-/// overlapping numbers, then the initial feet as outlines.
+/// Footprints at touchdown and the planned ones left (dashed), then the initial feet as
+/// outlines (their numbers: [`draw_footprint_numbers`]).
 fn draw_footprints<'a: 'b, 'b>(chart: &mut Chart<'a, 'b>, log: &RunLog) -> PlotResult {
     let half = log.foot_half;
     let prints = footprints(log);
@@ -284,12 +289,58 @@ fn draw_footprints<'a: 'b, 'b>(chart: &mut Chart<'a, 'b>, log: &RunLog) -> PlotR
             chart.draw_series(DashedLineSeries::new(outline, 6, 4, c.stroke_width(2)))?;
         }
     }
+    for foot in [Foot::Left, Foot::Right] {
+        let c = foot_colour(foot);
+        let r = sole(log.initial_feet[foot as usize], half);
+        chart
+            .draw_series(std::iter::once(Rectangle::new(r, c.stroke_width(4))))?
+            .label(format!(
+                "{} foot (touchdowns numbered in order)",
+                foot.name()
+            ))
+            .legend(move |(x, y)| {
+                EmptyElement::at((x, y))
+                    + Rectangle::new([(0, -7), (20, 7)], c.mix(0.25).filled())
+                    + Rectangle::new([(0, -7), (20, 7)], c.stroke_width(2))
+            });
+    }
+    chart
+        .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())?
+        .label("initial feet: thick outline")
+        .legend(|(x, y)| Rectangle::new([(x, y - 7), (x + 20, y + 7)], BLACK.stroke_width(3)));
+    if prints.iter().any(|f| !f.executed) {
+        chart
+            .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())?
+            .label("planned, not reached: dashed outline, grey number")
+            .legend(|(x, y)| {
+                EmptyElement::at((x, y))
+                    + PathElement::new([(0, -7), (8, -7)], PLANNED_STEP_COLOUR.stroke_width(2))
+                    + PathElement::new([(12, -7), (20, -7)], PLANNED_STEP_COLOUR.stroke_width(2))
+                    + PathElement::new([(0, 7), (8, 7)], PLANNED_STEP_COLOUR.stroke_width(2))
+                    + PathElement::new([(12, 7), (20, 7)], PLANNED_STEP_COLOUR.stroke_width(2))
+            });
+    }
+    Ok(())
+}
+
+/// The footprint numbers (on top of the paths), placed so that none covers another.
+fn draw_footprint_numbers<'a: 'b, 'b>(chart: &mut Chart<'a, 'b>, log: &RunLog) -> PlotResult {
+    let prints = footprints(log);
     let anchors: Vec<(i32, i32)> = prints
         .iter()
         .map(|f| chart.backend_coord(&(f.pos[0], f.pos[1])))
         .collect();
     let widths: Vec<i32> = prints.iter().map(|f| label_width(f.number)).collect();
-    let offsets = spread_labels(&anchors, &widths, LABEL_HEIGHT);
+    let side: Vec<i32> = prints
+        .iter()
+        .zip(&anchors)
+        .zip(&widths)
+        .map(|((f, a), w)| {
+            let edge = chart.backend_coord(&(f.pos[0] + log.foot_half[0], f.pos[1]));
+            (edge.0 - a.0).abs() + w / 2 + 4
+        })
+        .collect();
+    let offsets = spread_labels(&anchors, &widths, &side, LABEL_HEIGHT);
     let centre = plotters::style::text_anchor::Pos::new(
         plotters::style::text_anchor::HPos::Center,
         plotters::style::text_anchor::VPos::Center,
@@ -322,37 +373,6 @@ fn draw_footprints<'a: 'b, 'b>(chart: &mut Chart<'a, 'b>, log: &RunLog) -> PlotR
                         .pos(centre),
                 ),
         ))?;
-    }
-    for foot in [Foot::Left, Foot::Right] {
-        let c = foot_colour(foot);
-        let r = sole(log.initial_feet[foot as usize], half);
-        chart
-            .draw_series(std::iter::once(Rectangle::new(r, c.stroke_width(4))))?
-            .label(format!(
-                "{} foot (touchdowns numbered in order)",
-                foot.name()
-            ))
-            .legend(move |(x, y)| {
-                EmptyElement::at((x, y))
-                    + Rectangle::new([(0, -7), (20, 7)], c.mix(0.25).filled())
-                    + Rectangle::new([(0, -7), (20, 7)], c.stroke_width(2))
-            });
-    }
-    chart
-        .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())?
-        .label("initial feet: thick outline")
-        .legend(|(x, y)| Rectangle::new([(x, y - 7), (x + 20, y + 7)], BLACK.stroke_width(3)));
-    if prints.iter().any(|f| !f.executed) {
-        chart
-            .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())?
-            .label("planned, not reached: dashed outline, grey number")
-            .legend(|(x, y)| {
-                EmptyElement::at((x, y))
-                    + PathElement::new([(0, -7), (8, -7)], PLANNED_STEP_COLOUR.stroke_width(2))
-                    + PathElement::new([(12, -7), (20, -7)], PLANNED_STEP_COLOUR.stroke_width(2))
-                    + PathElement::new([(0, 7), (8, 7)], PLANNED_STEP_COLOUR.stroke_width(2))
-                    + PathElement::new([(12, 7), (20, 7)], PLANNED_STEP_COLOUR.stroke_width(2))
-            });
     }
     Ok(())
 }

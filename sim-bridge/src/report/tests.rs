@@ -349,8 +349,10 @@ fn footprint_numbers_are_moved_apart_only_when_they_would_overlap() {
     let h = 28;
     let anchors = [(100, 100), (100, 100), (105, 95), (400, 100), (100, 100)];
     let widths = [23, 23, 38, 23, 38];
-    let off = spread_labels(&anchors, &widths, h);
+    let side = [60, 60, 67, 60, 67];
+    let off = spread_labels(&anchors, &widths, &side, h);
     assert_eq!(off[0], (0, 0));
+    assert_eq!(off[1], (60, 0), "the second goes right of its sole");
     assert_eq!(off[3], (0, 0), "a label far away stays at its anchor");
     let boxes: Vec<(i32, i32, i32)> = anchors
         .iter()
