@@ -134,7 +134,19 @@ impl Executor {
         com_vel: [f64; 2],
         support_centre: [f64; 2],
     ) -> [f64; 2] {
-        let Some(ps) = self.planned_at(plan, t) else {
+        self.command_from(self.planned_at(plan, t), com_pos, com_vel, support_centre)
+    }
+
+    /// [`Executor::command`] from the planned state at that instant (`None`: past the plan's end,
+    /// the stand, which steers the DCM to the support centre).
+    pub fn command_from(
+        &self,
+        planned: Option<PlannedState>,
+        com_pos: [f64; 2],
+        com_vel: [f64; 2],
+        support_centre: [f64; 2],
+    ) -> [f64; 2] {
+        let Some(ps) = planned else {
             let k = STAND_GAIN_PER_S / self.omega;
             return [0, 1].map(|i| {
                 let xi = com_pos[i] + com_vel[i] / self.omega;

@@ -12,6 +12,7 @@ fn row(t: f64, vx: f64, feet: [[f64; 2]; 2], contact: [bool; 2]) -> LogRow {
         com_vel: [vx, 0.0],
         cop: [0.0; 2],
         cop_cmd: [0.0; 2],
+        cop_plan: None,
         feet,
         contact,
         force: [0.0; 2],
@@ -76,6 +77,7 @@ fn synthetic_log() -> RunLog {
     step_late_us[5] = 1500.0;
     step_late_us[6] = 500.0;
     RunLog {
+        planned_footsteps: Vec::new(),
         rows,
         ticks,
         touchdowns: vec![Touchdown {
@@ -205,7 +207,11 @@ fn summary_of_a_synthetic_run() {
 /// both plots (none without the `plots` feature).
 #[test]
 fn files_of_a_synthetic_run() {
-    let log = synthetic_log();
+    let mut log = synthetic_log();
+    // A planned CoP from the 100th step on (none before: the robot stood with no plan).
+    for r in log.rows.iter_mut().skip(100) {
+        r.cop_plan = Some([r.t * 0.01, -0.02]);
+    }
     let s = summarize("synthetic", &log);
     let dir = std::env::temp_dir().join(format!("sim-bridge-report-{}", std::process::id()));
     write_all(&dir, &log, &s).unwrap();
@@ -251,9 +257,19 @@ fn files_of_a_synthetic_run() {
     let csv = std::fs::read_to_string(dir.join("log.csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines.len(), 3001);
-    assert_eq!(lines[0].split(',').count(), 21);
+    // The columns of before the planned CoP, in their order, then the new ones at the end.
+    assert!(lines[0].starts_with(
+        "t,com_x,com_y,com_vx,com_vy,cop_x,cop_y,cop_cmd_x,cop_cmd_y,left_x,left_y,\
+         left_contact,right_x,right_y,right_contact,force_x,force_y,vel_ref_x,vel_ref_y,\
+         plan_seq,plan_status,"
+    ));
+    assert!(lines[0].ends_with(",plan_status,cop_plan_x,cop_plan_y"));
+    assert_eq!(lines[0].split(',').count(), 23);
+    assert!(lines.iter().all(|l| l.split(',').count() == 23));
     assert_eq!(lines[1600].split(',').nth(11), Some("0"));
-    assert!(lines[1600].ends_with(",0,optimal"));
+    assert!(lines[1601].ends_with(",0,optimal,0.0160000,-0.0200000"));
+    assert!(lines[100].ends_with(",0,optimal,,"), "{}", lines[100]);
+    assert!(lines[101].ends_with(",0,optimal,0.0010000,-0.0200000"));
     let plans = std::fs::read_to_string(dir.join("plans.csv")).unwrap();
     let lines: Vec<&str> = plans.lines().collect();
     assert_eq!(lines.len(), 31);
@@ -274,4 +290,80 @@ fn files_of_a_synthetic_run() {
         }
     }
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The footprints of the top view: the touchdowns numbered from 1 in order, then the planned
+/// footsteps the run did not reach numbered on; the contact bars carry the same numbers.
+#[cfg(feature = "plots")]
+#[test]
+fn footprints_are_numbered_in_order_and_bars_carry_the_numbers() {
+    use super::plots::{bar_numbers, footprints, Footprint};
+    use shared_types::Footstep;
+    let mut log = synthetic_log();
+    log.planned_footsteps = vec![
+        Footstep {
+            t: 3.5,
+            foot: Foot::Right,
+            pos: [0.4, -0.08],
+        },
+        Footstep {
+            t: 3.9,
+            foot: Foot::Left,
+            pos: [0.6, 0.08],
+        },
+    ];
+    let f = footprints(&log);
+    let want = [
+        (1, Foot::Left, [0.2, 0.05], true),
+        (2, Foot::Right, [0.4, -0.08], false),
+        (3, Foot::Left, [0.6, 0.08], false),
+    ]
+    .map(|(number, foot, pos, executed)| Footprint {
+        number,
+        foot,
+        pos,
+        executed,
+    });
+    assert_eq!(f, want);
+    // The left foot is in contact until 1.5 s, lifted, and down again from its touchdown at 2 s
+    // to the end (3 s): the second bar is touchdown 1's. The right foot never landed.
+    let bars = super::plots::contact_bars(&log.rows, Foot::Left);
+    assert_eq!(bars.len(), 2);
+    let numbered = bar_numbers(&log, Foot::Left, &bars);
+    assert_eq!(numbered.len(), 1);
+    let (n, t, len) = numbered[0];
+    assert_eq!(n, 1);
+    assert!(
+        (t - 2.0).abs() < 1e-9 && (len - 1.0).abs() < 1e-9,
+        "{t} {len}"
+    );
+    let right = super::plots::contact_bars(&log.rows, Foot::Right);
+    assert!(bar_numbers(&log, Foot::Right, &right).is_empty());
+}
+
+/// Footprint numbers never overlap: labels at the same spot are stacked, distant ones stay put.
+#[cfg(feature = "plots")]
+#[test]
+fn footprint_numbers_are_moved_apart_only_when_they_would_overlap() {
+    use super::plots::spread_labels;
+    let h = 28;
+    let anchors = [(100, 100), (100, 100), (105, 95), (400, 100), (100, 100)];
+    let widths = [23, 23, 38, 23, 38];
+    let side = [60, 60, 67, 60, 67];
+    let off = spread_labels(&anchors, &widths, &side, h);
+    assert_eq!(off[0], (0, 0));
+    assert_eq!(off[1], (60, 0), "the second goes right of its sole");
+    assert_eq!(off[3], (0, 0), "a label far away stays at its anchor");
+    let boxes: Vec<(i32, i32, i32)> = anchors
+        .iter()
+        .zip(&off)
+        .zip(&widths)
+        .map(|((a, o), &w)| (a.0 + o.0, a.1 + o.1, w))
+        .collect();
+    for (i, a) in boxes.iter().enumerate() {
+        for b in &boxes[i + 1..] {
+            let apart = (a.0 - b.0).abs() * 2 >= a.2 + b.2 || (a.1 - b.1).abs() >= h;
+            assert!(apart, "{a:?} overlaps {b:?}");
+        }
+    }
 }
