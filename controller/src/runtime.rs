@@ -13,8 +13,10 @@
 //!    the next state comes within tens of µs, and the poll saves the wake-up); then wait on
 //!    `STATE_EVENT` with a timeout (`runtime.wait_timeout_ms`, so that the stop flag set by
 //!    SIGINT/SIGTERM is seen within that time). An idle controller does not poll;
-//! 2. drain the subscriber, keep the newest sample (the skipped ones count as received), note
-//!    when it was received and open it in the [`AnswerSlot`] (the watchdog now guards it);
+//! 2. drain the velocity command subscriber (module `live`, rules in [`crate::command`]); drain
+//!    the state subscriber, keep the newest sample (the skipped ones count as received), note
+//!    when it was received, give it the velocity reference in force (the robot side's or a live
+//!    command's) and open it in the [`AnswerSlot`] (the watchdog now guards it);
 //! 3. loan the plan sample and tick the MPC into it in place, with the solve deadline
 //!    `solver.deadline_ms` counted from reception; a rejected state (NaN, no foot in contact,
 //!    time going backwards) is answered with the fallback plan;
@@ -25,6 +27,10 @@
 //!
 //! While idle (a wait times out without a state) the loop connects new peers and republishes
 //! the telemetry as a heartbeat, so a peer that subscribes late still sees "ready".
+//!
+//! The first SIGINT/SIGTERM, or a stop command, starts the controlled stop (module `live`): the
+//! loop goes on with a zero reference until the robot is at rest, the session is over or
+//! `runtime.stop_timeout_s` has passed; a second signal or a stop-now command ends it at once.
 //!
 //! The tick (steps 2–5) only bumps counters: it does not log, format or allocate anything of
 //! ours; the calling thread's allocations from step 2 to the telemetry loan are its
@@ -375,8 +381,9 @@ impl Runtime {
         let notified = self.ports.wait_for_state(spin, wait).unwrap_or(true);
         // Outside the tick: a new peer's memory is mapped here, not in its first state's tick.
         let _ = self.ports.connect_new_peers();
-        self.take_commands();
         let before = alloc::thread_counts().allocations;
+        // Counted with the tick: draining the commands allocates nothing either.
+        self.take_commands();
         let live = self.sessions.is_live().then(|| self.sessions.current());
         match self.ports.take_states(live) {
             Ok(d) => {

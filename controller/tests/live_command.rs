@@ -96,9 +96,18 @@ fn answer(peer: &RobotPeer, seq: u64, vel_ref: [f64; 2]) -> ([f64; 2], Telemetry
     let plan = peer.plan_for(seq);
     let t = peer.telemetry_until(|t| t.plan_seq >= plan.seq);
     eprintln!(
-        "state {seq}: plan vel_ref {:?}, {:?}",
-        plan.vel_ref, t.vel_source
+        "state {seq}: plan vel_ref {:?}, {:?}, {} allocations",
+        plan.vel_ref, t.vel_source, t.allocations_last_tick
     );
+    if seq > 1 {
+        // The commands drained with the tick (a new publisher connected before it) allocate
+        // nothing: clarabel's one per QP it solves, one `Rc` per loaned sample (see run_ipc.rs).
+        assert_eq!(
+            t.allocations_last_tick,
+            plan.clarabel_solves as u64 + 2,
+            "state {seq}"
+        );
+    }
     (plan.vel_ref, t)
 }
 
@@ -208,12 +217,15 @@ fn until_stopping(peer: &RobotPeer) -> u64 {
     panic!("no stop seen after 100 states");
 }
 
+/// A session outlives a stall of the test on a loaded machine: only the stop ends it here.
+const LONG_SESSION: &str = "session_timeout_ms=2000.0";
+
 #[test]
 fn a_stop_waits_for_rest_and_a_second_signal_or_stop_now_exits_at_once() {
     // SIGTERM while the robot moves: the controller serves on with a zero reference; the
     // second SIGTERM ends it.
     let prefix = unique_prefix("stopsig");
-    let mut ctl = Controller::start(&prefix, &[]);
+    let mut ctl = Controller::start(&prefix, &[LONG_SESSION]);
     let peer = RobotPeer::open(&prefix);
     peer.telemetry_until(|_| true);
     peer.send(&moving(1));
@@ -232,7 +244,7 @@ fn a_stop_waits_for_rest_and_a_second_signal_or_stop_now_exits_at_once() {
     // `cmd --stop` while the robot moves (it waits for the exit in the background), then
     // `cmd --stop --now`: both return once the controller is gone.
     let prefix = unique_prefix("stopcmd");
-    let mut ctl = Controller::start(&prefix, &[]);
+    let mut ctl = Controller::start(&prefix, &[LONG_SESSION]);
     let peer = RobotPeer::open(&prefix);
     peer.telemetry_until(|_| true);
     peer.send(&moving(1));
@@ -259,11 +271,13 @@ fn a_stop_waits_for_rest_and_a_second_signal_or_stop_now_exits_at_once() {
 
     // A robot that does not come to rest: the stop ends at runtime.stop_timeout_s.
     let prefix = unique_prefix("stoptmo");
-    let mut ctl = Controller::start(&prefix, &["stop_timeout_s=0.5"]);
+    let mut ctl = Controller::start(&prefix, &["stop_timeout_s=0.5", LONG_SESSION]);
     let peer = RobotPeer::open(&prefix);
     peer.telemetry_until(|_| true);
+    peer.send(&moving(1));
+    peer.plan_for(1);
     ctl.proc.signal(libc::SIGTERM);
-    let mut seq = 0;
+    let mut seq = 1;
     let status = loop {
         if let Some(s) = ctl.proc.wait_for(Duration::ZERO) {
             break s;
