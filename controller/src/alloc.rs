@@ -283,6 +283,14 @@ thread_local! {
     static THREAD_ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
     static THREAD_SYSTEM: Cell<u64> = const { Cell::new(0) };
     static THREAD_STEADY_SYSTEM: Cell<u64> = const { Cell::new(0) };
+    /// The thread called [`use_system_allocator`]: its requests bypass the pool.
+    static THREAD_SYSTEM_ONLY: Cell<bool> = const { Cell::new(false) };
+}
+
+/// True when the calling thread opted out of the pool.
+#[inline]
+fn system_only() -> bool {
+    THREAD_SYSTEM_ONLY.try_with(Cell::get).unwrap_or(false)
 }
 
 #[inline]
@@ -321,7 +329,7 @@ impl CountingAllocator {
     /// Serves one request (already counted) from the pool or the system.
     #[inline]
     unsafe fn route(&self, layout: Layout, zeroed: bool) -> *mut u8 {
-        if STEADY.load(Ordering::Relaxed) {
+        if STEADY.load(Ordering::Relaxed) && !system_only() {
             if let Some(c) = class_of(layout) {
                 let block = POOL.classes[c].take(block_size(c));
                 if block != 0 {
@@ -359,7 +367,7 @@ impl CountingAllocator {
                 POOL.classes[c].give(ptr as usize);
             }
             None => {
-                if STEADY.load(Ordering::Relaxed) {
+                if STEADY.load(Ordering::Relaxed) && !system_only() {
                     STEADY_SYSTEM_FREES.fetch_add(1, Ordering::Relaxed);
                 }
                 // SAFETY: the block came from `System` with this layout.
@@ -402,7 +410,7 @@ unsafe impl GlobalAlloc for CountingAllocator {
         // SAFETY: `new_size` is non-zero and does not overflow when rounded to the alignment
         // (the caller's contract).
         let new_layout = unsafe { Layout::from_size_align_unchecked(new_size, layout.align()) };
-        let steady = STEADY.load(Ordering::Relaxed);
+        let steady = STEADY.load(Ordering::Relaxed) && !system_only();
         match class_of_block(ptr) {
             Some(c) => {
                 if class_of(new_layout).is_some_and(|n| n <= c) {
@@ -521,6 +529,17 @@ pub fn leave_steady_state() {
 /// True between [`enter_steady_state`] and [`leave_steady_state`].
 pub fn in_steady_state() -> bool {
     STEADY.load(Ordering::Relaxed)
+}
+
+/// Makes every later request of the calling thread go to the system allocator, in the steady
+/// state too, without counting it in [`Counts::steady_system_allocations`] (nor its frees in
+/// [`Counts::steady_system_frees`]): for threads that are not real-time and allocate freely
+/// (the MCAP writer, [`crate::mcap_log`]), so that they neither drain the pool the real-time
+/// threads need nor show up in the counters the allocation tests check. Their requests still
+/// count in [`Counts::allocations`], [`Counts::system_allocations`] and their own
+/// [`thread_counts`]. There is no way back: call it first thing in the thread.
+pub fn use_system_allocator() {
+    let _ = THREAD_SYSTEM_ONLY.try_with(|c| c.set(true));
 }
 
 /// Snapshot of the process-wide counters (all zero when [`CountingAllocator`] is not the global

@@ -15,7 +15,10 @@
 //! - [`alloc`]: the counting global allocator and the real-time pool of the steady state;
 //! - [`rt`]: mlockall, SCHED_FIFO and CPU affinity, with warnings when not permitted;
 //! - [`check_rt`]: `controller check-rt`, whether this machine grants what `[runtime]` asks;
-//! - [`logging`]: `tracing` with `RUST_LOG` and a non-blocking writer thread.
+//! - [`logging`]: `tracing` with `RUST_LOG` and a non-blocking writer thread;
+//! - [`mcap_log`]: `--mcap FILE`, the run as an MCAP file written from a preallocated ring.
+//!
+//! - [`replay`]: `controller replay FILE.mcap`, a recorded run's states through the MPC again.
 
 // Per-axis loops over `[f64; 2]` arrays read best with an index.
 #![allow(clippy::needless_range_loop)]
@@ -25,8 +28,10 @@ pub mod check_rt;
 pub mod config;
 pub mod ipc;
 pub mod logging;
+pub mod mcap_log;
 pub mod model;
 pub mod mpc;
+pub mod replay;
 pub mod rt;
 pub mod runtime;
 pub mod session;

@@ -10,8 +10,10 @@
 //! - `controller cleanup`: removes what crashed runs of one iceoryx2 prefix left behind.
 //! - `controller check-rt`: whether this machine grants what the files' `[runtime]` asks, see
 //!   `controller::check_rt`.
+//! - `controller replay`: re-runs a `--mcap` file's states through the MPC and compares the
+//!   plans, see `controller::replay`.
 //!
-//! Exit codes: 0 success, 1 the command failed, 2 usage errors. `check-rt` reserves 1 for its
+//! Exit codes: 0 success, 1 the command failed (`replay`: a plan did not match), 2 usage errors. `check-rt` reserves 1 for its
 //! verdict (the configuration cannot be honoured), so a file it cannot use is a usage error (2).
 //!
 //! The process's global allocator is [`CountingAllocator`]: it counts every allocation and, once
@@ -90,6 +92,33 @@ enum Command {
     /// it asks is not, 2 usage errors or a file that cannot be used.
     #[command(name = "check-rt", after_help = PATH_RULE_HELP)]
     CheckRt(FileArgs),
+    /// Re-run the states of a `--mcap` file through the controller and compare the plans.
+    ///
+    /// Builds the MPC from the configs recorded in the file (or --config/--robot) with
+    /// solver.threads = 1 and no deadline, feeds it the recorded states in order (session starts
+    /// reset it, recorded fallbacks are replayed as fallbacks, not solved) and prints, tick by
+    /// tick, whether its plan matches the recorded one (largest difference over CoM, CoP,
+    /// supports, feet and footsteps at most 1e-9, same status and contact sequence), then a
+    /// summary. Exit codes: 0 every plan matched, 1 a mismatch or an unreadable file, 2 usage
+    /// errors.
+    Replay(ReplayArgs),
+}
+
+/// The options of `controller replay`.
+#[derive(Args, Debug)]
+struct ReplayArgs {
+    /// The MCAP file (`controller run --mcap` or `sim-bridge --mcap`).
+    #[arg(value_name = "FILE.mcap")]
+    file: PathBuf,
+    /// A controller file instead of the one recorded in the file.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// A robot file instead of the one recorded in the file.
+    #[arg(long, value_name = "FILE")]
+    robot: Option<PathBuf>,
+    /// Print only the ticks that do not match, and the summary.
+    #[arg(long)]
+    mismatches_only: bool,
 }
 
 /// The robot and controller files and their overrides, as `controller run` reads them.
@@ -131,6 +160,11 @@ struct RunArgs {
     /// Write every tick's MIQP there (miqp-instance/1 files; allocates on every tick).
     #[arg(long, value_name = "DIR")]
     dump_miqp: Option<PathBuf>,
+    /// Record the run (states, plans, telemetry, solver statistics, velocity references,
+    /// configs) into this MCAP file, written by a thread of its own from a preallocated ring
+    /// (docs/outputs.md).
+    #[arg(long, value_name = "FILE.mcap")]
+    mcap: Option<PathBuf>,
 }
 
 /// The options of `controller solve`.
@@ -238,7 +272,9 @@ fn main() -> ExitCode {
             },
             dump_miqp: a.dump_miqp,
             overrides: a.files.set,
+            mcap: a.mcap,
         }),
+        Command::Replay(a) => replay(a),
         Command::CheckRt(a) => check_rt(&a),
         Command::Solve(a) => solve(&a),
         Command::Cleanup(a) => cleanup(&a),
@@ -253,6 +289,25 @@ fn main() -> ExitCode {
                 ExitCode::from(1)
             }
         },
+    }
+}
+
+/// `controller replay`: the comparison on stdout, errors on stderr.
+fn replay(a: ReplayArgs) -> ExitCode {
+    let opts = controller::replay::ReplayOptions {
+        file: a.file,
+        controller: a.config,
+        robot: a.robot,
+        mismatches_only: a.mismatches_only,
+    };
+    let mut out = std::io::stdout().lock();
+    match controller::replay::replay(&opts, &mut out) {
+        Ok(s) if s.all_match() => ExitCode::SUCCESS,
+        Ok(_) => ExitCode::from(1),
+        Err(e) => {
+            eprintln!("controller replay: {e}");
+            ExitCode::from(1)
+        }
     }
 }
 

@@ -384,6 +384,30 @@ impl Mpc {
         plan: &mut Plan,
         deadline: Option<Instant>,
     ) -> Result<TickReport, MpcError> {
+        self.tick_with(state, plan, Some(deadline))
+    }
+
+    /// A tick whose solve failed without being run: everything [`Mpc::tick_until`] does to the
+    /// history, the position reference, the warm start (a failed tick, counted towards
+    /// `runtime.reset_warm_start_after`) and the tick count, and the fallback plan, as after a
+    /// deadline miss that found no incumbent. `controller replay` answers a recorded fallback
+    /// with it. A rejected state is rejected as by [`Mpc::tick_until`].
+    pub fn tick_failed(
+        &mut self,
+        state: &RobotState,
+        plan: &mut Plan,
+    ) -> Result<TickReport, MpcError> {
+        self.tick_with(state, plan, None)
+    }
+
+    /// [`Mpc::tick_until`] with `solve = Some(deadline)`; `None` skips the solve
+    /// ([`Mpc::tick_failed`]).
+    fn tick_with(
+        &mut self,
+        state: &RobotState,
+        plan: &mut Plan,
+        solve: Option<Option<Instant>>,
+    ) -> Result<TickReport, MpcError> {
         let time_jump = self.accept(state)?;
         let mut params = self.observe(state);
         params.pos_ref = self.advance_pos_ref(state, params.vel_ref);
@@ -422,10 +446,16 @@ impl Mpc {
             std::thread::sleep(self.debug_delay);
         }
         let solve_start_ns = shared_types::monotonic_ns();
-        let report = self.solver.solve(candidates, deadline);
+        let (report, deadline_missed) = match solve {
+            Some(deadline) => {
+                let report = self.solver.solve(candidates, deadline);
+                let missed = report.status != Status::Optimal
+                    && deadline.is_some_and(|d| Instant::now() >= d);
+                (report, missed)
+            }
+            None => (miqp::Report::not_run(), true),
+        };
         let solve_end_ns = shared_types::monotonic_ns();
-        let deadline_missed =
-            report.status != Status::Optimal && deadline.is_some_and(|d| Instant::now() >= d);
         let ok = matches!(report.status, Status::Optimal | Status::Feasible);
         let mut warm_start_dropped = false;
         let status = if ok {

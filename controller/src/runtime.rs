@@ -42,6 +42,7 @@ use tracing::{debug, info, warn};
 use crate::alloc;
 use crate::config::{ControllerConfig, CpuList, RobotConfig, RuntimeConfig};
 use crate::ipc::{remove_domain_if_empty, ControllerPorts, Endpoint, IpcError, WatchdogPorts};
+use crate::mcap_log::{ControllerLog, Outcome};
 use crate::mpc::{Mpc, MpcError, TickReport};
 use crate::rt::{self, RtOutcome};
 use crate::session::{Admission, Sessions};
@@ -64,6 +65,8 @@ pub struct RunOptions {
     pub dump_miqp: Option<PathBuf>,
     /// `--set controller.…` and `robot.…` overrides, applied to the two files.
     pub overrides: Vec<crate::config::Override>,
+    /// Record the run into this MCAP file (`--mcap`, [`crate::mcap_log`]).
+    pub mcap: Option<PathBuf>,
 }
 
 /// Why `controller run` stopped with an error (start-up only: the loop keeps running through
@@ -237,6 +240,8 @@ struct Runtime {
     logged_rejections: u64,
     rejections_logged_at: Option<Instant>,
     last_rejection: Option<Rejection>,
+    /// `--mcap`: the tick copies its record into the recorder's ring.
+    mcap: Option<ControllerLog>,
 }
 
 impl Runtime {
@@ -294,6 +299,13 @@ impl Runtime {
             None
         };
         ports.update_connections().map_err(err)?;
+        let mcap = match &opts.mcap {
+            Some(path) => Some(
+                ControllerLog::open(path, &robot, &opts.robot, &opts.controller, &opts.overrides)
+                    .map_err(err)?,
+            ),
+            None => None,
+        };
         let runtime = Runtime {
             rtc,
             endpoint: opts.endpoint.clone(),
@@ -311,6 +323,7 @@ impl Runtime {
             logged_rejections: 0,
             rejections_logged_at: None,
             last_rejection: None,
+            mcap,
         };
         runtime.apply_realtime_settings();
         Ok(runtime)
@@ -456,6 +469,7 @@ impl Runtime {
     fn tick(&mut self, state: &RobotState, publisher: u128, skipped: u64, before: u64) {
         let received = Instant::now();
         let received_ns = monotonic_ns();
+        let mut session_start = false;
         let rejected = match self.sessions.admit(state, publisher, skipped, received) {
             Admission::Continue { seq_gap } => {
                 self.c.telemetry.rejections.seq_gaps += seq_gap;
@@ -467,6 +481,7 @@ impl Runtime {
             } => {
                 // A new robot side: nothing learnt from the previous one holds.
                 self.mpc.reset();
+                session_start = true;
                 let t = &mut self.c.telemetry;
                 t.sessions_started += 1;
                 if ends_previous {
@@ -488,7 +503,34 @@ impl Runtime {
         self.c.taken += 1;
         let out = self.answer(state, received, received_ns, rejected);
         self.count(&out, skipped);
+        self.record(state, received_ns, &out, session_start);
         self.publish_telemetry(before, steady);
+    }
+
+    /// `--mcap`: completes the tick's record (its plan was copied by `answer`) and hands it to
+    /// the writer, or counts it as dropped. Copies only.
+    fn record(&mut self, state: &RobotState, received_ns: u64, out: &TickOutcome, start: bool) {
+        let Some(log) = &mut self.mcap else {
+            return;
+        };
+        let telemetry = self.c.telemetry;
+        log.commit(|r| {
+            r.log_ns = received_ns;
+            r.state = *state;
+            r.has_state = true;
+            r.telemetry = Some(telemetry);
+            r.outcome = Some(match out.rejected {
+                Some(Rejection::State(_)) => Outcome::Rejected,
+                Some(_) => Outcome::NotAdmitted,
+                None if out.failed => Outcome::Failed,
+                None => Outcome::Ticked,
+            });
+            r.session_start = start;
+            r.rejection = out.rejected.map(Rejection::describe);
+            r.published = out.published_status;
+            r.late = out.late;
+            r.report = out.report;
+        });
     }
 
     /// Ticks the MPC into a loaned plan sample (or answers a state `rejected` before the MPC
@@ -507,6 +549,7 @@ impl Runtime {
             slot,
             scratch,
             c,
+            mcap,
             ..
         } = self;
         let ticket = slot.open(state, received);
@@ -518,18 +561,21 @@ impl Runtime {
         let mut solve = |plan: &mut Plan, out: &mut TickOutcome| {
             if out.rejected.is_some() {
                 mpc.fallback(state, plan);
-                return;
+            } else {
+                match mpc.tick_until(state, plan, deadline) {
+                    Ok(r) => out.report = Some(r),
+                    Err(MpcError::BadState(f)) => {
+                        out.rejected = Some(Rejection::State(f));
+                        mpc.fallback(state, plan);
+                    }
+                    Err(_) => {
+                        out.failed = true;
+                        mpc.fallback(state, plan);
+                    }
+                }
             }
-            match mpc.tick_until(state, plan, deadline) {
-                Ok(r) => out.report = Some(r),
-                Err(MpcError::BadState(f)) => {
-                    out.rejected = Some(Rejection::State(f));
-                    mpc.fallback(state, plan);
-                }
-                Err(_) => {
-                    out.failed = true;
-                    mpc.fallback(state, plan);
-                }
+            if let Some(log) = mcap.as_mut() {
+                log.plan(plan);
             }
         };
         let mut ran = false;
@@ -710,10 +756,28 @@ impl Runtime {
             ports,
             watchdog,
             c,
+            mcap,
             ..
         } = self;
         if let Some(w) = watchdog {
             w.stop();
+        }
+        if let Some(log) = mcap {
+            let r = log.finish();
+            match &r.error {
+                None => info!(
+                    "MCAP file {}: {} records written, {} dropped (ring full)",
+                    r.path.display(),
+                    r.records,
+                    r.dropped
+                ),
+                Some(e) => warn!(
+                    "MCAP file {}: {} records, {} dropped; writing failed: {e}",
+                    r.path.display(),
+                    r.records,
+                    r.dropped
+                ),
+            }
         }
         drop(ports);
         match remove_domain_if_empty(&endpoint) {

@@ -91,3 +91,36 @@ pub struct Report {
     /// Wall time of the solve.
     pub solve_time: Duration,
 }
+
+impl Report {
+    /// The report of a solve that was not run and found nothing ([`Status::TimeLimit`], no
+    /// incumbent, nothing counted): what a replay of a recorded deadline miss stands in for the
+    /// solve it does not repeat.
+    pub fn not_run() -> Report {
+        Report {
+            status: Status::TimeLimit,
+            objective: f64::INFINITY,
+            bound: f64::NEG_INFINITY,
+            gap: f64::INFINITY,
+            nodes: 0,
+            qp_solves: 0,
+            clarabel_solves: 0,
+            dual_failures: 0,
+            dual_retries: 0,
+            dual_infeasible: 0,
+            dual_cuts: 0,
+            indifferent_fixings: 0,
+            inexact_leaves: 0,
+            qp_iterations: 0,
+            prox_iterations: 0,
+            propagated_prunes: 0,
+            floor_prunes: 0,
+            reused_leaves: 0,
+            reuse_prunes: 0,
+            qp_failures: 0,
+            candidates_accepted: 0,
+            helper_nodes: 0,
+            solve_time: Duration::ZERO,
+        }
+    }
+}

@@ -23,6 +23,7 @@ use std::path::Path;
 pub mod coprocess;
 pub mod executor;
 pub mod in_process;
+pub mod recording;
 pub mod report;
 pub mod runner;
 pub mod scenario;

@@ -32,6 +32,7 @@ use sim_bridge::coprocess::{
     default_controller_bin, unique_prefix, ControllerCommand, Coprocess, CoprocessError,
     CoprocessOptions, IpcNames, SPIN_PRIORITY,
 };
+use sim_bridge::recording::{BridgeLog, RecordedLink, RecordedSource};
 use sim_bridge::report::{self, ControllerExit, Summary};
 use sim_bridge::runner::{self, RunError, RunLog};
 use sim_bridge::scenario::{Backend, Clock, Scenario};
@@ -156,6 +157,13 @@ struct Args {
     /// The controller writes every tick's MIQP there (miqp-instance/1 files).
     #[arg(long, value_name = "DIR")]
     dump_miqp: Option<PathBuf>,
+    /// Record the bridge's view of the run (states sent, plans received, telemetry, configs)
+    /// into this MCAP file (docs/outputs.md).
+    #[arg(long, value_name = "FILE.mcap")]
+    mcap: Option<PathBuf>,
+    /// The controller child records its own MCAP file there (`controller run --mcap`).
+    #[arg(long, value_name = "FILE.mcap")]
+    controller_mcap: Option<PathBuf>,
     /// Override the scenario's simulator backend.
     #[arg(long, value_enum)]
     simulator: Option<SimulatorArg>,
@@ -270,6 +278,7 @@ impl Args {
                 (self.ready_timeout_ms.is_some(), "--ready-timeout-ms"),
                 (self.rt_priority.is_some(), "--rt-priority"),
                 (self.spin_wait_us.is_some(), "--spin-wait-us"),
+                (self.controller_mcap.is_some(), "--controller-mcap"),
             ] {
                 if set {
                     return Err(format!(
@@ -294,6 +303,11 @@ impl Args {
                     "--dump-miqp is passed to a child: with --attach give it to `controller run`"
                         .into(),
                 );
+            }
+            if self.controller_mcap.is_some() {
+                return Err("--controller-mcap is passed to a child: with --attach give \
+                            `controller run` --mcap"
+                    .into());
             }
             if let Some(o) = self.controller_overrides().next() {
                 return Err(format!(
@@ -381,10 +395,39 @@ fn run(
     cancel: &miqp::CancelToken,
 ) -> ExitCode {
     let out = args.out().to_path_buf();
-    let ran = match args.mode() {
-        Mode::InProcess => run_in_process(args, scenario, stop, cancel).map(|log| (log, None)),
-        Mode::Child | Mode::Attach => run_coprocess(args, scenario, stop),
+    let mut mcap = match &args.mcap {
+        Some(path) => {
+            let overrides: Vec<Override> = args.controller_overrides().cloned().collect();
+            match BridgeLog::open(path, args.scenario(), scenario, &overrides, args.mode().name()) {
+                Ok(l) => Some(l),
+                Err(e) => {
+                    eprintln!("sim-bridge: {e}");
+                    return ExitCode::from(1);
+                }
+            }
+        }
+        None => None,
     };
+    let ran = match args.mode() {
+        Mode::InProcess => run_in_process(args, scenario, stop, cancel, mcap.as_mut())
+            .map(|log| (log, None)),
+        Mode::Child | Mode::Attach => run_coprocess(args, scenario, stop, mcap.as_mut()),
+    };
+    if let Some(m) = mcap {
+        let r = m.finish();
+        if let Some(e) = &r.error {
+            eprintln!("sim-bridge: --mcap {}: {e}", r.path.display());
+            return ExitCode::from(1);
+        }
+        tracing::info!(records = r.records, dropped = r.dropped, "MCAP file written");
+        if r.dropped > 0 {
+            eprintln!(
+                "sim-bridge: --mcap {}: {} records dropped (the writer fell behind)",
+                r.path.display(),
+                r.dropped
+            );
+        }
+    }
     let (log, exit) = match ran {
         Ok(ran) => ran,
         Err(code) => return code,
@@ -429,6 +472,7 @@ fn run_in_process(
     scenario: &Scenario,
     stop: &AtomicBool,
     cancel: &miqp::CancelToken,
+    mcap: Option<&mut BridgeLog>,
 ) -> Result<Result<RunLog, RunError>, ExitCode> {
     let mut source = match sim_bridge::in_process::InProcess::new(
         &scenario.robot,
@@ -442,7 +486,23 @@ fn run_in_process(
         }
     };
     source.set_cancel_token(cancel.clone());
-    Ok(runner::run_lockstep_until(scenario, &mut source, stop))
+    Ok(lockstep(scenario, &mut source, mcap, stop))
+}
+
+/// The lockstep loop, through the recorder when there is one.
+fn lockstep(
+    scenario: &Scenario,
+    source: &mut dyn runner::PlanSource,
+    mcap: Option<&mut BridgeLog>,
+    stop: &AtomicBool,
+) -> Result<RunLog, RunError> {
+    match mcap {
+        Some(log) => {
+            let mut rec = RecordedSource { inner: source, log };
+            runner::run_lockstep_until(scenario, &mut rec, stop)
+        }
+        None => runner::run_lockstep_until(scenario, source, stop),
+    }
 }
 
 /// The run with the controller in another process (started as a child, or attached to), then
@@ -452,6 +512,7 @@ fn run_coprocess(
     args: &Args,
     scenario: &Scenario,
     stop: &Arc<AtomicBool>,
+    mcap: Option<&mut BridgeLog>,
 ) -> Result<(Result<RunLog, RunError>, Option<ControllerExit>), ExitCode> {
     if let Err(e) = check_spin(args, scenario) {
         eprintln!("sim-bridge: {e}");
@@ -475,9 +536,13 @@ fn run_coprocess(
             Err(e) => eprintln!("sim-bridge: warning: {e}"),
         }
     }
-    let log = match scenario.clock {
-        Clock::Lockstep => runner::run_lockstep_until(scenario, &mut cp, stop),
-        Clock::Realtime => runner::run_realtime(scenario, &mut cp, stop),
+    let log = match (scenario.clock, mcap) {
+        (Clock::Lockstep, mcap) => lockstep(scenario, &mut cp, mcap, stop),
+        (Clock::Realtime, Some(log)) => {
+            let mut rec = RecordedLink { inner: &mut cp, log };
+            runner::run_realtime(scenario, &mut rec, stop)
+        }
+        (Clock::Realtime, None) => runner::run_realtime(scenario, &mut cp, stop),
     };
     // End the child before writing (the outputs record how it ended).
     let exit = cp.shutdown();
@@ -547,6 +612,7 @@ fn start_coprocess(
         robot: abs(&scenario.robot_path),
         names,
         dump_miqp: args.dump_miqp.clone(),
+        mcap: args.controller_mcap.clone(),
         overrides: args
             .controller_overrides()
             .map(|o| o.given.clone())

@@ -25,6 +25,8 @@ pub struct ControllerCommand {
     pub names: IpcNames,
     /// `--dump-miqp`, if any.
     pub dump_miqp: Option<PathBuf>,
+    /// `--mcap`, if any.
+    pub mcap: Option<PathBuf>,
     /// `--set` arguments for the child (the bridge's `controller.…` and `robot.…` overrides,
     /// as given), so that both processes use the same configuration.
     pub overrides: Vec<String>,
@@ -47,6 +49,10 @@ impl ControllerCommand {
         if let Some(d) = &self.dump_miqp {
             a.push("--dump-miqp".into());
             a.push(d.display().to_string());
+        }
+        if let Some(m) = &self.mcap {
+            a.push("--mcap".into());
+            a.push(m.display().to_string());
         }
         for o in &self.overrides {
             a.push("--set".into());

@@ -51,7 +51,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use shared_types::protocol::Endpoint;
-use shared_types::{services, Plan, RobotState};
+use shared_types::{services, Plan, RobotState, Telemetry};
 
 use crate::report::ControllerExit;
 use crate::runner::{PlanSource, PlanSourceError, RealtimeLink, RunLog};
@@ -383,6 +383,10 @@ impl PlanSource for Coprocess {
         self.received_ns
     }
 
+    fn telemetry(&self) -> Option<Telemetry> {
+        self.telemetry.last
+    }
+
     fn finish(&mut self, log: &mut RunLog) {
         self.report(log);
     }
@@ -405,6 +409,10 @@ impl RealtimeLink for Coprocess {
             self.last_plan_seq = Some(plan.seq);
         }
         Ok(got)
+    }
+
+    fn telemetry(&self) -> Option<Telemetry> {
+        self.telemetry.last
     }
 
     fn wait(&mut self, timeout: Duration) -> Result<(), PlanSourceError> {

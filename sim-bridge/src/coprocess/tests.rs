@@ -31,6 +31,7 @@ fn child_arguments() {
             root: "root".into(),
         },
         dump_miqp: Some("d".into()),
+        mcap: None,
         overrides: vec!["controller.solver.threads=1".into()],
     };
     assert_eq!(
@@ -48,6 +49,7 @@ fn missing_controller_binary_is_a_clear_error() {
         robot: "r.toml".into(),
         names: IpcNames::fresh(),
         dump_miqp: None,
+        mcap: None,
         overrides: Vec::new(),
     };
     let e = ControllerProcess::spawn(&cmd, DEFAULT_GRACE)
@@ -100,6 +102,7 @@ fn stubborn_child_is_killed_after_the_grace_period() {
         robot: "r".into(),
         names: IpcNames::fresh(),
         dump_miqp: None,
+        mcap: None,
         overrides: Vec::new(),
     };
     let mut p = ControllerProcess::spawn(&cmd, Duration::from_millis(200)).unwrap();
@@ -121,6 +124,7 @@ fn child_ended_by_sigterm() {
         robot: "r".into(),
         names: IpcNames::fresh(),
         dump_miqp: None,
+        mcap: None,
         overrides: Vec::new(),
     };
     // `sleep run --config ...` fails at once: its exit is reported, not waited for.

@@ -68,6 +68,11 @@ pub trait PlanSource {
         None
     }
 
+    /// The controller's last telemetry sample, for sources that receive it (`--mcap`).
+    fn telemetry(&self) -> Option<Telemetry> {
+        None
+    }
+
     /// Called once at the end of a run (also an interrupted one) to add what the source knows
     /// (the controller's telemetry) to the log.
     fn finish(&mut self, _log: &mut RunLog) {}
@@ -85,6 +90,11 @@ pub trait RealtimeLink {
 
     /// Sleeps for at most `timeout`, returning early when a plan may have arrived.
     fn wait(&mut self, timeout: Duration) -> Result<(), PlanSourceError>;
+
+    /// The controller's last telemetry sample, for links that receive it (`--mcap`).
+    fn telemetry(&self) -> Option<Telemetry> {
+        None
+    }
 
     /// Called once at the end of a run (also an interrupted one) to add what the link knows (the
     /// controller's telemetry) to the log.

@@ -57,6 +57,7 @@ impl Session {
             robot: abs(&scenario.robot_path),
             names: names.clone(),
             dump_miqp: None,
+            mcap: None,
             overrides: sets.to_vec(),
         };
         let mut ctl = LoggedController::spawn(program, &cmd.args(), log)?;
