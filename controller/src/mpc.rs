@@ -387,11 +387,14 @@ impl Mpc {
         self.tick_with(state, plan, Some(deadline))
     }
 
-    /// A tick whose solve failed without being run: everything [`Mpc::tick_until`] does to the
-    /// history, the position reference, the warm start (a failed tick, counted towards
+    /// A tick whose solve failed: everything [`Mpc::tick_until`] does to the history, the
+    /// position reference, the warm start (a failed tick, counted towards
     /// `runtime.reset_warm_start_after`) and the tick count, and the fallback plan, as after a
-    /// deadline miss that found no incumbent. `controller replay` answers a recorded fallback
-    /// with it. A rejected state is rejected as by [`Mpc::tick_until`].
+    /// deadline miss that found no incumbent. The solve is started with its deadline already
+    /// expired and its outcome ignored: the solver's state afterwards is that of a solve the
+    /// deadline stopped at once (exactly what a tick delayed past its deadline leaves; a solve
+    /// stopped half-way leaves a tree this cannot reproduce). `controller replay` answers a
+    /// recorded fallback with it. A rejected state is rejected as by [`Mpc::tick_until`].
     pub fn tick_failed(
         &mut self,
         state: &RobotState,
@@ -453,7 +456,13 @@ impl Mpc {
                     && deadline.is_some_and(|d| Instant::now() >= d);
                 (report, missed)
             }
-            None => (miqp::Report::not_run(), true),
+            None => {
+                // The solve a deadline cut short: started with the deadline already expired, so
+                // that it stops where such a solve stops, leaves the solver's state as it does,
+                // and its outcome is not used.
+                let _ = self.solver.solve(candidates, Some(Instant::now()));
+                (miqp::Report::not_run(), true)
+            }
         };
         let solve_end_ns = shared_types::monotonic_ns();
         let ok = matches!(report.status, Status::Optimal | Status::Feasible);

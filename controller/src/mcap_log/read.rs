@@ -130,7 +130,8 @@ pub fn open(path: &Path) -> Result<Recording, ReadError> {
 fn unknown_sessions(ticks: &mut [RecordedTick]) {
     let mut known = ticks.iter().map(|t| t.state.session).find(|&s| s != 0);
     for t in ticks.iter_mut() {
-        if t.state.session == 0 {
+        // A controller's record (with an outcome) has the session as received.
+        if t.state.session == 0 && t.outcome.is_none() {
             if let Some(s) = known {
                 t.state.session = s;
             }
