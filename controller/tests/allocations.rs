@@ -10,10 +10,13 @@
 //! Everything runs in one test function: the steady-state switch is process-wide. The shipped
 //! configuration searches on two threads, so its phase counts the whole process's allocations
 //! (it comes first and is short: the test harness allocates for its "running for over 60
-//! seconds" message); the 1 000-tick phase runs on one thread and counts that thread's.
+//! seconds" message); the 1 000-tick phase runs on one thread and counts that thread's, with
+//! every tick recorded as `controller run --mcap` does (the copy into the ring is in the
+//! count; the MCAP writer thread allocates from the system, never from the pool).
 
 use controller::alloc::{self, CountingAllocator};
 use controller::config::RobotConfig;
+use controller::mcap_log::{ControllerLog, Outcome};
 use controller::mpc::Mpc;
 use miqp::NodeSolver;
 use shared_types::{FootState, Plan, PlanStatus, RobotState};
@@ -92,6 +95,7 @@ fn run_ticks(
     n: u64,
     strict: bool,
     process_wide: bool,
+    mut mcap: Option<&mut ControllerLog>,
 ) -> Phase {
     let mut plan = Box::new(Plan::default());
     let mut p = Phase {
@@ -110,6 +114,17 @@ fn run_ticks(
         let state = standing(k, robot, period);
         let before = allocations(process_wide).0;
         let report = mpc.tick(&state, &mut plan).expect("tick");
+        if let Some(log) = mcap.as_deref_mut() {
+            // What the control loop records per tick (runtime.rs).
+            log.plan(&plan);
+            log.commit(|r| {
+                r.log_ns = k;
+                r.state = state;
+                r.has_state = true;
+                r.outcome = Some(Outcome::Ticked);
+                r.report = Some(report);
+            });
+        }
         let made = allocations(process_wide).0 - before;
         assert_ne!(report.status, PlanStatus::Fallback, "tick {k}");
         if !strict && made != report.clarabel_solves as u64 && p.first_extra.is_none() {
@@ -157,28 +172,56 @@ fn steady_state_ticks_allocate_once_per_clarabel_solve_and_never_reach_the_syste
     short_cfg.solver.threads = 1;
     let mut short = Mpc::new(&robot, &short_cfg).unwrap();
     let pool = alloc::reserve_pool(8 << 20).unwrap();
+    let mcap_path = std::env::temp_dir().join(format!("allocations-{}.mcap", std::process::id()));
+    let mut mcap = ControllerLog::open(
+        &mcap_path,
+        &robot,
+        &test_support::robot_file(),
+        &test_support::controller_file(),
+        &[],
+    )
+    .unwrap();
 
     // Start-up and the first ticks: the system allocator.
-    let warm = run_ticks(&mut shipped, &robot, period, 0, 20, false, true);
+    let warm = run_ticks(&mut shipped, &robot, period, 0, 20, false, true, None);
     assert_eq!(
         warm.system, warm.all,
         "without the pool every allocation goes to the system"
     );
-    run_ticks(&mut short, &robot, period, 0, 20, false, false);
+    run_ticks(&mut short, &robot, period, 0, 20, false, false, None);
 
     // Steady state: the pool.
     alloc::enter_steady_state();
-    let full = run_ticks(&mut shipped, &robot, period, 20, 100, true, true);
+    let full = run_ticks(&mut shipped, &robot, period, 20, 100, true, true, None);
     // A new session (the robot side restarted): the controller forgets the old one and starts
     // again from t = 0 without allocating beyond clarabel's.
     shipped.reset();
-    let restarted = run_ticks(&mut shipped, &robot, period, 0, 20, true, true);
-    let first = run_ticks(&mut short, &robot, period, 20, 100, true, false);
+    let restarted = run_ticks(&mut shipped, &robot, period, 0, 20, true, true, None);
+    let recorded_from = alloc::counts();
+    let first = run_ticks(&mut short, &robot, period, 20, 100, true, false, Some(&mut mcap));
     let in_use_mid = alloc::counts().pool_blocks_in_use;
-    let rest = run_ticks(&mut short, &robot, period, 120, 900, true, false);
+    let rest = run_ticks(&mut short, &robot, period, 120, 900, true, false, Some(&mut mcap));
     let in_use_end = alloc::counts().pool_blocks_in_use;
     let counts = alloc::counts();
     alloc::leave_steady_state();
+    let recorded = mcap.finish();
+    let _ = std::fs::remove_file(&mcap_path);
+    assert_eq!(recorded.error, None);
+    assert_eq!(recorded.records + recorded.dropped, 1000, "{recorded:?}");
+    assert!(recorded.records > 0, "{recorded:?}");
+    // The writer thread encoded and wrote while the ticks ran, from the system allocator only
+    // (none of its requests came from the pool), and nothing counted as a steady-state system
+    // allocation.
+    assert!(recorded.writer_allocations > 0, "{recorded:?}");
+    assert_eq!(recorded.writer_pool_allocations, 0, "{recorded:?}");
+    assert_eq!(
+        counts.steady_system_allocations,
+        recorded_from.steady_system_allocations
+    );
+    println!(
+        "recorded: {} records, {} dropped; the writer made {} allocations, all from the system",
+        recorded.records, recorded.dropped, recorded.writer_allocations
+    );
 
     for p in [&full, &restarted, &first, &rest] {
         assert_eq!(

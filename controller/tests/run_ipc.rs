@@ -39,6 +39,11 @@ struct Controller {
 impl Controller {
     /// `controller run` on the shipped files with the `--set` arguments `sets`.
     fn start(prefix: &str, sets: &[String]) -> Controller {
+        Self::start_with(prefix, sets, &[])
+    }
+
+    /// [`Controller::start`] with more arguments.
+    fn start_with(prefix: &str, sets: &[String], more: &[&str]) -> Controller {
         let log = std::env::temp_dir().join(format!("{prefix}controller.log"));
         let proc = Proc::spawn(
             "controller",
@@ -51,6 +56,7 @@ impl Controller {
                 .arg(robot_file())
                 .arg("--ipc-prefix")
                 .arg(prefix)
+                .args(more)
                 .env("RUST_LOG", "info")
                 .stdout(Stdio::null())
                 .stderr(std::fs::File::create(&log).unwrap()),
@@ -92,7 +98,13 @@ impl Drop for Controller {
 #[test]
 fn run_answers_every_state_and_exits_cleanly_on_sigterm() {
     let prefix = unique_prefix("smoke");
-    let mut ctl = Controller::start(&prefix, &controller_sets(0.0, &[]));
+    // Recorded (`--mcap`): the per-tick allocation counts below hold with the recorder on.
+    let mcap = std::env::temp_dir().join(format!("{prefix}run.mcap"));
+    let mut ctl = Controller::start_with(
+        &prefix,
+        &controller_sets(0.0, &[]),
+        &["--mcap", mcap.to_str().unwrap()],
+    );
     let peer = RobotPeer::open(&prefix);
     let ready = peer.telemetry_until(|_| true);
     assert_eq!(ready.ticks, 0, "the ready telemetry comes before any tick");
@@ -147,6 +159,32 @@ fn run_answers_every_state_and_exits_cleanly_on_sigterm() {
     println!("SIGTERM -> exit 0 in {took:?}");
     peer.close();
     assert_eq!(leftovers(&prefix), Vec::<PathBuf>::new(), "{log}");
+    check_recording(&mcap, &log);
+    let _ = std::fs::remove_file(&mcap);
+}
+
+/// The smoke run's MCAP file: every state with its plan and outcome (the NaN one rejected and
+/// read back as NaN), nothing dropped, the metadata.
+fn check_recording(path: &std::path::Path, log: &str) {
+    use controller::mcap_log::{read, Outcome};
+    let rec = read::open(path).unwrap_or_else(|e| panic!("{e}\n{log}"));
+    let seqs: Vec<u64> = rec.ticks.iter().map(|t| t.state.seq).collect();
+    assert_eq!(seqs, [1, 2, 3, 4, 5, 6, 7]);
+    for t in &rec.ticks {
+        let want = if t.state.seq == 6 {
+            Outcome::Rejected
+        } else {
+            Outcome::Ticked
+        };
+        assert_eq!(t.outcome, Some((want, t.state.seq == 1)), "seq {}", t.state.seq);
+        assert!(t.plan.is_some(), "seq {}", t.state.seq);
+    }
+    assert!(rec.ticks[5].state.com_vel[0].is_nan());
+    assert_eq!(rec.ticks[5].plan.as_ref().unwrap().status, PlanStatus::Fallback);
+    assert_eq!(rec.meta("recorder", "dropped"), Some("0"));
+    assert_eq!(rec.meta("build", "writer"), Some("controller"));
+    assert!(rec.meta("configs", "controller.toml").is_some_and(|t| t.contains("[solver]")));
+    assert!(log.contains("7 records written, 0 dropped"), "{log}");
 }
 
 #[test]

@@ -64,6 +64,10 @@ pub struct RecorderReport {
     pub messages: u64,
     /// The first write error (the records after it were not written).
     pub error: Option<String>,
+    /// Allocations of the writer thread.
+    pub writer_allocations: u64,
+    /// Of those, the ones the real-time pool served (0: the thread opted out of it).
+    pub writer_pool_allocations: u64,
 }
 
 /// The writer thread, for [`WriterHandle::finish`].
@@ -190,7 +194,11 @@ impl FileWriter {
         }
         gone.store(true, Ordering::Release);
         self.report.dropped = c.dropped();
-        self.close()
+        let mut report = self.close();
+        let t = crate::alloc::thread_counts();
+        report.writer_allocations = t.allocations;
+        report.writer_pool_allocations = t.allocations - t.system_allocations;
+        report
     }
 
     fn message(&mut self, k: usize, log: u64, publish: u64, v: &Value) -> mcap::McapResult<()> {
