@@ -166,7 +166,11 @@ fn configs(
             ReplayError(format!(
                 "{}: no `{key}` in the metadata `configs`: give the file with --{}",
                 opts.file.display(),
-                if key == "robot.toml" { "robot" } else { "config" }
+                if key == "robot.toml" {
+                    "robot"
+                } else {
+                    "config"
+                }
             ))
         })?;
         let name = format!("{} (recorded {key})", opts.file.display());
@@ -245,15 +249,27 @@ pub fn replay(opts: &ReplayOptions, out: &mut dyn Write) -> Result<ReplaySummary
             _ => mpc.tick_until(st, &mut plan, None).map_err(Some),
         };
         if let Err(e) = answered {
-            if !matches!(e, None | Some(MpcError::BadState(_)) | Some(MpcError::Update(_))) {
-                return Err(ReplayError(format!("tick {i}: {}", e.map_or_else(String::new, |e| e.to_string()))));
+            if !matches!(
+                e,
+                None | Some(MpcError::BadState(_)) | Some(MpcError::Update(_))
+            ) {
+                return Err(ReplayError(format!(
+                    "tick {i}: {}",
+                    e.map_or_else(String::new, |e| e.to_string())
+                )));
             }
             mpc.fallback(st, &mut plan);
         }
         let Some(recorded) = recorded else {
             s.without_plan += 1;
             if !opts.mismatches_only {
-                w(out, format!("tick {i} t={:.3} seq {}: no recorded plan (ticked, not compared)", st.t, st.seq))?;
+                w(
+                    out,
+                    format!(
+                        "tick {i} t={:.3} seq {}: no recorded plan (ticked, not compared)",
+                        st.t, st.seq
+                    ),
+                )?;
             }
             continue;
         };
@@ -327,4 +343,58 @@ fn write_summary(out: &mut dyn Write, s: &ReplaySummary) -> Result<(), ReplayErr
         writeln!(out, "{l}").map_err(rerr)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::{Footstep, PlanSample};
+
+    fn plan() -> Plan {
+        let mut p = Plan {
+            status: PlanStatus::Optimal,
+            len: 3,
+            footstep_count: 1,
+            ..Plan::default()
+        };
+        for (j, s) in p.samples.iter_mut().take(3).enumerate() {
+            *s = PlanSample {
+                com_pos: [0.1 * j as f64, 0.0],
+                cop: [0.05 * j as f64, 0.01],
+                double_support: 1,
+                ..PlanSample::default()
+            };
+        }
+        p.footsteps[0] = Footstep {
+            t: 0.3,
+            foot: shared_types::Foot::Left,
+            pos: [0.2, 0.1],
+        };
+        p
+    }
+
+    #[test]
+    fn plans_match_within_the_tolerance_and_only_with_the_same_contacts() {
+        let a = plan();
+        assert_eq!(compare(&a, &a).max_diff, 0.0);
+        let mut b = a;
+        b.samples[2].cop[1] += 0.5e-9;
+        assert!(compare(&a, &b).matches());
+        b.footsteps[0].pos[0] += 2e-9;
+        let c = compare(&a, &b);
+        assert!(!c.matches() && c.same_contacts && c.max_diff > TOLERANCE);
+        let mut b = a;
+        b.samples[1].double_support = 0;
+        assert!(!compare(&a, &b).same_contacts);
+        let mut b = a;
+        b.footsteps[0].foot = shared_types::Foot::Right;
+        assert!(!compare(&a, &b).matches());
+        let mut b = a;
+        b.status = PlanStatus::Feasible;
+        assert!(!compare(&a, &b).matches());
+        // Past `len` nothing counts.
+        let mut b = a;
+        b.samples[5].com_pos[0] = 9.0;
+        assert!(compare(&a, &b).matches());
+    }
 }

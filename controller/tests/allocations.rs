@@ -198,9 +198,27 @@ fn steady_state_ticks_allocate_once_per_clarabel_solve_and_never_reach_the_syste
     shipped.reset();
     let restarted = run_ticks(&mut shipped, &robot, period, 0, 20, true, true, None);
     let recorded_from = alloc::counts();
-    let first = run_ticks(&mut short, &robot, period, 20, 100, true, false, Some(&mut mcap));
+    let first = run_ticks(
+        &mut short,
+        &robot,
+        period,
+        20,
+        100,
+        true,
+        false,
+        Some(&mut mcap),
+    );
     let in_use_mid = alloc::counts().pool_blocks_in_use;
-    let rest = run_ticks(&mut short, &robot, period, 120, 900, true, false, Some(&mut mcap));
+    let rest = run_ticks(
+        &mut short,
+        &robot,
+        period,
+        120,
+        900,
+        true,
+        false,
+        Some(&mut mcap),
+    );
     let in_use_end = alloc::counts().pool_blocks_in_use;
     let counts = alloc::counts();
     alloc::leave_steady_state();

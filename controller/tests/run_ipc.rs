@@ -176,14 +176,24 @@ fn check_recording(path: &std::path::Path, log: &str) {
         } else {
             Outcome::Ticked
         };
-        assert_eq!(t.outcome, Some((want, t.state.seq == 1)), "seq {}", t.state.seq);
+        assert_eq!(
+            t.outcome,
+            Some((want, t.state.seq == 1)),
+            "seq {}",
+            t.state.seq
+        );
         assert!(t.plan.is_some(), "seq {}", t.state.seq);
     }
     assert!(rec.ticks[5].state.com_vel[0].is_nan());
-    assert_eq!(rec.ticks[5].plan.as_ref().unwrap().status, PlanStatus::Fallback);
+    assert_eq!(
+        rec.ticks[5].plan.as_ref().unwrap().status,
+        PlanStatus::Fallback
+    );
     assert_eq!(rec.meta("recorder", "dropped"), Some("0"));
     assert_eq!(rec.meta("build", "writer"), Some("controller"));
-    assert!(rec.meta("configs", "controller.toml").is_some_and(|t| t.contains("[solver]")));
+    assert!(rec
+        .meta("configs", "controller.toml")
+        .is_some_and(|t| t.contains("[solver]")));
     assert!(log.contains("7 records written, 0 dropped"), "{log}");
 }
 

@@ -305,9 +305,11 @@ impl Args {
                 );
             }
             if self.controller_mcap.is_some() {
-                return Err("--controller-mcap is passed to a child: with --attach give \
+                return Err(
+                    "--controller-mcap is passed to a child: with --attach give \
                             `controller run` --mcap"
-                    .into());
+                        .into(),
+                );
             }
             if let Some(o) = self.controller_overrides().next() {
                 return Err(format!(
@@ -398,7 +400,13 @@ fn run(
     let mut mcap = match &args.mcap {
         Some(path) => {
             let overrides: Vec<Override> = args.controller_overrides().cloned().collect();
-            match BridgeLog::open(path, args.scenario(), scenario, &overrides, args.mode().name()) {
+            match BridgeLog::open(
+                path,
+                args.scenario(),
+                scenario,
+                &overrides,
+                args.mode().name(),
+            ) {
                 Ok(l) => Some(l),
                 Err(e) => {
                     eprintln!("sim-bridge: {e}");
@@ -409,8 +417,9 @@ fn run(
         None => None,
     };
     let ran = match args.mode() {
-        Mode::InProcess => run_in_process(args, scenario, stop, cancel, mcap.as_mut())
-            .map(|log| (log, None)),
+        Mode::InProcess => {
+            run_in_process(args, scenario, stop, cancel, mcap.as_mut()).map(|log| (log, None))
+        }
         Mode::Child | Mode::Attach => run_coprocess(args, scenario, stop, mcap.as_mut()),
     };
     if let Some(m) = mcap {
@@ -419,7 +428,11 @@ fn run(
             eprintln!("sim-bridge: --mcap {}: {e}", r.path.display());
             return ExitCode::from(1);
         }
-        tracing::info!(records = r.records, dropped = r.dropped, "MCAP file written");
+        tracing::info!(
+            records = r.records,
+            dropped = r.dropped,
+            "MCAP file written"
+        );
         if r.dropped > 0 {
             eprintln!(
                 "sim-bridge: --mcap {}: {} records dropped (the writer fell behind)",
@@ -539,7 +552,10 @@ fn run_coprocess(
     let log = match (scenario.clock, mcap) {
         (Clock::Lockstep, mcap) => lockstep(scenario, &mut cp, mcap, stop),
         (Clock::Realtime, Some(log)) => {
-            let mut rec = RecordedLink { inner: &mut cp, log };
+            let mut rec = RecordedLink {
+                inner: &mut cp,
+                log,
+            };
             runner::run_realtime(scenario, &mut rec, stop)
         }
         (Clock::Realtime, None) => runner::run_realtime(scenario, &mut cp, stop),

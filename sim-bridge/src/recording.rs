@@ -10,7 +10,9 @@
 use std::path::Path;
 
 use controller::config::Override;
-use controller::mcap_log::{self, McapError, Recorder, RecorderReport, RunMetadata, WhenFull, WriterHandle};
+use controller::mcap_log::{
+    self, McapError, Recorder, RecorderReport, RunMetadata, WhenFull, WriterHandle,
+};
 use shared_types::{monotonic_ns, Plan, RobotState, Telemetry};
 
 use crate::runner::{PlanSource, PlanSourceError, RealtimeLink, RunLog};
@@ -42,7 +44,8 @@ impl BridgeLog {
             overrides,
         )
         .map_err(|e| McapError(format!("--mcap {}: {e}", path.display())))?;
-        meta.extra.insert("scenario_file".into(), scenario_file.display().to_string());
+        meta.extra
+            .insert("scenario_file".into(), scenario_file.display().to_string());
         meta.extra.insert("scenario".into(), scenario.name.clone());
         meta.extra.insert("mode".into(), mode.to_string());
         if mode == "attach" {
@@ -104,7 +107,11 @@ pub struct RecordedSource<'a> {
 impl PlanSource for RecordedSource<'_> {
     fn plan(&mut self, state: &RobotState, plan: &mut Plan) -> Result<(), PlanSourceError> {
         let r = self.inner.plan(state, plan);
-        let sent = if state.sent_ns > 0 { state.sent_ns } else { monotonic_ns() };
+        let sent = if state.sent_ns > 0 {
+            state.sent_ns
+        } else {
+            monotonic_ns()
+        };
         let answered = r.is_ok().then_some(&*plan);
         self.log
             .record(Some(state), answered, sent, self.inner.telemetry());
@@ -139,7 +146,11 @@ pub struct RecordedLink<'a> {
 impl RealtimeLink for RecordedLink<'_> {
     fn send_state(&mut self, state: &RobotState) -> Result<(), PlanSourceError> {
         let r = self.inner.send_state(state);
-        let sent = if state.sent_ns > 0 { state.sent_ns } else { monotonic_ns() };
+        let sent = if state.sent_ns > 0 {
+            state.sent_ns
+        } else {
+            monotonic_ns()
+        };
         self.log.record(Some(state), None, sent, None);
         r
     }

@@ -6,7 +6,9 @@
 //! a fallback plan's `terminal_slack`) is written as `null` and read back as NaN.
 
 use serde_json::{json, Map, Value};
-use shared_types::{Footstep, Plan, PlanSample, PlanStatus, RobotState, MAX_FOOTSTEPS, MAX_PREVIEW};
+use shared_types::{
+    Footstep, Plan, PlanSample, PlanStatus, RobotState, MAX_FOOTSTEPS, MAX_PREVIEW,
+};
 
 use super::{Outcome, TickRecord};
 
@@ -78,10 +80,7 @@ pub fn solver(r: &TickRecord) -> Value {
     }
     m.insert("rejection".into(), json!(r.rejection));
     m.insert("status".into(), value(&r.plan.status));
-    m.insert(
-        "published".into(),
-        json!(r.published.map(PlanStatus::name)),
-    );
+    m.insert("published".into(), json!(r.published.map(PlanStatus::name)));
     m.insert("late".into(), json!(r.late));
     m.insert("solve_time_us".into(), json!(r.plan.solve_time_us));
     m.insert("nodes".into(), json!(r.plan.nodes));
@@ -91,7 +90,10 @@ pub fn solver(r: &TickRecord) -> Value {
     m.insert("objective".into(), json!(r.plan.objective));
     m.insert("terminal_slack".into(), json!(r.plan.terminal_slack));
     if let Some(rep) = &r.report {
-        m.insert("solver_status".into(), json!(format!("{:?}", rep.solver_status)));
+        m.insert(
+            "solver_status".into(),
+            json!(format!("{:?}", rep.solver_status)),
+        );
         m.insert("deadline_missed".into(), json!(rep.deadline_missed));
         m.insert("warm_start_dropped".into(), json!(rep.warm_start_dropped));
         m.insert("velocity_clamped".into(), json!(rep.velocity_clamped));
@@ -426,11 +428,65 @@ pub fn decode_outcome(v: &Value) -> Result<Option<(Outcome, bool)>, DecodeError>
     let Some(name) = v.get("outcome").and_then(Value::as_str) else {
         return Ok(None);
     };
-    let outcome = Outcome::from_name(name)
-        .ok_or_else(|| derr(format!("unknown outcome `{name}`")))?;
+    let outcome =
+        Outcome::from_name(name).ok_or_else(|| derr(format!("unknown outcome `{name}`")))?;
     let start = v
         .get("session_start")
         .and_then(Value::as_bool)
         .unwrap_or(false);
     Ok(Some((outcome, start)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::FootState;
+
+    #[test]
+    fn states_and_plans_read_back_bit_for_bit_and_nan_as_nan() {
+        let s = RobotState {
+            session: 7,
+            seq: 3,
+            sent_ns: 123,
+            t: 0.1 + 0.2,
+            com_pos: [1.0 / 3.0, -2e-17],
+            com_vel: [f64::NAN, 5e-324],
+            cop: [0.1, 0.7],
+            com_height: 0.53,
+            feet: [
+                FootState::planted([0.0, 0.07]),
+                FootState {
+                    pos: [0.1, -0.07],
+                    in_contact: 0,
+                },
+            ],
+            vel_ref: [0.2, 0.0],
+        };
+        let text = serde_json::to_string(&state(&s)).unwrap();
+        let back = decode_state(&serde_json::from_str(&text).unwrap()).unwrap();
+        assert!(back.com_vel[0].is_nan());
+        assert_eq!(back.com_vel[1].to_bits(), s.com_vel[1].to_bits());
+        assert_eq!(back.t.to_bits(), s.t.to_bits());
+        assert_eq!(back.com_pos, s.com_pos);
+        assert_eq!(
+            (back.session, back.seq, back.feet),
+            (s.session, s.seq, s.feet)
+        );
+
+        let mut p = Plan {
+            len: 2,
+            footstep_count: 1,
+            status: PlanStatus::Feasible,
+            ..Plan::default()
+        };
+        p.samples[1].com_pos = [0.123456789012345678, 1e-300];
+        p.footsteps[0].pos = [0.3, -0.1];
+        let text = serde_json::to_string(&plan(&p)).unwrap();
+        let back = decode_plan(&serde_json::from_str(&text).unwrap()).unwrap();
+        assert_eq!(back.samples(), p.samples());
+        assert_eq!(back.footsteps(), p.footsteps());
+        assert_eq!(back.status, p.status);
+        assert!(back.terminal_slack.is_nan());
+        assert!(decode_state(&serde_json::json!({"seq": 1})).is_err());
+    }
 }

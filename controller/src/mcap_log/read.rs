@@ -87,7 +87,10 @@ pub fn open(path: &Path) -> Result<Recording, ReadError> {
             ChannelInfo {
                 topic: c.topic.clone(),
                 message_encoding: c.message_encoding.clone(),
-                schema: c.schema.as_ref().map(|s| (s.name.clone(), s.encoding.clone())),
+                schema: c
+                    .schema
+                    .as_ref()
+                    .map(|s| (s.name.clone(), s.encoding.clone())),
                 messages: 0,
             },
         );

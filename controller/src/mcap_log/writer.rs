@@ -24,7 +24,11 @@ fn channel_list() -> [(&'static str, &'static str, Value); 6] {
     [
         ("/state", "miqp_walk.RobotState", json::state_schema()),
         ("/plan", "miqp_walk.Plan", json::plan_schema()),
-        ("/telemetry", "miqp_walk.Telemetry", json::telemetry_schema()),
+        (
+            "/telemetry",
+            "miqp_walk.Telemetry",
+            json::telemetry_schema(),
+        ),
         ("/solver", "miqp_walk.SolverTick", json::solver_schema()),
         (
             "/velocity_reference",
@@ -133,8 +137,7 @@ pub fn start(
             .map_err(|err| e("channel", &err))?;
     }
     for m in metadata_records(meta) {
-        mcap.write_metadata(&m)
-            .map_err(|err| e("metadata", &err))?;
+        mcap.write_metadata(&m).map_err(|err| e("metadata", &err))?;
     }
     let (producer, consumer) = ring::channel(capacity, TickRecord::default());
     let gone = Arc::new(AtomicBool::new(false));
@@ -166,11 +169,7 @@ pub fn start(
 }
 
 impl FileWriter {
-    fn drain(
-        mut self,
-        mut c: ring::Consumer<TickRecord>,
-        gone: &AtomicBool,
-    ) -> RecorderReport {
+    fn drain(mut self, mut c: ring::Consumer<TickRecord>, gone: &AtomicBool) -> RecorderReport {
         let mut rec = Box::<TickRecord>::default();
         loop {
             let closed = c.closed();
@@ -222,7 +221,12 @@ impl FileWriter {
             self.message(0, log, r.state.sent_ns, &json::state(&r.state))?;
             let m = self.max_velocity;
             let used = [0, 1].map(|i| r.state.vel_ref[i].clamp(-m[i], m[i]));
-            self.message(4, log, r.state.sent_ns, &json::velocity_reference(&r.state, used))?;
+            self.message(
+                4,
+                log,
+                r.state.sent_ns,
+                &json::velocity_reference(&r.state, used),
+            )?;
         }
         if r.has_plan {
             self.message(1, log, r.plan.timing.published_ns, &json::plan(&r.plan))?;
@@ -283,7 +287,10 @@ fn metadata_records(meta: &RunMetadata) -> Vec<Metadata> {
             "configs",
             vec![
                 ("robot_file", meta.robot_file.display().to_string()),
-                ("controller_file", meta.controller_file.display().to_string()),
+                (
+                    "controller_file",
+                    meta.controller_file.display().to_string(),
+                ),
                 ("robot.toml", meta.robot_toml.clone()),
                 ("controller.toml", meta.controller_toml.clone()),
                 ("overrides", list(&meta.overrides)),
