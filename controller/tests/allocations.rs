@@ -85,12 +85,11 @@ fn allocations(process_wide: bool) -> (u64, u64, u64) {
     }
 }
 
-/// Runs `n` ticks from state `from`; `strict`: assert allocations == clarabel solves on every
+/// Runs `n` ticks from state `from` (of `robot`, every `period`); `strict`: assert allocations == clarabel solves on every
 /// tick (counted process-wide or on this thread).
 fn run_ticks(
     mpc: &mut Mpc,
-    robot: &RobotConfig,
-    period: f64,
+    (robot, period): (&RobotConfig, f64),
     from: u64,
     n: u64,
     strict: bool,
@@ -151,6 +150,35 @@ fn run_ticks(
     p
 }
 
+/// The recorder of `controller run --mcap` (its writer thread starts here, at start-up).
+fn open_recorder(robot: &RobotConfig, path: &std::path::Path) -> ControllerLog {
+    let (r, c) = (test_support::robot_file(), test_support::controller_file());
+    ControllerLog::open(path, robot, &r, &c, &[]).unwrap()
+}
+
+/// The recorder's 1 000 ticks: all handed over (or counted as dropped), and its writer thread,
+/// which encoded and wrote while the ticks ran, allocated from the system only (none of its
+/// requests came from the pool) without counting as steady-state system allocations.
+fn check_recorder(
+    mcap: ControllerLog,
+    path: &std::path::Path,
+    from: &alloc::Counts,
+    to: &alloc::Counts,
+) {
+    let recorded = mcap.finish();
+    let _ = std::fs::remove_file(path);
+    assert_eq!(recorded.error, None);
+    assert_eq!(recorded.records + recorded.dropped, 1000, "{recorded:?}");
+    assert!(recorded.records > 0, "{recorded:?}");
+    assert!(recorded.writer_allocations > 0, "{recorded:?}");
+    assert_eq!(recorded.writer_pool_allocations, 0, "{recorded:?}");
+    assert_eq!(to.steady_system_allocations, from.steady_system_allocations);
+    println!(
+        "recorded: {} records, {} dropped; the writer made {} allocations, all from the system",
+        recorded.records, recorded.dropped, recorded.writer_allocations
+    );
+}
+
 #[test]
 fn steady_state_ticks_allocate_once_per_clarabel_solve_and_never_reach_the_system() {
     let (robot, mut cfg) = test_support::configs();
@@ -173,35 +201,27 @@ fn steady_state_ticks_allocate_once_per_clarabel_solve_and_never_reach_the_syste
     let mut short = Mpc::new(&robot, &short_cfg).unwrap();
     let pool = alloc::reserve_pool(8 << 20).unwrap();
     let mcap_path = std::env::temp_dir().join(format!("allocations-{}.mcap", std::process::id()));
-    let mut mcap = ControllerLog::open(
-        &mcap_path,
-        &robot,
-        &test_support::robot_file(),
-        &test_support::controller_file(),
-        &[],
-    )
-    .unwrap();
+    let mut mcap = open_recorder(&robot, &mcap_path);
 
     // Start-up and the first ticks: the system allocator.
-    let warm = run_ticks(&mut shipped, &robot, period, 0, 20, false, true, None);
+    let warm = run_ticks(&mut shipped, (&robot, period), 0, 20, false, true, None);
     assert_eq!(
         warm.system, warm.all,
         "without the pool every allocation goes to the system"
     );
-    run_ticks(&mut short, &robot, period, 0, 20, false, false, None);
+    run_ticks(&mut short, (&robot, period), 0, 20, false, false, None);
 
     // Steady state: the pool.
     alloc::enter_steady_state();
-    let full = run_ticks(&mut shipped, &robot, period, 20, 100, true, true, None);
+    let full = run_ticks(&mut shipped, (&robot, period), 20, 100, true, true, None);
     // A new session (the robot side restarted): the controller forgets the old one and starts
     // again from t = 0 without allocating beyond clarabel's.
     shipped.reset();
-    let restarted = run_ticks(&mut shipped, &robot, period, 0, 20, true, true, None);
+    let restarted = run_ticks(&mut shipped, (&robot, period), 0, 20, true, true, None);
     let recorded_from = alloc::counts();
     let first = run_ticks(
         &mut short,
-        &robot,
-        period,
+        (&robot, period),
         20,
         100,
         true,
@@ -211,8 +231,7 @@ fn steady_state_ticks_allocate_once_per_clarabel_solve_and_never_reach_the_syste
     let in_use_mid = alloc::counts().pool_blocks_in_use;
     let rest = run_ticks(
         &mut short,
-        &robot,
-        period,
+        (&robot, period),
         120,
         900,
         true,
@@ -222,24 +241,7 @@ fn steady_state_ticks_allocate_once_per_clarabel_solve_and_never_reach_the_syste
     let in_use_end = alloc::counts().pool_blocks_in_use;
     let counts = alloc::counts();
     alloc::leave_steady_state();
-    let recorded = mcap.finish();
-    let _ = std::fs::remove_file(&mcap_path);
-    assert_eq!(recorded.error, None);
-    assert_eq!(recorded.records + recorded.dropped, 1000, "{recorded:?}");
-    assert!(recorded.records > 0, "{recorded:?}");
-    // The writer thread encoded and wrote while the ticks ran, from the system allocator only
-    // (none of its requests came from the pool), and nothing counted as a steady-state system
-    // allocation.
-    assert!(recorded.writer_allocations > 0, "{recorded:?}");
-    assert_eq!(recorded.writer_pool_allocations, 0, "{recorded:?}");
-    assert_eq!(
-        counts.steady_system_allocations,
-        recorded_from.steady_system_allocations
-    );
-    println!(
-        "recorded: {} records, {} dropped; the writer made {} allocations, all from the system",
-        recorded.records, recorded.dropped, recorded.writer_allocations
-    );
+    check_recorder(mcap, &mcap_path, &recorded_from, &counts);
 
     for p in [&full, &restarted, &first, &rest] {
         assert_eq!(

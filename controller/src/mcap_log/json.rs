@@ -479,7 +479,7 @@ mod tests {
             status: PlanStatus::Feasible,
             ..Plan::default()
         };
-        p.samples[1].com_pos = [0.123456789012345678, 1e-300];
+        p.samples[1].com_pos = [0.1 + 0.2 + 0.3, 1e-300];
         p.footsteps[0].pos = [0.3, -0.1];
         let text = serde_json::to_string(&plan(&p)).unwrap();
         let back = decode_plan(&serde_json::from_str(&text).unwrap()).unwrap();

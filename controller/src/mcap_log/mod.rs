@@ -79,7 +79,7 @@ impl Outcome {
 
 /// One slot of the ring: what a tick (controller) or a step of the loop (bridge) logs.
 /// Fixed-size and `Copy`: the producer fills it in place.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 pub struct TickRecord {
     /// Log time (`CLOCK_MONOTONIC`, ns).
     pub log_ns: u64,
@@ -111,26 +111,6 @@ pub struct TickRecord {
     /// Where the live velocity command stream joins (issue 20 part 3, `controller cmd`): the
     /// command the tick took, written to `/velocity_command`. Nothing fills it yet.
     pub velocity_command: Option<[f64; 2]>,
-}
-
-impl Default for TickRecord {
-    fn default() -> Self {
-        TickRecord {
-            log_ns: 0,
-            has_state: false,
-            state: RobotState::default(),
-            has_plan: false,
-            plan: Plan::default(),
-            telemetry: None,
-            outcome: None,
-            session_start: false,
-            rejection: None,
-            published: None,
-            late: false,
-            report: None,
-            velocity_command: None,
-        }
-    }
 }
 
 impl TickRecord {
