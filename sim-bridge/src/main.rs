@@ -896,6 +896,19 @@ mod tests {
             .contains("--spin-wait-us needs the co-process mode"));
         let a = with(&["--spin-wait-us", "100", "--rt-priority", "60"]).unwrap();
         assert_eq!(a.spin_wait_us, Some(100));
+        // The bridge records in every mode; the child's file only with a child.
+        for mode in [&["--in-process"][..], &["--attach"], &[]] {
+            let a = with(&[mode, &["--mcap", "b.mcap"][..]].concat()).unwrap();
+            assert_eq!(a.mcap, Some("b.mcap".into()));
+        }
+        let a = with(&["--mcap", "b.mcap", "--controller-mcap", "c.mcap"]).unwrap();
+        assert_eq!(a.controller_mcap, Some("c.mcap".into()));
+        assert!(with(&["--in-process", "--controller-mcap", "c"])
+            .unwrap_err()
+            .contains("--controller-mcap needs the co-process mode"));
+        assert!(with(&["--attach", "--controller-mcap", "c"])
+            .unwrap_err()
+            .contains("--controller-mcap is passed to a child"));
     }
 
     #[test]

@@ -31,13 +31,13 @@ fn child_arguments() {
             root: "root".into(),
         },
         dump_miqp: Some("d".into()),
-        mcap: None,
+        mcap: Some("c.mcap".into()),
         overrides: vec!["controller.solver.threads=1".into()],
     };
     assert_eq!(
         cmd.args().join(" "),
         "run --config c.toml --robot r.toml --ipc-prefix p_ --service-root root \
-         --dump-miqp d --set controller.solver.threads=1"
+         --dump-miqp d --mcap c.mcap --set controller.solver.threads=1"
     );
 }
 
