@@ -44,6 +44,10 @@
 //! and telemetry loans). The first solve of a clarabel solver allocates once more (its timer map grows once),
 //! which is why the first tick is not counted as steady state.
 //!
+//! A thread that is not real-time and allocates freely (the MCAP writer of `--mcap`) calls
+//! [`use_system_allocator`] first: its requests bypass the pool in the steady state too, so it
+//! can neither drain the pool nor show up in the steady-state counters.
+//!
 //! Counters use relaxed atomics (process-wide) and const-initialised thread-locals without
 //! destructors (per thread), neither of which allocates.
 

@@ -4,7 +4,7 @@
 //! `Runtime`: `start` (set-up), `step` (wait, then `tick` or `idle`) and `shutdown`. Start-up does every allocation:
 //! configuration, the allocation pool, the MPC (model, clarabel set-up, buffers), the iceoryx2
 //! node, services and ports (`update_connections`), the watchdog thread with its own node and
-//! plan publisher; then the real-time settings (`[runtime]`: mlockall, SCHED_FIFO, affinity),
+//! plan publisher, the MCAP file and its writer thread (`--mcap`, [`crate::mcap_log`]); then the real-time settings (`[runtime]`: mlockall, SCHED_FIFO, affinity),
 //! [`crate::alloc::enter_steady_state`], and one `Telemetry` sample with `ticks = 0` ("ready").
 //!
 //! The loop, per state sample (the data flow per tick and the co-process protocol are in
@@ -21,13 +21,15 @@
 //! 4. claim the state: if the watchdog has not answered it, number the plan, send it and notify
 //!    `PLAN_EVENT`; if it has, the late plan is dropped unsent (the MPC keeps its solution for
 //!    the warm start);
-//! 5. publish `Telemetry`.
+//! 5. with `--mcap`, copy the tick's record (state, plan, counters, report) into the recorder's
+//!    ring (dropped and counted when full);
+//! 6. publish `Telemetry`.
 //!
 //! While idle (a wait times out without a state) the loop connects new peers and republishes
 //! the telemetry as a heartbeat, so a peer that subscribes late still sees "ready".
 //!
-//! The tick (steps 2–5) only bumps counters: it does not log, format or allocate anything of
-//! ours; the calling thread's allocations from step 2 to the telemetry loan are its
+//! The tick (steps 2–6) only bumps counters and copies: it does not log, format or allocate
+//! anything of ours; the calling thread's allocations from step 2 to the telemetry loan are its
 //! `allocations_last_tick`. Between ticks the loop may log a debug summary of the counters
 //! (`runtime.log_every_ticks`) and IPC errors.
 

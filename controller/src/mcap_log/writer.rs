@@ -154,6 +154,8 @@ pub fn start(
     let gone_w = Arc::clone(&gone);
     let thread = std::thread::Builder::new()
         .name("mcap-writer".into())
+        // `mlockall` makes the whole stack resident: JSON and zstd need little of it.
+        .stack_size(512 * 1024)
         .spawn(move || {
             crate::alloc::use_system_allocator();
             w.drain(consumer, &gone_w)
