@@ -532,6 +532,9 @@ impl Runtime {
             r.published = out.published_status;
             r.late = out.late;
             r.report = out.report;
+            // Where the live velocity command joins (issue 20 part 3): the command this tick
+            // took goes into `r.velocity_command` (written to `/velocity_command`).
+            r.velocity_command = None;
         });
     }
 
