@@ -364,8 +364,12 @@ fn a_second_robot_side_is_refused_then_served_afresh_once_the_first_is_gone() {
 #[test]
 fn bad_samples_are_counted_per_kind_and_answered_with_the_last_valid_plan() {
     let prefix = unique_prefix("badsamples");
-    // The rejected states leave the last accepted one 1.2 s behind: not a jump at 2 s.
-    let mut ctl = Controller::start(&prefix, &controller_sets(0.0, &["max_time_jump_s=2.0"]));
+    // The rejected states leave the last accepted one 1.2 s behind: not a jump at 2 s. Recorded
+    // with one solver thread, and replayed at the end.
+    let mcap = std::env::temp_dir().join(format!("{prefix}run.mcap"));
+    let mut sets = controller_sets(0.0, &["max_time_jump_s=2.0"]);
+    sets.push("controller.solver.threads=1".into());
+    let mut ctl = Controller::start_with(&prefix, &sets, &["--mcap", mcap.to_str().unwrap()]);
     let peer = RobotPeer::open(&prefix);
     peer.telemetry_until(|_| true);
     for seq in 1..=2 {
@@ -452,4 +456,17 @@ fn bad_samples_are_counted_per_kind_and_answered_with_the_last_valid_plan() {
     let (status, _) = ctl.terminate(Duration::from_secs(5));
     assert_eq!(status.and_then(|s| s.code()), Some(0), "{}", ctl.log());
     peer.close();
+    // The replay answers every rejection as the controller did (the MPC's check, or before
+    // the MPC for the sequence number and session 0) and repeats the time jump's reset.
+    let opts = controller::replay::ReplayOptions {
+        file: mcap.clone(),
+        ..Default::default()
+    };
+    let mut out = Vec::new();
+    let r = controller::replay::replay(&opts, &mut out);
+    let out = String::from_utf8_lossy(&out);
+    let r = r.unwrap_or_else(|e| panic!("{e}\n{out}"));
+    assert!(r.all_match(), "{out}");
+    assert_eq!((r.states, r.compared, r.sessions), (13, 13, 1), "{out}");
+    let _ = std::fs::remove_file(&mcap);
 }
