@@ -384,6 +384,33 @@ impl Mpc {
         plan: &mut Plan,
         deadline: Option<Instant>,
     ) -> Result<TickReport, MpcError> {
+        self.tick_with(state, plan, Some(deadline))
+    }
+
+    /// A tick whose solve failed: everything [`Mpc::tick_until`] does to the history, the
+    /// position reference, the warm start (a failed tick, counted towards
+    /// `runtime.reset_warm_start_after`) and the tick count, and the fallback plan, as after a
+    /// deadline miss that found no incumbent. The solve is started with its deadline already
+    /// expired and its outcome ignored: the solver's state afterwards is that of a solve the
+    /// deadline stopped at once (exactly what a tick delayed past its deadline leaves; a solve
+    /// stopped half-way leaves a tree this cannot reproduce). `controller replay` answers a
+    /// recorded fallback with it. A rejected state is rejected as by [`Mpc::tick_until`].
+    pub fn tick_failed(
+        &mut self,
+        state: &RobotState,
+        plan: &mut Plan,
+    ) -> Result<TickReport, MpcError> {
+        self.tick_with(state, plan, None)
+    }
+
+    /// [`Mpc::tick_until`] with `solve = Some(deadline)`; `None` skips the solve
+    /// ([`Mpc::tick_failed`]).
+    fn tick_with(
+        &mut self,
+        state: &RobotState,
+        plan: &mut Plan,
+        solve: Option<Option<Instant>>,
+    ) -> Result<TickReport, MpcError> {
         let time_jump = self.accept(state)?;
         let mut params = self.observe(state);
         params.pos_ref = self.advance_pos_ref(state, params.vel_ref);
@@ -422,10 +449,22 @@ impl Mpc {
             std::thread::sleep(self.debug_delay);
         }
         let solve_start_ns = shared_types::monotonic_ns();
-        let report = self.solver.solve(candidates, deadline);
+        let (report, deadline_missed) = match solve {
+            Some(deadline) => {
+                let report = self.solver.solve(candidates, deadline);
+                let missed = report.status != Status::Optimal
+                    && deadline.is_some_and(|d| Instant::now() >= d);
+                (report, missed)
+            }
+            None => {
+                // The solve a deadline cut short: started with the deadline already expired, so
+                // that it stops where such a solve stops, leaves the solver's state as it does,
+                // and its outcome is not used.
+                let _ = self.solver.solve(candidates, Some(Instant::now()));
+                (miqp::Report::not_run(), true)
+            }
+        };
         let solve_end_ns = shared_types::monotonic_ns();
-        let deadline_missed =
-            report.status != Status::Optimal && deadline.is_some_and(|d| Instant::now() >= d);
         let ok = matches!(report.status, Status::Optimal | Status::Feasible);
         let mut warm_start_dropped = false;
         let status = if ok {

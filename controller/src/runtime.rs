@@ -4,7 +4,7 @@
 //! `Runtime`: `start` (set-up), `step` (wait, then `tick` or `idle`) and `shutdown`. Start-up does every allocation:
 //! configuration, the allocation pool, the MPC (model, clarabel set-up, buffers), the iceoryx2
 //! node, services and ports (`update_connections`), the watchdog thread with its own node and
-//! plan publisher; then the real-time settings (`[runtime]`: mlockall, SCHED_FIFO, affinity),
+//! plan publisher, the MCAP file and its writer thread (`--mcap`, [`crate::mcap_log`]); then the real-time settings (`[runtime]`: mlockall, SCHED_FIFO, affinity),
 //! [`crate::alloc::enter_steady_state`], and one `Telemetry` sample with `ticks = 0` ("ready").
 //!
 //! The loop, per state sample (the data flow per tick and the co-process protocol are in
@@ -23,7 +23,9 @@
 //! 4. claim the state: if the watchdog has not answered it, number the plan, send it and notify
 //!    `PLAN_EVENT`; if it has, the late plan is dropped unsent (the MPC keeps its solution for
 //!    the warm start);
-//! 5. publish `Telemetry`.
+//! 5. with `--mcap`, copy the tick's record (state, plan, counters, report) into the recorder's
+//!    ring (dropped and counted when full);
+//! 6. publish `Telemetry`.
 //!
 //! While idle (a wait times out without a state) the loop connects new peers and republishes
 //! the telemetry as a heartbeat, so a peer that subscribes late still sees "ready".
@@ -32,8 +34,8 @@
 //! loop goes on with a zero reference until the robot is at rest, the session is over or
 //! `runtime.stop_timeout_s` has passed; a second signal or a stop-now command ends it at once.
 //!
-//! The tick (steps 2–5) only bumps counters: it does not log, format or allocate anything of
-//! ours; the calling thread's allocations from step 2 to the telemetry loan are its
+//! The tick (steps 2–6) only bumps counters and copies: it does not log, format or allocate
+//! anything of ours; the calling thread's allocations from step 2 to the telemetry loan are its
 //! `allocations_last_tick`. Between ticks the loop may log a debug summary of the counters
 //! (`runtime.log_every_ticks`) and IPC errors.
 
@@ -42,13 +44,16 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use shared_types::{monotonic_ns, Plan, PlanStatus, RobotState, Telemetry};
+use shared_types::{
+    monotonic_ns, Plan, PlanStatus, RobotState, Telemetry, VelocityCommand, VelocitySource,
+};
 use tracing::{debug, info, warn};
 
 use crate::alloc;
 use crate::command::Commands;
 use crate::config::{ControllerConfig, CpuList, RobotConfig, RuntimeConfig};
 use crate::ipc::{remove_domain_if_empty, ControllerPorts, Endpoint, IpcError, WatchdogPorts};
+use crate::mcap_log::{ControllerLog, Outcome};
 use crate::mpc::{Mpc, MpcError, TickReport};
 use crate::rt::{self, RtOutcome};
 use crate::session::{Admission, Sessions};
@@ -73,6 +78,8 @@ pub struct RunOptions {
     pub dump_miqp: Option<PathBuf>,
     /// `--set controller.…` and `robot.…` overrides, applied to the two files.
     pub overrides: Vec<crate::config::Override>,
+    /// Record the run into this MCAP file (`--mcap`, [`crate::mcap_log`]).
+    pub mcap: Option<PathBuf>,
 }
 
 /// Why `controller run` stopped with an error (start-up only: the loop keeps running through
@@ -252,6 +259,10 @@ struct Runtime {
     /// Live velocity commands, and the controlled stop.
     cmd: Commands,
     stop: live::StopState,
+    /// `--mcap`: the tick copies its record into the recorder's ring.
+    mcap: Option<ControllerLog>,
+    /// The newest command drained since the last tick (for `--mcap`'s `/velocity_command`).
+    command_taken: Option<VelocityCommand>,
 }
 
 impl Runtime {
@@ -309,6 +320,13 @@ impl Runtime {
             None
         };
         ports.update_connections().map_err(err)?;
+        let mcap = match &opts.mcap {
+            Some(path) => Some(
+                ControllerLog::open(path, &robot, &opts.robot, &opts.controller, &opts.overrides)
+                    .map_err(err)?,
+            ),
+            None => None,
+        };
         let runtime = Runtime {
             rtc,
             endpoint: opts.endpoint.clone(),
@@ -331,6 +349,8 @@ impl Runtime {
                 robot.limits.max_velocity(),
             ),
             stop: live::StopState::default(),
+            mcap,
+            command_taken: None,
         };
         runtime.apply_realtime_settings();
         Ok(runtime)
@@ -478,6 +498,7 @@ impl Runtime {
     fn tick(&mut self, state: &RobotState, publisher: u128, skipped: u64, before: u64) {
         let received = Instant::now();
         let received_ns = monotonic_ns();
+        let mut session_start = false;
         let rejected = match self.sessions.admit(state, publisher, skipped, received) {
             Admission::Continue { seq_gap } => {
                 self.c.telemetry.rejections.seq_gaps += seq_gap;
@@ -490,6 +511,7 @@ impl Runtime {
                 // A new robot side: nothing learnt from the previous one holds.
                 self.mpc.reset();
                 self.cmd.new_session();
+                session_start = true;
                 let t = &mut self.c.telemetry;
                 t.sessions_started += 1;
                 if ends_previous {
@@ -513,7 +535,44 @@ impl Runtime {
         let out = self.answer(&state, received, received_ns, rejected);
         self.note_velocity(&state, &out, source);
         self.count(&out, skipped);
+        self.record(&state, received_ns, &out, session_start, source);
         self.publish_telemetry(before, steady);
+    }
+
+    /// `--mcap`: completes the tick's record (its plan was copied by `answer`) and hands it to
+    /// the writer, or counts it as dropped. Copies only.
+    fn record(
+        &mut self,
+        state: &RobotState,
+        received_ns: u64,
+        out: &TickOutcome,
+        start: bool,
+        source: VelocitySource,
+    ) {
+        let command = self.command_taken.take();
+        let Some(log) = &mut self.mcap else {
+            return;
+        };
+        let telemetry = self.c.telemetry;
+        log.commit(|r| {
+            r.log_ns = received_ns;
+            r.state = *state;
+            r.has_state = true;
+            r.telemetry = Some(telemetry);
+            r.outcome = Some(match out.rejected {
+                Some(Rejection::State(_)) => Outcome::Rejected,
+                Some(_) => Outcome::NotAdmitted,
+                None if out.failed => Outcome::Failed,
+                None => Outcome::Ticked,
+            });
+            r.session_start = start;
+            r.rejection = out.rejected.map(Rejection::describe);
+            r.published = out.published_status;
+            r.late = out.late;
+            r.report = out.report;
+            r.velocity_command = command;
+            r.vel_source = source;
+        });
     }
 
     /// Ticks the MPC into a loaned plan sample (or answers a state `rejected` before the MPC
@@ -532,6 +591,7 @@ impl Runtime {
             slot,
             scratch,
             c,
+            mcap,
             ..
         } = self;
         let ticket = slot.open(state, received);
@@ -543,18 +603,21 @@ impl Runtime {
         let mut solve = |plan: &mut Plan, out: &mut TickOutcome| {
             if out.rejected.is_some() {
                 mpc.fallback(state, plan);
-                return;
+            } else {
+                match mpc.tick_until(state, plan, deadline) {
+                    Ok(r) => out.report = Some(r),
+                    Err(MpcError::BadState(f)) => {
+                        out.rejected = Some(Rejection::State(f));
+                        mpc.fallback(state, plan);
+                    }
+                    Err(_) => {
+                        out.failed = true;
+                        mpc.fallback(state, plan);
+                    }
+                }
             }
-            match mpc.tick_until(state, plan, deadline) {
-                Ok(r) => out.report = Some(r),
-                Err(MpcError::BadState(f)) => {
-                    out.rejected = Some(Rejection::State(f));
-                    mpc.fallback(state, plan);
-                }
-                Err(_) => {
-                    out.failed = true;
-                    mpc.fallback(state, plan);
-                }
+            if let Some(log) = mcap.as_mut() {
+                log.plan(plan);
             }
         };
         let mut ran = false;
@@ -737,10 +800,28 @@ impl Runtime {
             ports,
             watchdog,
             c,
+            mcap,
             ..
         } = self;
         if let Some(w) = watchdog {
             w.stop();
+        }
+        if let Some(log) = mcap {
+            let r = log.finish();
+            match &r.error {
+                None => info!(
+                    "MCAP file {}: {} records written, {} dropped (ring full)",
+                    r.path.display(),
+                    r.records,
+                    r.dropped
+                ),
+                Some(e) => warn!(
+                    "MCAP file {}: {} records, {} dropped; writing failed: {e}",
+                    r.path.display(),
+                    r.records,
+                    r.dropped
+                ),
+            }
         }
         drop(ports);
         match remove_domain_if_empty(&endpoint) {

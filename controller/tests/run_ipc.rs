@@ -39,6 +39,11 @@ struct Controller {
 impl Controller {
     /// `controller run` on the shipped files with the `--set` arguments `sets`.
     fn start(prefix: &str, sets: &[String]) -> Controller {
+        Self::start_with(prefix, sets, &[])
+    }
+
+    /// [`Controller::start`] with more arguments.
+    fn start_with(prefix: &str, sets: &[String], more: &[&str]) -> Controller {
         let log = std::env::temp_dir().join(format!("{prefix}controller.log"));
         let proc = Proc::spawn(
             "controller",
@@ -51,6 +56,7 @@ impl Controller {
                 .arg(robot_file())
                 .arg("--ipc-prefix")
                 .arg(prefix)
+                .args(more)
                 .env("RUST_LOG", "info")
                 .stdout(Stdio::null())
                 .stderr(std::fs::File::create(&log).unwrap()),
@@ -92,7 +98,13 @@ impl Drop for Controller {
 #[test]
 fn run_answers_every_state_and_exits_cleanly_on_sigterm() {
     let prefix = unique_prefix("smoke");
-    let mut ctl = Controller::start(&prefix, &controller_sets(0.0, &[]));
+    // Recorded (`--mcap`): the per-tick allocation counts below hold with the recorder on.
+    let mcap = std::env::temp_dir().join(format!("{prefix}run.mcap"));
+    let mut ctl = Controller::start_with(
+        &prefix,
+        &controller_sets(0.0, &[]),
+        &["--mcap", mcap.to_str().unwrap()],
+    );
     let peer = RobotPeer::open(&prefix);
     let ready = peer.telemetry_until(|_| true);
     assert_eq!(ready.ticks, 0, "the ready telemetry comes before any tick");
@@ -147,6 +159,42 @@ fn run_answers_every_state_and_exits_cleanly_on_sigterm() {
     println!("SIGTERM -> exit 0 in {took:?}");
     peer.close();
     assert_eq!(leftovers(&prefix), Vec::<PathBuf>::new(), "{log}");
+    check_recording(&mcap, &log);
+    let _ = std::fs::remove_file(&mcap);
+}
+
+/// The smoke run's MCAP file: every state with its plan and outcome (the NaN one rejected and
+/// read back as NaN), nothing dropped, the metadata.
+fn check_recording(path: &std::path::Path, log: &str) {
+    use controller::mcap_log::{read, Outcome};
+    let rec = read::open(path).unwrap_or_else(|e| panic!("{e}\n{log}"));
+    let seqs: Vec<u64> = rec.ticks.iter().map(|t| t.state.seq).collect();
+    assert_eq!(seqs, [1, 2, 3, 4, 5, 6, 7]);
+    for t in &rec.ticks {
+        let want = if t.state.seq == 6 {
+            Outcome::Rejected
+        } else {
+            Outcome::Ticked
+        };
+        assert_eq!(
+            t.outcome,
+            Some((want, t.state.seq == 1)),
+            "seq {}",
+            t.state.seq
+        );
+        assert!(t.plan.is_some(), "seq {}", t.state.seq);
+    }
+    assert!(rec.ticks[5].state.com_vel[0].is_nan());
+    assert_eq!(
+        rec.ticks[5].plan.as_ref().unwrap().status,
+        PlanStatus::Fallback
+    );
+    assert_eq!(rec.meta("recorder", "dropped"), Some("0"));
+    assert_eq!(rec.meta("build", "writer"), Some("controller"));
+    assert!(rec
+        .meta("configs", "controller.toml")
+        .is_some_and(|t| t.contains("[solver]")));
+    assert!(log.contains("7 records written, 0 dropped"), "{log}");
 }
 
 #[test]
@@ -316,8 +364,12 @@ fn a_second_robot_side_is_refused_then_served_afresh_once_the_first_is_gone() {
 #[test]
 fn bad_samples_are_counted_per_kind_and_answered_with_the_last_valid_plan() {
     let prefix = unique_prefix("badsamples");
-    // The rejected states leave the last accepted one 1.2 s behind: not a jump at 2 s.
-    let mut ctl = Controller::start(&prefix, &controller_sets(0.0, &["max_time_jump_s=2.0"]));
+    // The rejected states leave the last accepted one 1.2 s behind: not a jump at 2 s. Recorded
+    // with one solver thread, and replayed at the end.
+    let mcap = std::env::temp_dir().join(format!("{prefix}run.mcap"));
+    let mut sets = controller_sets(0.0, &["max_time_jump_s=2.0"]);
+    sets.push("controller.solver.threads=1".into());
+    let mut ctl = Controller::start_with(&prefix, &sets, &["--mcap", mcap.to_str().unwrap()]);
     let peer = RobotPeer::open(&prefix);
     peer.telemetry_until(|_| true);
     for seq in 1..=2 {
@@ -404,4 +456,17 @@ fn bad_samples_are_counted_per_kind_and_answered_with_the_last_valid_plan() {
     let (status, _) = ctl.terminate(Duration::from_secs(5));
     assert_eq!(status.and_then(|s| s.code()), Some(0), "{}", ctl.log());
     peer.close();
+    // The replay answers every rejection as the controller did (the MPC's check, or before
+    // the MPC for the sequence number and session 0) and repeats the time jump's reset.
+    let opts = controller::replay::ReplayOptions {
+        file: mcap.clone(),
+        ..Default::default()
+    };
+    let mut out = Vec::new();
+    let r = controller::replay::replay(&opts, &mut out);
+    let out = String::from_utf8_lossy(&out);
+    let r = r.unwrap_or_else(|e| panic!("{e}\n{out}"));
+    assert!(r.all_match(), "{out}");
+    assert_eq!((r.states, r.compared, r.sessions), (13, 13, 1), "{out}");
+    let _ = std::fs::remove_file(&mcap);
 }

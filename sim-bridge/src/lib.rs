@@ -25,6 +25,7 @@ pub mod coprocess;
 pub mod executor;
 pub mod in_process;
 pub mod progress;
+pub mod recording;
 pub mod report;
 pub mod runner;
 pub mod scenario;

@@ -33,6 +33,7 @@ use sim_bridge::coprocess::{
     CoprocessOptions, IpcNames, SPIN_PRIORITY,
 };
 use sim_bridge::progress::RunWatch;
+use sim_bridge::recording::{BridgeLog, RecordedLink, RecordedSource};
 use sim_bridge::report::{self, ControllerExit, Summary};
 use sim_bridge::runner::{self, RunError, RunLog};
 use sim_bridge::scenario::{Backend, Clock, Scenario};
@@ -157,6 +158,13 @@ struct Args {
     /// The controller writes every tick's MIQP there (miqp-instance/1 files).
     #[arg(long, value_name = "DIR")]
     dump_miqp: Option<PathBuf>,
+    /// Record the bridge's view of the run (states sent, plans received, telemetry, configs)
+    /// into this MCAP file (docs/outputs.md).
+    #[arg(long, value_name = "FILE.mcap")]
+    mcap: Option<PathBuf>,
+    /// The controller child records its own MCAP file there (`controller run --mcap`).
+    #[arg(long, value_name = "FILE.mcap")]
+    controller_mcap: Option<PathBuf>,
     /// Override the scenario's simulator backend.
     #[arg(long, value_enum)]
     simulator: Option<SimulatorArg>,
@@ -271,6 +279,7 @@ impl Args {
                 (self.ready_timeout_ms.is_some(), "--ready-timeout-ms"),
                 (self.rt_priority.is_some(), "--rt-priority"),
                 (self.spin_wait_us.is_some(), "--spin-wait-us"),
+                (self.controller_mcap.is_some(), "--controller-mcap"),
             ] {
                 if set {
                     return Err(format!(
@@ -293,6 +302,13 @@ impl Args {
             if self.dump_miqp.is_some() {
                 return Err(
                     "--dump-miqp is passed to a child: with --attach give it to `controller run`"
+                        .into(),
+                );
+            }
+            if self.controller_mcap.is_some() {
+                return Err(
+                    "--controller-mcap is passed to a child: with --attach give \
+                            `controller run` --mcap"
                         .into(),
                 );
             }
@@ -382,10 +398,50 @@ fn run(
     cancel: &miqp::CancelToken,
 ) -> ExitCode {
     let out = args.out().to_path_buf();
-    let ran = match args.mode() {
-        Mode::InProcess => run_in_process(args, scenario, stop, cancel).map(|log| (log, None)),
-        Mode::Child | Mode::Attach => run_coprocess(args, scenario, stop),
+    let mut mcap = match &args.mcap {
+        Some(path) => {
+            let overrides: Vec<Override> = args.controller_overrides().cloned().collect();
+            match BridgeLog::open(
+                path,
+                args.scenario(),
+                scenario,
+                &overrides,
+                args.mode().name(),
+            ) {
+                Ok(l) => Some(l),
+                Err(e) => {
+                    eprintln!("sim-bridge: {e}");
+                    return ExitCode::from(1);
+                }
+            }
+        }
+        None => None,
     };
+    let ran = match args.mode() {
+        Mode::InProcess => {
+            run_in_process(args, scenario, stop, cancel, mcap.as_mut()).map(|log| (log, None))
+        }
+        Mode::Child | Mode::Attach => run_coprocess(args, scenario, stop, mcap.as_mut()),
+    };
+    if let Some(m) = mcap {
+        let r = m.finish();
+        if let Some(e) = &r.error {
+            eprintln!("sim-bridge: --mcap {}: {e}", r.path.display());
+            return ExitCode::from(1);
+        }
+        tracing::info!(
+            records = r.records,
+            dropped = r.dropped,
+            "MCAP file written"
+        );
+        if r.dropped > 0 {
+            eprintln!(
+                "sim-bridge: --mcap {}: {} records dropped (the writer fell behind)",
+                r.path.display(),
+                r.dropped
+            );
+        }
+    }
     let (log, exit) = match ran {
         Ok(ran) => ran,
         Err(code) => return code,
@@ -430,6 +486,7 @@ fn run_in_process(
     scenario: &Scenario,
     stop: &AtomicBool,
     cancel: &miqp::CancelToken,
+    mcap: Option<&mut BridgeLog>,
 ) -> Result<Result<RunLog, RunError>, ExitCode> {
     let mut source = match sim_bridge::in_process::InProcess::new(
         &scenario.robot,
@@ -444,11 +501,23 @@ fn run_in_process(
     };
     source.set_cancel_token(cancel.clone());
     let (_bar, watch) = RunWatch::for_scenario(scenario);
-    Ok(runner::run_lockstep_until(
-        scenario,
-        &mut watch.watch(&mut source),
-        stop,
-    ))
+    Ok(lockstep(scenario, &mut watch.watch(&mut source), mcap, stop))
+}
+
+/// The lockstep loop, through the recorder when there is one.
+fn lockstep(
+    scenario: &Scenario,
+    source: &mut dyn runner::PlanSource,
+    mcap: Option<&mut BridgeLog>,
+    stop: &AtomicBool,
+) -> Result<RunLog, RunError> {
+    match mcap {
+        Some(log) => {
+            let mut rec = RecordedSource { inner: source, log };
+            runner::run_lockstep_until(scenario, &mut rec, stop)
+        }
+        None => runner::run_lockstep_until(scenario, source, stop),
+    }
 }
 
 /// The run with the controller in another process (started as a child, or attached to), then
@@ -458,6 +527,7 @@ fn run_coprocess(
     args: &Args,
     scenario: &Scenario,
     stop: &Arc<AtomicBool>,
+    mcap: Option<&mut BridgeLog>,
 ) -> Result<(Result<RunLog, RunError>, Option<ControllerExit>), ExitCode> {
     if let Err(e) = check_spin(args, scenario) {
         eprintln!("sim-bridge: {e}");
@@ -482,10 +552,19 @@ fn run_coprocess(
         }
     }
     let (bar, watch) = RunWatch::for_scenario(scenario);
-    let log = match scenario.clock {
-        Clock::Lockstep => runner::run_lockstep_until(scenario, &mut watch.watch(&mut cp), stop),
-        Clock::Realtime => runner::run_realtime(scenario, &mut watch.watch(&mut cp), stop),
+    let mut watched = watch.watch(&mut cp);
+    let log = match (scenario.clock, mcap) {
+        (Clock::Lockstep, mcap) => lockstep(scenario, &mut watched, mcap, stop),
+        (Clock::Realtime, Some(log)) => {
+            let mut rec = RecordedLink {
+                inner: &mut watched,
+                log,
+            };
+            runner::run_realtime(scenario, &mut rec, stop)
+        }
+        (Clock::Realtime, None) => runner::run_realtime(scenario, &mut watched, stop),
     };
+    drop(watched);
     drop((watch, bar));
     // End the child before writing (the outputs record how it ended).
     let exit = cp.shutdown();
@@ -555,6 +634,7 @@ fn start_coprocess(
         robot: abs(&scenario.robot_path),
         names,
         dump_miqp: args.dump_miqp.clone(),
+        mcap: args.controller_mcap.clone(),
         overrides: args
             .controller_overrides()
             .map(|o| o.given.clone())
@@ -822,6 +902,19 @@ mod tests {
             .contains("--spin-wait-us needs the co-process mode"));
         let a = with(&["--spin-wait-us", "100", "--rt-priority", "60"]).unwrap();
         assert_eq!(a.spin_wait_us, Some(100));
+        // The bridge records in every mode; the child's file only with a child.
+        for mode in [&["--in-process"][..], &["--attach"], &[]] {
+            let a = with(&[mode, &["--mcap", "b.mcap"][..]].concat()).unwrap();
+            assert_eq!(a.mcap, Some("b.mcap".into()));
+        }
+        let a = with(&["--mcap", "b.mcap", "--controller-mcap", "c.mcap"]).unwrap();
+        assert_eq!(a.controller_mcap, Some("c.mcap".into()));
+        assert!(with(&["--in-process", "--controller-mcap", "c"])
+            .unwrap_err()
+            .contains("--controller-mcap needs the co-process mode"));
+        assert!(with(&["--attach", "--controller-mcap", "c"])
+            .unwrap_err()
+            .contains("--controller-mcap is passed to a child"));
     }
 
     #[test]

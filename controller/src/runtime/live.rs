@@ -11,11 +11,11 @@
 
 use std::time::{Duration, Instant};
 
-use shared_types::{RobotState, VelocitySource};
+use shared_types::{CommandKind, RobotState, VelocityCommand, VelocitySource};
 use tracing::{info, warn};
 
 use super::{Runtime, TickOutcome};
-use crate::command::{at_rest, StopRequest, REST_TICKS};
+use crate::command::{at_rest, CommandDrain, StopRequest, REST_TICKS};
 
 /// The loop's part of the stop: when it started, and the answered states at rest in a row.
 #[derive(Clone, Copy, Debug, Default)]
@@ -24,12 +24,30 @@ pub(super) struct StopState {
     rest_ticks: u32,
 }
 
+/// What `--mcap` records of a drain: its newest velocity or release command, or its stop.
+fn taken_command(d: &CommandDrain) -> Option<VelocityCommand> {
+    let kind = match d.stop {
+        StopRequest::Now => CommandKind::StopNow,
+        StopRequest::Controlled => CommandKind::Stop,
+        StopRequest::None => return d.newest,
+    };
+    Some(VelocityCommand {
+        seq: 0,
+        sent_ns: d.last_sent_ns,
+        vel: [0.0; 2],
+        kind,
+    })
+}
+
 impl Runtime {
     /// Drains the velocity command subscriber into the command state, and its counters into
     /// the telemetry (published with the next tick, or the idle heartbeat).
     pub(super) fn take_commands(&mut self) {
         match self.ports.take_commands() {
-            Ok(d) if d.received > 0 => self.cmd.take(&d, Instant::now()),
+            Ok(d) if d.received > 0 => {
+                self.cmd.take(&d, Instant::now());
+                self.command_taken = taken_command(&d).or(self.command_taken);
+            }
             Ok(_) => return,
             Err(e) => return self.c.ipc_error(e),
         }
