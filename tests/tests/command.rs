@@ -20,8 +20,9 @@ use test_support::{
     workspace_bin, Csv, Proc,
 };
 
-/// `controller run` on the realtime controller file under `prefix`, its log in `log`.
-fn start_controller(prefix: &str, log: &Path) -> Proc {
+/// `controller run` on the realtime controller file under `prefix` with the `--set` arguments
+/// `sets`, its log in `log`.
+fn start_controller(prefix: &str, sets: &[&str], log: &Path) -> Proc {
     Proc::spawn(
         "controller",
         Command::new(workspace_bin("controller"))
@@ -32,6 +33,7 @@ fn start_controller(prefix: &str, log: &Path) -> Proc {
             .arg(robot_file())
             .args(["--ipc-prefix", prefix])
             .args(["--set", "controller.runtime.mlockall=false"])
+            .args(sets.iter().flat_map(|s| ["--set", *s]))
             .env("RUST_LOG", "info")
             .stdout(Stdio::null())
             .stderr(std::fs::File::create(log).unwrap()),
@@ -151,8 +153,11 @@ fn realtime_the_robot_follows_velocity_commands_from_the_cli() {
     let pre = unique_prefix(test);
     let (c_log, b_log, out) = (dir.join("c.log"), dir.join("b.log"), dir.join("out"));
     let scenario = standing_scenario(&dir);
-    let mut ctl = start_controller(&pre, &c_log);
-    let mut bridge = start_bridge(&pre, &scenario, 15.0, &out, &b_log);
+    // One `controller cmd` follows the other: the command time-out spans the gap between them
+    // (a process start and its first telemetry sample) also on a loaded machine.
+    let sets = ["controller.runtime.command_timeout_ms=1000.0"];
+    let mut ctl = start_controller(&pre, &sets, &c_log);
+    let mut bridge = start_bridge(&pre, &scenario, 16.0, &out, &b_log);
     // The commands need a running controller (cmd says so otherwise) and a standing robot.
     std::thread::sleep(Duration::from_millis(1500));
     let mut said = Vec::new();
@@ -176,6 +181,13 @@ fn realtime_the_robot_follows_velocity_commands_from_the_cli() {
 
     let s = summary(&out);
     assert_eq!(s["fell"], false, "{blog}");
+    // The controller's counters, as its last telemetry has them: 20 commands a second for 10 s,
+    // none clamped, and the last one timed out before the end of the run (the final zero).
+    let c = &s["controller"];
+    assert!(c["commands_received"].as_u64().unwrap() >= 150, "{c}");
+    assert_eq!(c["commands_clamped"], 0, "{c}");
+    assert_eq!(c["command_timeouts"], 1, "{c}");
+    assert_eq!(c["vel_source"], "TimedOut", "{c}");
     let log = read_log(&out);
     let w = windows(&log);
     let refs: Vec<[f64; 2]> = w.iter().map(|x| x.0).collect();
@@ -220,7 +232,7 @@ fn stop_while_walking(test: &str, stop: impl FnOnce(&str, &mut Proc)) {
     let dir = scratch(test);
     let pre = unique_prefix(test);
     let (c_log, b_log, out) = (dir.join("c.log"), dir.join("b.log"), dir.join("out"));
-    let mut ctl = start_controller(&pre, &c_log);
+    let mut ctl = start_controller(&pre, &[], &c_log);
     let scenario = scenario_file("walk_forward.toml");
     let mut bridge = start_bridge(&pre, &scenario, 10.0, &out, &b_log);
     std::thread::sleep(Duration::from_millis(3500));

@@ -163,6 +163,12 @@ fn bad_runtime_values_name_the_field() {
         ("spin_wait_us = nan", "runtime.spin_wait_us"),
         ("alloc_pool_kib = 1", "runtime.alloc_pool_kib"),
         ("debug_delay_ms = nan", "runtime.debug_delay_ms"),
+        ("command_timeout_ms = 0.0", "runtime.command_timeout_ms"),
+        ("command_timeout_ms = 1e9", "runtime.command_timeout_ms"),
+        ("command_timeout_ms = nan", "runtime.command_timeout_ms"),
+        ("stop_timeout_s = -1.0", "runtime.stop_timeout_s"),
+        ("stop_timeout_s = 1e6", "runtime.stop_timeout_s"),
+        ("stop_timeout_s = inf", "runtime.stop_timeout_s"),
     ];
     for (line, field) in cases {
         let text = runtime_section(line);
