@@ -2,6 +2,7 @@
 //! executor, scenarios, and the outputs of a run (docs/design.md for the processes,
 //! docs/simulator.md for the robot model, docs/outputs.md for the output files).
 //!
+//! - [`body`]: the backend seam the loops drive (the reduced model, or MuJoCo).
 //! - [`simulator`]: cart-table robot at 1 kHz with real feet, contacts, pushes and falls.
 //! - [`executor`]: plan → CoP command (with the low-level DCM feedback), contact events, swing targets.
 //! - [`scenario`]: the scenario TOML files.
@@ -20,9 +21,12 @@
 
 use std::path::Path;
 
+pub mod body;
 pub mod coprocess;
 pub mod executor;
 pub mod in_process;
+#[cfg(feature = "mujoco")]
+pub mod mujoco;
 pub mod report;
 pub mod runner;
 pub mod scenario;

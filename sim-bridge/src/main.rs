@@ -89,7 +89,7 @@ enum ClockArg {
 enum SimulatorArg {
     /// The cart-table model with real feet.
     Reduced,
-    /// MuJoCo (not built in).
+    /// The MuJoCo multibody robot (the `mujoco` feature, docs/mujoco.md).
     Mujoco,
 }
 
@@ -189,6 +189,11 @@ enum Command {
     /// controller.log (docs/stress.md). Exit codes: 0 pass, 1 a fall, memory growth beyond the
     /// tolerance, a counter that grew or a failed run, 2 usage errors.
     Soak(stress_cli::SoakArgs),
+    /// Measures the MuJoCo robot of $SIM_BRIDGE_MUJOCO_MODEL standing in its keyframe posture
+    /// (mass, CoM height, soles, foot width, leg length) and prints them as the robot file's
+    /// values (docs/mujoco.md). Needs the `mujoco` feature. Exit codes: 0 measured, 1 the model
+    /// cannot be loaded or the feature is not built in.
+    MujocoMeasure,
 }
 
 /// `sim-bridge sweep`.
@@ -320,6 +325,7 @@ fn main() -> ExitCode {
         Some(Command::Sweep(s)) => return sweep(s),
         Some(Command::Stress(s)) => return stress_cli::stress(s),
         Some(Command::Soak(s)) => return stress_cli::soak(s),
+        Some(Command::MujocoMeasure) => return mujoco_measure(),
         None => {}
     }
     if let Err(e) = args.check() {
@@ -556,6 +562,44 @@ fn start_coprocess(
 }
 
 /// `sim-bridge sweep`: runs the sweep, prints its table.
+#[cfg(feature = "mujoco")]
+fn mujoco_measure() -> ExitCode {
+    let result = sim_bridge::mujoco::model_path()
+        .and_then(|p| sim_bridge::mujoco::measure::measure(&p).map(|m| (p, m)));
+    match result {
+        Ok((path, m)) => {
+            println!("# {}", path.display());
+            println!("mass_kg = {:.2}", m.mass_kg);
+            println!("com_height_m = {:.3}", m.com_height_m);
+            println!("nominal_foot_width_m = {:.3}", m.foot_width_m);
+            println!("foot.length_m = {:.3}", m.sole_m[0]);
+            println!("foot.width_m = {:.3}", m.sole_m[1]);
+            println!(
+                "# CoM minus the feet's midpoint: [{:.4}, {:.4}] m",
+                m.com_offset_m[0], m.com_offset_m[1]
+            );
+            println!(
+                "# leg (hip to ankle pitch axes): straight {:.3} m, standing {:.3} m",
+                m.leg_length_m, m.stance_leg_m
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("sim-bridge mujoco-measure: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(not(feature = "mujoco"))]
+fn mujoco_measure() -> ExitCode {
+    eprintln!(
+        "sim-bridge mujoco-measure: the MuJoCo backend is not built in (build with --features \
+         sim-bridge/mujoco, docs/mujoco.md)"
+    );
+    ExitCode::FAILURE
+}
+
 fn sweep(a: &SweepArgs) -> ExitCode {
     let opts = SweepOptions {
         robot: a.robot.clone(),

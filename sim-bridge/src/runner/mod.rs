@@ -39,6 +39,7 @@ use std::time::Duration;
 use controller::config::ConfigError;
 use shared_types::{Foot, Plan, PlanStatus, RobotState, Telemetry, MAX_FOOTSTEPS, MAX_PREVIEW};
 
+use crate::body::{Body, Command};
 use crate::executor::Executor;
 use crate::scenario::{Backend, Clock, Scenario};
 use crate::simulator::{Simulator, Touchdown, DT_S, STEPS_PER_SECOND};
@@ -354,10 +355,10 @@ pub struct RunLog {
     pub realtime: Option<RealtimeLog>,
 }
 
-/// The simulator, executor and log shared by both loops, and the one 1 ms step.
+/// The body, executor and log shared by both loops, and the one 1 ms step.
 struct Closed<'a> {
     scenario: &'a Scenario,
-    sim: Simulator,
+    sim: Box<dyn Body>,
     exec: Executor,
     log: RunLog,
     steps_per_tick: u64,
@@ -366,12 +367,6 @@ struct Closed<'a> {
 
 impl<'a> Closed<'a> {
     fn new(scenario: &'a Scenario, clock: Clock) -> Result<Self, RunError> {
-        if scenario.simulator != Backend::Reduced {
-            return Err(RunError::Unsupported(format!(
-                "simulator \"{}\" is not built in; use simulator = \"reduced\"",
-                scenario.simulator.name()
-            )));
-        }
         let period = scenario.controller.horizon.period_s;
         let steps_f = period * STEPS_PER_SECOND as f64;
         if (steps_f - steps_f.round()).abs() > 1e-6 || steps_f.round() < 1.0 {
@@ -392,7 +387,7 @@ impl<'a> Closed<'a> {
         } else {
             period
         };
-        let sim = Simulator::new(robot, &scenario.initial, scenario.fall_distance_m);
+        let sim = make_body(scenario)?;
         let log = RunLog {
             rows: Vec::with_capacity(total_steps as usize),
             ticks: Vec::with_capacity((total_steps / steps_per_tick + 1) as usize),
@@ -447,10 +442,7 @@ impl<'a> Closed<'a> {
     }
 
     fn adopt(&mut self, plan: &Plan) {
-        for foot in [Foot::Left, Foot::Right] {
-            self.sim
-                .set_swing_target(foot, Executor::swing_target(plan, foot));
-        }
+        self.sim.adopt(plan);
     }
 
     /// One 1 ms step executing `plan`, logged; applies the plan's contact event at the instant
@@ -459,7 +451,8 @@ impl<'a> Closed<'a> {
         let sim = &mut self.sim;
         let t = sim.t();
         let (com_pos, com_vel) = (sim.com_pos(), sim.com_vel());
-        if Executor::interval(plan, t).is_none() {
+        let planned = self.exec.planned_at(plan, t);
+        if planned.is_none() {
             self.log.stand_steps += 1;
         }
         let cop_cmd = self
@@ -467,7 +460,11 @@ impl<'a> Closed<'a> {
             .command(plan, t, com_pos, com_vel, sim.support_centre());
         let force = self.scenario.force_at(t);
         let (lf, rf) = (sim.foot(Foot::Left), sim.foot(Foot::Right));
-        let cop = sim.step(cop_cmd, force);
+        let cop = sim.step(&Command {
+            cop: cop_cmd,
+            planned,
+            force,
+        });
         self.log.rows.push(LogRow {
             t,
             com_pos,
@@ -491,6 +488,25 @@ impl<'a> Closed<'a> {
         self.log.touchdowns = self.sim.touchdowns().to_vec();
         self.log.refused_liftoffs = self.sim.refused_liftoffs();
         self.log
+    }
+}
+
+/// The body the scenario's backend names.
+fn make_body(scenario: &Scenario) -> Result<Box<dyn Body>, RunError> {
+    match scenario.simulator {
+        Backend::Reduced => Ok(Box::new(Simulator::new(
+            &scenario.robot,
+            &scenario.initial,
+            scenario.fall_distance_m,
+        ))),
+        #[cfg(feature = "mujoco")]
+        Backend::Mujoco => Ok(Box::new(crate::mujoco::MujocoBody::new(scenario)?)),
+        #[cfg(not(feature = "mujoco"))]
+        Backend::Mujoco => Err(RunError::Unsupported(format!(
+            "simulator \"{}\" is not built in (build sim-bridge with --features mujoco, \
+             docs/mujoco.md); use simulator = \"reduced\"",
+            scenario.simulator.name()
+        ))),
     }
 }
 

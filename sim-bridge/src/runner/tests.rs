@@ -63,10 +63,13 @@ fn unsupported_modes_are_rejected() {
     sc.clock = Clock::Realtime;
     let e = run_lockstep(&sc, &mut StandSource::new(0.1)).unwrap_err();
     assert!(e.to_string().contains("co-process"), "{e}");
-    let mut sc = scenario(0.3);
-    sc.simulator = Backend::Mujoco;
-    let e = run_lockstep(&sc, &mut StandSource::new(0.1)).unwrap_err();
-    assert!(e.to_string().contains("not built in"), "{e}");
+    #[cfg(not(feature = "mujoco"))]
+    {
+        let mut sc = scenario(0.3);
+        sc.simulator = Backend::Mujoco;
+        let e = run_lockstep(&sc, &mut StandSource::new(0.1)).unwrap_err();
+        assert!(e.to_string().contains("not built in"), "{e}");
+    }
 }
 
 #[test]
