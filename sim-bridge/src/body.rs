@@ -2,7 +2,7 @@
 //!
 //! Two bodies implement [`Body`]: the reduced cart-table [`Simulator`] (the default, whose
 //! behaviour this trait leaves bit-identical: every method forwards to it) and, with the
-//! `mujoco` feature, the multibody robot of [`crate::mujoco`] driven by a whole-body controller.
+//! `mujoco` feature, the multibody robot of the `mujoco` module driven by a whole-body controller.
 //! The loops give a body the plan being executed and, every 1 ms step, the executor's command
 //! ([`Command`]); the body reports its state as the controller sees it.
 

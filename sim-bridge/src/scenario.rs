@@ -10,7 +10,7 @@
 //! clock = "lockstep"                  # or "realtime" (parsed; needs the co-process mode)
 //! robot = "../robots/icub.toml"      # relative to this file's directory
 //! controller = "../controller.toml"
-//! simulator = "reduced"               # or "mujoco" (not built in); default "reduced"
+//! simulator = "reduced"               # or "mujoco" (the `mujoco` feature); default "reduced"
 //! [[velocity]]                        # piecewise-constant CoM velocity reference from start_s on
 //! start_s = 0.0                       # (zero before the first entry; entries sorted by start_s)
 //! vel_mps = [0.0, 0.0]
@@ -81,7 +81,7 @@ impl Clock {
 pub enum Backend {
     /// The cart-table model of [`crate::simulator`].
     Reduced,
-    /// MuJoCo (an optional backend, not built in).
+    /// The MuJoCo multibody robot (the `mujoco` feature; without it, refused as not built in).
     Mujoco,
 }
 

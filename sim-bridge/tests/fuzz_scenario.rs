@@ -46,6 +46,7 @@ fn scenarios() -> Vec<PathBuf> {
 fn known(e: &ConfigError) -> bool {
     let shipped = [
         config_dir().join("robots/icub.toml"),
+        config_dir().join("robots/booster_t1.toml"),
         config_dir().join("controller.toml"),
         config_dir().join("controller_realtime.toml"),
     ];

@@ -314,15 +314,13 @@ fn crouch(kin: &mut MjKinematics, q: &[f64], com_height: f64) -> Vec<f64> {
     ik.configuration().to_vec()
 }
 
-/// The robot file must describe the model's soles.
+/// The robot file's sole (where the plan puts the CoP) must fit inside the model's.
 fn check_robot(robot: &RobotConfig, ids: &Ids) -> Result<(), String> {
     let (l, w) = (2.0 * ids.sole_half[0], 2.0 * ids.sole_half[1]);
-    if (robot.foot.length_m - l).abs() > SOLE_TOLERANCE_M
-        || (robot.foot.width_m - w).abs() > SOLE_TOLERANCE_M
-    {
+    if robot.foot.length_m > l + SOLE_TOLERANCE_M || robot.foot.width_m > w + SOLE_TOLERANCE_M {
         return Err(format!(
-            "the robot file's sole ({} × {} m) is not the model's ({l:.3} × {w:.3} m): use a \
-             robot file measured on this model (config/robots/booster_t1.toml)",
+            "the robot file's sole ({} × {} m) is larger than the model's ({l:.3} × {w:.3} m): \
+             use a robot file measured on this model (config/robots/booster_t1.toml)",
             robot.foot.length_m, robot.foot.width_m
         ));
     }

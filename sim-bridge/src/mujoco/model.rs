@@ -67,7 +67,7 @@ pub struct Ids {
     pub limits: Vec<(usize, f64, f64)>,
     /// Total mass (kg).
     pub mass: f64,
-    /// The qpos address of the first waist or leg joint (the joints of [`WAIST_JOINT`] on).
+    /// The qpos address of the first waist or leg joint (the waist joint and every joint after it).
     pub leg_qpos_start: usize,
 }
 
