@@ -142,7 +142,8 @@ impl Ik {
         &self.q
     }
 
-    /// One damped least-squares step towards `targets`; returns the new configuration.
+    /// One damped least-squares step towards `targets`; returns the new configuration. Joints
+    /// that their limits stop are locked and the step solved again without them.
     pub fn step(&mut self, model: &mut dyn KinematicModel, targets: &IkTargets) -> &[f64] {
         let w = self.weights;
         model.update(&self.q);
@@ -184,6 +185,27 @@ impl Ik {
         let ang = self.jac6.rows(3, 3).into_owned();
         self.h.gemm_tr(w.torso, &ang, &ang, 1.0);
         self.g.gemv_tr(w.torso, &ang, &er, 1.0);
+        let q_old = self.q.clone();
+        self.solve_and_integrate(model, nv);
+        // Joints the limits stopped: lock them and solve again, so that the other joints take
+        // over what they cannot do.
+        let mut moved = vec![0.0; nv];
+        model.difference(&q_old, &self.q, &mut moved);
+        let mut locked = false;
+        for i in model.first_joint_dof()..nv {
+            if (moved[i] - self.dq[i]).abs() > 1e-9 {
+                self.h[(i, i)] += LOCK;
+                locked = true;
+            }
+        }
+        if locked {
+            self.q.copy_from_slice(&q_old);
+            self.solve_and_integrate(model, nv);
+        }
+        &self.q
+    }
+
+    fn solve_and_integrate(&mut self, model: &dyn KinematicModel, nv: usize) {
         let sol = self
             .h
             .clone()
@@ -192,13 +214,149 @@ impl Ik {
             .unwrap_or_else(|| DVector::zeros(nv));
         self.dq.copy_from_slice(sol.as_slice());
         model.integrate(&mut self.q, &self.dq);
-        &self.q
     }
 }
+
+/// Damping that locks a joint stopped by its limit for the rest of a step.
+const LOCK: f64 = 1e9;
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A robot whose frames move linearly with the configuration: a base (dofs 0–2, the
+    /// "floating base" the posture task leaves alone) and two legs (3–5, 6–8) displacing the
+    /// feet from the base; the CoM is the base plus a tenth of each leg's displacement.
+    struct Linear {
+        q: [f64; 9],
+        limit: f64,
+    }
+
+    const HIP: [[f64; 3]; 2] = [[0.0, 0.1, -0.5], [0.0, -0.1, -0.5]];
+
+    impl KinematicModel for Linear {
+        fn nq(&self) -> usize {
+            9
+        }
+        fn nv(&self) -> usize {
+            9
+        }
+        fn update(&mut self, q: &[f64]) {
+            self.q.copy_from_slice(q);
+        }
+        fn com(&self) -> [f64; 3] {
+            let q = &self.q;
+            [0, 1, 2].map(|k| q[k] + 0.1 * (q[3 + k] + q[6 + k]))
+        }
+        fn com_jacobian(&mut self, jac: &mut DMatrix<f64>) {
+            jac.fill(0.0);
+            for k in 0..3 {
+                jac[(k, k)] = 1.0;
+                jac[(k, 3 + k)] = 0.1;
+                jac[(k, 6 + k)] = 0.1;
+            }
+        }
+        fn pose(&self, frame: Frame) -> Pose {
+            let q = &self.q;
+            match frame {
+                Frame::Torso => Pose::flat([q[0], q[1], q[2]]),
+                Frame::LeftFoot | Frame::RightFoot => {
+                    let i = (frame == Frame::RightFoot) as usize;
+                    Pose::flat([0, 1, 2].map(|k| q[k] + q[3 + 3 * i + k] + HIP[i][k]))
+                }
+            }
+        }
+        fn frame_jacobian(&mut self, frame: Frame, jac: &mut DMatrix<f64>) {
+            jac.fill(0.0);
+            for k in 0..3 {
+                jac[(k, k)] = 1.0;
+                if let Frame::LeftFoot | Frame::RightFoot = frame {
+                    jac[(k, 3 + 3 * (frame == Frame::RightFoot) as usize + k)] = 1.0;
+                }
+            }
+        }
+        fn integrate(&self, q: &mut [f64], dq: &[f64]) {
+            for (i, (x, d)) in q.iter_mut().zip(dq).enumerate() {
+                *x += d;
+                if i >= 3 {
+                    *x = x.clamp(-self.limit, self.limit);
+                }
+            }
+        }
+        fn difference(&self, from: &[f64], to: &[f64], out: &mut [f64]) {
+            for ((o, a), b) in out.iter_mut().zip(from).zip(to) {
+                *o = b - a;
+            }
+        }
+        fn first_joint_dof(&self) -> usize {
+            3
+        }
+    }
+
+    fn weights() -> IkWeights {
+        IkWeights {
+            com: 100.0,
+            foot: 1000.0,
+            torso: 10.0,
+            posture: 0.01,
+            damping: 1e-4,
+        }
+    }
+
+    fn targets(com: [f64; 3]) -> IkTargets {
+        IkTargets {
+            com,
+            feet: [Pose::flat([0.0, 0.1, -0.5]), Pose::flat([0.1, -0.1, -0.5])],
+            torso_rot: Pose::flat([0.0; 3]).rot,
+        }
+    }
+
+    #[test]
+    fn the_ik_reaches_the_com_with_the_feet_where_they_are_wanted() {
+        let mut m = Linear {
+            q: [0.0; 9],
+            limit: 1.0,
+        };
+        let q0 = [0.0; 9];
+        let mut ik = Ik::new(&m, &q0, &q0, weights());
+        let t = targets([0.03, -0.02, -0.05]);
+        for _ in 0..200 {
+            ik.step(&mut m, &t);
+        }
+        m.update(ik.configuration());
+        let com = m.com();
+        for k in 0..3 {
+            assert!((com[k] - t.com[k]).abs() < 1e-3, "{com:?}");
+        }
+        for (f, i) in [(Frame::LeftFoot, 0), (Frame::RightFoot, 1)] {
+            let p = m.pose(f).pos;
+            for k in 0..3 {
+                assert!((p[k] - t.feet[i].pos[k]).abs() < 1e-4, "{f:?} {p:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn joint_limits_hold_and_the_feet_win_over_the_com() {
+        // Legs limited to 5 cm: the right foot's 0.1 m forward target is out of reach with the
+        // base at the CoM target; the feet (weight 1000) pull the base instead of the CoM (100).
+        let mut m = Linear {
+            q: [0.0; 9],
+            limit: 0.05,
+        };
+        let q0 = [0.0; 9];
+        let mut ik = Ik::new(&m, &q0, &q0, weights());
+        let t = targets([0.0, 0.0, 0.0]);
+        for _ in 0..200 {
+            ik.step(&mut m, &t);
+        }
+        let q = ik.configuration();
+        assert!(q[3..].iter().all(|x| x.abs() <= 0.05 + 1e-12), "{q:?}");
+        m.update(q);
+        let right = m.pose(Frame::RightFoot).pos;
+        assert!((right[0] - 0.1).abs() < 0.02, "{right:?}");
+        assert!(m.com()[0] > 0.01, "{:?}", m.com());
+    }
 
     #[test]
     fn rotation_error_is_the_small_rotation_between_frames() {
