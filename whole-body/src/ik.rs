@@ -192,8 +192,9 @@ impl Ik {
         let mut moved = vec![0.0; nv];
         model.difference(&q_old, &self.q, &mut moved);
         let mut locked = false;
-        for i in model.first_joint_dof()..nv {
-            if (moved[i] - self.dq[i]).abs() > 1e-9 {
+        let first = model.first_joint_dof();
+        for (i, (m, d)) in moved.iter().zip(&self.dq).enumerate().skip(first) {
+            if (m - d).abs() > 1e-9 {
                 self.h[(i, i)] += LOCK;
                 locked = true;
             }

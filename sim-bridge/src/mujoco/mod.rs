@@ -8,14 +8,18 @@
 //! 2. the differential IK ([`Ik`]) moves its own configuration towards the CoM command at the
 //!    robot's CoM height, the stance feet fixed and flat where they landed, the swing foot on its
 //!    [`SwingTrajectory`], the torso upright; its joint angles, plus an integral action on each
-//!    joint's error, are the position servos' set-points;
+//!    joint's error on the loaded legs and a lead that cancels the servos' damping at the IK's
+//!    joint velocity, are the position servos' set-points;
 //! 3. MuJoCo steps (a push is a force on the torso); the state the controller receives is then
 //!    estimated from the simulated body: CoM and its velocity (the robot's subtree), the sole
-//!    centres, each foot's contact (its normal contact force above [`CONTACT_FORCE_N`]) and the
-//!    measured CoP (the contact forces' centre of pressure, low-pass filtered).
+//!    centres and the measured CoP (the contact forces' centre of pressure, low-pass filtered).
 //!
-//! The plan's contact events still set the phases (a foot lifts off and lands at the plan's
-//! sample instants); the foot lands where its swing took it. The robot has fallen when its CoM
+//! The plan's contact events set the phases (a foot lifts off and lands at the plan's sample
+//! instants) and the state reports those phases: the measured contact (a foot's normal contact
+//! force above [`CONTACT_FORCE_N`], [`MujocoBody::measured_contact`]) lags a lift-off by tens of
+//! milliseconds, and a controller told that the lifting foot is still loaded plans a double
+//! support again. A foot lands where its swing took it, and the IK then holds it there (a stance
+//! foot's target follows the sole). The robot has fallen when its CoM
 //! has dropped below [`FALL_HEIGHT_RATIO`] of the CoM height, when the torso tilts beyond
 //! [`FALL_TILT_RAD`], or when the CoM is farther than the fall distance from the support.
 
@@ -48,6 +52,8 @@ pub const FALL_HEIGHT_RATIO: f64 = 0.7;
 pub const FALL_TILT_RAD: f64 = 0.6;
 /// Time constant of the measured CoP's low-pass filter (s).
 const COP_FILTER_S: f64 = 0.005;
+/// How fast a stance foot's IK target follows the sole (m/s).
+const STANCE_FOLLOW_MPS: f64 = 0.3;
 /// Swing foot lift (m).
 const SWING_HEIGHT_M: f64 = 0.05;
 /// Largest difference tolerated between the robot file's sole and the model's (m).
@@ -69,7 +75,7 @@ const WEIGHTS: IkWeights = IkWeights {
 /// MPC, which plans from the measured CoM).
 const SERVO_INTEGRAL: f64 = 20.0;
 /// Largest set-point offset of the integral action (rad).
-const SERVO_OFFSET_MAX: f64 = 0.3;
+const SERVO_OFFSET_MAX: f64 = 0.15;
 
 /// The DCM feedback gain of the CoM command (dimensionless, [`ComTracker`]).
 const DCM_GAIN: f64 = 1.0;
@@ -98,6 +104,8 @@ pub struct MujocoBody {
     refused_liftoffs: u32,
     touchdowns: Vec<Touchdown>,
     servo_offset: Vec<f64>,
+    servo_lead: Vec<f64>,
+    q_prev: Vec<f64>,
 }
 
 fn config_error(scenario: &Scenario, message: String) -> RunError {
@@ -118,6 +126,7 @@ impl MujocoBody {
         let mid = |i: usize| (scenario.initial.feet[0][i] + scenario.initial.feet[1][i]) / 2.0;
         let data = measure::standing_data(model.clone(), &ids, [mid(0), mid(1)])
             .map_err(|e| config_error(scenario, e.0))?;
+        let lead = model::servo_lead(&model);
         let mut kin = MjKinematics::new(model, ids.clone());
         let mut data = data;
         let q0 = crouch(&mut kin, data.qpos(), scenario.robot.com_height_m);
@@ -148,6 +157,8 @@ impl MujocoBody {
             refused_liftoffs: 0,
             touchdowns: Vec::new(),
             servo_offset: vec![0.0; ids.actuator_qpos.len()],
+            servo_lead: lead,
+            q_prev: q0.clone(),
             ids,
         };
         body.data.step1();
@@ -167,6 +178,11 @@ impl MujocoBody {
     /// CoM height (m), as estimated.
     pub fn com_z(&self) -> f64 {
         self.com[2]
+    }
+
+    /// Whether each foot's normal contact force exceeds [`CONTACT_FORCE_N`] (left, right).
+    pub fn measured_contact(&self) -> [bool; 2] {
+        self.contact
     }
 
     /// The joint torques of the last step, one per actuator (N m).
@@ -274,6 +290,19 @@ impl MujocoBody {
         }
     }
 
+    /// Moves each stance foot's IK target towards where the sole is (at most
+    /// [`STANCE_FOLLOW_MPS`]): a foot that landed short of its target, or slid, is held where it
+    /// is rather than reached for, which would lift the body off the other foot.
+    fn follow_stance_feet(&mut self) {
+        let dmax = STANCE_FOLLOW_MPS * DT_S;
+        for i in (0..2).filter(|&i| self.planned_contact[i]) {
+            for k in 0..2 {
+                let d = self.feet[i][k] - self.stance[i].pos[k];
+                self.stance[i].pos[k] += d.clamp(-dmax, dmax);
+            }
+        }
+    }
+
     fn ik_targets(&self, com_cmd: [f64; 2], t_next: f64) -> IkTargets {
         let mut feet = self.stance;
         for (i, sw) in self.swing.iter().enumerate() {
@@ -344,7 +373,7 @@ impl Body for MujocoBody {
         let i = foot as usize;
         FootState {
             pos: [self.feet[i][0], self.feet[i][1]],
-            in_contact: self.contact[i] as u8,
+            in_contact: self.planned_contact[i] as u8,
         }
     }
     fn support_centre(&self) -> [f64; 2] {
@@ -383,10 +412,8 @@ impl Body for MujocoBody {
         for foot in [Foot::Left, Foot::Right] {
             let i = foot as usize;
             if contacts[i] && !self.planned_contact[i] {
-                let target = self.swing[i]
-                    .map(|s| s.target())
-                    .unwrap_or([self.feet[i][0], self.feet[i][1]]);
-                self.stance[i] = Pose::flat([target[0], target[1], 0.0]);
+                // Held where the sole landed, not where it was meant to.
+                self.stance[i] = Pose::flat([self.feet[i][0], self.feet[i][1], 0.0]);
                 self.swing[i] = None;
                 self.planned_contact[i] = true;
                 self.touchdowns.push(Touchdown {
@@ -425,15 +452,28 @@ impl Body for MujocoBody {
         let com_cmd = self
             .tracker
             .command(plan_pos, plan_vel, self.com_pos(), self.com_vel());
+        self.follow_stance_feet();
         let targets = self.ik_targets(com_cmd, t + DT_S);
         let q = self.ik.step(&mut self.kin, &targets);
         let ki = SERVO_INTEGRAL * DT_S;
         for (a, &adr) in self.ids.actuator_qpos.iter().enumerate() {
-            let err = q[adr] - self.data.qpos()[adr];
-            self.servo_offset[a] =
-                (self.servo_offset[a] + ki * err).clamp(-SERVO_OFFSET_MAX, SERVO_OFFSET_MAX);
-            self.data.ctrl_mut()[a] = q[adr] + self.servo_offset[a];
+            let offset = &mut self.servo_offset[a];
+            let lead = match self.ids.actuator_leg[a] {
+                // A swinging leg carries no load: its offset fades instead of winding up, and
+                // its set-point leads by the servo's damping at the IK's joint velocity.
+                Some(leg) if !self.planned_contact[leg] => {
+                    *offset -= ki * *offset;
+                    self.servo_lead[a] * (q[adr] - self.q_prev[adr]) / DT_S
+                }
+                _ => {
+                    let err = q[adr] - self.data.qpos()[adr];
+                    *offset = (*offset + ki * err).clamp(-SERVO_OFFSET_MAX, SERVO_OFFSET_MAX);
+                    0.0
+                }
+            };
+            self.data.ctrl_mut()[a] = q[adr] + *offset + lead;
         }
+        self.q_prev.copy_from_slice(q);
         self.data.xfrc_applied_mut()[self.ids.torso] =
             [cmd.force[0], cmd.force[1], 0.0, 0.0, 0.0, 0.0];
         self.data.step2();

@@ -63,6 +63,9 @@ pub struct Ids {
     pub floor: usize,
     /// For each actuator, the qpos address of its joint.
     pub actuator_qpos: Vec<usize>,
+    /// For each actuator, the leg it moves (0 left, 1 right: its joint is an ancestor of that
+    /// foot), if any.
+    pub actuator_leg: Vec<Option<usize>>,
     /// Hinge joints with limits: (qpos address, lower, upper).
     pub limits: Vec<(usize, f64, f64)>,
     /// Total mass (kg).
@@ -115,6 +118,21 @@ fn stiffen_servos(model: &mut MjModel, ids: &Ids) {
     }
 }
 
+/// For each actuator of `model`, its servo's `kv / kp` (s): the set-point lead that cancels the
+/// servo's damping when the joint moves at a known velocity.
+pub fn servo_lead(model: &MjModel) -> Vec<f64> {
+    let (gain, bias) = (model.actuator_gainprm(), model.actuator_biasprm());
+    (0..gain.len())
+        .map(|a| {
+            if gain[a][0] > 0.0 {
+                -bias[a][2] / gain[a][0]
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
 fn ids(model: &MjModel) -> Result<Ids, String> {
     let body = |name: &str| {
         model
@@ -141,6 +159,22 @@ fn ids(model: &MjModel) -> Result<Ids, String> {
         .iter()
         .map(|t| jqpos[t[0] as usize] as usize)
         .collect();
+    let parent = model.body_parentid();
+    let leg_of = |joint: usize| {
+        let body = model.jnt_bodyid()[joint] as usize;
+        (0..2).find(|&i| {
+            let mut b = foot_body[i];
+            while b != 0 && b != body {
+                b = parent[b] as usize;
+            }
+            b == body
+        })
+    };
+    let actuator_leg = model
+        .actuator_trnid()
+        .iter()
+        .map(|t| leg_of(t[0] as usize))
+        .collect();
     let limits = (0..model.ffi().njnt as usize)
         .filter(|&j| model.jnt_type()[j] == MjtJoint::mjJNT_HINGE)
         .map(|j| {
@@ -166,6 +200,7 @@ fn ids(model: &MjModel) -> Result<Ids, String> {
         sole_half: model.geom_size()[sole[0]],
         floor,
         actuator_qpos,
+        actuator_leg,
         limits,
         mass: model.body_subtreemass()[torso],
     })
