@@ -26,10 +26,10 @@ pub mod body;
 pub mod coprocess;
 pub mod executor;
 pub mod in_process;
-pub mod progress;
-pub mod recording;
 #[cfg(feature = "mujoco")]
 pub mod mujoco;
+pub mod progress;
+pub mod recording;
 pub mod report;
 pub mod runner;
 pub mod scenario;

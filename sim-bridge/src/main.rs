@@ -507,7 +507,12 @@ fn run_in_process(
     };
     source.set_cancel_token(cancel.clone());
     let (_bar, watch) = RunWatch::for_scenario(scenario);
-    Ok(lockstep(scenario, &mut watch.watch(&mut source), mcap, stop))
+    Ok(lockstep(
+        scenario,
+        &mut watch.watch(&mut source),
+        mcap,
+        stop,
+    ))
 }
 
 /// The lockstep loop, through the recorder when there is one.
@@ -570,7 +575,6 @@ fn run_coprocess(
         }
         (Clock::Realtime, None) => runner::run_realtime(scenario, &mut watched, stop),
     };
-    drop(watched);
     drop((watch, bar));
     // End the child before writing (the outputs record how it ended).
     let exit = cp.shutdown();
