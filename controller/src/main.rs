@@ -112,7 +112,8 @@ enum Command {
     ///
     /// Builds the MPC from the configs recorded in the file (or --config/--robot) with
     /// solver.threads = 1 and no deadline, feeds it the recorded states in order (session starts
-    /// reset it, recorded fallbacks are replayed as fallbacks, not solved) and prints, tick by
+    /// reset it, recorded fallbacks are replayed as fallbacks, not solved, and solves the
+    /// deadline stopped uncertified are re-run to their recorded node count) and prints, tick by
     /// tick, whether its plan matches the recorded one (largest difference over CoM, CoP,
     /// supports, feet and footsteps at most 1e-9, same status and contact sequence), then a
     /// summary. Exit codes: 0 every plan matched, 1 a mismatch or an unreadable file, 2 usage

@@ -403,6 +403,27 @@ impl Mpc {
         self.tick_with(state, plan, None)
     }
 
+    /// [`Mpc::tick_until`] without a deadline but with the search stopped after `max_nodes`
+    /// nodes: with one solver thread the search is deterministic, so a solve the deadline cut
+    /// short after `n` nodes (a feasible, uncertified plan) is reproduced by the limit `n`, with
+    /// the same incumbent and the same tree left for the next tick (unless the deadline
+    /// interrupted a node's QP half-way). `controller replay` answers a recorded uncertified
+    /// plan with it.
+    pub fn tick_node_limited(
+        &mut self,
+        state: &RobotState,
+        plan: &mut Plan,
+        max_nodes: u32,
+    ) -> Result<TickReport, MpcError> {
+        let settings = *self.solver.settings();
+        let limited = settings.max_nodes(max_nodes.max(1));
+        // Same thread count, valid settings: cannot fail.
+        let _ = self.solver.set_settings(limited);
+        let r = self.tick_with(state, plan, Some(None));
+        let _ = self.solver.set_settings(settings);
+        r
+    }
+
     /// [`Mpc::tick_until`] with `solve = Some(deadline)`; `None` skips the solve
     /// ([`Mpc::tick_failed`]).
     fn tick_with(

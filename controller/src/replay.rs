@@ -11,6 +11,10 @@
 //! - a state whose recorded plan is a fallback after a tick (a missed deadline or a failed
 //!   solve) goes through [`Mpc::tick_failed`]: the tick's effects on the history, the warm start
 //!   and the tick count, without repeating the solve whose outcome depended on time;
+//! - a state whose recorded plan is feasible but not certified (its solve stopped at the deadline
+//!   or the node limit) is solved with the search stopped after the recorded number of nodes
+//!   ([`Mpc::tick_node_limited`]): with one solver thread that reproduces the stop, unless the
+//!   deadline interrupted a node's QP half-way;
 //! - a plan refused to another session is skipped; every other state is ticked
 //!   ([`Mpc::tick_until`] without a deadline), a state the MPC's check rejects included.
 //!
@@ -76,6 +80,9 @@ pub struct ReplaySummary {
     pub refused: usize,
     /// Recorded fallbacks after a tick, answered by [`Mpc::tick_failed`].
     pub replayed_fallbacks: usize,
+    /// Recorded uncertified plans, solved with the recorded node count as the limit
+    /// ([`Mpc::tick_node_limited`]).
+    pub replayed_node_limits: usize,
     /// Sessions started (MPC resets).
     pub sessions: usize,
     /// Largest difference over every compared tick.
@@ -240,11 +247,20 @@ pub fn replay(opts: &ReplayOptions, out: &mut dyn Write) -> Result<ReplaySummary
         session = Some(st.session);
         let fallback_after_tick = recorded.is_some_and(|p| p.status == PlanStatus::Fallback)
             && matches!(outcome, None | Some(Outcome::Ticked));
+        // An uncertified plan: its solve stopped at the deadline (or the node limit) after the
+        // recorded number of nodes.
+        let cut_short = recorded.is_some_and(|p| p.status == PlanStatus::Feasible)
+            && matches!(outcome, None | Some(Outcome::Ticked));
         let answered = match outcome {
             Some(Outcome::NotAdmitted) => Err(None),
             _ if fallback_after_tick => {
                 s.replayed_fallbacks += 1;
                 mpc.tick_failed(st, &mut plan).map_err(Some)
+            }
+            _ if cut_short => {
+                s.replayed_node_limits += 1;
+                let nodes = recorded.map_or(1, |p| p.nodes);
+                mpc.tick_node_limited(st, &mut plan, nodes).map_err(Some)
             }
             _ => mpc.tick_until(st, &mut plan, None).map_err(Some),
         };
@@ -310,7 +326,8 @@ fn write_summary(out: &mut dyn Write, s: &ReplaySummary) -> Result<(), ReplayErr
     let mut lines = vec![format!(
         "replay: {} states, {} plans compared, {} match (max |diff| {:.3e} over the matching \
          ones, tolerance {TOLERANCE:e}), {} mismatch{}; {} fallbacks replayed as recorded, {} \
-         sessions, {} refused, {} without a recorded plan",
+         uncertified solves replayed to their recorded node count, {} sessions, {} refused, {} \
+         without a recorded plan",
         s.states,
         s.compared,
         s.matched,
@@ -320,6 +337,7 @@ fn write_summary(out: &mut dyn Write, s: &ReplaySummary) -> Result<(), ReplayErr
             .map(|i| format!(" (first at tick {i})"))
             .unwrap_or_default(),
         s.replayed_fallbacks,
+        s.replayed_node_limits,
         s.sessions,
         s.refused,
         s.without_plan

@@ -271,3 +271,43 @@ fn a_terminal_margin_as_wide_as_half_the_sole_is_refused() {
     cfg.constraints.terminal_dcm_margin_m = 0.029;
     assert!(Mpc::new(&robot, &cfg).is_ok());
 }
+
+/// States of a robot standing on `L`, `R` whose CoM is pushed harder tick by tick (the states
+/// need not be consistent with one another: each is a fresh MIQP with the history of the last).
+fn pushed(k: u64) -> RobotState {
+    RobotState {
+        com_vel: [0.05 * k as f64, -0.02 * k as f64],
+        vel_ref: [0.1, 0.0],
+        ..standing(k)
+    }
+}
+
+#[test]
+fn a_solve_cut_short_is_reproduced_by_its_node_count() {
+    // The recorded run: a node limit low enough that some solves stop uncertified, as a
+    // deadline stops them.
+    let (robot, mut cfg) = configs();
+    cfg.solver.max_nodes = 3;
+    let mut recorded = Mpc::new(&robot, &cfg).unwrap();
+    // The replay: the shipped limit, the recorded node count where the recording stopped short.
+    let mut replay = mpc();
+    let (mut a, mut b) = (Box::new(Plan::default()), Box::new(Plan::default()));
+    let mut cut_short = 0;
+    for k in 1..=12 {
+        let s = pushed(k);
+        recorded.tick_until(&s, &mut a, None).unwrap();
+        if a.status == PlanStatus::Feasible {
+            cut_short += 1;
+            replay.tick_node_limited(&s, &mut b, a.nodes).unwrap();
+        } else {
+            replay.tick_until(&s, &mut b, None).unwrap();
+        }
+        assert_eq!((a.status, a.nodes), (b.status, b.nodes), "tick {k}");
+        assert_eq!(a.samples(), b.samples(), "tick {k}");
+        assert_eq!(a.footsteps(), b.footsteps(), "tick {k}");
+    }
+    assert!(
+        cut_short >= 3,
+        "only {cut_short} solves stopped at the node limit"
+    );
+}
