@@ -208,10 +208,18 @@ fn a_soak_of_a_simulated_minute_keeps_memory_and_counters_flat() {
     let rss = v["rss_kib"].as_array().unwrap();
     assert!(rss.iter().all(Value::is_u64), "{rss:?}");
     assert!(rss[2].as_u64() <= Some(rss[0].as_u64().unwrap() + u(&v, "rss_tolerance_kib")));
-    for c in ["allocations_max_tick", "states_rejected", "fallbacks"] {
+    for c in ["states_rejected", "fallbacks"] {
         let g = &v["counters"][c];
         assert_eq!(g["start"], g["end"], "{c} grew: {g}");
     }
+    // The loans and clarabel's solves, nothing more.
+    let allocs = &v["counters"]["allocations_max_tick"];
+    let bound = v["counters"]["allocation_bound"].as_u64().unwrap();
+    assert!(bound >= 2, "{v}");
+    assert!(
+        allocs["end"].as_u64().unwrap() <= bound,
+        "{allocs} above {bound}"
+    );
     assert_eq!(v["counters"]["ipc_errors"], 0);
     assert!(v["failures"].as_array().unwrap().is_empty(), "{v}");
     assert!(

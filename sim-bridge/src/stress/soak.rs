@@ -29,6 +29,9 @@ use controller::config::{Override, RobotConfig, Role};
 use serde::Serialize;
 use shared_types::{Plan, RobotState, Telemetry};
 
+/// The iceoryx2 loans of a tick (its plan and its telemetry), each one allocation.
+pub const LOANS_PER_TICK: u64 = 2;
+
 use super::proc::{logged_ipc_errors, logged_system_allocations, vm_rss_kib};
 use super::report::shown;
 use super::rng::Rng;
@@ -235,6 +238,8 @@ struct Sampled<'a> {
     ticks: u64,
     last_t: f64,
     samples: Vec<Sample>,
+    /// The most QPs clarabel solved for one plan.
+    max_clarabel_solves: u32,
 }
 
 impl Sampled<'_> {
@@ -250,6 +255,7 @@ impl Sampled<'_> {
 impl PlanSource for Sampled<'_> {
     fn plan(&mut self, state: &RobotState, plan: &mut Plan) -> Result<(), PlanSourceError> {
         self.cp.plan(state, plan)?;
+        self.max_clarabel_solves = self.max_clarabel_solves.max(plan.clarabel_solves);
         self.ticks += 1;
         self.last_t = state.t;
         if self.ticks.is_multiple_of(self.every) {
@@ -294,8 +300,12 @@ impl Growth {
 /// The counters that must not grow.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Counters {
-    /// Largest heap allocations of one steady-state tick.
+    /// Largest heap allocations of one steady-state tick (it grows when a tick needs more
+    /// clarabel solves than any before: not a failure below `allocation_bound`).
     pub allocations_max_tick: Growth,
+    /// What a tick's dependencies allocate at most: [`LOANS_PER_TICK`] plus one per QP clarabel
+    /// solves, for the plan with the most (docs/realtime.md, section "Allocation-free steady state").
+    pub allocation_bound: u64,
     /// States rejected by the controller's validation.
     pub states_rejected: Growth,
     /// Fallback plans.
@@ -439,12 +449,14 @@ pub fn soak(opts: &SoakOptions, stop: &Arc<AtomicBool>) -> Result<SoakReport, St
         ticks: 0,
         last_t: 0.0,
         samples: Vec::with_capacity(64),
+        max_clarabel_solves: 0,
     };
     let session_stop = session.stop.clone();
     let (bar, watch) = RunWatch::for_scenario(&scenario);
     let ran = runner::run_lockstep_until(&scenario, &mut watch.watch(&mut source), &session_stop);
     drop((watch, bar));
     let samples = std::mem::take(&mut source.samples);
+    let source_max_clarabel = source.max_clarabel_solves;
     let ended = session.controller_ended();
     let (exit, _) = session.close();
     let mut failures = Vec::new();
@@ -472,7 +484,7 @@ pub fn soak(opts: &SoakOptions, stop: &Arc<AtomicBool>) -> Result<SoakReport, St
     let threads = scenario.controller.solver.threads;
     let report = build_report(
         opts,
-        (threads, vmax),
+        (threads, vmax, source_max_clarabel),
         &sched,
         &summary,
         samples,
@@ -487,7 +499,7 @@ pub fn soak(opts: &SoakOptions, stop: &Arc<AtomicBool>) -> Result<SoakReport, St
 #[allow(clippy::too_many_arguments)]
 fn build_report(
     opts: &SoakOptions,
-    (threads, velocity_max_mps): (usize, [f64; 2]),
+    (threads, velocity_max_mps, max_clarabel): (usize, [f64; 2], u32),
     sched: &Schedule,
     s: &run_report::Summary,
     samples: Vec<Sample>,
@@ -500,6 +512,7 @@ fn build_report(
     let rss_kib = [rss(Some(0)), rss(Some(n / 2)), rss(n.checked_sub(1))];
     let counters = Counters {
         allocations_max_tick: Growth::of(&samples, |t| t.allocations_max_tick),
+        allocation_bound: LOANS_PER_TICK + u64::from(max_clarabel),
         states_rejected: Growth::of(&samples, |t| t.states_rejected),
         fallbacks: Growth::of(&samples, |t| t.fallbacks),
         deadline_misses: Growth::of(&samples, |t| t.deadline_misses),
@@ -519,11 +532,16 @@ fn build_report(
         (Some(_), Some(_)) => {}
         _ => failures.push("the controller's resident memory could not be read".into()),
     }
+    let allocs = counters.allocations_max_tick.end;
+    if allocs > counters.allocation_bound {
+        failures.push(format!(
+            "a steady tick made {allocs} heap allocations, more than the {} the tick's \
+             dependencies make (the {LOANS_PER_TICK} loans and one per clarabel solve, at most \
+             {max_clarabel} for one plan)",
+            counters.allocation_bound
+        ));
+    }
     for (name, g) in [
-        (
-            "allocations per steady tick (max)",
-            counters.allocations_max_tick,
-        ),
         ("rejected states", counters.states_rejected),
         ("fallbacks", counters.fallbacks),
     ] {
@@ -634,9 +652,11 @@ pub fn text_of(r: &SoakReport) -> String {
     );
     let _ = writeln!(
         out,
-        "  counters (first -> last sample): allocations per steady tick max {}, rejected states \
-         {}, fallbacks {}, deadline misses {}; IPC errors {}, steady-state system allocations {}",
+        "  counters (first -> last sample): allocations per steady tick max {} (bound {}), \
+         rejected states {}, fallbacks {}, deadline misses {}; IPC errors {}, steady-state \
+         system allocations {}",
         g(c.allocations_max_tick),
+        c.allocation_bound,
         g(c.states_rejected),
         g(c.fallbacks),
         g(c.deadline_misses),
