@@ -60,15 +60,22 @@ const CUTS: [Cut; 4] = [
     },
 ];
 
+/// The steepest slope the cuts are emitted with (the shipped robot's is 1.64).
+pub const MAX_CUT_SLOPE: f64 = 20.0;
+
 impl WalkingModel {
     /// The slope `t` of the cuts' normals `(±1, ±t)`: the largest stagger `|Δx|/Δy` of a double
-    /// support the model admits, `None` when nothing bounds it (no collision avoidance).
+    /// support the model admits, `None` when nothing bounds it (no collision avoidance) or when it
+    /// is steeper than [`MAX_CUT_SLOPE`] (feet allowed almost side by side at a tiny separation:
+    /// the normals are then nearly the box's own lateral bound, and their coefficients would
+    /// only cost conditioning, up to overflow).
     pub(super) fn cut_slope(&self) -> Option<f64> {
         let k = &self.k;
         if !k.support_cuts || !k.collision || k.separation <= 0.0 {
             return None;
         }
-        Some(k.span[0].min(k.leg_span - k.separation).max(0.0) / k.separation)
+        let t = k.span[0].min(k.leg_span - k.separation).max(0.0) / k.separation;
+        (t <= MAX_CUT_SLOPE).then_some(t)
     }
 
     /// The support cuts on a CoP sample (`cop`: its x and y) bounded by the support of `slot`

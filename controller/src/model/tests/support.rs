@@ -192,6 +192,19 @@ fn support_cuts_are_off_without_collision_avoidance_and_when_switched_off() {
     assert!(!free.structure().family.contains(&Family::SupportCut));
 }
 
+#[test]
+fn support_cuts_are_left_out_for_feet_allowed_almost_side_by_side() {
+    let (mut robot, cfg) = configs();
+    // The fuzz test's case: a separation that passes the file check (≥ 0) but makes the slope
+    // overflow.
+    for sep in [1e-320, 1e-4] {
+        robot.limits.min_lateral_separation_m = sep;
+        let m = WalkingModel::new(&robot, &cfg);
+        assert!(!m.structure().family.contains(&Family::SupportCut), "{sep}");
+        assert!(m.structure().a.iter().all(|e| e.2.is_finite()), "{sep}");
+    }
+}
+
 /// The γ of every slot; zero elsewhere.
 fn with_gammas(model: &WalkingModel, gammas: &[bool]) -> Vec<f64> {
     let lay = model.layout();
