@@ -7,6 +7,8 @@
 //!   [`RobotPeer`], the robot side of the co-process contract played by a test.
 //! - [`process`]: [`Proc`], a child process that is terminated and reaped when dropped, and
 //!   [`output`], a command's exit code and output as text.
+//! - [`coprocess`]: `controller run` and `sim-bridge --attach` as the realtime co-process tests
+//!   start them, and a run's `summary.json`.
 //! - [`states`]: robot states the tests start from.
 //! - [`csv`]: the CSV outputs of a run, read by column name.
 //! - [`mutate`]: mutated TOML text for the property tests of the file loaders.
@@ -17,6 +19,7 @@
 //! be another copy of the crate's own.
 
 pub mod config;
+pub mod coprocess;
 pub mod csv;
 pub mod ipc;
 pub mod mutate;

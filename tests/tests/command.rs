@@ -11,51 +11,14 @@
 //! in realtime and are in the nextest test group `realtime` (`.config/nextest.toml`).
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
-use serde_json::Value;
+use test_support::coprocess::{attached_bridge, realtime_controller, summary};
 use test_support::{
     assert_no_leftovers, config_dir, output, robot_file, scenario_file, scratch, unique_prefix,
     workspace_bin, Csv, Proc,
 };
-
-/// `controller run` on the realtime controller file under `prefix` with the `--set` arguments
-/// `sets`, its log in `log`.
-fn start_controller(prefix: &str, sets: &[&str], log: &Path) -> Proc {
-    Proc::spawn(
-        "controller",
-        Command::new(workspace_bin("controller"))
-            .arg("run")
-            .arg("--config")
-            .arg(config_dir().join("controller_realtime.toml"))
-            .arg("--robot")
-            .arg(robot_file())
-            .args(["--ipc-prefix", prefix])
-            .args(["--set", "controller.runtime.mlockall=false"])
-            .args(sets.iter().flat_map(|s| ["--set", *s]))
-            .env("RUST_LOG", "info")
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(log).unwrap()),
-    )
-}
-
-/// `sim-bridge --attach` in realtime on `scenario` for `duration_s`, writing to `out`.
-fn start_bridge(prefix: &str, scenario: &Path, duration_s: f64, out: &Path, log: &Path) -> Proc {
-    Proc::spawn(
-        "sim-bridge",
-        Command::new(workspace_bin("sim-bridge"))
-            .arg("--scenario")
-            .arg(scenario)
-            .arg("--out")
-            .arg(out)
-            .args(["--attach", "--clock", "realtime", "--ipc-prefix", prefix])
-            .args(["--set", &format!("scenario.duration_s={duration_s:?}")])
-            .env("RUST_LOG", "info")
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(log).unwrap()),
-    )
-}
 
 /// `controller cmd ARGS --ipc-prefix PREFIX`: exit code and output.
 fn cmd(prefix: &str, args: &[&str]) -> (Option<i32>, String) {
@@ -70,10 +33,6 @@ fn cmd(prefix: &str, args: &[&str]) -> (Option<i32>, String) {
 
 fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_default()
-}
-
-fn summary(out: &Path) -> Value {
-    serde_json::from_str(&read(&out.join("summary.json"))).unwrap()
 }
 
 /// A standing scenario: zero velocity throughout, so any motion is the commands'.
@@ -156,8 +115,8 @@ fn realtime_the_robot_follows_velocity_commands_from_the_cli() {
     // One `controller cmd` follows the other: the command time-out spans the gap between them
     // (a process start and its first telemetry sample) also on a loaded machine.
     let sets = ["controller.runtime.command_timeout_ms=1000.0"];
-    let mut ctl = start_controller(&pre, &sets, &c_log);
-    let mut bridge = start_bridge(&pre, &scenario, 16.0, &out, &b_log);
+    let mut ctl = realtime_controller(&pre, &sets, &c_log);
+    let mut bridge = attached_bridge(&pre, &scenario, 16.0, &out, &b_log);
     // The commands need a running controller (cmd says so otherwise) and a standing robot.
     std::thread::sleep(Duration::from_millis(1500));
     let mut said = Vec::new();
@@ -232,9 +191,9 @@ fn stop_while_walking(test: &str, stop: impl FnOnce(&str, &mut Proc)) {
     let dir = scratch(test);
     let pre = unique_prefix(test);
     let (c_log, b_log, out) = (dir.join("c.log"), dir.join("b.log"), dir.join("out"));
-    let mut ctl = start_controller(&pre, &[], &c_log);
+    let mut ctl = realtime_controller(&pre, &[], &c_log);
     let scenario = scenario_file("walk_forward.toml");
-    let mut bridge = start_bridge(&pre, &scenario, 10.0, &out, &b_log);
+    let mut bridge = attached_bridge(&pre, &scenario, 10.0, &out, &b_log);
     std::thread::sleep(Duration::from_millis(3500));
     assert!(
         bridge.wait_for(Duration::ZERO).is_none(),

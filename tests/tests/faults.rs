@@ -8,58 +8,18 @@
 //! are in the nextest test group `realtime` (`.config/nextest.toml`).
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
-use serde_json::Value;
+use test_support::coprocess::{attached_bridge, realtime_controller, summary};
 use test_support::ipc::clean_after_kill;
 use test_support::{
-    assert_no_leftovers, config_dir, leftovers, output, robot_file, scenario_file, scratch,
-    unique_prefix, workspace_bin, Proc,
+    assert_no_leftovers, leftovers, output, scenario_file, scratch, unique_prefix, workspace_bin,
+    Proc,
 };
-
-/// `controller run` on the realtime controller file under `prefix`, its log in `log`.
-fn start_controller(prefix: &str, log: &Path) -> Proc {
-    Proc::spawn(
-        "controller",
-        Command::new(workspace_bin("controller"))
-            .arg("run")
-            .arg("--config")
-            .arg(config_dir().join("controller_realtime.toml"))
-            .arg("--robot")
-            .arg(robot_file())
-            .args(["--ipc-prefix", prefix])
-            .args(["--set", "controller.runtime.mlockall=false"])
-            .env("RUST_LOG", "info")
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(log).unwrap()),
-    )
-}
-
-/// `sim-bridge --attach` in realtime on `scenario` for `duration_s`, writing to `out`.
-fn start_bridge(prefix: &str, scenario: &str, duration_s: f64, out: &Path, log: &Path) -> Proc {
-    Proc::spawn(
-        "sim-bridge",
-        Command::new(workspace_bin("sim-bridge"))
-            .arg("--scenario")
-            .arg(scenario_file(scenario))
-            .arg("--out")
-            .arg(out)
-            .args(["--attach", "--clock", "realtime", "--ipc-prefix", prefix])
-            .args(["--set", &format!("scenario.duration_s={duration_s:?}")])
-            .env("RUST_LOG", "info")
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(log).unwrap()),
-    )
-}
 
 fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_default()
-}
-
-fn summary(out: &Path) -> Value {
-    let text = std::fs::read_to_string(out.join("summary.json")).unwrap();
-    serde_json::from_str(&text).unwrap()
 }
 
 /// Ends a process the test killed, and removes the resources its node left.
@@ -78,10 +38,10 @@ fn realtime_controller_killed_mid_walk_is_replaced_and_the_robot_walks_on() {
     let dir = scratch(test);
     let pre = unique_prefix(test);
     let (c1_log, c2_log, b_log) = (dir.join("c1.log"), dir.join("c2.log"), dir.join("b.log"));
-    let mut c1 = start_controller(&pre, &c1_log);
+    let mut c1 = realtime_controller(&pre, &[], &c1_log);
     std::thread::sleep(Duration::from_millis(500));
     let out = dir.join("out");
-    let mut bridge = start_bridge(&pre, "walk_forward.toml", 6.0, &out, &b_log);
+    let mut bridge = attached_bridge(&pre, &scenario_file("walk_forward.toml"), 6.0, &out, &b_log);
     std::thread::sleep(Duration::from_millis(2500));
     assert!(
         bridge.wait_for(Duration::ZERO).is_none(),
@@ -91,7 +51,7 @@ fn realtime_controller_killed_mid_walk_is_replaced_and_the_robot_walks_on() {
     kill(&mut c1);
     assert!(!leftovers(&pre).is_empty(), "the killed controller's files");
     std::thread::sleep(Duration::from_millis(300));
-    let mut c2 = start_controller(&pre, &c2_log);
+    let mut c2 = realtime_controller(&pre, &[], &c2_log);
     let status = bridge.finish(Duration::from_secs(60));
     let blog = read(&b_log);
     assert!(status.success(), "bridge: {status}\n{blog}");
@@ -130,16 +90,22 @@ fn realtime_bridge_killed_mid_walk_is_replaced_and_a_second_one_is_refused() {
     let dir = scratch(test);
     let pre = unique_prefix(test);
     let c_log = dir.join("c.log");
-    let mut ctl = start_controller(&pre, &c_log);
+    let mut ctl = realtime_controller(&pre, &[], &c_log);
     std::thread::sleep(Duration::from_millis(500));
     let (out1, log1) = (dir.join("out1"), dir.join("b1.log"));
-    let mut b1 = start_bridge(&pre, "walk_forward.toml", 20.0, &out1, &log1);
+    let mut b1 = attached_bridge(
+        &pre,
+        &scenario_file("walk_forward.toml"),
+        20.0,
+        &out1,
+        &log1,
+    );
     std::thread::sleep(Duration::from_millis(2000));
     assert!(b1.wait_for(Duration::ZERO).is_none(), "{}", read(&log1));
 
     // A second bridge while the first walks: refused, and says why.
     let (out2, log2) = (dir.join("out2"), dir.join("b2.log"));
-    let mut b2 = start_bridge(&pre, "walk_forward.toml", 3.0, &out2, &log2);
+    let mut b2 = attached_bridge(&pre, &scenario_file("walk_forward.toml"), 3.0, &out2, &log2);
     let st2 = b2.finish(Duration::from_secs(30));
     let text2 = read(&log2);
     assert!(!st2.success(), "a second bridge was served:\n{text2}");
@@ -150,7 +116,7 @@ fn realtime_bridge_killed_mid_walk_is_replaced_and_a_second_one_is_refused() {
 
     kill(&mut b1);
     let (out3, log3) = (dir.join("out3"), dir.join("b3.log"));
-    let mut b3 = start_bridge(&pre, "walk_forward.toml", 3.0, &out3, &log3);
+    let mut b3 = attached_bridge(&pre, &scenario_file("walk_forward.toml"), 3.0, &out3, &log3);
     let st3 = b3.finish(Duration::from_secs(60));
     let text3 = read(&log3);
     assert!(st3.success(), "the new bridge: {st3}\n{text3}");
@@ -187,7 +153,7 @@ fn cleanup_removes_what_a_killed_controller_left() {
     let dir = scratch(test);
     let pre = unique_prefix(test);
     let log = dir.join("c.log");
-    let mut c = start_controller(&pre, &log);
+    let mut c = realtime_controller(&pre, &[], &log);
     let cleanup = || {
         output(Command::new(workspace_bin("controller")).args(["cleanup", "--ipc-prefix", &pre]))
     };
